@@ -1,0 +1,22 @@
+//! Reading images with errors that name the file.
+
+use std::path::Path;
+
+use crate::{Error, Result};
+
+/// Opens and decodes an image (PNG or JPEG), naming the file in any error.
+pub fn open(path: &Path) -> Result<image::DynamicImage> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| Error::io(path, e))?;
+    if reader.format().is_none() {
+        return Err(Error::format(path, "not a PNG or JPEG image"));
+    }
+    reader.decode().map_err(|source| Error::Image { path: path.to_path_buf(), source })
+}
+
+/// Opens an RGB image and returns it with its size.
+pub fn open_rgb(path: &Path) -> Result<image::RgbImage> {
+    Ok(open(path)?.to_rgb8())
+}
