@@ -34,8 +34,10 @@ enum Face {
     Solid,
 }
 
-/// Particles per cell along each axis (so 4 per cell).
+/// Particles per cell along each axis.
 const PARTICLES_PER_AXIS: usize = 2;
+/// Particles per cell.
+const PER_CELL: usize = PARTICLES_PER_AXIS * PARTICLES_PER_AXIS;
 
 /// The MAC grid, its pressure solver and the particles.
 pub struct Grid2d {
@@ -386,47 +388,66 @@ impl Particles {
     }
 }
 
-/// Runs the 2D grid simulation from `initial` (pixels per frame) on `region` and returns the
-/// final cell-centred motion (zero outside the fluid). `on_step(k)` is called after each step.
-pub fn simulate_2d(
-    initial: &MotionField,
-    region: &FluidRegion,
-    opts: &SimOptions,
-    on_step: &mut dyn FnMut(usize),
-) -> Result<MotionField> {
-    opts.validate()?;
-    initial.check_finite("initial motion")?;
-    let mut grid = Grid2d::new(initial, region, opts.incompressibility)?;
-    let (w, h) = (grid.w, grid.h);
-    grid.project();
-    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+/// A 2D grid simulation in progress: the grid, its particles and the inflow sources.
+pub struct Grid2dSim {
+    grid: Grid2d,
+    initial: MotionField,
+    inflow: Vec<usize>,
+    particles: Particles,
+    rng: ChaCha8Rng,
+    flip: f64,
+}
 
-    // Inflow cells: fluid cells with an air side through which the initial flow enters.
-    let inflow: Vec<usize> = (0..w * h)
-        .filter(|&c| {
-            if grid.cells[c] != Cell::Fluid {
-                return false;
+impl Grid2dSim {
+    /// Builds the grid from `initial` (pixels per frame), projects it once and seeds 4 particles
+    /// per fluid cell.
+    pub fn new(initial: &MotionField, region: &FluidRegion, opts: &SimOptions) -> Result<Self> {
+        opts.validate()?;
+        initial.check_finite("initial motion")?;
+        let mut grid = Grid2d::new(initial, region, opts.incompressibility)?;
+        let (w, h) = (grid.w, grid.h);
+        grid.project();
+        let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+        // Inflow cells: fluid cells with an air side through which the initial flow enters.
+        let inflow: Vec<usize> = (0..w * h)
+            .filter(|&c| {
+                if grid.cells[c] != Cell::Fluid {
+                    return false;
+                }
+                let (i, j) = (c % w, c / w);
+                let air = |di: i64, dj: i64| {
+                    let (x, y) = (i as i64 + di, j as i64 + dj);
+                    x < 0 || y < 0 || x >= w as i64 || y >= h as i64 || grid.cells[y as usize * w + x as usize] == Cell::Air
+                };
+                let [u0, v0] = initial.get(i, j);
+                (air(-1, 0) && u0 > 0.0) || (air(1, 0) && u0 < 0.0) || (air(0, -1) && v0 > 0.0) || (air(0, 1) && v0 < 0.0)
+            })
+            .collect();
+        let mut particles = Particles::default();
+        for c in 0..w * h {
+            if grid.cells[c] == Cell::Fluid {
+                seed_cell(&mut particles, &grid, c, PER_CELL, None, &mut rng);
             }
-            let (i, j) = (c % w, c / w);
-            let air = |di: i64, dj: i64| {
-                let (x, y) = (i as i64 + di, j as i64 + dj);
-                x < 0 || y < 0 || x >= w as i64 || y >= h as i64 || grid.cells[y as usize * w + x as usize] == Cell::Air
-            };
-            let [u0, v0] = initial.get(i, j);
-            (air(-1, 0) && u0 > 0.0) || (air(1, 0) && u0 < 0.0) || (air(0, -1) && v0 > 0.0) || (air(0, 1) && v0 < 0.0)
-        })
-        .collect();
-
-    let per_cell = PARTICLES_PER_AXIS * PARTICLES_PER_AXIS;
-    let mut particles = Particles::default();
-    for c in 0..w * h {
-        if grid.cells[c] == Cell::Fluid {
-            seed_cell(&mut particles, &grid, c, per_cell, None, &mut rng);
         }
+        Ok(Self { grid, initial: initial.clone(), inflow, particles, rng, flip: opts.flip as f64 })
     }
-    let flip = opts.flip as f64;
-    let mut counts = vec![0u32; w * h];
-    for step in 0..opts.steps {
+
+    /// The grid.
+    pub fn grid(&self) -> &Grid2d {
+        &self.grid
+    }
+
+    /// Number of particles.
+    pub fn num_particles(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// One time step of one frame: advect, sources, particles to grid, projection, grid to
+    /// particles.
+    pub fn step(&mut self) {
+        let (w, h) = (self.grid.w, self.grid.h);
+        let grid = &self.grid;
+        let particles = &mut self.particles;
         let max_speed = particles.u.iter().zip(&particles.v).map(|(u, v)| u.hypot(*v)).fold(0.0, f64::max);
         let substeps = max_speed.ceil().max(1.0) as usize;
         let dt = 1.0 / substeps as f64;
@@ -451,23 +472,24 @@ pub fn simulate_2d(
             particles.x[k] = x;
             particles.y[k] = y;
         }
-        retain(&mut particles, &keep);
+        retain(particles, &keep);
         // Sources: refill inflow cells with particles carrying the initial velocity.
-        counts.iter_mut().for_each(|c| *c = 0);
+        let mut counts = vec![0u32; w * h];
         for k in 0..particles.len() {
             counts[particles.y[k].round() as usize * w + particles.x[k].round() as usize] += 1;
         }
-        for &c in &inflow {
-            let missing = per_cell.saturating_sub(counts[c] as usize);
+        for &c in &self.inflow {
+            let missing = PER_CELL.saturating_sub(counts[c] as usize);
             if missing > 0 {
-                let [u0, v0] = initial.get(c % w, c / w);
-                seed_cell(&mut particles, &grid, c, missing, Some([u0 as f64, v0 as f64]), &mut rng);
+                let [u0, v0] = self.initial.get(c % w, c / w);
+                seed_cell(particles, grid, c, missing, Some([u0 as f64, v0 as f64]), &mut self.rng);
             }
         }
         // P2G, projection, G2P (PIC/FLIP).
-        grid.transfer_to_grid(&particles);
-        let (old_u, old_v) = (grid.u.clone(), grid.v.clone());
-        grid.project();
+        self.grid.transfer_to_grid(&self.particles);
+        let (old_u, old_v) = (self.grid.u.clone(), self.grid.v.clone());
+        self.grid.project();
+        let (grid, particles, flip) = (&self.grid, &mut self.particles, self.flip);
         for k in 0..particles.len() {
             let (x, y) = (particles.x[k], particles.y[k]);
             let (nu, nv) = (grid.sample_u(x, y), grid.sample_v(x, y));
@@ -476,10 +498,24 @@ pub fn simulate_2d(
             particles.u[k] = flip * (particles.u[k] + du) + (1.0 - flip) * nu;
             particles.v[k] = flip * (particles.v[k] + dv) + (1.0 - flip) * nv;
         }
-        on_step(step + 1);
     }
-    tracing::debug!(particles = particles.len(), "2D simulation done");
-    Ok(grid.cell_velocity())
+}
+
+/// Runs the 2D grid simulation from `initial` (pixels per frame) on `region` and returns the
+/// final cell-centred motion (zero outside the fluid). `on_step(k)` is called after each step.
+pub fn simulate_2d(
+    initial: &MotionField,
+    region: &FluidRegion,
+    opts: &SimOptions,
+    on_step: &mut dyn FnMut(usize),
+) -> Result<MotionField> {
+    let mut sim = Grid2dSim::new(initial, region, opts)?;
+    for k in 0..opts.steps {
+        sim.step();
+        on_step(k + 1);
+    }
+    tracing::debug!(particles = sim.num_particles(), "2D simulation done");
+    Ok(sim.grid().cell_velocity())
 }
 
 /// Adds `count` jittered particles to cell `c`, with velocity `vel` or the grid's.

@@ -34,7 +34,7 @@ pub use error::{Error, Result};
 pub use euler::{EulerIntegrator, euler_displacement, euler_displacements};
 pub use field::MotionField;
 pub use flow_io::{read_flo, read_flow, read_flow_npy, write_flo, write_flow};
-pub use grid2d::{Grid2d, simulate_2d};
+pub use grid2d::{Grid2d, Grid2dSim, simulate_2d};
 pub use hints::{Hint, Hints};
 pub use mask::Mask;
 pub use options::SimOptions;

@@ -1,7 +1,8 @@
 //! `SurfaceMesh`: the fluid surface as a triangle mesh in camera space.
 //!
 //! Vertices sit on the pixel grid at a stride inside the fluid region, plus points along the
-//! region's boundary (marching-squares loops resampled at the stride). The boundary segments are
+//! region's boundary (marching-squares loops snapped to the centres of the outermost fluid
+//! pixels, so every vertex has a measured depth, and resampled at the stride). The boundary segments are
 //! constraints of a constrained Delaunay triangulation (spade); triangles whose centroid falls
 //! outside the region are dropped. Each vertex is lifted to 3D with the depth map and the
 //! [`Camera`]. Boundary edges are classified as solid (an obstacle lies beyond them: `u.n = 0`)
@@ -12,7 +13,7 @@ use std::collections::{HashMap, VecDeque};
 use glam::{DVec2, DVec3};
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
-use super::contour::{boundary_loops, resample_loop};
+use super::contour::{boundary_loops, resample_loop, snap_inside};
 use crate::{Camera, DepthMap, Error, FluidRegion, Result};
 
 /// No face / no neighbour.
@@ -76,7 +77,7 @@ impl SurfaceMesh {
         let mut pixels: Vec<DVec2> = Vec::new();
         let mut constraints: Vec<[usize; 2]> = Vec::new();
         for lp in boundary_loops(fluid) {
-            let pts = resample_loop(&lp, stride as f64);
+            let pts = resample_loop(&snap_inside(&lp, fluid), stride as f64);
             if pts.len() < 3 {
                 continue;
             }
@@ -88,7 +89,8 @@ impl SurfaceMesh {
         }
         // Grid vertices far enough from the boundary.
         let dist = distance_to_outside(fluid);
-        let min_dist = 0.5 * (stride as f64 + 1.0);
+        // Boundary vertices sit on the centres of the outermost fluid pixels (distance 1).
+        let min_dist = 1.0 + 0.5 * stride as f64;
         let offset = (stride - 1) / 2;
         for y in (offset..h).step_by(stride) {
             for x in (offset..w).step_by(stride) {

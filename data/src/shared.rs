@@ -1,0 +1,43 @@
+//! The shared reference folder: `../shared` beside the repository, or `$SLR_SHARED`.
+
+use std::path::{Path, PathBuf};
+
+use crate::{Error, Result};
+
+/// The repository root (the workspace folder holding this crate).
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+}
+
+/// The shared folder: `$SLR_SHARED` when set, otherwise `../shared` relative to the repository
+/// root. Fails when the folder does not exist.
+pub fn shared_dir() -> Result<PathBuf> {
+    let dir = match std::env::var_os("SLR_SHARED") {
+        Some(p) if !p.is_empty() => PathBuf::from(p),
+        _ => repo_root().join("..").join("shared"),
+    };
+    if dir.is_dir() { Ok(dir) } else { Err(Error::SharedMissing { path: dir }) }
+}
+
+/// A file or folder inside the shared folder, which must exist.
+pub fn shared_path(relative: impl AsRef<Path>) -> Result<PathBuf> {
+    let p = shared_dir()?.join(relative);
+    if p.exists() { Ok(p) } else { Err(Error::SharedFileMissing { path: p }) }
+}
+
+/// For tests and benchmarks: the path of `relative` inside the shared folder, or `None` (with a
+/// note on stderr) when it is missing, so the caller can skip.
+///
+/// # Panics
+/// When it is missing and the environment variable `CI` is set: in CI a missing fixture is a
+/// failure, not a skip.
+pub fn shared_for_test(relative: impl AsRef<Path>) -> Option<PathBuf> {
+    match shared_path(relative) {
+        Ok(p) => Some(p),
+        Err(e) if std::env::var_os("CI").is_some() => panic!("{e}"),
+        Err(e) => {
+            eprintln!("skipping: {e}");
+            None
+        }
+    }
+}
