@@ -121,12 +121,13 @@ impl DepthMap {
     }
 
     /// The ground-plane prior used when no depth is given: the fluid is a horizontal plane below a
-    /// level camera (the [`Camera`] of the image), with the horizon a quarter of the fluid
-    /// region's height above its top row. Then `depth(y) = fy / (y - y_h)` (camera height 1)
-    /// and the farthest fluid row is 5x as far as the nearest one.
+    /// camera (the [`Camera`] of the image, pitched so that the horizon lies half the fluid
+    /// region's height above its top row). Then `depth(y) = fy / (y - y_h)` (unit distance to
+    /// the plane), which is a plane in camera space, and the farthest fluid row is 3x as far as
+    /// the nearest one: a mild perspective, for photos without a depth map.
     pub fn ground_plane(region: &Mask, camera: &Camera) -> Self {
         let (top, bottom) = region.row_range().unwrap_or((0, region.height().saturating_sub(1)));
-        let horizon = top as f64 - 0.25 * (bottom - top) as f64 - 1.0;
+        let horizon = top as f64 - 0.5 * (bottom - top) as f64 - 1.0;
         Self::from_fn(region.width(), region.height(), |_, y| {
             (camera.fy / (y as f64 - horizon).max(1e-3)) as f32
         })
@@ -159,6 +160,6 @@ mod tests {
         let d = DepthMap::ground_plane(&region, &cam);
         assert!(d.get(10, 47) < d.get(10, 16));
         let ratio = d.get(10, 16) / d.get(10, 47);
-        assert!((ratio - 5.0).abs() < 0.5, "far/near ratio {ratio}");
+        assert!((ratio - 3.0).abs() < 0.3, "far/near ratio {ratio}");
     }
 }

@@ -147,7 +147,7 @@ impl MotionInputs {
 }
 
 /// How to turn the inputs into motion.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct MotionRequest {
     /// The simulation to run.
     pub simulation: Simulation,
@@ -156,6 +156,18 @@ pub struct MotionRequest {
     /// Work and output at `size x size` instead of the image's resolution: masks resized with
     /// nearest lookup, hints and flows scaled per axis.
     pub size: Option<usize>,
+    /// Keep the user's overall speed: scale the simulated motion so that its mean speed over
+    /// the fluid equals the initial motion's. The simulation then decides how the speed is
+    /// distributed (perspective, obstacles, incompressibility) and the hints how fast the water
+    /// is. Without it, a perspective-inconsistent initial motion (equal image speeds near and
+    /// far) can come out several times faster near the camera.
+    pub keep_speed: bool,
+}
+
+impl Default for MotionRequest {
+    fn default() -> Self {
+        Self { simulation: Simulation::default(), surface: SurfaceOptions::default(), size: None, keep_speed: true }
+    }
 }
 
 /// The result of the pipeline, at the working resolution.
@@ -207,6 +219,7 @@ pub fn build_motion(inputs: &MotionInputs, request: &MotionRequest, on_step: &mu
             f
         }
     };
+    let initial_speed = initial.mean_speed(Some(region.fluid()));
     let mut motion = match request.simulation {
         Simulation::None => initial,
         Simulation::Grid2d => simulate_2d(&initial, &region, &request.surface.sim, on_step)?,
@@ -214,5 +227,11 @@ pub fn build_motion(inputs: &MotionInputs, request: &MotionRequest, on_step: &mu
     };
     motion.restrict_to(region.fluid());
     motion.check_finite("simulated motion")?;
+    let speed = motion.mean_speed(Some(region.fluid()));
+    if request.keep_speed && request.simulation != Simulation::None && speed > 0.0 {
+        let s = initial_speed / speed;
+        tracing::debug!(factor = s, "mean speed kept");
+        motion.scale(s, s);
+    }
     Ok(MotionOutput { motion, region })
 }

@@ -1,0 +1,114 @@
+//! Command-line options (clap). Only parsing lives here; `commands` converts these into the
+//! library crates' plain option structs.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// slr animates the water in a still photograph (SLR-SFS, ICCV 2023), in pure Rust.
+#[derive(Debug, Parser)]
+#[command(name = "slr", version, about, long_about = None)]
+pub struct Opts {
+    /// More log output on stderr (-v info, -vv debug, -vvv trace).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Turn a fluid mask and motion hints (or a flow file) into a dense motion field, optionally
+    /// evolved by a 2D or a 2.5D surface-only fluid simulation, and write it as .flo or .npy.
+    Motion(MotionArgs),
+}
+
+/// Which simulation evolves the initial motion.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SimArg {
+    /// No simulation: the densified hints (or the flow) as they are.
+    None,
+    /// 2D grid simulation on the image plane (PIC/FLIP, pressure projection).
+    #[value(name = "2d")]
+    Grid2d,
+    /// 2.5D surface-only simulation on a mesh lifted with depth (the paper's SFS).
+    Surface,
+}
+
+/// What the values of a depth file mean.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum DepthKindArg {
+    /// Larger values are farther.
+    Depth,
+    /// Larger values are nearer (inverse depth, as monocular depth networks output).
+    Disparity,
+}
+
+/// Options of `slr motion`.
+#[derive(Debug, Args)]
+pub struct MotionArgs {
+    /// The photo (PNG or JPEG).
+    #[arg(long)]
+    pub image: PathBuf,
+    /// Fluid mask: a PNG of the photo's size, white (>= 128) where the fluid is.
+    #[arg(long)]
+    pub mask: PathBuf,
+    /// Motion hints JSON: {"hints": [{"x", "y", "u", "v"}], "sigma"}, positions in pixels of
+    /// the photo, velocities in pixels per frame.
+    #[arg(long, conflicts_with = "flow", required_unless_present = "flow")]
+    pub hints: Option<PathBuf>,
+    /// A dense flow instead of hints (.flo or .npy, pixels per frame, the photo's size).
+    #[arg(long)]
+    pub flow: Option<PathBuf>,
+    /// Gaussian width of the hint weights, pixels of the photo [default: the hints file's
+    /// sigma, else H / 5].
+    #[arg(long)]
+    pub sigma: Option<f32>,
+    /// Simulation that evolves the initial motion.
+    #[arg(long, value_enum, default_value_t = SimArg::Surface)]
+    pub sim: SimArg,
+    /// Depth of the fluid surface (PNG 8/16-bit or .npy) for --sim surface [default: a ground
+    /// plane below a level camera].
+    #[arg(long)]
+    pub depth: Option<PathBuf>,
+    /// What the values of --depth (and --obstacle-depth) mean.
+    #[arg(long, value_enum, default_value_t = DepthKindArg::Depth)]
+    pub depth_kind: DepthKindArg,
+    /// Obstacles (rocks, piers, inserted objects): a PNG mask, white where a solid boundary is.
+    #[arg(long)]
+    pub obstacles: Option<PathBuf>,
+    /// Depth of the obstacles: parts behind the water surface are submerged and do not block.
+    #[arg(long, requires = "obstacles")]
+    pub obstacle_depth: Option<PathBuf>,
+    /// Simulation steps (one frame each).
+    #[arg(long, default_value_t = 60)]
+    pub steps: usize,
+    /// Weak-incompressibility factor of the pressure projection, in (0, 1] (1 = full).
+    #[arg(long, default_value_t = 0.75)]
+    pub incompressibility: f32,
+    /// PIC/FLIP blend of the particle update, in [0, 1] (1 = pure FLIP).
+    #[arg(long, default_value_t = 0.9)]
+    pub flip: f32,
+    /// Mesh vertex spacing of the surface simulation, pixels [default: ceil(max(W, H) / 192)].
+    #[arg(long)]
+    pub stride: Option<usize>,
+    /// Keep the simulation's own speeds instead of rescaling its result to the initial
+    /// motion's mean speed (the default keeps the hints' overall speed).
+    #[arg(long)]
+    pub keep_sim_speed: bool,
+    /// Seed of the particle jitter.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Work and write at SIZE x SIZE (as the networks do) instead of the photo's resolution;
+    /// the motion is scaled per axis, in pixels per frame at that size.
+    #[arg(long)]
+    pub size: Option<usize>,
+    /// Output motion: .flo or .npy ([1, 2, H, W] float32).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write a picture of the motion (colour wheel and arrows over the photo) as PNG.
+    #[arg(long)]
+    pub viz: Option<PathBuf>,
+}

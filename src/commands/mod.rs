@@ -1,0 +1,14 @@
+//! One handler per subcommand: convert the parsed options, call the library, report.
+
+mod motion;
+
+use std::process::ExitCode;
+
+use crate::cli::Command;
+
+/// Runs a subcommand.
+pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
+    match command {
+        Command::Motion(args) => motion::run(&args),
+    }
+}
