@@ -91,7 +91,7 @@ pub struct MotionArgs {
     /// PIC/FLIP blend of the particle update, in [0, 1] (1 = pure FLIP).
     #[arg(long, default_value_t = 0.9)]
     pub flip: f32,
-    /// Mesh vertex spacing of the surface simulation, pixels [default: ceil(max(W, H) / 192)].
+    /// Mesh vertex spacing of the surface simulation, pixels [default: max(3, ceil(max(W, H) / 256))].
     #[arg(long)]
     pub stride: Option<usize>,
     /// Keep the simulation's own speeds instead of rescaling its result to the initial

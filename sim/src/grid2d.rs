@@ -453,7 +453,7 @@ impl Grid2dSim {
         let dt = 1.0 / substeps as f64;
         // Advect with RK2 (midpoint) through the grid velocity, in substeps of at most a cell.
         let mut keep = vec![true; particles.len()];
-        for k in 0..particles.len() {
+        for (k, kept) in keep.iter_mut().enumerate() {
             let (mut x, mut y) = (particles.x[k], particles.y[k]);
             for _ in 0..substeps {
                 let (mx, my) = (x + 0.5 * dt * grid.sample_u(x, y), y + 0.5 * dt * grid.sample_v(x, y));
@@ -464,7 +464,7 @@ impl Grid2dSim {
                     Cell::Solid => {}
                     // Outflow: the particle leaves the region.
                     Cell::Air => {
-                        keep[k] = false;
+                        *kept = false;
                         break;
                     }
                 }
@@ -533,8 +533,8 @@ fn seed_cell(p: &mut Particles, grid: &Grid2d, c: usize, count: usize, vel: Opti
 
 fn retain(p: &mut Particles, keep: &[bool]) {
     let mut n = 0;
-    for k in 0..keep.len() {
-        if keep[k] {
+    for (k, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
+        {
             (p.x[n], p.y[n], p.u[n], p.v[n]) = (p.x[k], p.y[k], p.u[k], p.v[k]);
             n += 1;
         }

@@ -37,14 +37,15 @@ use crate::SimOptions;
 pub struct SurfaceOptions {
     /// Steps, incompressibility, PIC/FLIP blend, seed.
     pub sim: SimOptions,
-    /// Spacing of the mesh's grid vertices in pixels; `None` picks `ceil(max(W, H) / 192)`
-    /// (2 at 256x256, 4 at 768x768), about 190 vertices across the image.
+    /// Spacing of the mesh's grid vertices in pixels; `None` picks
+    /// `max(3, ceil(max(W, H) / 256))`: a vertex every 3 pixels up to 768 px, then at most
+    /// 256 vertices across the image.
     pub stride: Option<usize>,
 }
 
 impl SurfaceOptions {
     /// The stride used for an image of `width x height`.
     pub fn stride_for(&self, width: usize, height: usize) -> usize {
-        self.stride.unwrap_or_else(|| width.max(height).div_ceil(192)).max(1)
+        self.stride.unwrap_or_else(|| width.max(height).div_ceil(256).max(3)).max(1)
     }
 }

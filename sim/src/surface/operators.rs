@@ -108,16 +108,14 @@ impl Projection {
             }
         }
         let mut open_root = vec![false; nv];
-        for v in 0..nv {
-            if pinned[v] {
-                let r = find(&mut parent, v);
-                open_root[r] = true;
-            }
+        for (v, _) in pinned.iter().enumerate().filter(|(_, p)| **p) {
+            let r = find(&mut parent, v);
+            open_root[r] = true;
         }
-        for v in 0..nv {
+        for (v, pin) in pinned.iter_mut().enumerate() {
             let r = find(&mut parent, v);
             if !open_root[r] {
-                pinned[v] = true;
+                *pin = true;
                 open_root[r] = true;
             }
         }

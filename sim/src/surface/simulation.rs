@@ -4,7 +4,7 @@ use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
 use super::mesh::{EdgeKind, NONE, SurfaceMesh};
-use super::operators::Projection;
+use super::operators::{FaceGeometry, Projection};
 use super::SurfaceOptions;
 use crate::{Camera, DepthMap, Error, FluidRegion, MotionField, Result};
 
@@ -126,7 +126,7 @@ impl SurfaceSim {
         let geometry = self.projection.geometry();
         self.points.par_iter_mut().for_each(|p| {
             let moved = p.pos + p.vel;
-            match locate(mesh, camera, moved) {
+            match locate(mesh, geometry, camera, moved, p.face as usize) {
                 Some((face, pos)) => {
                     if face != p.face as usize {
                         let n = geometry[face].normal;
@@ -256,29 +256,48 @@ fn face_velocity_from_flow(mesh: &SurfaceMesh, camera: &Camera, centroid: DVec3,
     e1 * mu + e2 * lambda
 }
 
-/// Locates a moved point on the mesh: the face covering its image position (through the
-/// pixel index) or one of that face's neighbours, whichever holds the nearest point; `None`
-/// when the point has left the surface through an open boundary (its pixel is air or outside
-/// the frame).
-fn locate(mesh: &SurfaceMesh, camera: &Camera, q: DVec3) -> Option<(usize, DVec3)> {
+/// The point `q` projected onto the plane of face `f`, if it falls inside the face. The
+/// barycentric coordinates are the hat functions, `1/3 + grad phi_i . (q - centroid)`.
+#[inline]
+fn inside(geometry: &[FaceGeometry], f: usize, q: DVec3) -> Option<DVec3> {
+    const EPS: f64 = -1e-9;
+    let g = &geometry[f];
+    let d = q - g.centroid;
+    let l = [g.grads[0].dot(d), g.grads[1].dot(d), g.grads[2].dot(d)].map(|x| x + 1.0 / 3.0);
+    (l[0] >= EPS && l[1] >= EPS && l[2] >= EPS).then(|| q - g.normal * g.normal.dot(d))
+}
+
+/// Locates a moved point on the mesh. Most points stay in their face (`from`) or move to a
+/// neighbour; otherwise the face covering the point's pixel (the mesh's spatial index) and its
+/// neighbours are tried, and the nearest point among them is taken. `None` when the point has
+/// left the surface through an open boundary (its pixel is air or outside the frame).
+fn locate(mesh: &SurfaceMesh, geometry: &[FaceGeometry], camera: &Camera, q: DVec3, from: usize) -> Option<(usize, DVec3)> {
     if q.z <= 0.0 || !q.is_finite() {
         return None;
     }
-    let px = camera.project(q);
-    let f0 = mesh.face_at_pixel(px.x.round() as i64, px.y.round() as i64)?;
-    let mut best = (f0, closest_point_on_triangle(q, mesh.corners(f0)));
-    let mut best_d = best.1.distance_squared(q);
-    for &nb in &mesh.neighbours[f0] {
-        if nb != NONE {
-            let cp = closest_point_on_triangle(q, mesh.corners(nb as usize));
-            let d = cp.distance_squared(q);
-            if d < best_d {
-                best = (nb as usize, cp);
-                best_d = d;
-            }
+    let near = |f: usize| std::iter::once(f as u32).chain(mesh.neighbours[f].iter().copied().filter(|&n| n != NONE));
+    for f in near(from) {
+        if let Some(p) = inside(geometry, f as usize, q) {
+            return Some((f as usize, p));
         }
     }
-    Some(best)
+    let px = camera.project(q);
+    let f0 = mesh.face_at_pixel(px.x.round() as i64, px.y.round() as i64)?;
+    for f in near(f0) {
+        if let Some(p) = inside(geometry, f as usize, q) {
+            return Some((f as usize, p));
+        }
+    }
+    // Off the mesh (on the rim of the region or past a solid boundary): the nearest point.
+    let mut best: Option<(usize, DVec3, f64)> = None;
+    for f in near(f0) {
+        let cp = closest_point_on_triangle(q, mesh.corners(f as usize));
+        let d = cp.distance_squared(q);
+        if best.is_none_or(|b| d < b.2) {
+            best = Some((f as usize, cp, d));
+        }
+    }
+    best.map(|(f, p, _)| (f, p))
 }
 
 /// Barycentric coordinates of `q` (on the plane of the triangle) clamped to the triangle.
