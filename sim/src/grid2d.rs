@@ -12,6 +12,7 @@
 //! Time step: one frame; velocities in pixels per frame.
 
 use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
 use rand_chacha::ChaCha8Rng;
 
 use crate::{Error, FluidRegion, MotionField, Result, SimOptions, SpdSolver};
@@ -296,18 +297,22 @@ impl Grid2d {
     }
 
     /// Bilinear sample of the u faces at pixel position `(x, y)`.
+    #[inline(always)]
     fn sample_u(&self, x: f64, y: f64) -> f64 {
         sample_staggered(&self.u, self.w + 1, self.h, x + 0.5, y)
     }
 
     /// Bilinear sample of the v faces at pixel position `(x, y)`.
+    #[inline(always)]
     fn sample_v(&self, x: f64, y: f64) -> f64 {
         sample_staggered(&self.v, self.w, self.h + 1, x, y + 0.5)
     }
 
+    /// The cell containing pixel position `(x, y)` (cells are centred on integers).
+    #[inline]
     fn cell_at(&self, x: f64, y: f64) -> Cell {
-        let (i, j) = (x.round(), y.round());
-        if i < 0.0 || j < 0.0 || i >= self.w as f64 || j >= self.h as f64 {
+        let (i, j) = (x + 0.5, y + 0.5);
+        if !(i >= 0.0 && j >= 0.0 && i < self.w as f64 && j < self.h as f64) {
             Cell::Air
         } else {
             self.cells[j as usize * self.w + i as usize]
@@ -316,16 +321,28 @@ impl Grid2d {
 
     /// Particle-to-grid transfer: each active face takes the weighted mean of the particles
     /// around it; faces no particle reaches keep their value.
-    fn transfer_to_grid(&mut self, p: &Particles) {
+    fn transfer_to_grid(&mut self, particles: &[Particle]) {
         let (w, h) = (self.w, self.h);
-        let mut su = vec![0.0; self.u.len()];
-        let mut wu = vec![0.0; self.u.len()];
-        let mut sv = vec![0.0; self.v.len()];
-        let mut wv = vec![0.0; self.v.len()];
-        for k in 0..p.x.len() {
-            splat(&mut su, &mut wu, w + 1, h, p.x[k] + 0.5, p.y[k], p.u[k]);
-            splat(&mut sv, &mut wv, w, h + 1, p.x[k], p.y[k] + 0.5, p.v[k]);
-        }
+        let (nu, nv) = (self.u.len(), self.v.len());
+        // One accumulator per thread, then a merge.
+        let chunk = particles.len().div_ceil(rayon::current_num_threads()).max(1);
+        let acc = particles
+            .par_chunks(chunk)
+            .map(|ps| {
+                let (mut su, mut wu, mut sv, mut wv) = (vec![0.0; nu], vec![0.0; nu], vec![0.0; nv], vec![0.0; nv]);
+                for p in ps {
+                    splat(&mut su, &mut wu, w + 1, h, p.x + 0.5, p.y, p.u);
+                    splat(&mut sv, &mut wv, w, h + 1, p.x, p.y + 0.5, p.v);
+                }
+                [su, wu, sv, wv]
+            })
+            .reduce_with(|mut a, b| {
+                for (x, y) in a.iter_mut().zip(&b) {
+                    x.iter_mut().zip(y).for_each(|(p, q)| *p += q);
+                }
+                a
+            });
+        let Some([su, wu, sv, wv]) = acc else { return };
         for (f, face) in self.u_faces.iter().enumerate() {
             if *face == Face::Active && wu[f] > 1e-9 {
                 self.u[f] = su[f] / wu[f];
@@ -340,10 +357,12 @@ impl Grid2d {
 }
 
 /// Bilinear sample of a staggered component stored as `nx x ny` at grid position `(gx, gy)`.
+/// (Coordinates are clamped to be non-negative, so truncation is `floor`, without a libm call.)
+#[inline(always)]
 fn sample_staggered(vals: &[f64], nx: usize, ny: usize, gx: f64, gy: f64) -> f64 {
     let gx = gx.clamp(0.0, (nx - 1) as f64);
     let gy = gy.clamp(0.0, (ny - 1) as f64);
-    let (i0, j0) = (gx.floor() as usize, gy.floor() as usize);
+    let (i0, j0) = (gx as usize, gy as usize);
     let (i1, j1) = ((i0 + 1).min(nx - 1), (j0 + 1).min(ny - 1));
     let (tx, ty) = (gx - i0 as f64, gy - j0 as f64);
     let top = vals[j0 * nx + i0] * (1.0 - tx) + vals[j0 * nx + i1] * tx;
@@ -351,11 +370,12 @@ fn sample_staggered(vals: &[f64], nx: usize, ny: usize, gx: f64, gy: f64) -> f64
     top * (1.0 - ty) + bot * ty
 }
 
+#[inline]
 fn splat(sum: &mut [f64], wsum: &mut [f64], nx: usize, ny: usize, gx: f64, gy: f64, val: f64) {
     if gx < 0.0 || gy < 0.0 || gx > (nx - 1) as f64 || gy > (ny - 1) as f64 {
         return;
     }
-    let (i0, j0) = (gx.floor() as usize, gy.floor() as usize);
+    let (i0, j0) = (gx as usize, gy as usize);
     let (tx, ty) = (gx - i0 as f64, gy - j0 as f64);
     for (di, dj, wt) in [(0, 0, (1.0 - tx) * (1.0 - ty)), (1, 0, tx * (1.0 - ty)), (0, 1, (1.0 - tx) * ty), (1, 1, tx * ty)] {
         let (i, j) = (i0 + di, j0 + dj);
@@ -366,26 +386,13 @@ fn splat(sum: &mut [f64], wsum: &mut [f64], nx: usize, ny: usize, gx: f64, gy: f
     }
 }
 
-/// Particles (structure of arrays): positions in pixels, velocities in pixels per frame.
-#[derive(Default)]
-struct Particles {
-    x: Vec<f64>,
-    y: Vec<f64>,
-    u: Vec<f64>,
-    v: Vec<f64>,
-}
-
-impl Particles {
-    fn push(&mut self, x: f64, y: f64, u: f64, v: f64) {
-        self.x.push(x);
-        self.y.push(y);
-        self.u.push(u);
-        self.v.push(v);
-    }
-
-    fn len(&self) -> usize {
-        self.x.len()
-    }
+/// A particle: position in pixels, velocity in pixels per frame.
+#[derive(Clone, Copy, Debug)]
+struct Particle {
+    x: f64,
+    y: f64,
+    u: f64,
+    v: f64,
 }
 
 /// A 2D grid simulation in progress: the grid, its particles and the inflow sources.
@@ -393,7 +400,7 @@ pub struct Grid2dSim {
     grid: Grid2d,
     initial: MotionField,
     inflow: Vec<usize>,
-    particles: Particles,
+    particles: Vec<Particle>,
     rng: ChaCha8Rng,
     flip: f64,
 }
@@ -423,7 +430,7 @@ impl Grid2dSim {
                 (air(-1, 0) && u0 > 0.0) || (air(1, 0) && u0 < 0.0) || (air(0, -1) && v0 > 0.0) || (air(0, 1) && v0 < 0.0)
             })
             .collect();
-        let mut particles = Particles::default();
+        let mut particles = Vec::new();
         for c in 0..w * h {
             if grid.cells[c] == Cell::Fluid {
                 seed_cell(&mut particles, &grid, c, PER_CELL, None, &mut rng);
@@ -447,57 +454,52 @@ impl Grid2dSim {
     pub fn step(&mut self) {
         let (w, h) = (self.grid.w, self.grid.h);
         let grid = &self.grid;
-        let particles = &mut self.particles;
-        let max_speed = particles.u.iter().zip(&particles.v).map(|(u, v)| u.hypot(*v)).fold(0.0, f64::max);
+        let max_speed = self.particles.iter().map(|p| p.u.hypot(p.v)).fold(0.0, f64::max);
         let substeps = max_speed.ceil().max(1.0) as usize;
         let dt = 1.0 / substeps as f64;
         // Advect with RK2 (midpoint) through the grid velocity, in substeps of at most a cell.
-        let mut keep = vec![true; particles.len()];
-        for (k, kept) in keep.iter_mut().enumerate() {
-            let (mut x, mut y) = (particles.x[k], particles.y[k]);
+        // Solids stop a particle where it is; air (outflow) removes it.
+        self.particles.par_iter_mut().for_each(|p| {
+            let (mut x, mut y) = (p.x, p.y);
             for _ in 0..substeps {
                 let (mx, my) = (x + 0.5 * dt * grid.sample_u(x, y), y + 0.5 * dt * grid.sample_v(x, y));
                 let (nx, ny) = (x + dt * grid.sample_u(mx, my), y + dt * grid.sample_v(mx, my));
                 match grid.cell_at(nx, ny) {
                     Cell::Fluid => (x, y) = (nx, ny),
-                    // Solids stop the particle where it is.
                     Cell::Solid => {}
-                    // Outflow: the particle leaves the region.
                     Cell::Air => {
-                        *kept = false;
+                        x = f64::NAN;
                         break;
                     }
                 }
             }
-            particles.x[k] = x;
-            particles.y[k] = y;
-        }
-        retain(particles, &keep);
+            (p.x, p.y) = (x, y);
+        });
+        self.particles.retain(|p| !p.x.is_nan());
         // Sources: refill inflow cells with particles carrying the initial velocity.
         let mut counts = vec![0u32; w * h];
-        for k in 0..particles.len() {
-            counts[particles.y[k].round() as usize * w + particles.x[k].round() as usize] += 1;
+        for p in &self.particles {
+            counts[(p.y + 0.5) as usize * w + (p.x + 0.5) as usize] += 1;
         }
         for &c in &self.inflow {
             let missing = PER_CELL.saturating_sub(counts[c] as usize);
             if missing > 0 {
                 let [u0, v0] = self.initial.get(c % w, c / w);
-                seed_cell(particles, grid, c, missing, Some([u0 as f64, v0 as f64]), &mut self.rng);
+                seed_cell(&mut self.particles, &self.grid, c, missing, Some([u0 as f64, v0 as f64]), &mut self.rng);
             }
         }
         // P2G, projection, G2P (PIC/FLIP).
         self.grid.transfer_to_grid(&self.particles);
         let (old_u, old_v) = (self.grid.u.clone(), self.grid.v.clone());
         self.grid.project();
-        let (grid, particles, flip) = (&self.grid, &mut self.particles, self.flip);
-        for k in 0..particles.len() {
-            let (x, y) = (particles.x[k], particles.y[k]);
-            let (nu, nv) = (grid.sample_u(x, y), grid.sample_v(x, y));
-            let du = nu - sample_staggered(&old_u, w + 1, h, x + 0.5, y);
-            let dv = nv - sample_staggered(&old_v, w, h + 1, x, y + 0.5);
-            particles.u[k] = flip * (particles.u[k] + du) + (1.0 - flip) * nu;
-            particles.v[k] = flip * (particles.v[k] + dv) + (1.0 - flip) * nv;
-        }
+        let (grid, flip) = (&self.grid, self.flip);
+        self.particles.par_iter_mut().for_each(|p| {
+            let (nu, nv) = (grid.sample_u(p.x, p.y), grid.sample_v(p.x, p.y));
+            let du = nu - sample_staggered(&old_u, w + 1, h, p.x + 0.5, p.y);
+            let dv = nv - sample_staggered(&old_v, w, h + 1, p.x, p.y + 0.5);
+            p.u = flip * (p.u + du) + (1.0 - flip) * nu;
+            p.v = flip * (p.v + dv) + (1.0 - flip) * nv;
+        });
     }
 }
 
@@ -519,7 +521,7 @@ pub fn simulate_2d(
 }
 
 /// Adds `count` jittered particles to cell `c`, with velocity `vel` or the grid's.
-fn seed_cell(p: &mut Particles, grid: &Grid2d, c: usize, count: usize, vel: Option<[f64; 2]>, rng: &mut ChaCha8Rng) {
+fn seed_cell(p: &mut Vec<Particle>, grid: &Grid2d, c: usize, count: usize, vel: Option<[f64; 2]>, rng: &mut ChaCha8Rng) {
     let (i, j) = ((c % grid.w) as f64, (c / grid.w) as f64);
     let n = PARTICLES_PER_AXIS;
     for k in 0..count {
@@ -527,20 +529,6 @@ fn seed_cell(p: &mut Particles, grid: &Grid2d, c: usize, count: usize, vel: Opti
         let x = i - 0.5 + (a + rng.random_range(0.05..0.95)) / n as f64;
         let y = j - 0.5 + (b + rng.random_range(0.05..0.95)) / n as f64;
         let [u, v] = vel.unwrap_or_else(|| [grid.sample_u(x, y), grid.sample_v(x, y)]);
-        p.push(x, y, u, v);
+        p.push(Particle { x, y, u, v });
     }
-}
-
-fn retain(p: &mut Particles, keep: &[bool]) {
-    let mut n = 0;
-    for (k, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
-        {
-            (p.x[n], p.y[n], p.u[n], p.v[n]) = (p.x[k], p.y[k], p.u[k], p.v[k]);
-            n += 1;
-        }
-    }
-    p.x.truncate(n);
-    p.y.truncate(n);
-    p.u.truncate(n);
-    p.v.truncate(n);
 }

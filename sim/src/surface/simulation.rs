@@ -282,7 +282,11 @@ fn locate(mesh: &SurfaceMesh, geometry: &[FaceGeometry], camera: &Camera, q: DVe
         }
     }
     let px = camera.project(q);
-    let f0 = mesh.face_at_pixel(px.x.round() as i64, px.y.round() as i64)?;
+    // Nearest pixel; anything left of or above the frame is outside (no libm rounding call).
+    if !(px.x >= -0.5 && px.y >= -0.5) {
+        return None;
+    }
+    let f0 = mesh.face_at_pixel((px.x + 0.5) as i64, (px.y + 0.5) as i64)?;
     for f in near(f0) {
         if let Some(p) = inside(geometry, f as usize, q) {
             return Some((f as usize, p));
