@@ -129,7 +129,7 @@ fn fronto_parallel_surface_matches_the_2d_simulation() {
     }
     let rel = diff / norm;
     println!("mean |2D - surface| / mean |2D| = {rel:.4} over {n} pixels");
-    assert!(rel < 0.08, "relative difference {rel}");
+    assert!(rel < 0.05, "relative difference {rel}");
 }
 
 /// A horizontal ground plane 1 unit below a level camera, seen in the lower part of the image.
