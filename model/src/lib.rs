@@ -1,4 +1,25 @@
-//! The SLR networks and their differentiable operators (Burn): fluid encoder with Z,
-//! partial-convolution decoder, background network, alpha encoder and refiner, the motion
-//! translator, discriminators, softmax splatting and checkpoint import. Nothing here yet: see the
-//! `model` issue.
+//! The SLR networks and their differentiable operators, in Burn (backend chosen by the
+//! `Device`; the CPU default is `flex`).
+//!
+//! So far: reading official SLR-SFS checkpoints ([`Checkpoint`]), the official building blocks
+//! with spectral norm and NoiseBN folded for inference ([`layers`]), the five SLR sub-networks,
+//! softmax splatting ([`splat_sum`]) and the test-mode SLR forward ([`Slr::encode`] once per
+//! video, [`Slr::render`] per frame), checked against the official forward pass.
+#![warn(missing_docs)]
+
+mod checkpoint;
+mod encoder;
+mod error;
+pub mod layers;
+mod nets;
+mod slr;
+mod splat;
+mod tensor_io;
+
+pub use checkpoint::{Checkpoint, RawTensor};
+pub use encoder::{FluidEncoder, FluidEncoding};
+pub use error::{Error, Result};
+pub use nets::{AlphaEncoder, BackgroundNet, PConvDecoder};
+pub use slr::{Slr, SlrFrame, SlrState};
+pub use splat::{composite, splat_sum};
+pub use tensor_io::{tensor_from_vec, tensor_to_vec};

@@ -1,0 +1,61 @@
+//! The official pre-activation ResNet block (`blocks.py: ResNet_Block`).
+
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+
+use super::{Conv2dFolded, NoiseBnEval, Resample};
+use crate::{Checkpoint, Result};
+
+/// `a = Conv3x3(ReLU(BN2(Conv3x3(ReLU(BN1(x))))))` then resample; the skip is `Conv1x1(x)`
+/// (with bias) resampled the same way when the block resamples or changes width, the
+/// identity otherwise; the output is `a + skip`.
+///
+/// Keys: `ch_a.0` (BN1), `ch_a.2` (conv), `ch_a.3` (BN2), `ch_a.5` (conv), `ch_b.0` (skip).
+#[derive(Module, Debug)]
+pub struct ResNetBlock {
+    /// BN1 on the input.
+    pub bn1: NoiseBnEval,
+    /// First 3x3 convolution, `in -> out`.
+    pub conv_a: Conv2dFolded,
+    /// BN2.
+    pub bn2: NoiseBnEval,
+    /// Second 3x3 convolution, `out -> out`.
+    pub conv_b: Conv2dFolded,
+    /// The 1x1 skip convolution.
+    pub skip: Option<Conv2dFolded>,
+    /// Resampling of both paths.
+    #[module(skip)]
+    pub resample: Resample,
+}
+
+impl ResNetBlock {
+    /// Loads the block at `prefix` (e.g. `encoder.gblocks.0`).
+    pub fn load(ckpt: &Checkpoint, prefix: &str, c_in: usize, c_out: usize, resample: Resample, device: &Device) -> Result<Self> {
+        let skip = if resample != Resample::None || c_in != c_out {
+            Some(Conv2dFolded::load(ckpt, &format!("{prefix}.ch_b.0"), [c_in, c_out, 1], true, 0, device)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            bn1: NoiseBnEval::load(ckpt, &format!("{prefix}.ch_a.0"), c_in, device)?,
+            conv_a: Conv2dFolded::load(ckpt, &format!("{prefix}.ch_a.2"), [c_in, c_out, 3], true, 1, device)?,
+            bn2: NoiseBnEval::load(ckpt, &format!("{prefix}.ch_a.3"), c_out, device)?,
+            conv_b: Conv2dFolded::load(ckpt, &format!("{prefix}.ch_a.5"), [c_out, c_out, 3], true, 1, device)?,
+            skip,
+            resample,
+        })
+    }
+
+    /// # Shapes
+    /// `[batch, in, H, W] -> [batch, out, H', W']` (H' = H, H/2 or 2H by `resample`)
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let a = self.conv_a.forward(relu(self.bn1.forward(x.clone())));
+        let a = self.conv_b.forward(relu(self.bn2.forward(a)));
+        let a = self.resample.features(a);
+        let b = match &self.skip {
+            Some(conv) => self.resample.features(conv.forward(x)),
+            None => x,
+        };
+        a + b
+    }
+}
