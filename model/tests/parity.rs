@@ -85,7 +85,10 @@ fn field_tensor(m: &sim::MotionField, device: &Device) -> Tensor<4> {
 }
 
 /// Encodes the fixture's I0 and renders the fixture frames, checking `names` at each frame.
-fn check_slr(prefix: &str, per_video: &[(&str, fn(&model::SlrState) -> Tensor<4>)], frame_names: &[&str]) {
+/// A per-video fixture name and how to get it from the state.
+type PerVideo<'a> = (&'a str, fn(&model::SlrState) -> Tensor<4>);
+
+fn check_slr(prefix: &str, per_video: &[PerVideo], frame_names: &[&str]) {
     let Some(f) = fixture() else { return };
     let device = Device::flex();
     let slr = model::Slr::load(&f.ckpt, &device).unwrap();

@@ -115,6 +115,28 @@ pub fn resample_loop(points: &[DVec2], spacing: f64) -> Vec<DVec2> {
     out
 }
 
+/// Moves every contour point (a midpoint between a region pixel and a non-region one) onto the
+/// centre of its region pixel and drops consecutive repeats, so the loop runs through the
+/// centres of the region's boundary pixels, where depth is known exactly.
+pub fn snap_inside(points: &[DVec2], region: &Mask) -> Vec<DVec2> {
+    let mut out: Vec<DVec2> = Vec::with_capacity(points.len());
+    for p in points {
+        let (a, b) = if p.x.fract() != 0.0 {
+            (DVec2::new(p.x.floor(), p.y), DVec2::new(p.x.ceil(), p.y))
+        } else {
+            (DVec2::new(p.x, p.y.floor()), DVec2::new(p.x, p.y.ceil()))
+        };
+        let q = if region.get_signed(a.x as i64, a.y as i64) { a } else { b };
+        if out.last() != Some(&q) {
+            out.push(q);
+        }
+    }
+    while out.len() > 1 && out.first() == out.last() {
+        out.pop();
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -145,26 +167,4 @@ mod tests {
         let r = resample_loop(l, 4.0);
         assert_eq!(r.len(), 40);
     }
-}
-
-/// Moves every contour point (a midpoint between a region pixel and a non-region one) onto the
-/// centre of its region pixel and drops consecutive repeats, so the loop runs through the
-/// centres of the region's boundary pixels, where depth is known exactly.
-pub fn snap_inside(points: &[DVec2], region: &Mask) -> Vec<DVec2> {
-    let mut out: Vec<DVec2> = Vec::with_capacity(points.len());
-    for p in points {
-        let (a, b) = if p.x.fract() != 0.0 {
-            (DVec2::new(p.x.floor(), p.y), DVec2::new(p.x.ceil(), p.y))
-        } else {
-            (DVec2::new(p.x, p.y.floor()), DVec2::new(p.x, p.y.ceil()))
-        };
-        let q = if region.get_signed(a.x as i64, a.y as i64) { a } else { b };
-        if out.last() != Some(&q) {
-            out.push(q);
-        }
-    }
-    while out.len() > 1 && out.first() == out.last() {
-        out.pop();
-    }
-    out
 }
