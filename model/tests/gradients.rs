@@ -67,6 +67,7 @@ fn partial_convolution_gradient_in_the_input() {
                 weight: burn::module::Param::from_tensor(w),
                 bias: Some(burn::module::Param::from_tensor(b)),
                 padding: 1,
+                stride: 1,
             },
         }
     };

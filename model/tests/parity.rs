@@ -201,3 +201,18 @@ fn bilinear_x2_equals_pytorch_align_corners_false() {
         assert!((g - w).abs() < 1e-6, "{got:?} vs {want:?}");
     }
 }
+
+#[test]
+fn motion_translator_matches_the_official_net() {
+    let Some(official) = data::shared_for_test("fixtures/official") else { return };
+    let dir = official.join("parity");
+    let device = Device::flex();
+    let ckpt = Checkpoint::open(&official.join("motion_random_init.pth")).unwrap();
+    let net = model::MotionTranslator::load(&ckpt, &device).unwrap();
+    assert!(ckpt.unused("motion_predictor.").is_empty(), "unused: {:?}", ckpt.unused("motion_predictor."));
+    let x = load(&dir, "motion_in_concat.npy", &device);
+    let (flow, e) = net.forward_with_encoder(x).unwrap();
+    check("motion e2", e[1].clone(), load(&dir, "motion_e2.npy", &device));
+    check("motion e8", e[7].clone(), load(&dir, "motion_e8.npy", &device));
+    check("motion flow", flow, load(&dir, "motion_out_flow.npy", &device));
+}

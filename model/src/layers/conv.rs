@@ -7,7 +7,7 @@ use burn::tensor::ops::ConvOptions;
 
 use crate::{Checkpoint, Result, tensor_from_vec};
 
-/// `Conv2d` (stride 1, square kernel, symmetric padding) with an optional bias.
+/// `Conv2d` (square kernel, symmetric padding and stride) with an optional bias.
 ///
 /// Loaded from the official spectral-normed keys `weight_orig`, `weight_u`, `weight_v` (and
 /// `bias`): in eval, PyTorch's spectral norm performs no power iteration and uses
@@ -20,6 +20,8 @@ pub struct Conv2dFolded {
     pub bias: Option<Param<Tensor<1>>>,
     /// Padding on every side, pixels.
     pub padding: usize,
+    /// Stride, pixels.
+    pub stride: usize,
 }
 
 impl Conv2dFolded {
@@ -44,14 +46,32 @@ impl Conv2dFolded {
         } else {
             None
         };
-        Ok(Self { weight, bias, padding })
+        Ok(Self { weight, bias, padding, stride: 1 })
+    }
+
+    /// Loads a plain (not spectral-normed) convolution: `prefix.weight` and `prefix.bias`.
+    pub fn load_plain(ckpt: &Checkpoint, prefix: &str, [c_in, c_out, k]: [usize; 3], padding: usize, device: &Device) -> Result<Self> {
+        let w = ckpt.get(&format!("{prefix}.weight"), &[c_out, c_in, k, k])?;
+        let b = ckpt.get(&format!("{prefix}.bias"), &[c_out])?;
+        Ok(Self {
+            weight: Param::from_tensor(tensor_from_vec(w.data.clone(), [c_out, c_in, k, k], device)),
+            bias: Some(Param::from_tensor(tensor_from_vec(b.data.clone(), [c_out], device))),
+            padding,
+            stride: 1,
+        })
+    }
+
+    /// The same convolution with another stride.
+    pub fn with_stride(mut self, stride: usize) -> Self {
+        self.stride = stride;
+        self
     }
 
     /// # Shapes
-    /// `[batch, in, height, width] -> [batch, out, height + 2p - k + 1, ...]`
+    /// `[batch, in, height, width] -> [batch, out, (height + 2p - k) / stride + 1, ...]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let p = self.padding;
-        conv2d(x, self.weight.val(), self.bias.as_ref().map(|b| b.val()), ConvOptions::new([1, 1], [p, p], [1, 1], 1))
+        let (p, s) = (self.padding, self.stride);
+        conv2d(x, self.weight.val(), self.bias.as_ref().map(|b| b.val()), ConvOptions::new([s, s], [p, p], [1, 1], 1))
     }
 }
 

@@ -1,0 +1,65 @@
+//! SPADE (Park et al., CVPR 2019) as the official motion net uses it (`networks.py: SPADE`).
+
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+
+use super::{Conv2dFolded, resize_bilinear, resize_nearest};
+use crate::{Checkpoint, Result};
+
+/// `InstanceNorm(h)` (no affine, eps 1e-5, biased variance) `* (1 + gamma) + beta`, with
+/// `gamma, beta = Conv3x3(128 -> C)(ReLU(Conv3x3(6 -> 128)(x_r)))` and `x_r` the 6-channel
+/// conditioning map `[RGB, mask, hint]` resized to h's size: RGB and hint bilinear
+/// (`align_corners = False`, no antialias), the mask nearest.
+///
+/// Keys: `mlp_shared.0`, `mlp_gamma`, `mlp_beta` (plain convolutions with bias).
+#[derive(Module, Debug)]
+pub struct Spade {
+    /// `6 -> 128`.
+    pub mlp_shared: Conv2dFolded,
+    /// `128 -> C`.
+    pub mlp_gamma: Conv2dFolded,
+    /// `128 -> C`.
+    pub mlp_beta: Conv2dFolded,
+}
+
+impl Spade {
+    /// Loads the SPADE layer at `prefix` for `channels` channels.
+    pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
+        Ok(Self {
+            mlp_shared: Conv2dFolded::load_plain(ckpt, &format!("{prefix}.mlp_shared.0"), [6, 128, 3], 1, device)?,
+            mlp_gamma: Conv2dFolded::load_plain(ckpt, &format!("{prefix}.mlp_gamma"), [128, channels, 3], 1, device)?,
+            mlp_beta: Conv2dFolded::load_plain(ckpt, &format!("{prefix}.mlp_beta"), [128, channels, 3], 1, device)?,
+        })
+    }
+
+    /// # Shapes
+    /// `h [B, C, H, W]`, `cond [B, 6, H0, W0]` `-> [B, C, H, W]`
+    pub fn forward(&self, h: Tensor<4>, cond: &Tensor<4>) -> Tensor<4> {
+        let [_, _, hh, ww] = h.dims();
+        let size = [hh, ww];
+        let c = cond.clone();
+        let cond = Tensor::cat(
+            vec![
+                resize_bilinear(c.clone().narrow(1, 0, 3), size),
+                resize_nearest(c.clone().narrow(1, 3, 1), size),
+                resize_bilinear(c.narrow(1, 4, 2), size),
+            ],
+            1,
+        );
+        let actv = relu(self.mlp_shared.forward(cond));
+        let gamma = self.mlp_gamma.forward(actv.clone());
+        let beta = self.mlp_beta.forward(actv);
+        instance_norm(h) * (gamma + 1.0) + beta
+    }
+}
+
+/// Instance normalisation without affine parameters: per sample and channel, over H and W,
+/// biased variance, eps 1e-5.
+pub fn instance_norm(x: Tensor<4>) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    let flat = x.reshape([b, c, h * w]);
+    let mean = flat.clone().mean_dim(2);
+    let centred = flat - mean;
+    let var = centred.clone().powi_scalar(2).mean_dim(2);
+    (centred / (var + 1e-5).sqrt()).reshape([b, c, h, w])
+}
