@@ -211,6 +211,12 @@ pub fn build_motion(inputs: &MotionInputs, request: &MotionRequest, on_step: &mu
     let initial = match &inputs.source {
         MotionSource::Hints(hints) => {
             let hints = if resized { hints.rescaled((w0, h0), (w, h)) } else { hints.clone() };
+            for (k, hint) in hints.hints.iter().enumerate() {
+                let (x, y) = (hint.x.round() as i64, hint.y.round() as i64);
+                if !region.fluid().get_signed(x, y) {
+                    tracing::warn!(hint = k, x = hint.x, y = hint.y, "hint lies outside the fluid; it still steers the motion inside");
+                }
+            }
             hints.densify(region.fluid())
         }
         MotionSource::Flow(flow) => {
