@@ -18,11 +18,34 @@ pub struct Opts {
 }
 
 /// The subcommands.
+// Parsed once per run: the size difference between variants does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Turn a fluid mask and motion hints (or a flow file) into a dense motion field, optionally
     /// evolved by a 2D or a 2.5D surface-only fluid simulation, and write it as .flo or .npy.
     Motion(MotionArgs),
+    /// Compare two images with the paper's metrics: LPIPS (AlexNet v0.1, both the standard [-1, 1]
+    /// convention and the SLR-SFS [0, 1] one), PSNR and SSIM as the official evaluation computes them.
+    Metrics(MetricsArgs),
+}
+
+/// Options of `slr metrics`.
+#[derive(Debug, Args)]
+pub struct MetricsArgs {
+    /// The predicted image (PNG or JPEG).
+    #[arg(long)]
+    pub pred: PathBuf,
+    /// The ground-truth image, same size.
+    #[arg(long)]
+    pub gt: PathBuf,
+    /// Print one JSON object {"lpips", "lpips_slr", "psnr", "ssim"} instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// LPIPS AlexNet weights (.safetensors) [default: $SLR_LPIPS_WEIGHTS, else
+    /// weights/lpips_alex_v0.1.safetensors in the shared folder (../shared or $SLR_SHARED)].
+    #[arg(long)]
+    pub lpips_weights: Option<PathBuf>,
 }
 
 /// Which simulation evolves the initial motion.

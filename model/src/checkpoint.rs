@@ -32,11 +32,15 @@ pub struct Checkpoint {
 const PREFIX: &str = "model.module.";
 
 impl Checkpoint {
-    /// Opens an official `.pth` (the weights under `state_dict`) or a bare state dict.
+    /// Opens an official `.pth` (the weights under `state_dict`), a bare state dict, or a
+    /// `.safetensors` file with the same keys.
     pub fn open(path: &Path) -> Result<Self> {
         let bad = |reason: String| Error::Checkpoint { path: path.to_path_buf(), reason };
         if !path.exists() {
             return Err(bad("no such file".into()));
+        }
+        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("safetensors")) {
+            return Self::open_safetensors(path);
         }
         let reader = PytorchReader::with_top_level_key(path, "state_dict")
             .or_else(|_| PytorchReader::new(path))
@@ -57,6 +61,30 @@ impl Checkpoint {
         }
         if tensors.is_empty() {
             return Err(bad("the checkpoint holds no tensors".into()));
+        }
+        Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()) })
+    }
+
+    fn open_safetensors(path: &Path) -> Result<Self> {
+        let bad = |reason: String| Error::Checkpoint { path: path.to_path_buf(), reason };
+        let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+        let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+        let mut tensors = BTreeMap::new();
+        for (name, view) in st.tensors() {
+            let raw = view.data();
+            let data: Vec<f32> = match view.dtype() {
+                safetensors::Dtype::F32 => raw.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+                safetensors::Dtype::F64 => raw
+                    .chunks_exact(8)
+                    .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+                    .collect(),
+                other => return Err(bad(format!("tensor '{name}' has unsupported type {other:?}"))),
+            };
+            let key = name.strip_prefix(PREFIX).unwrap_or(&name).to_string();
+            tensors.insert(key, RawTensor { shape: view.shape().to_vec(), data });
+        }
+        if tensors.is_empty() {
+            return Err(bad("the file holds no tensors".into()));
         }
         Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()) })
     }

@@ -1,5 +1,6 @@
 //! One handler per subcommand: convert the parsed options, call the library, report.
 
+mod metrics;
 mod motion;
 
 use std::process::ExitCode;
@@ -10,5 +11,6 @@ use crate::cli::Command;
 pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Motion(args) => motion::run(&args),
+        Command::Metrics(args) => metrics::run(&args),
     }
 }

@@ -1,0 +1,38 @@
+//! The one error type of the `infer` crate.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong while evaluating.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A network could not be loaded.
+    #[error(transparent)]
+    Model(#[from] model::Error),
+    /// An image could not be read.
+    #[error("{}: {source}", path.display())]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// What the codec said.
+        source: image::ImageError,
+    },
+    /// Two images that must have the same size do not.
+    #[error("{a} is {aw}x{ah} but {b} is {bw}x{bh}")]
+    SizeMismatch {
+        /// The first image.
+        a: String,
+        /// Its width.
+        aw: u32,
+        /// Its height.
+        ah: u32,
+        /// The second image.
+        b: String,
+        /// Its width.
+        bw: u32,
+        /// Its height.
+        bh: u32,
+    },
+}
+
+/// `Result` with the crate's [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;

@@ -1,0 +1,89 @@
+//! LPIPS v0.1 with the AlexNet backbone (Zhang et al., CVPR 2018), as the reference `lpips`
+//! package computes it.
+
+use burn::module::Param;
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+use burn::tensor::module::max_pool2d;
+use burn::tensor::ops::MaxPoolOptions;
+
+use crate::layers::Conv2dFolded;
+use crate::{Checkpoint, Result, tensor_from_vec};
+
+/// AlexNet `features.{0,3,6,8,10}` and the five linear heads `lin{0..4}`, with the input
+/// scaling layer (`scaling.shift`, `scaling.scale`).
+#[derive(Module, Debug)]
+pub struct LpipsAlex {
+    /// conv1 (11x11, stride 4, pad 2) .. conv5.
+    pub features: Vec<Conv2dFolded>,
+    /// Head weights `[1, C, 1, 1]`.
+    pub lin: Vec<Param<Tensor<4>>>,
+    /// `[1, 3, 1, 1]`.
+    pub shift: Param<Tensor<4>>,
+    /// `[1, 3, 1, 1]`.
+    pub scale: Param<Tensor<4>>,
+}
+
+const CHANNELS: [usize; 6] = [3, 64, 192, 384, 256, 256];
+
+impl LpipsAlex {
+    /// Loads the LPIPS AlexNet weights (e.g. `weights/lpips_alex_v0.1.safetensors`).
+    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
+        let geometry = [(11, 2, 4), (5, 2, 1), (3, 1, 1), (3, 1, 1), (3, 1, 1)];
+        let index = [0, 3, 6, 8, 10];
+        let features = (0..5)
+            .map(|i| {
+                let (k, pad, stride) = geometry[i];
+                Ok(Conv2dFolded::load_plain(ckpt, &format!("features.{}", index[i]), [CHANNELS[i], CHANNELS[i + 1], k], pad, device)?
+                    .with_stride(stride))
+            })
+            .collect::<Result<_>>()?;
+        let lin = (0..5)
+            .map(|i| {
+                let c = CHANNELS[i + 1];
+                let w = ckpt.get(&format!("lin{i}.weight"), &[1, c, 1, 1])?;
+                Ok(Param::from_tensor(tensor_from_vec(w.data.clone(), [1, c, 1, 1], device)))
+            })
+            .collect::<Result<_>>()?;
+        let vec3 = |key: &str| -> Result<Param<Tensor<4>>> {
+            let t = ckpt.get(key, &[3])?;
+            Ok(Param::from_tensor(tensor_from_vec(t.data.clone(), [1, 3, 1, 1], device)))
+        };
+        Ok(Self { features, lin, shift: vec3("scaling.shift")?, scale: vec3("scaling.scale")? })
+    }
+
+    /// The five ReLU outputs of AlexNet for scaled inputs.
+    fn taps(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
+        let pool = |t: Tensor<4>| max_pool2d(t, MaxPoolOptions::new([3, 3]).with_stride([2, 2]));
+        let mut x = (x - self.shift.val()) / self.scale.val();
+        let mut taps = Vec::with_capacity(5);
+        for (i, conv) in self.features.iter().enumerate() {
+            if i == 1 || i == 2 {
+                x = pool(x);
+            }
+            x = relu(conv.forward(x));
+            taps.push(x.clone());
+        }
+        taps
+    }
+
+    /// LPIPS distance of each pair, inputs as given to the network (the standard convention
+    /// is images in [-1, 1]).
+    ///
+    /// # Shapes
+    /// `a, b [batch, 3, H, W] -> [batch]`
+    pub fn forward(&self, a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
+        let batch = a.dims()[0];
+        let unit = |t: Tensor<4>| {
+            let norm = t.clone().powi_scalar(2).sum_dim(1).sqrt();
+            t / (norm + 1e-10)
+        };
+        let mut total = Tensor::<1>::zeros([batch], &a.device());
+        for ((fa, fb), lin) in self.taps(a).into_iter().zip(self.taps(b)).zip(&self.lin) {
+            let d = (unit(fa) - unit(fb)).powi_scalar(2) * lin.val();
+            let [_, _, h, w] = d.dims();
+            total = total + d.sum_dim(1).reshape([batch, h * w]).mean_dim(1).reshape([batch]);
+        }
+        total
+    }
+}
