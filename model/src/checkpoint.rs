@@ -114,13 +114,6 @@ impl Checkpoint {
         Ok(t)
     }
 
-    /// The tensor `key` of any shape; marks it used.
-    pub fn get_any(&self, key: &str) -> Result<&RawTensor> {
-        let t = self.tensors.get(key).ok_or_else(|| Error::MissingKey { path: self.path.clone(), key: key.into() })?;
-        self.used.borrow_mut().insert(key.to_string());
-        Ok(t)
-    }
-
     /// Marks every key starting with `prefix` as used (for parts that are knowingly ignored,
     /// such as the NoiseBN noise layers, which contribute nothing in eval mode).
     pub fn mark_used(&self, prefix: &str) {

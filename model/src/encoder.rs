@@ -28,11 +28,7 @@ pub const ENCODER_CHANNELS: [usize; 9] = [3, 32, 32, 32, 64, 64, 64, 64, 65];
 impl FluidEncoder {
     /// Loads `encoder.gblocks.*`.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        let gblocks = (0..8)
-            .map(|i| {
-                ResNetBlock::load(ckpt, &format!("encoder.gblocks.{i}"), ENCODER_CHANNELS[i], ENCODER_CHANNELS[i + 1], Resample::None, device)
-            })
-            .collect::<Result<_>>()?;
+        let gblocks = ResNetBlock::load_stack(ckpt, "encoder.gblocks", &ENCODER_CHANNELS, &[Resample::None; 8], device)?;
         Ok(Self { gblocks })
     }
 

@@ -29,10 +29,7 @@ pub struct BackgroundNet {
 impl BackgroundNet {
     /// Loads `net_bg.eblocks.*`.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        let c = up_down_widths(3, 64, 3);
-        let eblocks = (0..8)
-            .map(|i| ResNetBlock::load(ckpt, &format!("net_bg.eblocks.{i}"), c[i], c[i + 1], UP_DOWN[i], device))
-            .collect::<Result<_>>()?;
+        let eblocks = ResNetBlock::load_stack(ckpt, "net_bg.eblocks", &up_down_widths(3, 64, 3), &UP_DOWN, device)?;
         Ok(Self { eblocks })
     }
 
@@ -57,9 +54,7 @@ impl AlphaEncoder {
     /// Loads `net_alpha_encoder.gblocks.*`.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
         let c = [3, 32, 32, 32, 64, 64, 64, 64, 2];
-        let gblocks = (0..8)
-            .map(|i| ResNetBlock::load(ckpt, &format!("net_alpha_encoder.gblocks.{i}"), c[i], c[i + 1], N, device))
-            .collect::<Result<_>>()?;
+        let gblocks = ResNetBlock::load_stack(ckpt, "net_alpha_encoder.gblocks", &c, &[N; 8], device)?;
         Ok(Self { gblocks })
     }
 

@@ -109,10 +109,7 @@ impl MotionInputs {
             Some(o) => mask.minus(o),
             None => mask.clone(),
         };
-        let load_depth = |p: &Path| -> Result<DepthMap> {
-            let d = DepthMap::load(p, paths.depth_kind)?.resized_to(w, h, &name(p))?;
-            Ok(d)
-        };
+        let load_depth = |p: &Path| DepthMap::load(p, paths.depth_kind)?.resized_to(w, h, &name(p));
         let depth = match &paths.depth {
             Some(p) => {
                 let d = load_depth(p)?;

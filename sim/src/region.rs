@@ -52,14 +52,4 @@ impl FluidRegion {
     pub fn solid(&self) -> &Mask {
         &self.solid
     }
-
-    /// Resized with nearest lookup to `width x height`.
-    pub fn resize_nearest(&self, width: usize, height: usize) -> Result<Self> {
-        let fluid = self.fluid.resize_nearest(width, height);
-        let solid = self.solid.resize_nearest(width, height);
-        if fluid.count() == 0 {
-            return Err(Error::invalid("fluid mask", format!("has no pixel left at {width}x{height}")));
-        }
-        Ok(Self { fluid, solid })
-    }
 }

@@ -46,6 +46,20 @@ impl ResNetBlock {
         })
     }
 
+    /// Loads the stack `{prefix}.{i}` of `widths.len() - 1` blocks, block i mapping `widths[i]`
+    /// to `widths[i + 1]` channels with `resample[i]`.
+    pub fn load_stack(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        widths: &[usize],
+        resample: &[Resample],
+        device: &Device,
+    ) -> Result<Vec<Self>> {
+        (0..widths.len() - 1)
+            .map(|i| Self::load(ckpt, &format!("{prefix}.{i}"), widths[i], widths[i + 1], resample[i], device))
+            .collect()
+    }
+
     /// # Shapes
     /// `[batch, in, H, W] -> [batch, out, H', W']` (H' = H, H/2 or 2H by `resample`)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
