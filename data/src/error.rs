@@ -17,6 +17,45 @@ pub enum Error {
         /// The missing file.
         path: PathBuf,
     },
+    /// An external program is not installed.
+    #[error("{tool} not found: {hint}")]
+    ToolMissing {
+        /// The program.
+        tool: String,
+        /// How to get it.
+        hint: String,
+    },
+    /// A video cannot be read or written.
+    #[error("{}: {reason}", path.display())]
+    Video {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// A data file (motion, flow, labels, list, image) is missing or malformed.
+    #[error("{}: {reason}", path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A dataset folder does not have the expected layout.
+    #[error("{}: {reason}", path.display())]
+    Layout {
+        /// The folder.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+}
+
+impl Error {
+    /// A [`Error::File`] error.
+    pub fn file(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
+        Self::File { path: path.into(), reason: reason.into() }
+    }
 }
 
 /// `Result` with the crate's [`Error`].

@@ -2,12 +2,18 @@
 
 use std::path::PathBuf;
 
-/// Everything that can go wrong while evaluating.
+/// Everything that can go wrong while animating or evaluating.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// A network could not be loaded.
     #[error(transparent)]
     Model(#[from] model::Error),
+    /// Motion, masks or flow files.
+    #[error(transparent)]
+    Sim(#[from] sim::Error),
+    /// Videos, datasets, external tools.
+    #[error(transparent)]
+    Data(#[from] data::Error),
     /// An image could not be read.
     #[error("{}: {source}", path.display())]
     Image {
@@ -16,6 +22,25 @@ pub enum Error {
         /// What the codec said.
         source: image::ImageError,
     },
+    /// An input file is unusable.
+    #[error("{}: {reason}", path.display())]
+    Input {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// An output cannot be written.
+    #[error("{}: {reason}", path.display())]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// Options that do not fit together.
+    #[error("{0}")]
+    Options(String),
     /// Two images that must have the same size do not.
     #[error("{a} is {aw}x{ah} but {b} is {bw}x{bh}")]
     SizeMismatch {

@@ -1,10 +1,18 @@
-//! Using a model: for now the paper's metrics ([`MetricNet`]: LPIPS v0.1 AlexNet in both
-//! conventions, PSNR, SSIM as the official evaluation computes them), on Burn tensors, batched.
-//! Animation, dataset evaluation and export come with the `infer` issue.
+//! Using a model: animating a still into a seamless loop ([`animate`], with a network or the
+//! weight-free [`pixel`] renderer), writing the frames ([`FrameWriter`]: mp4, GIF, PNG, npy), and
+//! the paper's metrics ([`MetricNet`]: LPIPS v0.1 AlexNet in both conventions, PSNR, SSIM as the
+//! official evaluation computes them), on Burn tensors, batched.
 #![warn(missing_docs)]
 
+mod animate;
 mod error;
 mod metrics;
+mod output;
+pub mod pixel;
+mod still;
 
+pub use animate::{AnimateOptions, DEFAULT_NETWORK_SIZE, Frame, Layers, Renderer, animate};
 pub use error::{Error, Result};
 pub use metrics::{MetricNet, Metrics, image_tensor, load_image, psnr, ssim};
+pub use output::{Format, FrameWriter, planar_to_image};
+pub use still::Still;

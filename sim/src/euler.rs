@@ -94,6 +94,54 @@ pub fn euler_displacements(motion: &MotionField, n: usize) -> impl Iterator<Item
     })
 }
 
+/// Random access to `Euler(M, k)` for `k = 0..=n` in any order with memory `O(sqrt(n))` fields
+/// and `O(n)` steps in total for a monotone sweep: integrator states are kept every `c =
+/// ceil(sqrt(n + 1))` steps and the `c` displacements of the segment last asked for are cached.
+/// The loop renderers need `Euler(-M, n - t)` for `t = 0, 1, ...`, i.e. `k` descending.
+#[derive(Clone, Debug)]
+pub struct EulerTable<'a> {
+    checkpoints: Vec<EulerIntegrator<'a>>,
+    segment: usize,
+    cache: Vec<MotionField>,
+    stride: usize,
+    n: usize,
+}
+
+impl<'a> EulerTable<'a> {
+    /// Prepares `Euler(motion, k)` for `k <= n` (runs the `n` steps once).
+    pub fn new(motion: &'a MotionField, n: usize) -> Self {
+        let stride = ((n + 1) as f64).sqrt().ceil().max(1.0) as usize;
+        let mut e = EulerIntegrator::new(motion);
+        let mut checkpoints = vec![e.clone()];
+        for k in 1..=n {
+            e.step();
+            if k % stride == 0 {
+                checkpoints.push(e.clone());
+            }
+        }
+        Self { checkpoints, segment: usize::MAX, cache: Vec::new(), stride, n }
+    }
+
+    /// `Euler(motion, k)`; `k` must be at most `n`.
+    pub fn get(&mut self, k: usize) -> MotionField {
+        assert!(k <= self.n, "EulerTable::get({k}) beyond n = {}", self.n);
+        let seg = k / self.stride;
+        if seg != self.segment {
+            let mut e = self.checkpoints[seg].clone();
+            let end = ((seg + 1) * self.stride).min(self.n + 1);
+            self.cache.clear();
+            for j in seg * self.stride..end {
+                if j > seg * self.stride {
+                    e.step();
+                }
+                self.cache.push(e.displacement());
+            }
+            self.segment = seg;
+        }
+        self.cache[k - seg * self.stride].clone()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -127,6 +175,16 @@ mod tests {
         let m = MotionField::from_fn(16, 12, |x, y| [((x * 7 + y * 3) % 5) as f32 * 0.4 - 0.8, ((x + 2 * y) % 3) as f32 * 0.3 - 0.3]);
         for (k, d) in euler_displacements(&m, 9).enumerate() {
             assert_eq!(d, euler_displacement(&m, k), "k = {k}");
+        }
+    }
+
+    #[test]
+    fn table_matches_direct_integration_in_any_order() {
+        let m = MotionField::from_fn(23, 17, |x, y| [0.7 * (y as f32 * 0.3).sin(), 0.4 * (x as f32 * 0.2).cos() - 0.1]);
+        let n = 30;
+        let mut table = EulerTable::new(&m, n);
+        for k in (0..=n).rev().chain([3, 29, 0, 17]) {
+            assert_eq!(table.get(k), euler_displacement(&m, k), "k = {k}");
         }
     }
 }

@@ -31,7 +31,7 @@ mod viz;
 pub use camera::Camera;
 pub use depth::{DepthKind, DepthMap};
 pub use error::{Error, Result};
-pub use euler::{EulerIntegrator, euler_displacement, euler_displacements};
+pub use euler::{EulerIntegrator, EulerTable, euler_displacement, euler_displacements};
 pub use field::MotionField;
 pub use flow_io::{read_flo, read_flow, read_flow_npy, write_flo, write_flow};
 pub use grid2d::{Grid2d, Grid2dSim, simulate_2d};

@@ -1,0 +1,446 @@
+//! A small unpickler for what numpy emits for one array: `ndarray.__reduce__` through
+//! `numpy.core.multiarray._reconstruct` (numpy 1.x) or `numpy._core.multiarray` (numpy 2.x),
+//! protocols 2 to 5 (protocol 2 stores bytes as `_codecs.encode(str, 'latin1')`, protocol 5
+//! in-band uses `numeric._frombuffer` with a `BYTEARRAY8`). Only the opcodes such a stream uses
+//! (plus plain containers, so that a pickled dict or list is reported as "not an array") are
+//! implemented; anything else, and every global outside that short list, is a clear error: no
+//! code is ever executed.
+
+/// An n-dimensional numeric array, converted to f32 in C (row-major) order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NdArray {
+    /// Extents, outermost first.
+    pub shape: Vec<usize>,
+    /// Values in C order.
+    pub data: Vec<f32>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+enum Value {
+    None,
+    Bool(bool),
+    Int(i64),
+    Float(f64),
+    Str(String),
+    Bytes(Vec<u8>),
+    Tuple(Vec<Value>),
+    List(Vec<Value>),
+    Dict(Vec<(Value, Value)>),
+    Global(String),
+    Dtype(Dtype),
+    Array(Option<NdArray>),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+struct Dtype {
+    kind: char,
+    size: usize,
+    big_endian: bool,
+}
+
+impl Value {
+    fn describe(&self) -> &'static str {
+        match self {
+            Value::None => "None",
+            Value::Bool(_) => "a bool",
+            Value::Int(_) => "an int",
+            Value::Float(_) => "a float",
+            Value::Str(_) => "a str",
+            Value::Bytes(_) => "bytes",
+            Value::Tuple(_) => "a tuple",
+            Value::List(_) => "a list",
+            Value::Dict(_) => "a dict",
+            Value::Global(_) => "a global",
+            Value::Dtype(_) => "a dtype",
+            Value::Array(_) => "an array",
+        }
+    }
+}
+
+const RECONSTRUCT: [&str; 2] = ["numpy.core.multiarray._reconstruct", "numpy._core.multiarray._reconstruct"];
+const FROMBUFFER: [&str; 2] = ["numpy.core.numeric._frombuffer", "numpy._core.numeric._frombuffer"];
+const ALLOWED: [&str; 8] = [
+    "numpy.core.multiarray._reconstruct",
+    "numpy._core.multiarray._reconstruct",
+    "numpy.ndarray",
+    "numpy.dtype",
+    "_codecs.encode",
+    "numpy.core.numeric._frombuffer",
+    "numpy._core.numeric._frombuffer",
+    "builtins.bytearray",
+];
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.bytes.len()).ok_or("pickle data is truncated")?;
+        let s = &self.bytes[self.pos..end];
+        self.pos = end;
+        Ok(s)
+    }
+    fn u8(&mut self) -> Result<u8, String> {
+        Ok(self.take(1)?[0])
+    }
+    fn u16(&mut self) -> Result<usize, String> {
+        let b = self.take(2)?;
+        Ok(u16::from_le_bytes([b[0], b[1]]) as usize)
+    }
+    fn u32(&mut self) -> Result<usize, String> {
+        let b = self.take(4)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+    }
+    fn i32(&mut self) -> Result<i64, String> {
+        let b = self.take(4)?;
+        Ok(i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as i64)
+    }
+    fn u64(&mut self) -> Result<usize, String> {
+        let b = self.take(8)?;
+        usize::try_from(u64::from_le_bytes(b.try_into().expect("8 bytes"))).map_err(|_| "length does not fit in memory".to_string())
+    }
+    fn line(&mut self) -> Result<String, String> {
+        let rest = &self.bytes[self.pos..];
+        let end = rest.iter().position(|&b| b == b'\n').ok_or("pickle data is truncated")?;
+        self.pos += end + 1;
+        Ok(String::from_utf8_lossy(&rest[..end]).into_owned())
+    }
+    fn utf8(&mut self, n: usize) -> Result<String, String> {
+        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| "invalid UTF-8 in a pickled string".to_string())
+    }
+}
+
+/// Unpickles one numpy array.
+pub fn unpickle_array(bytes: &[u8]) -> Result<NdArray, String> {
+    match unpickle(bytes)? {
+        Value::Array(Some(a)) => Ok(a),
+        Value::Array(None) => Err("the pickled array has no data (BUILD missing)".into()),
+        other => Err(format!("the pickle holds {}, not a numpy array", other.describe())),
+    }
+}
+
+fn unpickle(bytes: &[u8]) -> Result<Value, String> {
+    let mut r = Reader { bytes, pos: 0 };
+    let mut stack: Vec<Value> = Vec::new();
+    let mut marks: Vec<usize> = Vec::new();
+    let mut memo: std::collections::HashMap<usize, Value> = std::collections::HashMap::new();
+    let pop = |stack: &mut Vec<Value>| stack.pop().ok_or_else(|| "pickle stack underflow".to_string());
+    loop {
+        let op = r.u8()?;
+        match op {
+            0x80 => {
+                let proto = r.u8()?;
+                if !(2..=5).contains(&proto) {
+                    return Err(format!("pickle protocol {proto} is not supported (2 to 5 are)"));
+                }
+            }
+            0x95 => {
+                r.u64()?; // FRAME: only a length hint
+            }
+            b'.' => return pop(&mut stack),
+            b'(' => marks.push(stack.len()),
+            b'N' => stack.push(Value::None),
+            0x88 => stack.push(Value::Bool(true)),
+            0x89 => stack.push(Value::Bool(false)),
+            b'K' => stack.push(Value::Int(r.u8()? as i64)),
+            b'M' => stack.push(Value::Int(r.u16()? as i64)),
+            b'J' => stack.push(Value::Int(r.i32()?)),
+            0x8a => {
+                let n = r.u8()? as usize;
+                let b = r.take(n)?;
+                if n > 8 {
+                    return Err("integer too large".into());
+                }
+                let mut v: i64 = 0;
+                for (i, &x) in b.iter().enumerate() {
+                    v |= (x as i64) << (8 * i);
+                }
+                if n > 0 && n < 8 && b[n - 1] & 0x80 != 0 {
+                    v -= 1i64 << (8 * n);
+                }
+                stack.push(Value::Int(v));
+            }
+            b'G' => {
+                let b = r.take(8)?;
+                stack.push(Value::Float(f64::from_be_bytes(b.try_into().expect("8 bytes"))));
+            }
+            0x8c => {
+                let n = r.u8()? as usize;
+                stack.push(Value::Str(r.utf8(n)?));
+            }
+            b'X' => {
+                let n = r.u32()?;
+                stack.push(Value::Str(r.utf8(n)?));
+            }
+            0x8d => {
+                let n = r.u64()?;
+                stack.push(Value::Str(r.utf8(n)?));
+            }
+            b'C' => {
+                let n = r.u8()? as usize;
+                stack.push(Value::Bytes(r.take(n)?.to_vec()));
+            }
+            b'B' => {
+                let n = r.u32()?;
+                stack.push(Value::Bytes(r.take(n)?.to_vec()));
+            }
+            0x8e | 0x96 => {
+                let n = r.u64()?;
+                stack.push(Value::Bytes(r.take(n)?.to_vec()));
+            }
+            b'U' => {
+                let n = r.u8()? as usize;
+                stack.push(Value::Bytes(r.take(n)?.to_vec()));
+            }
+            b'T' => {
+                let n = r.u32()?;
+                stack.push(Value::Bytes(r.take(n)?.to_vec()));
+            }
+            b')' => stack.push(Value::Tuple(Vec::new())),
+            0x85..=0x87 => {
+                let n = (op - 0x84) as usize;
+                if stack.len() < n {
+                    return Err("pickle stack underflow".into());
+                }
+                let items = stack.split_off(stack.len() - n);
+                stack.push(Value::Tuple(items));
+            }
+            b't' | b'l' => {
+                let m = marks.pop().ok_or("MARK missing")?;
+                if m > stack.len() {
+                    return Err("pickle stack underflow".into());
+                }
+                let items = stack.split_off(m);
+                stack.push(if op == b't' { Value::Tuple(items) } else { Value::List(items) });
+            }
+            b']' => stack.push(Value::List(Vec::new())),
+            b'}' => stack.push(Value::Dict(Vec::new())),
+            b'a' => {
+                let v = pop(&mut stack)?;
+                match stack.last_mut() {
+                    Some(Value::List(l)) => l.push(v),
+                    _ => return Err("APPEND on a non-list".into()),
+                }
+            }
+            b'e' => {
+                let m = marks.pop().ok_or("MARK missing")?;
+                let items = stack.split_off(m.min(stack.len()));
+                match stack.last_mut() {
+                    Some(Value::List(l)) => l.extend(items),
+                    _ => return Err("APPENDS on a non-list".into()),
+                }
+            }
+            b's' => {
+                let v = pop(&mut stack)?;
+                let k = pop(&mut stack)?;
+                match stack.last_mut() {
+                    Some(Value::Dict(d)) => d.push((k, v)),
+                    _ => return Err("SETITEM on a non-dict".into()),
+                }
+            }
+            b'u' => {
+                let m = marks.pop().ok_or("MARK missing")?;
+                let items = stack.split_off(m.min(stack.len()));
+                let Some(Value::Dict(d)) = stack.last_mut() else { return Err("SETITEMS on a non-dict".into()) };
+                let mut it = items.into_iter();
+                while let (Some(k), Some(v)) = (it.next(), it.next()) {
+                    d.push((k, v));
+                }
+            }
+            0x94 => {
+                let top = stack.last().ok_or("MEMOIZE on an empty stack")?.clone();
+                memo.insert(memo.len(), top);
+            }
+            b'q' => {
+                let i = r.u8()? as usize;
+                memo.insert(i, stack.last().ok_or("BINPUT on an empty stack")?.clone());
+            }
+            b'r' => {
+                let i = r.u32()?;
+                memo.insert(i, stack.last().ok_or("LONG_BINPUT on an empty stack")?.clone());
+            }
+            b'h' | b'j' => {
+                let i = if op == b'h' { r.u8()? as usize } else { r.u32()? };
+                stack.push(memo.get(&i).cloned().ok_or_else(|| format!("memo entry {i} missing"))?);
+            }
+            b'c' => {
+                let module = r.line()?;
+                let name = r.line()?;
+                stack.push(global(&module, &name)?);
+            }
+            0x93 => {
+                let name = pop(&mut stack)?;
+                let module = pop(&mut stack)?;
+                match (module, name) {
+                    (Value::Str(m), Value::Str(n)) => stack.push(global(&m, &n)?),
+                    _ => return Err("STACK_GLOBAL needs two strings".into()),
+                }
+            }
+            b'R' => {
+                let args = pop(&mut stack)?;
+                let f = pop(&mut stack)?;
+                stack.push(reduce(f, args)?);
+            }
+            b'b' => {
+                let state = pop(&mut stack)?;
+                let obj = pop(&mut stack)?;
+                stack.push(build(obj, state)?);
+            }
+            other => return Err(format!("unsupported pickle opcode 0x{other:02x} at byte {}", r.pos - 1)),
+        }
+    }
+}
+
+fn global(module: &str, name: &str) -> Result<Value, String> {
+    let full = format!("{module}.{name}");
+    if ALLOWED.contains(&full.as_str()) {
+        Ok(Value::Global(full))
+    } else {
+        Err(format!("the pickle refers to '{full}', which is not part of a numpy array"))
+    }
+}
+
+fn reduce(f: Value, args: Value) -> Result<Value, String> {
+    let Value::Global(name) = f else { return Err("REDUCE on a non-callable".into()) };
+    let Value::Tuple(args) = args else { return Err("REDUCE arguments are not a tuple".into()) };
+    match name.as_str() {
+        n if RECONSTRUCT.contains(&n) => Ok(Value::Array(None)),
+        "numpy.dtype" => match args.first() {
+            Some(Value::Str(s)) => Ok(Value::Dtype(parse_dtype(s)?)),
+            _ => Err("numpy.dtype without a type string".into()),
+        },
+        "_codecs.encode" => match args.as_slice() {
+            [Value::Str(s), Value::Str(enc)] if enc == "latin1" || enc == "latin-1" => {
+                s.chars().map(|c| u8::try_from(c as u32).map_err(|_| "non-latin-1 character".to_string())).collect::<Result<Vec<u8>, _>>().map(Value::Bytes)
+            }
+            _ => Err("unsupported _codecs.encode call".into()),
+        },
+        "builtins.bytearray" => match args.as_slice() {
+            [Value::Bytes(b)] => Ok(Value::Bytes(b.clone())),
+            [] => Ok(Value::Bytes(Vec::new())),
+            _ => Err("unsupported bytearray call".into()),
+        },
+        n if FROMBUFFER.contains(&n) => match args.as_slice() {
+            [Value::Bytes(buf), Value::Dtype(dt), Value::Tuple(shape), Value::Str(order)] => {
+                let shape = shape_of(shape)?;
+                Ok(Value::Array(Some(decode(buf, dt, &shape, order == "F")?)))
+            }
+            _ => Err("unsupported _frombuffer call".into()),
+        },
+        other => Err(format!("'{other}' cannot be called here")),
+    }
+}
+
+fn build(obj: Value, state: Value) -> Result<Value, String> {
+    let Value::Tuple(s) = state else { return Err("BUILD state is not a tuple".into()) };
+    match obj {
+        Value::Dtype(mut dt) => {
+            if let Some(Value::Str(order)) = s.get(1) {
+                match order.as_str() {
+                    ">" => dt.big_endian = true,
+                    "<" => dt.big_endian = false,
+                    "|" | "=" => {}
+                    o => return Err(format!("unknown byte order '{o}'")),
+                }
+            }
+            Ok(Value::Dtype(dt))
+        }
+        Value::Array(None) => match s.as_slice() {
+            [_, Value::Tuple(shape), Value::Dtype(dt), Value::Bool(fortran), Value::Bytes(data)] => {
+                let shape = shape_of(shape)?;
+                Ok(Value::Array(Some(decode(data, dt, &shape, *fortran)?)))
+            }
+            [_, _, _, _, other] => Err(format!("the array data is {}, not raw bytes (object arrays are not supported)", other.describe())),
+            _ => Err("unexpected ndarray state".into()),
+        },
+        other => Err(format!("BUILD on {}", other.describe())),
+    }
+}
+
+fn shape_of(items: &[Value]) -> Result<Vec<usize>, String> {
+    items
+        .iter()
+        .map(|v| match v {
+            Value::Int(i) if *i >= 0 => Ok(*i as usize),
+            _ => Err("invalid array shape".to_string()),
+        })
+        .collect()
+}
+
+fn parse_dtype(s: &str) -> Result<Dtype, String> {
+    let (big_endian, rest) = match s.as_bytes().first() {
+        Some(b'>') => (true, &s[1..]),
+        Some(b'<' | b'=' | b'|') => (false, &s[1..]),
+        _ => (false, s),
+    };
+    let kind = rest.chars().next().ok_or("empty dtype")?;
+    let size: usize = rest[1..].parse().map_err(|_| format!("unsupported dtype '{s}'"))?;
+    match (kind, size) {
+        ('f', 2 | 4 | 8) | ('i' | 'u', 1 | 2 | 4 | 8) => Ok(Dtype { kind, size, big_endian }),
+        _ => Err(format!("unsupported dtype '{s}' (floating point or integer arrays only)")),
+    }
+}
+
+fn decode(data: &[u8], dt: &Dtype, shape: &[usize], fortran: bool) -> Result<NdArray, String> {
+    let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).ok_or("array too large")?;
+    let need = count.checked_mul(dt.size).ok_or("array too large")?;
+    if data.len() != need {
+        return Err(format!("array data has {} bytes, the shape {shape:?} of {}-byte values needs {need}", data.len(), dt.size));
+    }
+    let value = |c: &[u8]| -> f32 {
+        let mut b = c.to_vec();
+        if dt.big_endian {
+            b.reverse();
+        }
+        match (dt.kind, dt.size) {
+            ('f', 2) => half_to_f32(u16::from_le_bytes([b[0], b[1]])),
+            ('f', 4) => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+            ('f', 8) => f64::from_le_bytes(b[..8].try_into().expect("8")) as f32,
+            ('i', 1) => b[0] as i8 as f32,
+            ('u', 1) => b[0] as f32,
+            ('i', 2) => i16::from_le_bytes([b[0], b[1]]) as f32,
+            ('u', 2) => u16::from_le_bytes([b[0], b[1]]) as f32,
+            ('i', 4) => i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32,
+            ('u', 4) => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32,
+            ('i', _) => i64::from_le_bytes(b[..8].try_into().expect("8")) as f32,
+            _ => u64::from_le_bytes(b[..8].try_into().expect("8")) as f32,
+        }
+    };
+    let flat: Vec<f32> = data.chunks_exact(dt.size).map(value).collect();
+    let data = if fortran && shape.len() > 1 { fortran_to_c(&flat, shape) } else { flat };
+    Ok(NdArray { shape: shape.to_vec(), data })
+}
+
+fn fortran_to_c(f: &[f32], shape: &[usize]) -> Vec<f32> {
+    let nd = shape.len();
+    let mut fstride = vec![1usize; nd];
+    for k in 1..nd {
+        fstride[k] = fstride[k - 1] * shape[k - 1];
+    }
+    let mut out = Vec::with_capacity(f.len());
+    let mut idx = vec![0usize; nd];
+    for _ in 0..f.len() {
+        out.push(f[idx.iter().zip(&fstride).map(|(i, s)| i * s).sum::<usize>()]);
+        for k in (0..nd).rev() {
+            idx[k] += 1;
+            if idx[k] < shape[k] {
+                break;
+            }
+            idx[k] = 0;
+        }
+    }
+    out
+}
+
+fn half_to_f32(h: u16) -> f32 {
+    let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
+    let exp = ((h >> 10) & 0x1f) as i32;
+    let frac = (h & 0x3ff) as f32;
+    sign * match exp {
+        0 => frac * 2f32.powi(-24),
+        31 => if frac == 0.0 { f32::INFINITY } else { f32::NAN },
+        e => (1.0 + frac / 1024.0) * 2f32.powi(e - 15),
+    }
+}

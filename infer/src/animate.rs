@@ -1,0 +1,195 @@
+//! Animating a still into a seamless loop: with a network (SLR v1 or the single-layer baseline,
+//! the official test-mode forward) or with the weight-free [pixel renderer](crate::pixel).
+//!
+//! The network path follows `test_v1_4eval_rawsize.py`: the image is resized to `W x W` (PIL
+//! bilinear), the motion scaled per axis and resized nearest to `W x W`, the per-video part runs
+//! once, and each frame `t` uses `D_f = Euler(M, t)` and `D_b = Euler(-M, N - t)`; frames are
+//! resized back to the input size (bilinear, `align_corners = false`). Work per frame does not
+//! depend on `t` and memory does not grow with `N` (displacements come from an [`EulerTable`]).
+
+use burn::prelude::*;
+use model::{Generator, tensor_from_vec, tensor_to_vec};
+use sim::{EulerTable, Mask, MotionField};
+
+use crate::pixel::render_pixels;
+use crate::{Error, Result, Still};
+
+/// What renders the frames.
+#[derive(Debug)]
+pub enum Renderer {
+    /// A network from a checkpoint.
+    Network(Generator),
+    /// The weight-free pixel renderer.
+    Pixel,
+}
+
+/// Options of an animation.
+#[derive(Clone, Debug)]
+pub struct AnimateOptions {
+    /// Working size `W` (square). Networks default to 256; the pixel renderer works at the
+    /// input's own resolution unless this is set.
+    pub size: Option<usize>,
+    /// Frames per loop `N` (frame `N` equals frame 0).
+    pub frames: usize,
+    /// Multiplies the motion.
+    pub speed: f32,
+    /// Also produce the layers (background, fluid, composite alpha).
+    pub layers: bool,
+}
+
+impl Default for AnimateOptions {
+    fn default() -> Self {
+        Self { size: None, frames: 60, speed: 1.0, layers: false }
+    }
+}
+
+/// The layers of a frame, at the output size, planar, in [0, 1].
+#[derive(Clone, Debug)]
+pub struct Layers {
+    /// Background layer `[3, H, W]` (static).
+    pub background: Vec<f32>,
+    /// Fluid layer `[3, H, W]`.
+    pub fluid: Vec<f32>,
+    /// Composite fluid alpha `[1, H, W]`: `frame = alpha fluid + (1 - alpha) background`.
+    pub alpha: Vec<f32>,
+}
+
+/// One output frame.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// The frame index `t`.
+    pub index: usize,
+    /// `[3, H, W]` in [0, 1] at the output size.
+    pub image: Vec<f32>,
+    /// The layers, when asked for.
+    pub layers: Option<Layers>,
+}
+
+/// Default working size of the networks (the official test scripts' W).
+pub const DEFAULT_NETWORK_SIZE: usize = 256;
+
+/// Renders frames `ts` (each in `0..=N`) of the loop of `still` moving with `motion` and hands
+/// each one to `on_frame` as soon as it is done.
+///
+/// `motion` is in pixels per frame, at the still's size or already at `W x W`. `mask` (the
+/// fluid, at the still's size) restricts the pixel renderer's motion; without it the fluid is
+/// where the motion is faster than a tenth of its mean speed.
+#[allow(clippy::too_many_arguments)]
+pub fn animate(
+    renderer: &Renderer,
+    still: &Still,
+    motion: &MotionField,
+    mask: Option<&Mask>,
+    opts: &AnimateOptions,
+    ts: impl IntoIterator<Item = usize>,
+    device: &Device,
+    mut on_frame: impl FnMut(Frame) -> Result<()>,
+) -> Result<()> {
+    let n = opts.frames;
+    if n == 0 {
+        return Err(Error::Options("the number of frames must be at least 1".into()));
+    }
+    if !(opts.speed.is_finite()) {
+        return Err(Error::Options(format!("speed must be a finite number, got {}", opts.speed)));
+    }
+    let (w, h) = (still.width, still.height);
+    let (mw, mh) = (motion.width(), motion.height());
+    let (ww, wh) = match (renderer, opts.size) {
+        (Renderer::Network(_), s) => {
+            let s = s.unwrap_or(DEFAULT_NETWORK_SIZE);
+            if s < 8 || s % 4 != 0 {
+                return Err(Error::Options(format!("--size must be a multiple of 4 and at least 8 for the networks, got {s}")));
+            }
+            (s, s)
+        }
+        (Renderer::Pixel, Some(s)) if s == 0 => return Err(Error::Options("--size must be positive".into())),
+        (Renderer::Pixel, Some(s)) => (s, s),
+        (Renderer::Pixel, None) => (w, h),
+    };
+    if (mw, mh) != (w, h) && (mw, mh) != (ww, wh) {
+        return Err(Error::Options(format!("the motion is {mw}x{mh} but the image is {w}x{h} (and the working size {ww}x{wh})")));
+    }
+    if let Some(m) = mask
+        && (m.width(), m.height()) != (w, h)
+    {
+        return Err(Error::Options(format!("the mask is {}x{} but the image is {w}x{h}", m.width(), m.height())));
+    }
+    motion.check_finite("motion").map_err(|e| Error::Options(e.to_string()))?;
+    let mut m = if (mw, mh) == (ww, wh) { motion.clone() } else { motion.resize_nearest(ww, wh) };
+    m.scale(opts.speed, opts.speed);
+    let mut neg = m.clone();
+    neg.scale(-1.0, -1.0);
+    let mut fwd = EulerTable::new(&m, n);
+    let mut bwd = EulerTable::new(&neg, n);
+    let work = still.resized(ww, wh);
+    let to_output = |planar: Vec<f32>| -> Vec<f32> {
+        if (ww, wh) == (w, h) {
+            return planar;
+        }
+        planar.chunks(ww * wh).flat_map(|p| sim::resample::bilinear_plane(p, ww, wh, w, h)).collect()
+    };
+    match renderer {
+        Renderer::Pixel => {
+            let fluid_mask = match mask {
+                Some(mask) => mask.resize_nearest(ww, wh),
+                None => {
+                    let mean = m.mean_speed(None);
+                    let speed = m.speed();
+                    Mask::from_fn(ww, wh, |x, y| speed[y * ww + x] > 0.1 * mean && mean > 0.0)
+                }
+            };
+            for t in ts {
+                check_t(t, n)?;
+                let f = render_pixels(&work.rgb, &fluid_mask, &fwd.get(t), &bwd.get(n - t), t, n);
+                let layers = opts.layers.then(|| Layers {
+                    background: to_output(work.rgb.clone()),
+                    fluid: to_output(f.fluid.clone()),
+                    alpha: to_output(fluid_mask.as_slice().iter().map(|&b| if b { 1.0 } else { 0.0 }).collect()),
+                });
+                on_frame(Frame { index: t, image: to_output(f.image), layers })?;
+            }
+        }
+        Renderer::Network(generator) => {
+            let input = work.tensor(device);
+            let disp = |d: MotionField| tensor_from_vec(d.into_planar(), [1, 2, wh, ww], device);
+            let unit = |x: Tensor<4>| to_output(tensor_to_vec(x * 0.5 + 0.5));
+            match generator {
+                Generator::Slr(slr) => {
+                    let state = slr.encode(input)?;
+                    let background = opts.layers.then(|| unit(state.background.clone()));
+                    for t in ts {
+                        check_t(t, n)?;
+                        let f = slr.render(&state, disp(fwd.get(t)), disp(bwd.get(n - t)), t, n);
+                        let layers = background.as_ref().map(|bg| Layers {
+                            background: bg.clone(),
+                            fluid: unit(f.fluid.clone()),
+                            alpha: to_output(tensor_to_vec(f.composite_alpha.clone())),
+                        });
+                        on_frame(Frame { index: t, image: unit(f.image), layers })?;
+                    }
+                }
+                Generator::SingleLayer(net) => {
+                    if opts.layers {
+                        return Err(Error::Options(
+                            "--layers needs a two-layer model (SLR v1) or the pixel renderer; this checkpoint is the single-layer baseline".into(),
+                        ));
+                    }
+                    let state = net.encode(input)?;
+                    for t in ts {
+                        check_t(t, n)?;
+                        let image = net.render(&state, disp(fwd.get(t)), disp(bwd.get(n - t)), t, n);
+                        on_frame(Frame { index: t, image: unit(image), layers: None })?;
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_t(t: usize, n: usize) -> Result<()> {
+    if t > n {
+        return Err(Error::Options(format!("frame {t} asked for a loop of {n} frames")));
+    }
+    Ok(())
+}

@@ -1,0 +1,171 @@
+//! Where animation frames go: `npy` (float32 `[N, C, H, W]` in [0, 1], unquantised), a folder of
+//! PNGs (`%06d.png`, as the official test script names them), an animated GIF (pure Rust), or an
+//! H.264 mp4 (ffmpeg). Every writer builds its output under a temporary name and moves it into
+//! place when it finishes, so an interrupted run never leaves a half-written file.
+
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use crate::{Error, Result};
+
+/// Output formats of `slr animate`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// H.264 mp4 through ffmpeg.
+    Mp4,
+    /// Animated GIF, looping forever.
+    Gif,
+    /// A folder of PNG frames.
+    Png,
+    /// float32 `[N, C, H, W]` in [0, 1].
+    Npy,
+}
+
+impl Format {
+    /// From a path's extension (`.mp4`, `.gif`, `.npy`; anything else is a PNG folder).
+    pub fn from_path(path: &Path) -> Self {
+        match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+            Some("mp4") => Self::Mp4,
+            Some("gif") => Self::Gif,
+            Some("npy") => Self::Npy,
+            _ => Self::Png,
+        }
+    }
+
+    /// The extension (none for PNG folders).
+    pub fn extension(self) -> &'static str {
+        match self {
+            Self::Mp4 => "mp4",
+            Self::Gif => "gif",
+            Self::Npy => "npy",
+            Self::Png => "",
+        }
+    }
+}
+
+/// Planar `[3, H, W]` (or `[1, H, W]`, replicated) in [0, 1] to an 8-bit image (rounded, saturated).
+pub fn planar_to_image(planar: &[f32], width: usize, height: usize) -> image::RgbImage {
+    let plane = width * height;
+    let channels = planar.len() / plane.max(1);
+    let q = |v: f32| (v * 255.0).round().clamp(0.0, 255.0) as u8;
+    image::RgbImage::from_fn(width as u32, height as u32, |x, y| {
+        let i = y as usize * width + x as usize;
+        let c = |k: usize| q(planar[k.min(channels - 1) * plane + i]);
+        image::Rgb([c(0), c(1), c(2)])
+    })
+}
+
+/// A sequence of frames being written.
+pub struct FrameWriter {
+    path: PathBuf,
+    tmp: PathBuf,
+    width: usize,
+    height: usize,
+    channels: usize,
+    frames: usize,
+    count: usize,
+    kind: Kind,
+}
+
+enum Kind {
+    Npy(BufWriter<std::fs::File>),
+    Png,
+    Gif(Box<image::codecs::gif::GifEncoder<BufWriter<std::fs::File>>>, u32),
+    Mp4(Box<data::VideoWriter>),
+}
+
+fn io_error(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Output { path: path.to_path_buf(), reason: e.to_string() }
+}
+
+impl FrameWriter {
+    /// Starts writing `frames` frames of `channels` (1 or 3) x `height` x `width` to `path`.
+    pub fn create(path: &Path, format: Format, width: usize, height: usize, channels: usize, frames: usize, fps: f64) -> Result<Self> {
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return Err(io_error(path, format!("the folder {} does not exist", dir.display())));
+        }
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+        let kind = match format {
+            Format::Npy => {
+                let mut f = BufWriter::new(std::fs::File::create(&tmp).map_err(|e| io_error(path, e))?);
+                let header = sim::npy::npy_header(&[frames, channels, height, width]);
+                f.write_all(&header).map_err(|e| io_error(path, e))?;
+                Kind::Npy(f)
+            }
+            Format::Png => {
+                if tmp.exists() {
+                    std::fs::remove_dir_all(&tmp).map_err(|e| io_error(path, e))?;
+                }
+                std::fs::create_dir(&tmp).map_err(|e| io_error(path, e))?;
+                Kind::Png
+            }
+            Format::Gif => {
+                let f = BufWriter::new(std::fs::File::create(&tmp).map_err(|e| io_error(path, e))?);
+                let mut enc = image::codecs::gif::GifEncoder::new_with_speed(f, 10);
+                enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(|e| io_error(path, e))?;
+                let delay_ms = (1000.0 / fps).round().max(10.0) as u32;
+                Kind::Gif(Box::new(enc), delay_ms)
+            }
+            Format::Mp4 => Kind::Mp4(Box::new(data::VideoWriter::create(&tmp, width, height, fps).map_err(|e| match e {
+                data::Error::ToolMissing { .. } => Error::Data(e),
+                other => io_error(path, other),
+            })?)),
+        };
+        Ok(Self { path: path.to_path_buf(), tmp, width, height, channels, frames, count: 0, kind })
+    }
+
+    /// Appends one frame, planar `[channels, H, W]` in [0, 1].
+    pub fn write(&mut self, planar: &[f32]) -> Result<()> {
+        assert_eq!(planar.len(), self.channels * self.width * self.height, "frame size");
+        let path = self.path.clone();
+        match &mut self.kind {
+            Kind::Npy(f) => {
+                let bytes: Vec<u8> = planar.iter().flat_map(|v| v.to_le_bytes()).collect();
+                f.write_all(&bytes).map_err(|e| io_error(&path, e))?;
+            }
+            Kind::Png => {
+                let img = planar_to_image(planar, self.width, self.height);
+                let file = self.tmp.join(format!("{:06}.png", self.count));
+                img.save(&file).map_err(|e| io_error(&path, e))?;
+            }
+            Kind::Gif(enc, delay) => {
+                let rgba = image::DynamicImage::ImageRgb8(planar_to_image(planar, self.width, self.height)).to_rgba8();
+                let frame = image::Frame::from_parts(rgba, 0, 0, image::Delay::from_numer_denom_ms(*delay, 1));
+                enc.encode_frame(frame).map_err(|e| io_error(&path, e))?;
+            }
+            Kind::Mp4(w) => {
+                let img = planar_to_image(planar, self.width, self.height);
+                w.write(img.as_raw()).map_err(|e| io_error(&path, e))?;
+            }
+        }
+        self.count += 1;
+        Ok(())
+    }
+
+    /// Finishes the file and moves it into place.
+    pub fn finish(self) -> Result<PathBuf> {
+        if self.count != self.frames {
+            return Err(io_error(&self.path, format!("{} frames written, {} announced", self.count, self.frames)));
+        }
+        let path = self.path.clone();
+        match self.kind {
+            Kind::Npy(mut f) => {
+                f.flush().map_err(|e| io_error(&path, e))?;
+                let mut file = f.into_inner().map_err(|e| io_error(&path, e))?;
+                file.seek(SeekFrom::End(0)).map_err(|e| io_error(&path, e))?;
+                file.sync_all().map_err(|e| io_error(&path, e))?;
+            }
+            Kind::Png => {
+                if path.exists() {
+                    std::fs::remove_dir_all(&path).map_err(|e| io_error(&path, e))?;
+                }
+            }
+            Kind::Gif(enc, _) => drop(enc),
+            Kind::Mp4(w) => w.finish().map_err(|e| io_error(&path, e))?,
+        }
+        std::fs::rename(&self.tmp, &path).map_err(|e| io_error(&path, e))?;
+        Ok(path)
+    }
+}

@@ -1,0 +1,68 @@
+//! A generator checkpoint of either kind, recognised from its keys.
+
+use burn::prelude::*;
+
+use crate::{Checkpoint, Error, Result, SingleLayer, Slr};
+
+/// The image generator of a checkpoint: SLR v1 (two layers with alpha) or the single-layer
+/// baseline (`baseline2`, stage 1).
+#[derive(Debug)]
+pub enum Generator {
+    /// SLR v1: `encoder`, `projector`, `net_bg`, `net_alpha_encoder`, `net_alpha_decoder`.
+    Slr(Box<Slr>),
+    /// Single layer: `encoder` and `projector` only.
+    SingleLayer(Box<SingleLayer>),
+}
+
+/// Which generator a checkpoint holds, from its keys (without loading anything).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GeneratorKind {
+    /// SLR v1.
+    Slr,
+    /// The single-layer baseline.
+    SingleLayer,
+}
+
+impl GeneratorKind {
+    /// Recognises the generator from the keys: `net_bg.*` means SLR v1, `encoder.*` +
+    /// `projector.*` without it the single-layer baseline.
+    pub fn of(ckpt: &Checkpoint) -> Result<Self> {
+        let has = |p: &str| ckpt.keys().any(|k| k.starts_with(p));
+        if has("net_bg.") && has("net_alpha_encoder.") {
+            Ok(Self::Slr)
+        } else if has("encoder.") && has("projector.") {
+            Ok(Self::SingleLayer)
+        } else {
+            Err(Error::Checkpoint {
+                path: ckpt.path().to_path_buf(),
+                reason: "holds no SLR generator (no 'encoder.*' and 'projector.*' keys; is it a motion checkpoint?)".into(),
+            })
+        }
+    }
+
+    /// The name used in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Slr => "SLR v1 (two layers with alpha)",
+            Self::SingleLayer => "single-layer baseline (encoder + Z + pconv decoder)",
+        }
+    }
+}
+
+impl Generator {
+    /// Loads whichever generator the checkpoint holds.
+    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
+        Ok(match GeneratorKind::of(ckpt)? {
+            GeneratorKind::Slr => Self::Slr(Box::new(Slr::load(ckpt, device)?)),
+            GeneratorKind::SingleLayer => Self::SingleLayer(Box::new(SingleLayer::load(ckpt, device)?)),
+        })
+    }
+
+    /// Which kind it is.
+    pub fn kind(&self) -> GeneratorKind {
+        match self {
+            Self::Slr(_) => GeneratorKind::Slr,
+            Self::SingleLayer(_) => GeneratorKind::SingleLayer,
+        }
+    }
+}

@@ -1,0 +1,56 @@
+//! The single-layer baseline ("baseline2", also stage 1 of the SLR training): fluid encoder with
+//! Z and the partial-convolution decoder, no background layer and no alpha (official
+//! `animating_softmax_splating.py: forward_flow`).
+
+use burn::prelude::*;
+
+use crate::splat::splat_sum;
+use crate::{Checkpoint, FluidEncoder, PConvDecoder, Result};
+
+/// Encoder + Z + pconv decoder.
+#[derive(Module, Debug)]
+pub struct SingleLayer {
+    /// Fluid encoder with Z (`encoder`).
+    pub encoder: FluidEncoder,
+    /// Decoder (`projector`).
+    pub projector: PConvDecoder,
+}
+
+/// The per-video part of the single-layer model.
+#[derive(Clone, Debug)]
+pub struct SingleLayerState {
+    /// Fluid features F, `[B, 64, H, W]`.
+    pub features: Tensor<4>,
+    /// `Z' = clamp(Z - max(Z), -20, 20)`, `[B, 1, H, W]` (the baseline keeps the training clamp).
+    pub z: Tensor<4>,
+}
+
+impl SingleLayer {
+    /// Loads `encoder.*` and `projector.*`.
+    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
+        Ok(Self { encoder: FluidEncoder::load(ckpt, device)?, projector: PConvDecoder::load_fluid_decoder(ckpt, device)? })
+    }
+
+    /// The per-video part: features and Z'.
+    ///
+    /// # Shapes
+    /// `[B, 3, H, W]` (I0 in [-1, 1], H and W divisible by 4)
+    pub fn encode(&self, image: Tensor<4>) -> Result<SingleLayerState> {
+        let enc = self.encoder.forward(image)?;
+        let z = (enc.z.clone() - enc.z.max().reshape([1, 1, 1, 1])).clamp(-20.0, 20.0);
+        Ok(SingleLayerState { features: enc.features, z })
+    }
+
+    /// Frame `t` of `n` in [-1, 1], `[B, 3, H, W]`, from the displacements `D_f = Euler(M, t)`
+    /// and `D_b = Euler(-M, n - t)` (pixels). The blend weight is `1 - t / n` (no clamp in the
+    /// baseline).
+    pub fn render(&self, state: &SingleLayerState, disp_fwd: Tensor<4>, disp_bwd: Tensor<4>, t: usize, n: usize) -> Tensor<4> {
+        let alpha = (1.0 - t as f64 / n as f64) as f32;
+        let ez = state.z.clone().exp();
+        let source = Tensor::cat(vec![state.features.clone() * ez.clone(), ez], 1);
+        let s = splat_sum(source.clone() * alpha, disp_fwd) + splat_sum(source * (1.0 - alpha), disp_bwd);
+        let c = s.dims()[1];
+        let features = s.clone().narrow(1, 0, c - 1) / s.narrow(1, c - 1, 1).clamp_min(1e-8);
+        self.projector.forward(features).tanh()
+    }
+}
