@@ -28,6 +28,13 @@ pub enum Command {
     /// Compare two images with the paper's metrics: LPIPS (AlexNet v0.1, both the standard [-1, 1]
     /// convention and the SLR-SFS [0, 1] one), PSNR and SSIM as the official evaluation computes them.
     Metrics(MetricsArgs),
+    /// Animate a photo into a seamless loop: with an SLR checkpoint, or with the weight-free
+    /// pixel renderer; motion from a flow file or from a mask and hints (optionally simulated
+    /// and refined by the motion translator). Writes mp4, GIF, PNG frames or npy.
+    Animate(AnimateArgs),
+    /// Animate the bundled example (Chenonceau): surface simulation of its hints, pixel renderer
+    /// (or --checkpoint); writes demo.gif and demo.mp4.
+    Demo(DemoArgs),
 }
 
 /// Options of `slr metrics`.
@@ -69,22 +76,10 @@ pub enum DepthKindArg {
     Disparity,
 }
 
-/// Options of `slr motion`.
-#[derive(Debug, Args)]
-pub struct MotionArgs {
-    /// The photo (PNG or JPEG).
-    #[arg(long)]
-    pub image: PathBuf,
-    /// Fluid mask: a PNG of the photo's size, white (>= 128) where the fluid is.
-    #[arg(long)]
-    pub mask: PathBuf,
-    /// Motion hints JSON: {"hints": [{"x", "y", "u", "v"}], "sigma"}, positions in pixels of
-    /// the photo, velocities in pixels per frame.
-    #[arg(long, conflicts_with = "flow", required_unless_present = "flow")]
-    pub hints: Option<PathBuf>,
-    /// A dense flow instead of hints (.flo or .npy, pixels per frame, the photo's size).
-    #[arg(long)]
-    pub flow: Option<PathBuf>,
+/// How hints become motion: densification width, simulation and its parameters (shared by
+/// `slr motion`, `slr animate` and `slr demo`).
+#[derive(Debug, Args, Clone)]
+pub struct SimArgs {
     /// Gaussian width of the hint weights, pixels of the photo [default: the hints file's
     /// sigma, else H / 5].
     #[arg(long)]
@@ -124,6 +119,46 @@ pub struct MotionArgs {
     /// Seed of the particle jitter.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+}
+
+/// The motion translator options (shared by `slr motion` and `slr animate`).
+#[derive(Debug, Args, Clone)]
+pub struct TranslatorArgs {
+    /// Refine the hint-derived (or simulated) motion with the SPADE U-Net motion translator of
+    /// this checkpoint (official motion .pth or ours), as the official hint pipeline does.
+    #[arg(long)]
+    pub motion_checkpoint: Option<PathBuf>,
+    /// Working size of the motion translator (a multiple of 256) [default: --size, else 256].
+    #[arg(long)]
+    pub motion_size: Option<usize>,
+    /// Feed the translator the dense hint in pixels per frame of the photo, unscaled, as the
+    /// official test script does (its training scales hints to the working size, which is the
+    /// default here).
+    #[arg(long, requires = "motion_checkpoint")]
+    pub official_hint_scale: bool,
+}
+
+/// Options of `slr motion`.
+#[derive(Debug, Args)]
+pub struct MotionArgs {
+    /// The photo (PNG or JPEG).
+    #[arg(long)]
+    pub image: PathBuf,
+    /// Fluid mask: a PNG of the photo's size, white (>= 128) where the fluid is.
+    #[arg(long)]
+    pub mask: PathBuf,
+    /// Motion hints JSON: {"hints": [{"x", "y", "u", "v"}], "sigma"}, positions in pixels of
+    /// the photo, velocities in pixels per frame.
+    #[arg(long, conflicts_with = "flow", required_unless_present = "flow")]
+    pub hints: Option<PathBuf>,
+    /// A dense flow instead of hints (.flo, .npy or Holynski _motion.pth; pixels per frame, the
+    /// photo's size).
+    #[arg(long)]
+    pub flow: Option<PathBuf>,
+    #[command(flatten)]
+    pub sim: SimArgs,
+    #[command(flatten)]
+    pub translator: TranslatorArgs,
     /// Work and write at SIZE x SIZE (as the networks do) instead of the photo's resolution;
     /// the motion is scaled per axis, in pixels per frame at that size.
     #[arg(long)]
@@ -134,4 +169,95 @@ pub struct MotionArgs {
     /// Also write a picture of the motion (colour wheel and arrows over the photo) as PNG.
     #[arg(long)]
     pub viz: Option<PathBuf>,
+}
+
+/// Which renderer draws the frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum RendererArg {
+    /// The network of --checkpoint.
+    Network,
+    /// The weight-free pixel renderer (Eulerian splatting of the photo's pixels).
+    Pixel,
+}
+
+/// Output formats of `slr animate`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FormatArg {
+    /// H.264 mp4 (yuv420p) through ffmpeg.
+    Mp4,
+    /// Animated GIF, looping.
+    Gif,
+    /// A folder of PNG frames (000000.png, ...).
+    Png,
+    /// float32 [N, 3, H, W] in [0, 1], unquantised.
+    Npy,
+}
+
+/// Options of `slr animate`.
+#[derive(Debug, Args)]
+pub struct AnimateArgs {
+    /// The photo (PNG or JPEG), or a float32 .npy [3, H, W] in [0, 1].
+    #[arg(long)]
+    pub image: PathBuf,
+    /// The motion: .flo, .npy or Holynski _motion.pth, pixels per frame, at the photo's size
+    /// (or at SIZE x SIZE).
+    #[arg(long, conflicts_with = "hints", required_unless_present = "hints")]
+    pub flow: Option<PathBuf>,
+    /// Fluid mask (PNG, white = fluid): needed with --hints; with --flow it limits the pixel
+    /// renderer's motion [default there: where the flow is faster than a tenth of its mean].
+    #[arg(long, required_unless_present = "flow")]
+    pub mask: Option<PathBuf>,
+    /// Motion hints JSON (see `slr motion`).
+    #[arg(long)]
+    pub hints: Option<PathBuf>,
+    #[command(flatten)]
+    pub sim: SimArgs,
+    #[command(flatten)]
+    pub translator: TranslatorArgs,
+    /// SLR checkpoint (official .pth, .safetensors or ours; SLR v1 or single-layer baseline).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Renderer [default: network with --checkpoint, else pixel].
+    #[arg(long, value_enum)]
+    pub renderer: Option<RendererArg>,
+    /// Working size W (square) [default: 256 for networks; the photo's own size for the pixel
+    /// renderer]. Frames are resized back to the photo's size.
+    #[arg(long)]
+    pub size: Option<usize>,
+    /// Frames per loop N (frame N equals frame 0).
+    #[arg(long, default_value_t = 60)]
+    pub frames: usize,
+    /// Frames per second of mp4 and GIF output.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Multiplies the motion.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f32,
+    /// Also write the background, fluid layer and composite alpha sequences next to --out
+    /// (<name>_background, <name>_fluid, <name>_alpha).
+    #[arg(long)]
+    pub layers: bool,
+    /// Output format [default: from the extension of --out: .mp4, .gif, .npy, else a PNG folder].
+    #[arg(long, value_enum)]
+    pub format: Option<FormatArg>,
+    /// Output file (or folder for png).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Options of `slr demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Animate with this SLR checkpoint instead of the pixel renderer.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Folder for demo.gif and demo.mp4.
+    #[arg(long, default_value = ".")]
+    pub out_dir: PathBuf,
+    /// Frames per loop.
+    #[arg(long, default_value_t = 60)]
+    pub frames: usize,
+    /// Working size of the pixel renderer [default: the photo's size, 1024x768].
+    #[arg(long)]
+    pub size: Option<usize>,
 }

@@ -71,7 +71,8 @@ pub const DEFAULT_NETWORK_SIZE: usize = 256;
 /// Renders frames `ts` (each in `0..=N`) of the loop of `still` moving with `motion` and hands
 /// each one to `on_frame` as soon as it is done.
 ///
-/// `motion` is in pixels per frame, at the still's size or already at `W x W`. `mask` (the
+/// `motion` is in pixels per frame at its own size; any other size than `W x W` is resized
+/// nearest and scaled per axis (the official rule). `mask` (the
 /// fluid, at the still's size) restricts the pixel renderer's motion; without it the fluid is
 /// where the motion is faster than a tenth of its mean speed.
 #[allow(clippy::too_many_arguments)]
@@ -97,18 +98,15 @@ pub fn animate(
     let (ww, wh) = match (renderer, opts.size) {
         (Renderer::Network(_), s) => {
             let s = s.unwrap_or(DEFAULT_NETWORK_SIZE);
-            if s < 8 || s % 4 != 0 {
+            if s < 8 || !s.is_multiple_of(4) {
                 return Err(Error::Options(format!("--size must be a multiple of 4 and at least 8 for the networks, got {s}")));
             }
             (s, s)
         }
-        (Renderer::Pixel, Some(s)) if s == 0 => return Err(Error::Options("--size must be positive".into())),
+        (Renderer::Pixel, Some(0)) => return Err(Error::Options("--size must be positive".into())),
         (Renderer::Pixel, Some(s)) => (s, s),
         (Renderer::Pixel, None) => (w, h),
     };
-    if (mw, mh) != (w, h) && (mw, mh) != (ww, wh) {
-        return Err(Error::Options(format!("the motion is {mw}x{mh} but the image is {w}x{h} (and the working size {ww}x{wh})")));
-    }
     if let Some(m) = mask
         && (m.width(), m.height()) != (w, h)
     {

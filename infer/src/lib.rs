@@ -9,10 +9,12 @@ mod error;
 mod metrics;
 mod output;
 pub mod pixel;
+mod refine;
 mod still;
 
 pub use animate::{AnimateOptions, DEFAULT_NETWORK_SIZE, Frame, Layers, Renderer, animate};
 pub use error::{Error, Result};
 pub use metrics::{MetricNet, Metrics, image_tensor, load_image, psnr, ssim};
 pub use output::{Format, FrameWriter, planar_to_image};
+pub use refine::refine_motion;
 pub use still::Still;

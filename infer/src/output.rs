@@ -65,6 +65,7 @@ pub struct FrameWriter {
     frames: usize,
     count: usize,
     kind: Kind,
+    scaled: Option<(u32, u32)>,
 }
 
 enum Kind {
@@ -113,7 +114,17 @@ impl FrameWriter {
                 other => io_error(path, other),
             })?)),
         };
-        Ok(Self { path: path.to_path_buf(), tmp, width, height, channels, frames, count: 0, kind })
+        Ok(Self { path: path.to_path_buf(), tmp, width, height, channels, frames, count: 0, kind, scaled: None })
+    }
+
+    /// GIF only: encode the frames at `width` pixels wide (aspect kept, bilinear), e.g. to keep a
+    /// large animation's GIF small.
+    pub fn gif_width(mut self, width: u32) -> Self {
+        if matches!(self.kind, Kind::Gif(..)) && (width as usize) < self.width {
+            let height = ((self.height as f64 * width as f64 / self.width as f64).round() as u32).max(1);
+            self.scaled = Some((width, height));
+        }
+        self
     }
 
     /// Appends one frame, planar `[channels, H, W]` in [0, 1].
@@ -131,7 +142,11 @@ impl FrameWriter {
                 img.save(&file).map_err(|e| io_error(&path, e))?;
             }
             Kind::Gif(enc, delay) => {
-                let rgba = image::DynamicImage::ImageRgb8(planar_to_image(planar, self.width, self.height)).to_rgba8();
+                let mut img = image::DynamicImage::ImageRgb8(planar_to_image(planar, self.width, self.height));
+                if let Some((w, h)) = self.scaled {
+                    img = img.resize_exact(w, h, image::imageops::FilterType::Triangle);
+                }
+                let rgba = img.to_rgba8();
                 let frame = image::Frame::from_parts(rgba, 0, 0, image::Delay::from_numer_denom_ms(*delay, 1));
                 enc.encode_frame(frame).map_err(|e| io_error(&path, e))?;
             }

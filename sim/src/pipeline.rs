@@ -76,7 +76,12 @@ fn name(p: &Path) -> String {
 impl MotionInputs {
     /// Loads every input and checks sizes and values, naming the file at fault.
     pub fn load(paths: &MotionPaths) -> Result<Self> {
-        let image = crate::image_io::open_rgb(&paths.image)?;
+        Self::load_with(paths, crate::image_io::open_rgb(&paths.image)?, None)
+    }
+
+    /// As [`load`](Self::load), with the photo already decoded and, optionally, the flow of
+    /// `paths.flow` already read (for formats this crate does not read, such as `_motion.pth`).
+    pub fn load_with(paths: &MotionPaths, image: RgbImage, flow: Option<MotionField>) -> Result<Self> {
         let (w, h) = (image.width() as usize, image.height() as usize);
         let mask = Mask::load(&paths.mask)?;
         mask.check_size(w, h, &name(&paths.mask))?;
@@ -98,7 +103,10 @@ impl MotionInputs {
                 MotionSource::Hints(hints)
             }
             (None, Some(p)) => {
-                let flow = crate::read_flow(p)?;
+                let flow = match flow {
+                    Some(f) => f,
+                    None => crate::read_flow(p)?,
+                };
                 flow.check_size(w, h, &name(p))?;
                 flow.check_finite(&name(p))?;
                 MotionSource::Flow(flow)

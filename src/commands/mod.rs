@@ -1,5 +1,8 @@
 //! One handler per subcommand: convert the parsed options, call the library, report.
 
+mod animate;
+mod demo;
+mod hint_motion;
 mod metrics;
 mod motion;
 
@@ -12,5 +15,7 @@ pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Motion(args) => motion::run(&args),
         Command::Metrics(args) => metrics::run(&args),
+        Command::Animate(args) => animate::run(&args),
+        Command::Demo(args) => demo::run(&args),
     }
 }

@@ -1,0 +1,186 @@
+//! `slr animate`: a photo and its motion -> a seamless loop (mp4, GIF, PNG frames or npy).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use burn::prelude::*;
+use infer::{AnimateOptions, Format, FrameWriter, Renderer, Still};
+use sim::{Mask, MotionField};
+
+use crate::cli::{AnimateArgs, FormatArg, RendererArg};
+use crate::commands::{hint_motion, motion::check_folder};
+use crate::progress;
+
+/// What to animate, resolved from the options.
+pub struct Job {
+    /// The photo.
+    pub still: Still,
+    /// Its motion (pixels per frame at its own size).
+    pub motion: MotionField,
+    /// The fluid (for the pixel renderer), at the photo's size.
+    pub mask: Option<Mask>,
+    /// The renderer.
+    pub renderer: Renderer,
+    /// Animation options.
+    pub opts: AnimateOptions,
+}
+
+/// Runs `slr animate`.
+pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
+    let format = match args.format {
+        Some(FormatArg::Mp4) => Format::Mp4,
+        Some(FormatArg::Gif) => Format::Gif,
+        Some(FormatArg::Png) => Format::Png,
+        Some(FormatArg::Npy) => Format::Npy,
+        None => Format::from_path(&args.out),
+    };
+    check_folder(&args.out)?;
+    if args.frames == 0 {
+        anyhow::bail!("--frames must be at least 1");
+    }
+    if !(args.fps.is_finite() && args.fps > 0.0) {
+        anyhow::bail!("--fps must be positive, got {}", args.fps);
+    }
+    let device = Device::flex();
+    let still = Still::load(&args.image)?;
+    let renderer = match (args.renderer, &args.checkpoint) {
+        (Some(RendererArg::Pixel), Some(_)) => anyhow::bail!("--renderer pixel and --checkpoint exclude each other"),
+        (Some(RendererArg::Network), None) => anyhow::bail!("--renderer network needs --checkpoint"),
+        (_, Some(c)) => Renderer::Network(model::Generator::load(&model::Checkpoint::open(c)?, &device)?),
+        (_, None) => Renderer::Pixel,
+    };
+    let work = match (&renderer, args.size) {
+        (Renderer::Network(_), s) => Some(s.unwrap_or(infer::DEFAULT_NETWORK_SIZE)),
+        (Renderer::Pixel, s) => s,
+    };
+    let (motion, mask) = match (&args.flow, &args.hints) {
+        (Some(flow), _) => {
+            let m = data::read_motion(flow)?;
+            let ok_sizes = [(still.width, still.height)].into_iter().chain(work.map(|s| (s, s))).collect::<Vec<_>>();
+            if !ok_sizes.contains(&(m.width(), m.height())) {
+                anyhow::bail!(
+                    "{}: the flow is {}x{} but the image is {}x{}{}",
+                    flow.display(),
+                    m.width(),
+                    m.height(),
+                    still.width,
+                    still.height,
+                    work.map(|s| format!(" (and the working size {s}x{s})")).unwrap_or_default()
+                );
+            }
+            let mask = args.mask.as_ref().map(|p| load_mask(p, &still)).transpose()?;
+            let motion = translate_flow(args, &still, m, mask.as_ref(), &device)?;
+            (motion, mask)
+        }
+        (None, Some(hints)) => {
+            let mask_path = args.mask.as_ref().expect("clap requires --mask with --hints");
+            let photo = still.to_image();
+            let inputs = hint_motion::load_inputs(&args.image, photo, mask_path, Some(hints), None, &args.sim)?;
+            let out = hint_motion::build(&inputs, &args.sim, None)?;
+            let fluid = out.region.fluid().clone();
+            let motion = match hint_motion::translate(&args.translator, &still, &fluid, &out.motion, work, &device)? {
+                Some(refined) => refined,
+                None => out.motion,
+            };
+            (motion, Some(fluid))
+        }
+        (None, None) => unreachable!("clap requires --flow or --hints"),
+    };
+    let opts = AnimateOptions { size: args.size, frames: args.frames, speed: args.speed, layers: args.layers };
+    let job = Job { still, motion, mask, renderer, opts };
+    let written = write_animation(&job, &[Output { path: args.out.clone(), format, gif_width: None }], args.fps, &device)?;
+    println!("wrote {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// With `--motion-checkpoint` and a flow: the translator refines the flow itself (fluid = the
+/// mask, else where the flow moves).
+fn translate_flow(args: &AnimateArgs, still: &Still, flow: MotionField, mask: Option<&Mask>, device: &Device) -> anyhow::Result<MotionField> {
+    if args.translator.motion_checkpoint.is_none() {
+        return Ok(flow);
+    }
+    let flow = if (flow.width(), flow.height()) == (still.width, still.height) { flow } else { flow.resize_nearest(still.width, still.height) };
+    let fluid = match mask {
+        Some(m) => m.clone(),
+        None => {
+            let mean = flow.mean_speed(None);
+            let speed = flow.speed();
+            Mask::from_fn(still.width, still.height, |x, y| speed[y * still.width + x] > 0.1 * mean)
+        }
+    };
+    Ok(hint_motion::translate(&args.translator, still, &fluid, &flow, args.size, device)?.expect("translator given"))
+}
+
+fn load_mask(path: &Path, still: &Still) -> anyhow::Result<Mask> {
+    let m = Mask::load(path)?;
+    m.check_size(still.width, still.height, &path.display().to_string())?;
+    Ok(m)
+}
+
+/// `<stem>_<what>.<ext>` next to `out` (`<name>_<what>` for PNG folders).
+fn layer_path(out: &Path, what: &str, format: Format) -> PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = match format {
+        Format::Png => format!("{}_{what}", out.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+        f => format!("{stem}_{what}.{}", f.extension()),
+    };
+    out.with_file_name(name)
+}
+
+/// One output of an animation: a path, its format and, for GIF, an optional width.
+pub struct Output {
+    /// Where.
+    pub path: PathBuf,
+    /// As what.
+    pub format: Format,
+    /// GIF frames scaled to this width.
+    pub gif_width: Option<u32>,
+}
+
+/// Renders every frame of `job` once into every output (and its layers), with a progress bar;
+/// returns the paths written.
+pub fn write_animation(job: &Job, outputs: &[Output], fps: f64, device: &Device) -> anyhow::Result<Vec<PathBuf>> {
+    let n = job.opts.frames;
+    let (w, h) = (job.still.width, job.still.height);
+    let mut writers = Vec::new();
+    for o in outputs {
+        let mut main = FrameWriter::create(&o.path, o.format, w, h, 3, n, fps)?;
+        if let Some(gw) = o.gif_width {
+            main = main.gif_width(gw);
+        }
+        let layers = if job.opts.layers {
+            Some([
+                FrameWriter::create(&layer_path(&o.path, "background", o.format), o.format, w, h, 3, n, fps)?,
+                FrameWriter::create(&layer_path(&o.path, "fluid", o.format), o.format, w, h, 3, n, fps)?,
+                FrameWriter::create(&layer_path(&o.path, "alpha", o.format), o.format, w, h, 1, n, fps)?,
+            ])
+        } else {
+            None
+        };
+        writers.push((main, layers));
+    }
+    let bar = progress::bar(n as u64, "rendering");
+    let started = std::time::Instant::now();
+    infer::animate(&job.renderer, &job.still, &job.motion, job.mask.as_ref(), &job.opts, 0..n, device, |frame| {
+        for (main, layers) in writers.iter_mut() {
+            main.write(&frame.image)?;
+            if let (Some(ws), Some(l)) = (layers.as_mut(), frame.layers.as_ref()) {
+                ws[0].write(&l.background)?;
+                ws[1].write(&l.fluid)?;
+                ws[2].write(&l.alpha)?;
+            }
+        }
+        bar.inc(1);
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    tracing::info!(seconds_per_frame = started.elapsed().as_secs_f64() / n as f64, "rendered");
+    let mut written = Vec::new();
+    for (main, layers) in writers {
+        written.push(main.finish()?);
+        for w in layers.into_iter().flatten() {
+            written.push(w.finish()?);
+        }
+    }
+    Ok(written)
+}

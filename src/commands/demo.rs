@@ -1,0 +1,69 @@
+//! `slr demo`: the bundled example, animated end to end.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use burn::prelude::*;
+use clap::Parser;
+use infer::{AnimateOptions, Format, Renderer, Still};
+
+use crate::cli::{DemoArgs, SimArgs};
+use crate::commands::{animate, hint_motion};
+
+/// The bundled example folder: next to the executable's source tree, or `$SLR_EXAMPLES`.
+fn examples_dir() -> anyhow::Result<PathBuf> {
+    let candidates = [
+        std::env::var_os("SLR_EXAMPLES").map(PathBuf::from),
+        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("examples")),
+        Some(PathBuf::from("examples")),
+    ];
+    candidates
+        .into_iter()
+        .flatten()
+        .find(|d| d.join("chenonceau.jpg").is_file())
+        .ok_or_else(|| anyhow::anyhow!("the bundled examples folder was not found (set SLR_EXAMPLES to the repository's examples/)"))
+}
+
+#[derive(Parser)]
+struct SimOnly {
+    #[command(flatten)]
+    sim: SimArgs,
+}
+
+/// Runs the demo: surface simulation of the example's hints, then the pixel renderer (or the
+/// checkpoint), written as demo.mp4 (full size) and demo.gif (at most 512 px wide).
+pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
+    if !args.out_dir.is_dir() {
+        anyhow::bail!("{}: the output folder does not exist", args.out_dir.display());
+    }
+    let ex = examples_dir()?;
+    let device = Device::flex();
+    let image = ex.join("chenonceau.jpg");
+    let photo = sim::image_io::open_rgb(&image)?;
+    let still = Still::from_image(&photo);
+    let mut sim_args = SimOnly::parse_from(["demo"]).sim;
+    sim_args.obstacles = Some(ex.join("chenonceau_obstacles.png"));
+    let inputs = hint_motion::load_inputs(&image, photo, &ex.join("chenonceau_mask.png"), Some(&ex.join("chenonceau_hints.json")), None, &sim_args)?;
+    let out = hint_motion::build(&inputs, &sim_args, None)?;
+    let renderer = match &args.checkpoint {
+        Some(c) => Renderer::Network(model::Generator::load(&model::Checkpoint::open(c)?, &device)?),
+        None => Renderer::Pixel,
+    };
+    let job = animate::Job {
+        still,
+        motion: out.motion,
+        mask: Some(out.region.fluid().clone()),
+        renderer,
+        opts: AnimateOptions { size: args.size, frames: args.frames, speed: 1.0, layers: false },
+    };
+    // The GIF at most 512 px wide: a full-size 60-frame GIF of the example is ~30 MB.
+    let outputs = [
+        animate::Output { path: args.out_dir.join("demo.mp4"), format: Format::Mp4, gif_width: None },
+        animate::Output { path: args.out_dir.join("demo.gif"), format: Format::Gif, gif_width: Some(512) },
+    ];
+    let written = animate::write_animation(&job, &outputs, 30.0, &device)?;
+    for p in &written {
+        println!("wrote {}", std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()).display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
