@@ -35,6 +35,13 @@ pub enum Command {
     /// Animate the bundled example (Chenonceau): surface simulation of its hints, pixel renderer
     /// (or --checkpoint); writes demo.gif and demo.mp4.
     Demo(DemoArgs),
+    /// Validate a dataset (Holynski, CLAW or folders), compute the missing averaged
+    /// backgrounds (avr_image/<id>.png) and write an index; bad clips are reported and skipped
+    /// (exit code 2 when any failed).
+    Prepare(PrepareArgs),
+    /// Write synthetic clips with ground truth (background, fluid layer, alpha, flow) in the
+    /// folder layout, for tests and training smoke runs.
+    Synth(SynthArgs),
 }
 
 /// Options of `slr metrics`.
@@ -260,4 +267,72 @@ pub struct DemoArgs {
     /// Working size of the pixel renderer [default: the photo's size, 1024x768].
     #[arg(long)]
     pub size: Option<usize>,
+}
+
+/// Dataset layouts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum DatasetArg {
+    /// Holynski's eulerian_data (train/, validation/, avr_image/, ...).
+    Holynski,
+    /// The CLAW test set (test/<scene>{_input.jpg,.flo,.mp4}).
+    Claw,
+    /// Folders <clip>/frames/*.png + <clip>/flow.npy.
+    Folder,
+}
+
+/// A shard `i/n` (1-based i).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard(pub usize, pub usize);
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (i, n) = s.split_once('/').ok_or("expected i/n, e.g. 2/8")?;
+        let (i, n): (usize, usize) = (i.trim().parse().map_err(|_| "bad i")?, n.trim().parse().map_err(|_| "bad n")?);
+        if n == 0 || i == 0 || i > n {
+            return Err(format!("shard {i}/{n}: i must be in 1..=n"));
+        }
+        Ok(Shard(i, n))
+    }
+}
+
+/// Options of `slr prepare`.
+#[derive(Debug, Args)]
+pub struct PrepareArgs {
+    /// The dataset layout.
+    #[arg(long, value_enum)]
+    pub dataset: DatasetArg,
+    /// The dataset root.
+    #[arg(long)]
+    pub root: PathBuf,
+    /// Where avr_image/ and the index go [default: the root].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Process every n-th clip only (i/n, 1-based), for cluster schedulers; the index is then
+    /// index-<i>-of-<n>.json.
+    #[arg(long)]
+    pub shard: Option<Shard>,
+}
+
+/// Options of `slr synth`.
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Output folder (one sub-folder per clip).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of clips.
+    #[arg(long, default_value_t = 4)]
+    pub clips: usize,
+    /// Frame size W (square).
+    #[arg(long, default_value_t = 64)]
+    pub size: usize,
+    /// Frames per clip.
+    #[arg(long, default_value_t = 30)]
+    pub frames: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Background photo [default: the bundled example].
+    #[arg(long)]
+    pub background: Option<PathBuf>,
 }

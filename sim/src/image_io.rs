@@ -7,6 +7,14 @@ use crate::{Error, Result};
 /// Opens and decodes an image (PNG or JPEG), naming the file in any error.
 pub fn open(path: &Path) -> Result<image::DynamicImage> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    // JPEG decoders fill a cut-off file with grey; a complete JPEG ends with EOI (FF D9),
+    // possibly followed by a little padding.
+    if bytes.starts_with(&[0xFF, 0xD8]) {
+        let tail = &bytes[bytes.len().saturating_sub(64)..];
+        if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
+            return Err(Error::format(path, "truncated JPEG (no end-of-image marker)"));
+        }
+    }
     let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| Error::io(path, e))?;

@@ -11,7 +11,7 @@ use crate::cli::{DemoArgs, SimArgs};
 use crate::commands::{animate, hint_motion};
 
 /// The bundled example folder: next to the executable's source tree, or `$SLR_EXAMPLES`.
-fn examples_dir() -> anyhow::Result<PathBuf> {
+pub fn examples_dir() -> anyhow::Result<PathBuf> {
     let candidates = [
         std::env::var_os("SLR_EXAMPLES").map(PathBuf::from),
         Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("examples")),

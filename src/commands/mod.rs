@@ -5,6 +5,7 @@ mod demo;
 mod hint_motion;
 mod metrics;
 mod motion;
+mod prepare;
 
 use std::process::ExitCode;
 
@@ -17,5 +18,7 @@ pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Metrics(args) => metrics::run(&args),
         Command::Animate(args) => animate::run(&args),
         Command::Demo(args) => demo::run(&args),
+        Command::Prepare(args) => prepare::run(&args),
+        Command::Synth(args) => prepare::synth(&args),
     }
 }
