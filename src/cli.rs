@@ -42,6 +42,10 @@ pub enum Command {
     /// Write synthetic clips with ground truth (background, fluid layer, alpha, flow) in the
     /// folder layout, for tests and training smoke runs.
     Synth(SynthArgs),
+    /// Evaluate as the paper does (LPIPS, PSNR, SSIM; all and fluid region): a predicted
+    /// sequence against its video, or a checkpoint on a dataset (CLAW, Holynski validation);
+    /// `slr eval merge` joins shards.
+    Eval(EvalArgs),
 }
 
 /// Options of `slr metrics`.
@@ -335,4 +339,76 @@ pub struct SynthArgs {
     /// Background photo [default: the bundled example].
     #[arg(long)]
     pub background: Option<PathBuf>,
+}
+
+/// Datasets `slr eval` knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum EvalDatasetArg {
+    /// The CLAW test set.
+    Claw,
+    /// Holynski's validation clips (ids >= 00980).
+    #[value(name = "holynski-val")]
+    HolynskiVal,
+}
+
+/// Options of `slr eval`.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct EvalArgs {
+    #[command(subcommand)]
+    pub merge: Option<EvalCommand>,
+    /// Predicted frames: a folder of PNGs (000000.png, ...).
+    #[arg(long, conflicts_with_all = ["checkpoint", "dataset"], requires_all = ["gt", "flow"])]
+    pub pred: Option<PathBuf>,
+    /// Ground truth of --pred: a video or a folder of frames.
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// Ground-truth motion of --pred (.flo, .npy, _motion.pth): defines the fluid region.
+    #[arg(long)]
+    pub flow: Option<PathBuf>,
+    /// The input still of --pred (fluid region: the prediction outside it is replaced by it)
+    /// [default: the first ground-truth frame].
+    #[arg(long)]
+    pub input: Option<PathBuf>,
+    /// Checkpoint to evaluate on --dataset.
+    #[arg(long, requires_all = ["dataset", "root"])]
+    pub checkpoint: Option<PathBuf>,
+    /// Dataset of --checkpoint.
+    #[arg(long, value_enum)]
+    pub dataset: Option<EvalDatasetArg>,
+    /// Dataset root.
+    #[arg(long)]
+    pub root: Option<PathBuf>,
+    /// Working size W of the network [default: 256, as slr animate; the paper uses 768].
+    #[arg(long)]
+    pub size: Option<usize>,
+    /// Frames per video.
+    #[arg(long, default_value_t = 60)]
+    pub frames: usize,
+    /// Align file: the flow is multiplied by align[scene] / frames (official _align runs).
+    #[arg(long)]
+    pub align: Option<PathBuf>,
+    /// Evaluate every n-th scene only (i/n, 1-based); merge the shards with `slr eval merge`.
+    #[arg(long)]
+    pub shard: Option<Shard>,
+    /// LPIPS AlexNet weights [default: as slr metrics].
+    #[arg(long)]
+    pub lpips_weights: Option<PathBuf>,
+    /// Output JSON.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Subcommands of `slr eval`.
+#[derive(Debug, Subcommand)]
+pub enum EvalCommand {
+    /// Merge shard results into one (overall means recomputed over all frames).
+    Merge {
+        /// Shard JSON files.
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
+        /// Output JSON.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }

@@ -6,6 +6,7 @@
 
 mod animate;
 mod error;
+mod eval;
 mod metrics;
 mod output;
 pub mod pixel;
@@ -14,6 +15,7 @@ mod still;
 
 pub use animate::{AnimateOptions, DEFAULT_NETWORK_SIZE, Frame, Layers, Renderer, animate};
 pub use error::{Error, Result};
+pub use eval::{EvalReport, RegionMetrics, SceneOptions, SequenceEvaluator, VideoReport, evaluate_scene, evaluate_sequence};
 pub use metrics::{MetricNet, Metrics, image_tensor, load_image, psnr, ssim};
 pub use output::{Format, FrameWriter, planar_to_image};
 pub use refine::refine_motion;

@@ -7,12 +7,12 @@ use burn::prelude::*;
 use burn::tensor::module::conv2d;
 use burn::tensor::ops::ConvOptions;
 use model::{Checkpoint, LpipsAlex, tensor_from_vec, tensor_to_vec};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
 
 /// The four numbers reported per image pair.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// LPIPS v0.1 AlexNet with inputs in [-1, 1] (the standard convention).
     pub lpips: f64,
@@ -43,14 +43,15 @@ pub fn image_tensor(img: &image::RgbImage, device: &Device) -> Tensor<4> {
     tensor_from_vec(data, [1, 3, h, w], device)
 }
 
-/// PSNR of each pair, dB. Inputs in [0, 1].
+/// PSNR of each pair, dB. Inputs in [0, 1]. Identical images give 100 dB (the MSE is floored
+/// at 1e-10) instead of infinity, so that results stay valid JSON numbers and means stay finite.
 ///
 /// # Shapes
 /// `[batch, C, H, W] x 2 -> [batch]`
 pub fn psnr(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
     let [n, c, h, w] = a.dims();
     let mse = (a - b).powi_scalar(2).reshape([n, c * h * w]).mean_dim(1).reshape([n]);
-    mse.recip().log() * (10.0 / std::f32::consts::LN_10)
+    mse.clamp_min(1e-10).recip().log() * (10.0 / std::f32::consts::LN_10)
 }
 
 /// SSIM of each pair (see [`Metrics::ssim`]). Inputs in [0, 1].

@@ -9,7 +9,7 @@ use infer::MetricNet;
 use crate::cli::MetricsArgs;
 
 /// Resolves the LPIPS weights: the flag, `$SLR_LPIPS_WEIGHTS`, or the shared folder's copy.
-fn lpips_weights(flag: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
+pub fn lpips_weights(flag: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
     if let Some(p) = flag {
         return Ok(p.clone());
     }

@@ -2,6 +2,7 @@
 
 mod animate;
 mod demo;
+mod eval;
 mod hint_motion;
 mod metrics;
 mod motion;
@@ -20,5 +21,6 @@ pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Demo(args) => demo::run(&args),
         Command::Prepare(args) => prepare::run(&args),
         Command::Synth(args) => prepare::synth(&args),
+        Command::Eval(args) => eval::run(&args),
     }
 }
