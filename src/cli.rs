@@ -46,6 +46,11 @@ pub enum Command {
     /// sequence against its video, or a checkpoint on a dataset (CLAW, Holynski validation);
     /// `slr eval merge` joins shards.
     Eval(EvalArgs),
+    /// Convert a checkpoint (official .pth, ours, or a training checkpoint) into a clean
+    /// inference checkpoint (safetensors or Burn burnpack) that slr animate loads.
+    Export(ExportArgs),
+    /// Print what a checkpoint holds: architecture, working size, parts, parameter counts.
+    Info(InfoArgs),
 }
 
 /// Options of `slr metrics`.
@@ -64,6 +69,12 @@ pub struct MetricsArgs {
     /// weights/lpips_alex_v0.1.safetensors in the shared folder (../shared or $SLR_SHARED)].
     #[arg(long)]
     pub lpips_weights: Option<PathBuf>,
+    /// Instead of --lpips-weights: torchvision's AlexNet .pth (with --lpips-heads).
+    #[arg(long, requires = "lpips_heads", conflicts_with = "lpips_weights")]
+    pub alexnet: Option<PathBuf>,
+    /// The LPIPS v0.1 heads, lpips/weights/v0.1/alex.pth (with --alexnet).
+    #[arg(long, requires = "alexnet")]
+    pub lpips_heads: Option<PathBuf>,
 }
 
 /// Which simulation evolves the initial motion.
@@ -394,6 +405,12 @@ pub struct EvalArgs {
     /// LPIPS AlexNet weights [default: as slr metrics].
     #[arg(long)]
     pub lpips_weights: Option<PathBuf>,
+    /// Instead of --lpips-weights: torchvision's AlexNet .pth (with --lpips-heads).
+    #[arg(long, requires = "lpips_heads", conflicts_with = "lpips_weights")]
+    pub alexnet: Option<PathBuf>,
+    /// The LPIPS v0.1 heads, lpips/weights/v0.1/alex.pth (with --alexnet).
+    #[arg(long, requires = "alexnet")]
+    pub lpips_heads: Option<PathBuf>,
     /// Output JSON.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -411,4 +428,49 @@ pub enum EvalCommand {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// Export formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ExportFormat {
+    /// Burn's burnpack (.bpk).
+    Burnpack,
+    /// safetensors.
+    Safetensors,
+}
+
+/// Which part to export.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ExportPart {
+    /// Every network in the checkpoint (generator, motion translator, discriminator, VGG).
+    All,
+    /// The image generator only (SLR v1 or single layer).
+    Generator,
+    /// The motion translator only.
+    Motion,
+}
+
+/// Options of `slr export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The checkpoint to convert.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum)]
+    pub to: ExportFormat,
+    /// Output file (.bpk or .safetensors).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Which networks to keep (optimiser state is always dropped).
+    #[arg(long, value_enum, default_value_t = ExportPart::All)]
+    pub part: ExportPart,
+}
+
+/// Options of `slr info`.
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// The checkpoint.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
 }

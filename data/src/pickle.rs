@@ -3,8 +3,9 @@
 //! protocols 2 to 5 (protocol 2 stores bytes as `_codecs.encode(str, 'latin1')`, protocol 5
 //! in-band uses `numeric._frombuffer` with a `BYTEARRAY8`). Only the opcodes such a stream uses
 //! (plus plain containers, so that a pickled dict or list is reported as "not an array") are
-//! implemented; anything else, and every global outside that short list, is a clear error: no
-//! code is ever executed.
+//! implemented, plus what a PyTorch checkpoint's `data.pkl` needs to be inspected ([`unpickle`]:
+//! any other object is kept as its class name, arguments and state; persistent ids are not
+//! resolved). No code is ever executed.
 
 /// An n-dimensional numeric array, converted to f32 in C (row-major) order.
 #[derive(Clone, Debug, PartialEq)]
@@ -15,24 +16,51 @@ pub struct NdArray {
     pub data: Vec<f32>,
 }
 
+/// A value of a pickle, as read without executing anything: containers, scalars, numpy
+/// arrays, and every other object as its class name with its arguments and state.
 #[derive(Clone, Debug, PartialEq)]
-enum Value {
+pub enum Value {
+    /// `None`.
     None,
+    /// A bool.
     Bool(bool),
+    /// An int (up to 64 bits).
     Int(i64),
+    /// A float.
     Float(f64),
+    /// A str.
     Str(String),
+    /// bytes / bytearray.
     Bytes(Vec<u8>),
+    /// A tuple.
     Tuple(Vec<Value>),
+    /// A list.
     List(Vec<Value>),
+    /// A dict (or `collections.OrderedDict`), in insertion order.
     Dict(Vec<(Value, Value)>),
+    /// A class or function, `module.name`.
     Global(String),
+    /// A numpy dtype.
     Dtype(Dtype),
+    /// A numpy array (`None` until its BUILD).
     Array(Option<NdArray>),
+    /// Any other object: what `REDUCE`/`NEWOBJ` would have called, with what, and the state
+    /// its `BUILD` would have set (e.g. an `argparse.Namespace` and its attribute dict).
+    Object {
+        /// `module.name` of the callable.
+        class: String,
+        /// Its arguments.
+        args: Vec<Value>,
+        /// The state of `BUILD`, if any.
+        state: Option<Box<Value>>,
+    },
+    /// A persistent id (PyTorch's tensor storages), not resolved.
+    Persistent(Box<Value>),
 }
 
+/// A numpy dtype: kind (`f`, `i`, `u`), size in bytes, byte order.
 #[derive(Clone, Debug, PartialEq)]
-struct Dtype {
+pub struct Dtype {
     kind: char,
     size: usize,
     big_endian: bool,
@@ -53,22 +81,48 @@ impl Value {
             Value::Global(_) => "a global",
             Value::Dtype(_) => "a dtype",
             Value::Array(_) => "an array",
+            Value::Object { .. } => "an object",
+            Value::Persistent(_) => "a persistent id",
+        }
+    }
+
+    /// As JSON: containers and scalars as themselves (non-finite floats, bytes, arrays and
+    /// persistent ids as null), an object with a dict state (an `argparse.Namespace`) as that
+    /// dict, other objects as `{"__class__": name}`.
+    pub fn to_json(&self) -> serde_json::Value {
+        use serde_json::Value as J;
+        match self {
+            Value::None | Value::Bytes(_) | Value::Array(_) | Value::Persistent(_) | Value::Dtype(_) => J::Null,
+            Value::Bool(b) => J::Bool(*b),
+            Value::Int(i) => J::from(*i),
+            Value::Float(f) => serde_json::Number::from_f64(*f).map(J::Number).unwrap_or(J::Null),
+            Value::Str(s) => J::String(s.clone()),
+            Value::Tuple(v) | Value::List(v) => J::Array(v.iter().map(Value::to_json).collect()),
+            Value::Dict(items) => J::Object(
+                items
+                    .iter()
+                    .map(|(k, v)| (match k { Value::Str(s) => s.clone(), other => format!("{:?}", other.to_json()) }, v.to_json()))
+                    .collect(),
+            ),
+            Value::Global(g) => serde_json::json!({ "__class__": g }),
+            Value::Object { class, state, .. } => match state.as_deref() {
+                Some(d @ Value::Dict(_)) => d.to_json(),
+                _ => serde_json::json!({ "__class__": class }),
+            },
+        }
+    }
+
+    /// The value of `key` in a dict.
+    pub fn get(&self, key: &str) -> Option<&Value> {
+        match self {
+            Value::Dict(items) => items.iter().find(|(k, _)| matches!(k, Value::Str(s) if s == key)).map(|(_, v)| v),
+            _ => None,
         }
     }
 }
 
 const RECONSTRUCT: [&str; 2] = ["numpy.core.multiarray._reconstruct", "numpy._core.multiarray._reconstruct"];
 const FROMBUFFER: [&str; 2] = ["numpy.core.numeric._frombuffer", "numpy._core.numeric._frombuffer"];
-const ALLOWED: [&str; 8] = [
-    "numpy.core.multiarray._reconstruct",
-    "numpy._core.multiarray._reconstruct",
-    "numpy.ndarray",
-    "numpy.dtype",
-    "_codecs.encode",
-    "numpy.core.numeric._frombuffer",
-    "numpy._core.numeric._frombuffer",
-    "builtins.bytearray",
-];
 
 struct Reader<'a> {
     bytes: &'a [u8],
@@ -121,7 +175,8 @@ pub fn unpickle_array(bytes: &[u8]) -> Result<NdArray, String> {
     }
 }
 
-fn unpickle(bytes: &[u8]) -> Result<Value, String> {
+/// Reads any pickle (protocols 2 to 5) into a [`Value`] tree without executing anything.
+pub fn unpickle(bytes: &[u8]) -> Result<Value, String> {
     let mut r = Reader { bytes, pos: 0 };
     let mut stack: Vec<Value> = Vec::new();
     let mut marks: Vec<usize> = Vec::new();
@@ -283,6 +338,16 @@ fn unpickle(bytes: &[u8]) -> Result<Value, String> {
                 let f = pop(&mut stack)?;
                 stack.push(reduce(f, args)?);
             }
+            0x81 => {
+                let args = pop(&mut stack)?;
+                let cls = pop(&mut stack)?;
+                stack.push(reduce(cls, args)?);
+            }
+            b'Q' => {
+                let pid = pop(&mut stack)?;
+                stack.push(Value::Persistent(Box::new(pid)));
+            }
+            b'\x8f' => stack.push(Value::List(Vec::new())),
             b'b' => {
                 let state = pop(&mut stack)?;
                 let obj = pop(&mut stack)?;
@@ -294,16 +359,15 @@ fn unpickle(bytes: &[u8]) -> Result<Value, String> {
 }
 
 fn global(module: &str, name: &str) -> Result<Value, String> {
-    let full = format!("{module}.{name}");
-    if ALLOWED.contains(&full.as_str()) {
-        Ok(Value::Global(full))
-    } else {
-        Err(format!("the pickle refers to '{full}', which is not part of a numpy array"))
-    }
+    Ok(Value::Global(format!("{module}.{name}")))
 }
 
 fn reduce(f: Value, args: Value) -> Result<Value, String> {
-    let Value::Global(name) = f else { return Err("REDUCE on a non-callable".into()) };
+    let name = match f {
+        Value::Global(name) => name,
+        Value::Object { class, .. } => format!("{class}(...)"),
+        other => return Err(format!("REDUCE on {}", other.describe())),
+    };
     let Value::Tuple(args) = args else { return Err("REDUCE arguments are not a tuple".into()) };
     match name.as_str() {
         n if RECONSTRUCT.contains(&n) => Ok(Value::Array(None)),
@@ -329,12 +393,20 @@ fn reduce(f: Value, args: Value) -> Result<Value, String> {
             }
             _ => Err("unsupported _frombuffer call".into()),
         },
-        other => Err(format!("'{other}' cannot be called here")),
+        "collections.OrderedDict" if args.is_empty() => Ok(Value::Dict(Vec::new())),
+        _ => Ok(Value::Object { class: name, args, state: None }),
     }
 }
 
 fn build(obj: Value, state: Value) -> Result<Value, String> {
-    let Value::Tuple(s) = state else { return Err("BUILD state is not a tuple".into()) };
+    let s = match (state, &obj) {
+        (Value::Tuple(s), _) => s,
+        (other, Value::Object { class, args, .. }) => {
+            return Ok(Value::Object { class: class.clone(), args: args.clone(), state: Some(Box::new(other)) });
+        }
+        (Value::Dict(_), Value::Dict(_)) => return Ok(obj),
+        _ => return Err("BUILD state is not a tuple".into()),
+    };
     match obj {
         Value::Dtype(mut dt) => {
             if let Some(Value::Str(order)) = s.get(1) {
@@ -355,6 +427,7 @@ fn build(obj: Value, state: Value) -> Result<Value, String> {
             [_, _, _, _, other] => Err(format!("the array data is {}, not raw bytes (object arrays are not supported)", other.describe())),
             _ => Err("unexpected ndarray state".into()),
         },
+        Value::Object { class, args, .. } => Ok(Value::Object { class, args, state: Some(Box::new(Value::Tuple(s))) }),
         other => Err(format!("BUILD on {}", other.describe())),
     }
 }

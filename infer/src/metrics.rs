@@ -89,6 +89,34 @@ impl MetricNet {
         Ok(Self { lpips: LpipsAlex::load(&ckpt, device)? })
     }
 
+    /// Loads LPIPS from the files a PyTorch user has: torchvision's ImageNet AlexNet
+    /// (`alexnet-owt-7be5be79.pth`, keys `features.{0,3,6,8,10}.*`) and the LPIPS v0.1 heads
+    /// (`lpips/weights/v0.1/alex.pth`, keys `lin{0..4}.model.1.weight`). The input scaling
+    /// constants are LPIPS's fixed `ScalingLayer` values.
+    pub fn load_official(alexnet: &Path, heads: &Path, device: &Device) -> Result<Self> {
+        let backbone = Checkpoint::open(alexnet)?;
+        let lin = Checkpoint::open(heads)?;
+        let mut tensors = std::collections::BTreeMap::new();
+        for (k, t) in backbone.tensors() {
+            if k.starts_with("features.") {
+                tensors.insert(k.clone(), t.clone());
+            }
+        }
+        for i in 0..5 {
+            let key = format!("lin{i}.model.1.weight");
+            let t = lin.tensors().get(&key).or_else(|| lin.tensors().get(&format!("lin{i}.weight"))).ok_or_else(|| {
+                model::Error::MissingKey { path: heads.to_path_buf(), key: key.clone() }
+            })?;
+            tensors.insert(format!("lin{i}.weight"), t.clone());
+        }
+        let shift = model::RawTensor { shape: vec![3], data: vec![-0.030, -0.088, -0.188] };
+        let scale = model::RawTensor { shape: vec![3], data: vec![0.458, 0.448, 0.450] };
+        tensors.insert("scaling.shift".into(), shift);
+        tensors.insert("scaling.scale".into(), scale);
+        let merged = Checkpoint::from_tensors(alexnet, tensors, None);
+        Ok(Self { lpips: LpipsAlex::load(&merged, device)? })
+    }
+
     /// LPIPS (standard convention) of each pair of `[batch, 3, H, W]` images in [0, 1].
     pub fn lpips(&self, pred: Tensor<4>, gt: Tensor<4>) -> Vec<f32> {
         tensor_to_vec(self.lpips.forward(pred * 2.0 - 1.0, gt * 2.0 - 1.0))

@@ -30,3 +30,24 @@ fn metrics_match_the_reference_values() {
         assert!((m.ssim - want("ssim_slrsfs_numpy")).abs() <= 1e-4, "{b} ssim {}", m.ssim);
     }
 }
+
+#[test]
+fn the_official_alexnet_and_lpips_heads_give_the_same_values() {
+    let Some(weights) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") else { return };
+    let device = burn::prelude::Device::flex();
+    // The same tensors under the names of torchvision's alexnet .pth and LPIPS's alex.pth.
+    let ours = model::Checkpoint::open(&weights).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (backbone, heads) = (tmp.path().join("alexnet.safetensors"), tmp.path().join("alex.safetensors"));
+    ours.save_safetensors(&backbone, |k| k.starts_with("features."), &[]).unwrap();
+    let mut lin = std::collections::BTreeMap::new();
+    for i in 0..5 {
+        lin.insert(format!("lin{i}.model.1.weight"), ours.tensors()[&format!("lin{i}.weight")].clone());
+    }
+    model::Checkpoint::from_tensors(&heads, lin, None).save_safetensors(&heads, |_| true, &[]).unwrap();
+    let a = infer::MetricNet::load(&weights, &device).unwrap();
+    let b = infer::MetricNet::load_official(&backbone, &heads, &device).unwrap();
+    let x = burn::prelude::Tensor::<4>::random([1, 3, 64, 64], burn::tensor::Distribution::Uniform(0.0, 1.0), &device);
+    let y = burn::prelude::Tensor::<4>::random([1, 3, 64, 64], burn::tensor::Distribution::Uniform(0.0, 1.0), &device);
+    assert_eq!(a.evaluate(x.clone(), y.clone()), b.evaluate(x, y));
+}

@@ -27,6 +27,7 @@ pub struct Checkpoint {
     path: PathBuf,
     tensors: BTreeMap<String, RawTensor>,
     used: RefCell<BTreeSet<String>>,
+    options: Option<serde_json::Value>,
 }
 
 const PREFIX: &str = "model.module.";
@@ -41,6 +42,9 @@ impl Checkpoint {
         }
         if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("safetensors")) {
             return Self::open_safetensors(path);
+        }
+        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("bpk")) {
+            return Self::open_burnpack(path);
         }
         let reader = PytorchReader::with_top_level_key(path, "state_dict")
             .or_else(|_| PytorchReader::new(path))
@@ -62,7 +66,28 @@ impl Checkpoint {
         if tensors.is_empty() {
             return Err(bad("the checkpoint holds no tensors".into()));
         }
-        Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()) })
+        let options = read_pth_options(path);
+        Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options })
+    }
+
+    fn open_burnpack(path: &Path) -> Result<Self> {
+        let bad = |reason: String| Error::Checkpoint { path: path.to_path_buf(), reason };
+        let reader = burn_pack::Reader::from_file(path).map_err(|e| bad(format!("not a burnpack file: {e}")))?;
+        let options = reader.metadata().get("opts").and_then(|o| serde_json::from_str(o).ok());
+        let mut tensors = BTreeMap::new();
+        for t in reader.into_tensors().map_err(|e| bad(e.to_string()))? {
+            let (name, dtype, shape) = (t.name.clone(), t.dtype, t.shape.as_slice().to_vec());
+            if dtype != burn_pack::DType::F32 {
+                return Err(bad(format!("tensor '{name}' has unsupported type {dtype:?}")));
+            }
+            let bytes = t.into_bytes().map_err(|e| bad(e.to_string()))?;
+            let data = bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            tensors.insert(name, RawTensor { shape, data });
+        }
+        if tensors.is_empty() {
+            return Err(bad("the file holds no tensors".into()));
+        }
+        Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options })
     }
 
     fn open_safetensors(path: &Path) -> Result<Self> {
@@ -86,12 +111,88 @@ impl Checkpoint {
         if tensors.is_empty() {
             return Err(bad("the file holds no tensors".into()));
         }
-        Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()) })
+        let options = st_metadata(&bytes).and_then(|m| m.get("opts").and_then(|o| serde_json::from_str(o).ok()));
+        Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options })
     }
 
     /// The file it came from.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// A checkpoint from tensors in memory (keys without `model.module.`).
+    pub fn from_tensors(path: &Path, tensors: BTreeMap<String, RawTensor>, options: Option<serde_json::Value>) -> Self {
+        Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options }
+    }
+
+    /// The options stored with the weights: the official `opts` (an `argparse.Namespace`,
+    /// read from the pickle without executing it) or our safetensors metadata `opts`.
+    pub fn options(&self) -> Option<&serde_json::Value> {
+        self.options.as_ref()
+    }
+
+    /// An integer option.
+    pub fn option_usize(&self, key: &str) -> Option<usize> {
+        self.options.as_ref()?.get(key)?.as_u64().map(|v| v as usize)
+    }
+
+    /// The tensors, by key.
+    pub fn tensors(&self) -> &BTreeMap<String, RawTensor> {
+        &self.tensors
+    }
+
+    /// Writes the tensors whose key satisfies `keep` as a Burn `.bpk` (burnpack: f32, keys as
+    /// here), with the options and `extra` entries in the metadata; written atomically.
+    pub fn save_burnpack(&self, out: &Path, keep: impl Fn(&str) -> bool, extra: &[(&str, String)]) -> Result<usize> {
+        let bad = |reason: String| Error::Checkpoint { path: out.to_path_buf(), reason };
+        let tensors: Vec<burn_pack::Tensor> = self
+            .tensors
+            .iter()
+            .filter(|(k, _)| keep(k))
+            .map(|(k, t)| {
+                let bytes = burn_pack::Bytes::from_bytes_vec(t.data.iter().flat_map(|v| v.to_le_bytes()).collect());
+                burn_pack::Tensor::new(k.clone(), burn_pack::DType::F32, burn_pack::Shape::from(t.shape.clone()), None, bytes)
+            })
+            .collect();
+        if tensors.is_empty() {
+            return Err(bad("nothing to export (no tensor of that part)".into()));
+        }
+        let n = tensors.len();
+        let mut w = burn_pack::Writer::new(tensors).auto_extension(false).overwrite(true);
+        for (k, v) in extra {
+            w = w.with_metadata(k, v);
+        }
+        if let Some(o) = &self.options {
+            w = w.with_metadata("opts", &o.to_string());
+        }
+        w.write_to_file(out).map_err(|e| bad(e.to_string()))?;
+        Ok(n)
+    }
+
+    /// Writes the tensors whose key satisfies `keep` as `.safetensors` (f32, keys as here),
+    /// with the options and `extra` entries in the metadata; written atomically.
+    pub fn save_safetensors(&self, out: &Path, keep: impl Fn(&str) -> bool, extra: &[(&str, String)]) -> Result<usize> {
+        let bad = |reason: String| Error::Checkpoint { path: out.to_path_buf(), reason };
+        let selected: Vec<(&String, &RawTensor)> = self.tensors.iter().filter(|(k, _)| keep(k)).collect();
+        if selected.is_empty() {
+            return Err(bad("nothing to export (no tensor of that part)".into()));
+        }
+        let bytes: Vec<(String, Vec<u8>, Vec<usize>)> =
+            selected.iter().map(|(k, t)| ((*k).clone(), t.data.iter().flat_map(|v| v.to_le_bytes()).collect(), t.shape.clone())).collect();
+        let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = bytes
+            .iter()
+            .map(|(k, b, shape)| Ok((k.clone(), safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), b).map_err(|e| bad(e.to_string()))?)))
+            .collect::<Result<_>>()?;
+        let mut meta: std::collections::HashMap<String, String> = extra.iter().map(|(k, v)| (k.to_string(), v.clone())).collect();
+        if let Some(o) = &self.options {
+            meta.insert("opts".into(), o.to_string());
+        }
+        let data = safetensors::serialize(views, Some(meta)).map_err(|e| bad(e.to_string()))?;
+        let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let tmp = dir.join(format!(".{}.tmp{}", out.file_name().map(|n| n.to_string_lossy()).unwrap_or_default(), std::process::id()));
+        std::fs::write(&tmp, &data).map_err(|e| bad(e.to_string()))?;
+        std::fs::rename(&tmp, out).map_err(|e| bad(e.to_string()))?;
+        Ok(selected.len())
     }
 
     /// Whether `key` exists.
@@ -128,4 +229,24 @@ impl Checkpoint {
         let used = self.used.borrow();
         self.tensors.keys().filter(|k| k.starts_with(prefix) && !used.contains(*k)).cloned().collect()
     }
+}
+
+/// The metadata of a safetensors file.
+fn st_metadata(bytes: &[u8]) -> Option<std::collections::HashMap<String, String>> {
+    let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).ok()?;
+    meta.metadata().clone()
+}
+
+/// The `opts` of an official checkpoint: the zip's `data.pkl`, unpickled without executing
+/// anything (`argparse.Namespace` -> its attribute dict). `None` when absent or unreadable.
+fn read_pth_options(path: &Path) -> Option<serde_json::Value> {
+    let file = std::fs::File::open(path).ok()?;
+    let mut zip = zip::ZipArchive::new(file).ok()?;
+    let name = zip.file_names().filter_map(|n| n.ok()).find(|n| n.ends_with("/data.pkl") || n == "data.pkl")?.to_string();
+    let mut entry = zip.by_name(&name).ok()?;
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(&mut entry, &mut bytes).ok()?;
+    let root = data::pickle::unpickle(&bytes).ok()?;
+    let opts = root.get("opts")?.to_json();
+    opts.is_object().then_some(opts)
 }

@@ -24,7 +24,7 @@ mod tensor_io;
 pub use checkpoint::{Checkpoint, RawTensor};
 pub use encoder::{FluidEncoder, FluidEncoding};
 pub use error::{Error, Result};
-pub use generator::{Generator, GeneratorKind};
+pub use generator::{Generator, GeneratorKind, check_options};
 pub use lpips::LpipsAlex;
 pub use motion::MotionTranslator;
 pub use nets::{AlphaEncoder, BackgroundNet, PConvDecoder};

@@ -14,6 +14,10 @@ pub struct SingleLayer {
     pub encoder: FluidEncoder,
     /// Decoder (`projector`).
     pub projector: PConvDecoder,
+    /// Clamp `Z - max(Z)` to [-20, 20] (the official default; off when the checkpoint's options
+    /// contain `no_clamp_Z`, as the official `"no_clamp_Z" in opt` test does).
+    #[module(skip)]
+    pub clamp_z: bool,
 }
 
 /// The per-video part of the single-layer model.
@@ -21,14 +25,15 @@ pub struct SingleLayer {
 pub struct SingleLayerState {
     /// Fluid features F, `[B, 64, H, W]`.
     pub features: Tensor<4>,
-    /// `Z' = clamp(Z - max(Z), -20, 20)`, `[B, 1, H, W]` (the baseline keeps the training clamp).
+    /// `Z' = clamp(Z - max(Z), -20, 20)` (see [`SingleLayer::clamp_z`]), `[B, 1, H, W]`.
     pub z: Tensor<4>,
 }
 
 impl SingleLayer {
     /// Loads `encoder.*` and `projector.*`.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        Ok(Self { encoder: FluidEncoder::load(ckpt, device)?, projector: PConvDecoder::load_fluid_decoder(ckpt, device)? })
+        let clamp_z = !ckpt.options().is_some_and(|o| o.get("no_clamp_Z").is_some());
+        Ok(Self { encoder: FluidEncoder::load(ckpt, device)?, projector: PConvDecoder::load_fluid_decoder(ckpt, device)?, clamp_z })
     }
 
     /// The per-video part: features and Z'.
@@ -37,7 +42,8 @@ impl SingleLayer {
     /// `[B, 3, H, W]` (I0 in [-1, 1], H and W divisible by 4)
     pub fn encode(&self, image: Tensor<4>) -> Result<SingleLayerState> {
         let enc = self.encoder.forward(image)?;
-        let z = (enc.z.clone() - enc.z.max().reshape([1, 1, 1, 1])).clamp(-20.0, 20.0);
+        let z = enc.z.clone() - enc.z.max().reshape([1, 1, 1, 1]);
+        let z = if self.clamp_z { z.clamp(-20.0, 20.0) } else { z };
         Ok(SingleLayerState { features: enc.features, z })
     }
 

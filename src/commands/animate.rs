@@ -43,13 +43,19 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
     }
     let device = Device::flex();
     let still = Still::load(&args.image)?;
+    let mut size = args.size;
     let renderer = match (args.renderer, &args.checkpoint) {
         (Some(RendererArg::Pixel), Some(_)) => anyhow::bail!("--renderer pixel and --checkpoint exclude each other"),
         (Some(RendererArg::Network), None) => anyhow::bail!("--renderer network needs --checkpoint"),
-        (_, Some(c)) => Renderer::Network(model::Generator::load(&model::Checkpoint::open(c)?, &device)?),
+        (_, Some(c)) => {
+            let ckpt = model::Checkpoint::open(c)?;
+            // The working size the checkpoint was trained at, unless --size says otherwise.
+            size = size.or(ckpt.option_usize("W"));
+            Renderer::Network(model::Generator::load(&ckpt, &device)?)
+        }
         (_, None) => Renderer::Pixel,
     };
-    let work = match (&renderer, args.size) {
+    let work = match (&renderer, size) {
         (Renderer::Network(_), s) => Some(s.unwrap_or(infer::DEFAULT_NETWORK_SIZE)),
         (Renderer::Pixel, s) => s,
     };
@@ -78,7 +84,7 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
             let inputs = hint_motion::load_inputs(&args.image, photo, mask_path, Some(hints), None, &args.sim)?;
             let out = hint_motion::build(&inputs, &args.sim, None)?;
             let fluid = out.region.fluid().clone();
-            let motion = match hint_motion::translate(&args.translator, &still, &fluid, &out.motion, work, &device)? {
+            let motion = match hint_motion::translate(&args.translator, &still, &fluid, &out.motion, work.or(Some(256)), &device)? {
                 Some(refined) => refined,
                 None => out.motion,
             };
@@ -86,7 +92,7 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
         }
         (None, None) => unreachable!("clap requires --flow or --hints"),
     };
-    let opts = AnimateOptions { size: args.size, frames: args.frames, speed: args.speed, layers: args.layers };
+    let opts = AnimateOptions { size, frames: args.frames, speed: args.speed, layers: args.layers };
     let job = Job { still, motion, mask, renderer, opts };
     let written = write_animation(&job, &[Output { path: args.out.clone(), format, gif_width: None }], args.fps, &device)?;
     println!("wrote {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));

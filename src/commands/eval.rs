@@ -8,7 +8,7 @@ use data::{Dataset, DatasetKind, Frames, Split};
 use infer::{AnimateOptions, EvalReport, MetricNet, Renderer, SceneOptions, Still};
 
 use crate::cli::{EvalArgs, EvalCommand, EvalDatasetArg};
-use crate::commands::metrics::lpips_weights;
+use crate::commands::metrics::metric_net;
 use crate::commands::motion::check_output;
 use crate::progress;
 
@@ -43,7 +43,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         anyhow::bail!("--frames must be at least 1");
     }
     let device = Device::flex();
-    let net = MetricNet::load(&lpips_weights(&args.lpips_weights)?, &device)?;
+    let net = metric_net(&args.lpips_weights, &args.alexnet, &args.lpips_heads, &device)?;
     if let Some(pred) = &args.pred {
         return sequence(args, pred, &net, &device);
     }

@@ -20,10 +20,18 @@ pub fn lpips_weights(flag: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
         .map_err(|e| anyhow::anyhow!("LPIPS weights: {e}; name them with --lpips-weights"))
 }
 
+/// The metric network from the flags: the official AlexNet + heads pair, or one weights file.
+pub fn metric_net(weights: &Option<PathBuf>, alexnet: &Option<PathBuf>, heads: &Option<PathBuf>, device: &Device) -> anyhow::Result<MetricNet> {
+    Ok(match (alexnet, heads) {
+        (Some(a), Some(h)) => MetricNet::load_official(a, h, device)?,
+        _ => MetricNet::load(&lpips_weights(weights)?, device)?,
+    })
+}
+
 /// Loads the network, computes the metrics and prints them.
 pub fn run(args: &MetricsArgs) -> anyhow::Result<ExitCode> {
     let device = Device::flex();
-    let net = MetricNet::load(&lpips_weights(&args.lpips_weights)?, &device)?;
+    let net = metric_net(&args.lpips_weights, &args.alexnet, &args.lpips_heads, &device)?;
     let m = net.evaluate_files(&args.pred, &args.gt, &device)?;
     if args.json {
         println!("{}", serde_json::to_string(&m)?);

@@ -1,6 +1,7 @@
 //! One handler per subcommand: convert the parsed options, call the library, report.
 
 mod animate;
+mod checkpoint;
 mod demo;
 mod eval;
 mod hint_motion;
@@ -22,5 +23,7 @@ pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Prepare(args) => prepare::run(&args),
         Command::Synth(args) => prepare::synth(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Export(args) => checkpoint::export(&args),
+        Command::Info(args) => checkpoint::info(&args),
     }
 }
