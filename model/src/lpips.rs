@@ -4,8 +4,7 @@
 use burn::module::Param;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use burn::tensor::module::max_pool2d;
-use burn::tensor::ops::MaxPoolOptions;
+use burn::tensor::s;
 
 use crate::layers::Conv2dFolded;
 use crate::{Checkpoint, Result, tensor_from_vec};
@@ -53,8 +52,8 @@ impl LpipsAlex {
     }
 
     /// The five ReLU outputs of AlexNet for scaled inputs.
-    fn taps(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
-        let pool = |t: Tensor<4>| max_pool2d(t, MaxPoolOptions::new([3, 3]).with_stride([2, 2]));
+    pub fn taps(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
+        let pool = max_pool_3x3_s2;
         let mut x = (x - self.shift.val()) / self.scale.val();
         let mut taps = Vec::with_capacity(5);
         for (i, conv) in self.features.iter().enumerate() {
@@ -79,11 +78,51 @@ impl LpipsAlex {
             t / (norm + 1e-10)
         };
         let mut total = Tensor::<1>::zeros([batch], &a.device());
-        for ((fa, fb), lin) in self.taps(a).into_iter().zip(self.taps(b)).zip(&self.lin) {
+        // Both images through the backbone as one batch: one convolution call per layer.
+        for (f, lin) in self.taps(Tensor::cat(vec![a, b], 0)).into_iter().zip(&self.lin) {
+            let (fa, fb) = (f.clone().narrow(0, 0, batch), f.narrow(0, batch, batch));
             let d = (unit(fa) - unit(fb)).powi_scalar(2) * lin.val();
             let [_, _, h, w] = d.dims();
             total = total + d.sum_dim(1).reshape([batch, h * w]).mean_dim(1).reshape([batch]);
         }
         total
+    }
+}
+
+/// `MaxPool2d(3, stride 2, no padding)` as the maximum of nine strided views (the same values
+/// as `max_pool2d`, a third of its time on flex).
+fn max_pool_3x3_s2(x: Tensor<4>) -> Tensor<4> {
+    let [_, _, h, w] = x.dims();
+    let (oh, ow) = ((h - 3) / 2 + 1, (w - 3) / 2 + 1);
+    let mut out: Option<Tensor<4>> = None;
+    for dy in 0..3 {
+        for dx in 0..3 {
+            let v = x.clone().slice(s![.., .., dy..dy + 2 * oh - 1;2, dx..dx + 2 * ow - 1;2]);
+            out = Some(match out {
+                Some(m) => m.max_pair(v),
+                None => v,
+            });
+        }
+    }
+    out.expect("nine views")
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::prelude::*;
+    use burn::tensor::module::max_pool2d;
+    use burn::tensor::ops::MaxPoolOptions;
+
+    #[test]
+    fn strided_max_pool_equals_burns() {
+        let device = Device::flex();
+        for (h, w) in [(95, 127), (47, 63), (8, 9)] {
+            let x = Tensor::<4>::random([2, 3, h, w], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+            let a = super::max_pool_3x3_s2(x.clone());
+            let b = max_pool2d(x, MaxPoolOptions::new([3, 3]).with_stride([2, 2]));
+            assert_eq!(a.dims(), b.dims());
+            let d: f32 = (a - b).abs().max().into_scalar();
+            assert_eq!(d, 0.0);
+        }
     }
 }

@@ -32,7 +32,7 @@ pub struct SingleLayerState {
 impl SingleLayer {
     /// Loads `encoder.*` and `projector.*`.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        let clamp_z = !ckpt.options().is_some_and(|o| o.get("no_clamp_Z").is_some());
+        let clamp_z = ckpt.options().is_none_or(|o| o.get("no_clamp_Z").is_none());
         Ok(Self { encoder: FluidEncoder::load(ckpt, device)?, projector: PConvDecoder::load_fluid_decoder(ckpt, device)?, clamp_z })
     }
 
