@@ -6,7 +6,7 @@ use std::path::Path;
 
 use sim::MotionField;
 
-use crate::pickle::unpickle_array;
+use sim::pickle::unpickle_array;
 use crate::{Error, Result};
 
 /// Reads a `_motion.pth`: LZ4 frame (linked or independent blocks, with or without content

@@ -246,7 +246,7 @@ fn read_pth_options(path: &Path) -> Option<serde_json::Value> {
     let mut entry = zip.by_name(&name).ok()?;
     let mut bytes = Vec::new();
     std::io::Read::read_to_end(&mut entry, &mut bytes).ok()?;
-    let root = data::pickle::unpickle(&bytes).ok()?;
+    let root = sim::pickle::unpickle(&bytes).ok()?;
     let opts = root.get("opts")?.to_json();
     opts.is_object().then_some(opts)
 }

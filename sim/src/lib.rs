@@ -6,7 +6,8 @@
 //! - [`simulate_2d`]: the 2D grid fluid simulation on the image plane (PIC/FLIP, MAC grid);
 //! - [`surface`]: the 2.5D surface-only fluid simulation (SFS) of the paper's appendix, on a mesh
 //!   built from depth, with obstacles as solid boundaries;
-//! - flow files (`.flo`, `.npy`) and flow pictures (Middlebury colour wheel, arrows).
+//! - flow files (`.flo`, `.npy`), flow pictures (Middlebury colour wheel, arrows), and a
+//!   [`pickle`] reader that never executes code (numpy arrays, PyTorch checkpoint metadata).
 #![warn(missing_docs)]
 
 mod camera;
@@ -21,6 +22,7 @@ pub mod image_io;
 mod mask;
 pub mod npy;
 mod options;
+pub mod pickle;
 mod pipeline;
 mod region;
 pub mod resample;
