@@ -51,6 +51,9 @@ pub enum Command {
     Export(ExportArgs),
     /// Print what a checkpoint holds: architecture, working size, parts, parameter counts.
     Info(InfoArgs),
+    /// Open the interactive editor in the browser: paint the water, drag motion hints, drop
+    /// obstacles, preview the motion and the loop, export everything (local web server).
+    Edit(EditArgs),
 }
 
 /// Options of `slr metrics`.
@@ -473,4 +476,24 @@ pub struct InfoArgs {
     /// The checkpoint.
     #[arg(long)]
     pub checkpoint: PathBuf,
+}
+
+/// Options of `slr edit`.
+#[derive(Debug, Args)]
+pub struct EditArgs {
+    /// The photo (PNG or JPEG).
+    #[arg(long)]
+    pub image: PathBuf,
+    /// Where exports go.
+    #[arg(long, default_value = ".")]
+    pub out: PathBuf,
+    /// Port (0: any free port).
+    #[arg(long, default_value_t = 8765)]
+    pub port: u16,
+    /// Address to bind (the default serves this machine only).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: std::net::IpAddr,
+    /// An SLR checkpoint for previews and exports (else the pixel renderer).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
 }

@@ -11,6 +11,7 @@ mod metrics;
 mod output;
 pub mod pixel;
 mod refine;
+mod render;
 mod still;
 
 pub use animate::{AnimateOptions, DEFAULT_NETWORK_SIZE, Frame, Layers, Renderer, animate};
@@ -19,4 +20,5 @@ pub use eval::{EvalReport, RegionMetrics, SceneOptions, SequenceEvaluator, Video
 pub use metrics::{MetricNet, Metrics, image_tensor, load_image, psnr, ssim};
 pub use output::{Format, FrameWriter, planar_to_image};
 pub use refine::refine_motion;
+pub use render::{AnimationJob, OutputSpec, write_animation};
 pub use still::Still;

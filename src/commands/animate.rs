@@ -4,26 +4,13 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use burn::prelude::*;
-use infer::{AnimateOptions, Format, FrameWriter, Renderer, Still};
+use infer::{AnimateOptions, Format, Renderer, Still};
+pub use infer::{AnimationJob as Job, OutputSpec as Output};
 use sim::{Mask, MotionField};
 
 use crate::cli::{AnimateArgs, FormatArg, RendererArg};
 use crate::commands::{hint_motion, motion::check_folder};
 use crate::progress;
-
-/// What to animate, resolved from the options.
-pub struct Job {
-    /// The photo.
-    pub still: Still,
-    /// Its motion (pixels per frame at its own size).
-    pub motion: MotionField,
-    /// The fluid (for the pixel renderer), at the photo's size.
-    pub mask: Option<Mask>,
-    /// The renderer.
-    pub renderer: Renderer,
-    /// Animation options.
-    pub opts: AnimateOptions,
-}
 
 /// Runs `slr animate`.
 pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
@@ -123,70 +110,12 @@ fn load_mask(path: &Path, still: &Still) -> anyhow::Result<Mask> {
     Ok(m)
 }
 
-/// `<stem>_<what>.<ext>` next to `out` (`<name>_<what>` for PNG folders).
-fn layer_path(out: &Path, what: &str, format: Format) -> PathBuf {
-    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let name = match format {
-        Format::Png => format!("{}_{what}", out.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
-        f => format!("{stem}_{what}.{}", f.extension()),
-    };
-    out.with_file_name(name)
-}
-
-/// One output of an animation: a path, its format and, for GIF, an optional width.
-pub struct Output {
-    /// Where.
-    pub path: PathBuf,
-    /// As what.
-    pub format: Format,
-    /// GIF frames scaled to this width.
-    pub gif_width: Option<u32>,
-}
-
-/// Renders every frame of `job` once into every output (and its layers), with a progress bar;
-/// returns the paths written.
+/// Renders `job` into `outputs` with a progress bar (see [`infer::write_animation`]).
 pub fn write_animation(job: &Job, outputs: &[Output], fps: f64, device: &Device) -> anyhow::Result<Vec<PathBuf>> {
-    let n = job.opts.frames;
-    let (w, h) = (job.still.width, job.still.height);
-    let mut writers = Vec::new();
-    for o in outputs {
-        let mut main = FrameWriter::create(&o.path, o.format, w, h, 3, n, fps)?;
-        if let Some(gw) = o.gif_width {
-            main = main.gif_width(gw);
-        }
-        let layers = if job.opts.layers {
-            Some([
-                FrameWriter::create(&layer_path(&o.path, "background", o.format), o.format, w, h, 3, n, fps)?,
-                FrameWriter::create(&layer_path(&o.path, "fluid", o.format), o.format, w, h, 3, n, fps)?,
-                FrameWriter::create(&layer_path(&o.path, "alpha", o.format), o.format, w, h, 1, n, fps)?,
-            ])
-        } else {
-            None
-        };
-        writers.push((main, layers));
-    }
-    let bar = progress::bar(n as u64, "rendering");
+    let bar = progress::bar(job.opts.frames as u64, "rendering");
     let started = std::time::Instant::now();
-    infer::animate(&job.renderer, &job.still, &job.motion, job.mask.as_ref(), &job.opts, 0..n, device, |frame| {
-        for (main, layers) in writers.iter_mut() {
-            main.write(&frame.image)?;
-            if let (Some(ws), Some(l)) = (layers.as_mut(), frame.layers.as_ref()) {
-                ws[0].write(&l.background)?;
-                ws[1].write(&l.fluid)?;
-                ws[2].write(&l.alpha)?;
-            }
-        }
-        bar.inc(1);
-        Ok(())
-    })?;
+    let written = infer::write_animation(job, outputs, fps, device, |_| bar.inc(1))?;
     bar.finish_and_clear();
-    tracing::info!(seconds_per_frame = started.elapsed().as_secs_f64() / n as f64, "rendered");
-    let mut written = Vec::new();
-    for (main, layers) in writers {
-        written.push(main.finish()?);
-        for w in layers.into_iter().flatten() {
-            written.push(w.finish()?);
-        }
-    }
+    tracing::info!(seconds_per_frame = started.elapsed().as_secs_f64() / job.opts.frames as f64, "rendered");
     Ok(written)
 }

@@ -3,6 +3,7 @@
 mod animate;
 mod checkpoint;
 mod demo;
+mod edit;
 mod eval;
 mod hint_motion;
 mod metrics;
@@ -25,5 +26,6 @@ pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Eval(args) => eval::run(&args),
         Command::Export(args) => checkpoint::export(&args),
         Command::Info(args) => checkpoint::info(&args),
+        Command::Edit(args) => edit::run(&args),
     }
 }

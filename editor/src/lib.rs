@@ -1,0 +1,132 @@
+//! `slr edit`: a local web editor. An HTTP server (axum, bound to 127.0.0.1 by default) serves
+//! one page, embedded in the binary, where a user paints the fluid mask, drags motion hints,
+//! places obstacles, previews the motion and a low-resolution loop, and exports the mask, hints,
+//! obstacles, motion and the full-resolution video, all through the same code as `slr motion`
+//! and `slr animate` (`sim::build_motion`, `infer::animate`, `infer::write_animation`).
+//!
+//! The JSON API under `/api/`: `GET info`, `GET photo`, `POST motion`, `POST preview` (a job),
+//! `POST export` (a job), `GET jobs/{id}`, `GET jobs/{id}/frames/{k}`. Bad requests get HTTP 400
+//! with `{"error": "..."}`; long work runs on its own thread and is polled.
+#![warn(missing_docs)]
+
+mod api;
+mod jobs;
+mod scene;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+pub use api::{ApiError, router};
+pub use jobs::{Job, JobState, Jobs};
+pub use scene::{CheckedScene, Obstacle, Scene, SimChoice};
+
+/// Largest request body accepted (a PNG mask of a large photo fits many times over).
+pub const BODY_LIMIT: usize = 32 << 20;
+
+/// What the server works on.
+pub struct EditorConfig {
+    /// The photo.
+    pub image: PathBuf,
+    /// Where exports go.
+    pub out_dir: PathBuf,
+    /// An SLR checkpoint for previews and exports (else the pixel renderer).
+    pub checkpoint: Option<PathBuf>,
+    /// Address to listen on (port 0: any free port).
+    pub addr: SocketAddr,
+}
+
+/// The server's shared state.
+pub struct AppState {
+    /// The photo.
+    pub photo: image::RgbImage,
+    /// The photo as PNG bytes (for the page).
+    pub photo_png: Vec<u8>,
+    /// The photo's file name.
+    pub name: String,
+    /// Where exports go (canonical).
+    pub out_dir: PathBuf,
+    /// Checkpoint for the network renderer.
+    pub checkpoint: Option<PathBuf>,
+    /// Running and finished jobs.
+    pub jobs: Jobs,
+}
+
+/// Errors starting the editor.
+#[derive(Debug, thiserror::Error)]
+pub enum EditorError {
+    /// The photo cannot be read.
+    #[error(transparent)]
+    Photo(#[from] sim::Error),
+    /// Anything about files and sockets.
+    #[error("{0}")]
+    Io(String),
+}
+
+/// Loads the photo and prepares the state.
+pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
+    let photo = sim::image_io::open_rgb(&config.image)?;
+    let mut photo_png = Vec::new();
+    photo
+        .write_to(&mut std::io::Cursor::new(&mut photo_png), image::ImageFormat::Png)
+        .map_err(|e| EditorError::Io(format!("{}: {e}", config.image.display())))?;
+    std::fs::create_dir_all(&config.out_dir).map_err(|e| EditorError::Io(format!("{}: {e}", config.out_dir.display())))?;
+    let out_dir = config.out_dir.canonicalize().map_err(|e| EditorError::Io(format!("{}: {e}", config.out_dir.display())))?;
+    if let Some(c) = &config.checkpoint
+        && !c.is_file()
+    {
+        return Err(EditorError::Io(format!("{}: no such checkpoint", c.display())));
+    }
+    let name = config.image.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    Ok(Arc::new(AppState { photo, photo_png, name, out_dir, checkpoint: config.checkpoint.clone(), jobs: Jobs::default() }))
+}
+
+/// A running server.
+pub struct Server {
+    /// The address it listens on.
+    pub addr: SocketAddr,
+    handle: tokio::task::JoinHandle<()>,
+    runtime: Option<tokio::runtime::Runtime>,
+}
+
+impl Server {
+    /// Starts the server on its own runtime (returns once it listens).
+    pub fn start(config: &EditorConfig) -> Result<Self, EditorError> {
+        let state = state(config)?;
+        let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| EditorError::Io(e.to_string()))?;
+        let listener = runtime
+            .block_on(tokio::net::TcpListener::bind(config.addr))
+            .map_err(|e| EditorError::Io(format!("cannot listen on {}: {e}", config.addr)))?;
+        let addr = listener.local_addr().map_err(|e| EditorError::Io(e.to_string()))?;
+        let app = router(state);
+        let handle = runtime.spawn(async move {
+            let _ = axum::serve(listener, app).await;
+        });
+        Ok(Self { addr, handle, runtime: Some(runtime) })
+    }
+
+    /// The page's URL.
+    pub fn url(&self) -> String {
+        format!("http://{}/", self.addr)
+    }
+
+    /// Serves until Ctrl-C.
+    pub fn wait(mut self) {
+        if let Some(rt) = self.runtime.take() {
+            rt.block_on(async {
+                let _ = tokio::signal::ctrl_c().await;
+            });
+            self.handle.abort();
+            rt.shutdown_background();
+        }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        self.handle.abort();
+        if let Some(rt) = self.runtime.take() {
+            rt.shutdown_background();
+        }
+    }
+}
