@@ -60,6 +60,10 @@ fn prepare_finishes_the_good_clips_and_reports_the_bad_ones() {
     let b: data::Index = serde_json::from_str(&std::fs::read_to_string(shard_out.join("index-2-of-2.json")).unwrap()).unwrap();
     assert_eq!(a.clips.len() + a.failed.len() + b.clips.len() + b.failed.len(), 6);
     assert_eq!(a.clips.len() + b.clips.len(), 2);
+    // The loaders find the backgrounds written elsewhere.
+    let ds = data::Dataset::open(data::DatasetKind::Holynski, &root, data::Split::Train).unwrap().with_backgrounds(&shard_out);
+    let clip = ds.clip("00001_00000").unwrap();
+    assert!(clip.background.as_ref().unwrap().starts_with(&shard_out));
 }
 
 #[test]

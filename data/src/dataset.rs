@@ -183,6 +183,18 @@ impl Dataset {
         Ok(Self { root: root.to_path_buf(), kind, clips })
     }
 
+    /// Uses the averaged backgrounds that `slr prepare --out DIR` wrote (`DIR/avr_image/<id>.png`)
+    /// for the clips that have one there.
+    pub fn with_backgrounds(mut self, dir: &Path) -> Self {
+        for c in &mut self.clips {
+            let p = dir.join("avr_image").join(format!("{}.png", c.id));
+            if p.is_file() {
+                c.background = Some(p);
+            }
+        }
+        self
+    }
+
     /// The clip with id `id`.
     pub fn clip(&self, id: &str) -> Option<&Clip> {
         self.clips.iter().find(|c| c.id == id)

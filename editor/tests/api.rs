@@ -139,3 +139,28 @@ fn bad_requests_are_400_and_the_server_keeps_serving() {
     assert_eq!(get(&format!("{base}api/info")).0, 200);
     assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 0);
 }
+
+#[test]
+fn the_loop_preview_can_use_a_checkpoint() {
+    let Some(official) = data::shared_for_test("fixtures/official") else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let s = editor::Server::start(&editor::EditorConfig {
+        image: example("chenonceau.jpg"),
+        out_dir: tmp.path().to_path_buf(),
+        checkpoint: Some(official.join("slr_v1_random_init.pth")),
+        addr: "127.0.0.1:0".parse().unwrap(),
+    })
+    .unwrap();
+    let base = s.url();
+    assert!(get(&format!("{base}api/info")).1["checkpoint"].as_str().unwrap().ends_with("slr_v1_random_init.pth"));
+    let mut req = scene();
+    req["size"] = json!(64);
+    req["frames"] = json!(2);
+    req["renderer"] = json!("checkpoint");
+    req["steps"] = json!(5);
+    let (code, p) = post(&format!("{base}api/preview"), &req);
+    assert_eq!(code, 200, "{p}");
+    let j = wait(&base, p["job"].as_u64().unwrap());
+    assert_eq!(j["state"], "done", "{j}");
+    assert_eq!((j["frames"].as_u64(), j["width"].as_u64(), j["height"].as_u64()), (Some(2), Some(64), Some(48)));
+}
