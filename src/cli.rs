@@ -68,6 +68,13 @@ pub struct MetricsArgs {
     /// Print one JSON object {"lpips", "lpips_slr", "psnr", "ssim"} instead of a table.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub lpips: LpipsArgs,
+}
+
+/// Where the LPIPS AlexNet weights come from (shared by `slr metrics` and `slr eval`).
+#[derive(Debug, Args)]
+pub struct LpipsArgs {
     /// LPIPS AlexNet weights (.safetensors) [default: $SLR_LPIPS_WEIGHTS, else
     /// weights/lpips_alex_v0.1.safetensors in the shared folder (../shared or $SLR_SHARED)].
     #[arg(long)]
@@ -405,15 +412,8 @@ pub struct EvalArgs {
     /// Evaluate every n-th scene only (i/n, 1-based); merge the shards with `slr eval merge`.
     #[arg(long)]
     pub shard: Option<Shard>,
-    /// LPIPS AlexNet weights [default: as slr metrics].
-    #[arg(long)]
-    pub lpips_weights: Option<PathBuf>,
-    /// Instead of --lpips-weights: torchvision's AlexNet .pth (with --lpips-heads).
-    #[arg(long, requires = "lpips_heads", conflicts_with = "lpips_weights")]
-    pub alexnet: Option<PathBuf>,
-    /// The LPIPS v0.1 heads, lpips/weights/v0.1/alex.pth (with --alexnet).
-    #[arg(long, requires = "alexnet")]
-    pub lpips_heads: Option<PathBuf>,
+    #[command(flatten)]
+    pub lpips: LpipsArgs,
     /// Output JSON.
     #[arg(long)]
     pub out: Option<PathBuf>,

@@ -43,7 +43,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         anyhow::bail!("--frames must be at least 1");
     }
     let device = Device::flex();
-    let net = metric_net(&args.lpips_weights, &args.alexnet, &args.lpips_heads, &device)?;
+    let net = metric_net(&args.lpips, &device)?;
     if let Some(pred) = &args.pred {
         return sequence(args, pred, &net, &device);
     }

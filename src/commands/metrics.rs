@@ -6,10 +6,10 @@ use std::process::ExitCode;
 use burn::prelude::*;
 use infer::MetricNet;
 
-use crate::cli::MetricsArgs;
+use crate::cli::{LpipsArgs, MetricsArgs};
 
 /// Resolves the LPIPS weights: the flag, `$SLR_LPIPS_WEIGHTS`, or the shared folder's copy.
-pub fn lpips_weights(flag: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
+fn lpips_weights(flag: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
     if let Some(p) = flag {
         return Ok(p.clone());
     }
@@ -21,17 +21,17 @@ pub fn lpips_weights(flag: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
 }
 
 /// The metric network from the flags: the official AlexNet + heads pair, or one weights file.
-pub fn metric_net(weights: &Option<PathBuf>, alexnet: &Option<PathBuf>, heads: &Option<PathBuf>, device: &Device) -> anyhow::Result<MetricNet> {
-    Ok(match (alexnet, heads) {
+pub fn metric_net(args: &LpipsArgs, device: &Device) -> anyhow::Result<MetricNet> {
+    Ok(match (&args.alexnet, &args.lpips_heads) {
         (Some(a), Some(h)) => MetricNet::load_official(a, h, device)?,
-        _ => MetricNet::load(&lpips_weights(weights)?, device)?,
+        _ => MetricNet::load(&lpips_weights(&args.lpips_weights)?, device)?,
     })
 }
 
 /// Loads the network, computes the metrics and prints them.
 pub fn run(args: &MetricsArgs) -> anyhow::Result<ExitCode> {
     let device = Device::flex();
-    let net = metric_net(&args.lpips_weights, &args.alexnet, &args.lpips_heads, &device)?;
+    let net = metric_net(&args.lpips, &device)?;
     let m = net.evaluate_files(&args.pred, &args.gt, &device)?;
     if args.json {
         println!("{}", serde_json::to_string(&m)?);
