@@ -65,7 +65,7 @@ fn pick<'a>(clips: &'a [Clip], shallow: &[usize], balanced: bool, rng: &mut impl
     &clips[(index % clips.len() as u64) as usize]
 }
 
-/// Decoded clips kept by one worker, least recently used first out, within a byte budget: a
+/// Decoded clips (frames, motion, rocks, averaged background) kept by one worker, least recently used first out, within a byte budget: a
 /// clip is decoded once (all its frames, one ffmpeg run) instead of once per item.
 pub struct ClipCache {
     budget: usize,
@@ -74,13 +74,14 @@ pub struct ClipCache {
 }
 
 /// A cached clip's frames, motion and rocks.
-type Cached = (Arc<Vec<image::RgbImage>>, Arc<sim::MotionField>, Option<Arc<sim::Mask>>);
+type Cached = (Arc<Vec<image::RgbImage>>, Arc<sim::MotionField>, Option<Arc<sim::Mask>>, Option<Arc<image::RgbImage>>);
 
 struct CachedClip {
     id: String,
     frames: Arc<Vec<image::RgbImage>>,
     flow: Arc<sim::MotionField>,
     rocks: Option<Arc<sim::Mask>>,
+    background: Option<Arc<image::RgbImage>>,
     bytes: usize,
 }
 
@@ -93,13 +94,14 @@ impl ClipCache {
     fn get(&mut self, clip: &Clip) -> Result<Cached> {
         if let Some(i) = self.entries.iter().position(|e| e.id == clip.id) {
             let e = self.entries.remove(i);
-            let out = (e.frames.clone(), e.flow.clone(), e.rocks.clone());
+            let out = (e.frames.clone(), e.flow.clone(), e.rocks.clone(), e.background.clone());
             self.entries.push(e);
             return Ok(out);
         }
         let source = FrameSource::open(clip)?;
         let (w, h) = source.size();
         let (flow, rocks) = crate::clip_motion(clip, w, h)?;
+        let background = clip.background.as_deref().map(crate::read_image).transpose()?.map(Arc::new);
         let mut frames = Vec::with_capacity(source.len());
         source.for_each(|_, f| frames.push(f.clone()))?;
         let bytes = frames.len() * w * h * 3;
@@ -107,8 +109,8 @@ impl ClipCache {
             let e = self.entries.remove(0);
             self.used -= e.bytes;
         }
-        let entry = CachedClip { id: clip.id.clone(), frames: Arc::new(frames), flow: Arc::new(flow), rocks: rocks.map(Arc::new), bytes };
-        let out = (entry.frames.clone(), entry.flow.clone(), entry.rocks.clone());
+        let entry = CachedClip { id: clip.id.clone(), frames: Arc::new(frames), flow: Arc::new(flow), rocks: rocks.map(Arc::new), background, bytes };
+        let out = (entry.frames.clone(), entry.flow.clone(), entry.rocks.clone(), entry.background.clone());
         self.used += bytes;
         self.entries.push(entry);
         Ok(out)
@@ -127,9 +129,9 @@ pub fn make_item(dataset: &Dataset, cache: &mut ClipCache, opts: &LoaderOptions,
     let shallow: Vec<usize> = dataset.clips.iter().enumerate().filter(|(_, c)| c.shallow).map(|(i, _)| i).collect();
     let mut rng = item_rng(opts.seed, opts.epoch, index);
     let clip = pick(&dataset.clips, &shallow, opts.balanced, &mut rng, index);
-    let (frames, flow, rocks) = cache.get(clip)?;
+    let (frames, flow, rocks, background) = cache.get(clip)?;
     let read = |idx: &[usize]| Ok(idx.iter().map(|&i| frames[i].clone()).collect());
-    make_sample_with(clip, frames.len(), &flow, rocks.as_deref(), read, &mut rng, &opts.sample)
+    make_sample_with(clip, frames.len(), &flow, rocks.as_deref(), background.as_deref(), read, &mut rng, &opts.sample)
 }
 
 /// Stacks samples into tensors on `device`.

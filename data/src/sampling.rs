@@ -143,16 +143,18 @@ pub fn clip_motion(clip: &Clip, width: usize, height: usize) -> Result<(MotionFi
 pub fn make_sample(clip: &Clip, source: &FrameSource, rng: &mut impl Rng, opts: &SampleOptions) -> Result<Sample> {
     let (w, h) = source.size();
     let (flow, rocks) = clip_motion(clip, w, h)?;
-    make_sample_with(clip, source.len(), &flow, rocks.as_ref(), |idx| source.read(idx), rng, opts)
+    let background = clip.background.as_deref().map(crate::read_image).transpose()?;
+    make_sample_with(clip, source.len(), &flow, rocks.as_ref(), background.as_ref(), |idx| source.read(idx), rng, opts)
 }
 
-/// [`make_sample`] with the clip's motion and rocks already loaded and a frame reader
-/// (`read(indices)` returns those frames), for loaders that cache.
+/// [`make_sample`] with the clip's motion, rocks and averaged background already loaded and a
+/// frame reader (`read(indices)` returns those frames), for loaders that cache.
 pub fn make_sample_with(
     clip: &Clip,
     n: usize,
     flow: &MotionField,
     rocks: Option<&Mask>,
+    background: Option<&RgbImage>,
     read: impl FnOnce(&[usize]) -> Result<Vec<RgbImage>>,
     rng: &mut impl Rng,
     opts: &SampleOptions,
@@ -164,20 +166,16 @@ pub fn make_sample_with(
     let index = triplet(rng, n);
     let frames = read(&index)?;
     let size = opts.size;
-    let background = match &clip.background {
-        Some(p) => Some(crate::read_image(p)?),
-        None => None,
-    };
     let labels_full = alpha_labels(flow, rocks);
     let (imgs, flow, background, alpha_label) = if opts.augment {
         let aug = Augment::draw(rng, w, h);
         let imgs: Vec<RgbImage> = frames.iter().map(|f| aug.image(f, size)).collect();
-        let bg = background.map(|b| aug.image(&resize_to(&b, w, h), size));
+        let bg = background.map(|b| aug.image(&resize_to(b, w, h), size));
         let labels = resample_labels(&labels_full, w, h, |x, y| (x * aug.side / size + aug.x, y * aug.side / size + aug.y), size, aug.flip);
         (imgs, aug.flow(flow, size), bg, labels)
     } else {
         let imgs: Vec<RgbImage> = frames.iter().map(|f| image::imageops::resize(f, size as u32, size as u32, FilterType::Triangle)).collect();
-        let bg = background.map(|b| image::imageops::resize(&b, size as u32, size as u32, FilterType::Triangle));
+        let bg = background.map(|b| image::imageops::resize(b, size as u32, size as u32, FilterType::Triangle));
         let labels = resample_labels(&labels_full, w, h, |x, y| (x * w / size, y * h / size), size, false);
         (imgs, flow.resize_bilinear(size, size), bg, labels)
     };

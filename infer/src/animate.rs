@@ -130,11 +130,7 @@ pub fn animate(
         Renderer::Pixel => {
             let fluid_mask = match mask {
                 Some(mask) => mask.resize_nearest(ww, wh),
-                None => {
-                    let mean = m.mean_speed(None);
-                    let speed = m.speed();
-                    Mask::from_fn(ww, wh, |x, y| speed[y * ww + x] > 0.1 * mean && mean > 0.0)
-                }
+                None => moving_region(&m),
             };
             for t in ts {
                 check_t(t, n)?;
@@ -183,6 +179,13 @@ pub fn animate(
         }
     }
     Ok(())
+}
+
+/// Where a motion moves: speed above a tenth of its mean (empty for a still motion). The fluid
+/// of the pixel renderer when no mask is given.
+pub fn moving_region(motion: &MotionField) -> Mask {
+    let (w, mean, speed) = (motion.width(), motion.mean_speed(None), motion.speed());
+    Mask::from_fn(w, motion.height(), |x, y| speed[y * w + x] > 0.1 * mean)
 }
 
 fn check_t(t: usize, n: usize) -> Result<()> {

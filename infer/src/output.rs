@@ -3,7 +3,7 @@
 //! H.264 mp4 (ffmpeg). Every writer builds its output under a temporary name and moves it into
 //! place when it finishes, so an interrupted run never leaves a half-written file.
 
-use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use crate::{Error, Result};
@@ -168,8 +168,7 @@ impl FrameWriter {
         match self.kind {
             Kind::Npy(mut f) => {
                 f.flush().map_err(|e| io_error(&path, e))?;
-                let mut file = f.into_inner().map_err(|e| io_error(&path, e))?;
-                file.seek(SeekFrom::End(0)).map_err(|e| io_error(&path, e))?;
+                let file = f.into_inner().map_err(|e| io_error(&path, e))?;
                 file.sync_all().map_err(|e| io_error(&path, e))?;
             }
             Kind::Png => {

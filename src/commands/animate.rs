@@ -71,7 +71,7 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
             let inputs = hint_motion::load_inputs(&args.image, photo, mask_path, Some(hints), None, &args.sim)?;
             let out = hint_motion::build(&inputs, &args.sim, None)?;
             let fluid = out.region.fluid().clone();
-            let motion = match hint_motion::translate(&args.translator, &still, &fluid, &out.motion, work.or(Some(256)), &device)? {
+            let motion = match hint_motion::translate(&args.translator, &still, &fluid, &out.motion, work, &device)? {
                 Some(refined) => refined,
                 None => out.motion,
             };
@@ -93,14 +93,7 @@ fn translate_flow(args: &AnimateArgs, still: &Still, flow: MotionField, mask: Op
         return Ok(flow);
     }
     let flow = if (flow.width(), flow.height()) == (still.width, still.height) { flow } else { flow.resize_nearest(still.width, still.height) };
-    let fluid = match mask {
-        Some(m) => m.clone(),
-        None => {
-            let mean = flow.mean_speed(None);
-            let speed = flow.speed();
-            Mask::from_fn(still.width, still.height, |x, y| speed[y * still.width + x] > 0.1 * mean)
-        }
-    };
+    let fluid = mask.cloned().unwrap_or_else(|| infer::moving_region(&flow));
     Ok(hint_motion::translate(&args.translator, still, &fluid, &flow, args.size, device)?.expect("translator given"))
 }
 
