@@ -149,6 +149,7 @@ pub fn make_sample(clip: &Clip, source: &FrameSource, rng: &mut impl Rng, opts: 
 
 /// [`make_sample`] with the clip's motion, rocks and averaged background already loaded and a
 /// frame reader (`read(indices)` returns those frames), for loaders that cache.
+#[allow(clippy::too_many_arguments)]
 pub fn make_sample_with(
     clip: &Clip,
     n: usize,
