@@ -8,9 +8,11 @@ use std::cell::RefCell;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+use burn::module::{Module, ModuleVisitor, Param, ParamId, RunningState};
+use burn::prelude::*;
 use pytorch_reader::{DType, PytorchReader};
 
-use crate::{Error, Result};
+use crate::{Error, Result, tensor_from_vec};
 
 /// A tensor of a checkpoint, as f32.
 #[derive(Clone, Debug, PartialEq)]
@@ -28,6 +30,15 @@ pub struct Checkpoint {
     tensors: BTreeMap<String, RawTensor>,
     used: RefCell<BTreeSet<String>>,
     options: Option<serde_json::Value>,
+    /// For [`Checkpoint::fresh`]: the generator of missing keys and what it generated.
+    fresh: Option<RefCell<Fresh>>,
+}
+
+/// Tensors generated on demand with PyTorch's default initialisation.
+#[derive(Debug)]
+struct Fresh {
+    rng: rand_chacha::ChaCha8Rng,
+    generated: BTreeMap<String, RawTensor>,
 }
 
 const PREFIX: &str = "model.module.";
@@ -67,7 +78,7 @@ impl Checkpoint {
             return Err(bad("the checkpoint holds no tensors".into()));
         }
         let options = read_pth_options(path);
-        Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options })
+        Ok(Self::new(path, tensors, options))
     }
 
     fn open_burnpack(path: &Path) -> Result<Self> {
@@ -87,7 +98,7 @@ impl Checkpoint {
         if tensors.is_empty() {
             return Err(bad("the file holds no tensors".into()));
         }
-        Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options })
+        Ok(Self::new(path, tensors, options))
     }
 
     fn open_safetensors(path: &Path) -> Result<Self> {
@@ -112,7 +123,22 @@ impl Checkpoint {
             return Err(bad("the file holds no tensors".into()));
         }
         let options = st_metadata(&bytes).and_then(|m| m.get("opts").and_then(|o| serde_json::from_str(o).ok()));
-        Ok(Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options })
+        Ok(Self::new(path, tensors, options))
+    }
+
+    fn new(path: &Path, tensors: BTreeMap<String, RawTensor>, options: Option<serde_json::Value>) -> Self {
+        Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options, fresh: None }
+    }
+
+    /// A checkpoint that creates every key a network asks for, initialised as PyTorch's
+    /// `reset_parameters` does (the official `opt.init = ''`): weights and biases
+    /// `U(-1/sqrt(fan_in), 1/sqrt(fan_in))`, spectral-norm vectors `u`, `v` unit Gaussian
+    /// directions, batch-norm statistics mean 0 and variance 1. Same `seed`, same tensors.
+    pub fn fresh(seed: u64, options: Option<serde_json::Value>) -> Self {
+        use rand::SeedableRng;
+        let mut c = Self::new(Path::new("<fresh initialisation>"), BTreeMap::new(), options);
+        c.fresh = Some(RefCell::new(Fresh { rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed), generated: BTreeMap::new() }));
+        c
     }
 
     /// The file it came from.
@@ -122,7 +148,7 @@ impl Checkpoint {
 
     /// A checkpoint from tensors in memory (keys without `model.module.`).
     pub fn from_tensors(path: &Path, tensors: BTreeMap<String, RawTensor>, options: Option<serde_json::Value>) -> Self {
-        Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options }
+        Self::new(path, tensors, options)
     }
 
     /// The options stored with the weights: the official `opts` (an `argparse.Namespace`,
@@ -206,13 +232,38 @@ impl Checkpoint {
     }
 
     /// The tensor `key`, which must have `shape`; marks it used.
-    pub fn get(&self, key: &str, shape: &[usize]) -> Result<&RawTensor> {
-        let t = self.tensors.get(key).ok_or_else(|| Error::MissingKey { path: self.path.clone(), key: key.into() })?;
+    pub fn get(&self, key: &str, shape: &[usize]) -> Result<RawTensor> {
+        let t = match (self.tensors.get(key), &self.fresh) {
+            (Some(t), _) => t.clone(),
+            (None, Some(fresh)) => fresh.borrow_mut().tensor(key, shape),
+            (None, None) => return Err(Error::MissingKey { path: self.path.clone(), key: key.into() }),
+        };
         if t.shape != shape {
             return Err(Error::Shape { path: self.path.clone(), key: key.into(), got: t.shape.clone(), expected: shape.to_vec() });
         }
         self.used.borrow_mut().insert(key.to_string());
         Ok(t)
+    }
+
+    /// The tensor `key` as a parameter whose id is derived from the key ([`param_id`]), so
+    /// that optimiser states saved with one run find their parameters in the next.
+    pub fn param<const D: usize>(&self, key: &str, shape: [usize; D], device: &Device) -> Result<Param<Tensor<D>>> {
+        let t = self.get(key, &shape)?;
+        let mut param = Param::from_tensor(tensor_from_vec(t.data, shape, device));
+        param.id = param_id(key);
+        Ok(param)
+    }
+
+    /// The buffer `key` (batch-norm statistics, spectral-norm vectors): not trained, updated by
+    /// the forward pass in training mode.
+    pub fn running<const D: usize>(&self, key: &str, shape: [usize; D], device: &Device) -> Result<RunningState<Tensor<D>>> {
+        let t = self.get(key, &shape)?;
+        Ok(RunningState::with_id(param_id(key), tensor_from_vec(t.data, shape, device)))
+    }
+
+    /// Every key a network took from this checkpoint (read or freshly generated).
+    pub fn used_keys(&self) -> Vec<String> {
+        self.used.borrow().iter().cloned().collect()
     }
 
     /// Marks every key starting with `prefix` as used (for parts that are knowingly ignored,
@@ -229,6 +280,70 @@ impl Checkpoint {
         let used = self.used.borrow();
         self.tensors.keys().filter(|k| k.starts_with(prefix) && !used.contains(*k)).cloned().collect()
     }
+}
+
+impl Fresh {
+    fn tensor(&mut self, key: &str, shape: &[usize]) -> RawTensor {
+        use rand::Rng;
+        let n: usize = shape.iter().product();
+        let leaf = key.rsplit('.').next().unwrap_or(key);
+        let data: Vec<f32> = match leaf {
+            "stored_mean" | "accumulation_counter" => vec![0.0; n],
+            "stored_var" => vec![1.0; n],
+            "weight_u" | "weight_v" => {
+                let g: Vec<f64> = (0..n).map(|_| crate::noise::gaussian(&mut self.rng)).collect();
+                let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
+                g.iter().map(|x| (x / norm) as f32).collect()
+            }
+            _ => {
+                // Weights: fan_in = product of all but the first extent; biases: the fan_in of
+                // the sibling weight.
+                let fan_in = if leaf == "bias" && shape.len() == 1 {
+                    let stem = &key[..key.len() - leaf.len()];
+                    ["weight_orig", "weight"]
+                        .iter()
+                        .find_map(|w| self.generated.get(&format!("{stem}{w}")))
+                        .map(|w| w.shape[1..].iter().product::<usize>())
+                        .unwrap_or(shape[0])
+                } else {
+                    shape[1..].iter().product::<usize>().max(1)
+                };
+                let bound = 1.0 / (fan_in as f64).sqrt();
+                (0..n).map(|_| self.rng.random_range(-bound..bound) as f32).collect()
+            }
+        };
+        let t = RawTensor { shape: shape.to_vec(), data };
+        self.generated.insert(key.to_string(), t.clone());
+        t
+    }
+}
+
+/// The parameter id of an official key (64-bit FNV-1a of its bytes): stable across runs.
+pub fn param_id(key: &str) -> ParamId {
+    let h = key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3));
+    ParamId::from(h)
+}
+
+/// The tensors of `module` under the official keys it was loaded from: the inverse of loading
+/// through [`Checkpoint::param`] / [`Checkpoint::running`] (`keys` from
+/// [`Checkpoint::used_keys`]). Keys whose tensor is not in the module are left out.
+pub fn state_dict<M: Module>(module: &M, keys: &[String]) -> BTreeMap<String, RawTensor> {
+    struct Collect<'a> {
+        by_id: std::collections::HashMap<ParamId, &'a String>,
+        out: BTreeMap<String, RawTensor>,
+    }
+    impl ModuleVisitor for Collect<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if let Some(key) = self.by_id.get(&param.id) {
+                let t = param.val();
+                let shape = t.dims().to_vec();
+                self.out.insert((*key).clone(), RawTensor { shape, data: crate::tensor_to_vec(t) });
+            }
+        }
+    }
+    let mut c = Collect { by_id: keys.iter().map(|k| (param_id(k), k)).collect(), out: BTreeMap::new() };
+    module.visit(&mut c);
+    c.out
 }
 
 /// The metadata of a safetensors file.

@@ -15,13 +15,14 @@ mod generator;
 pub mod layers;
 mod lpips;
 mod motion;
+pub mod noise;
 mod nets;
 mod single_layer;
 mod slr;
 mod splat;
 mod tensor_io;
 
-pub use checkpoint::{Checkpoint, RawTensor};
+pub use checkpoint::{Checkpoint, RawTensor, param_id, state_dict};
 pub use encoder::{FluidEncoder, FluidEncoding};
 pub use error::{Error, Result};
 pub use generator::{Generator, GeneratorKind, check_options};

@@ -6,7 +6,7 @@ use burn::prelude::*;
 use burn::tensor::activation::relu;
 use burn::tensor::s;
 
-use crate::layers::Conv2dFolded;
+use crate::layers::Conv2d;
 use crate::{Checkpoint, Result, tensor_from_vec};
 
 /// AlexNet `features.{0,3,6,8,10}` and the five linear heads `lin{0..4}`, with the input
@@ -14,7 +14,7 @@ use crate::{Checkpoint, Result, tensor_from_vec};
 #[derive(Module, Debug)]
 pub struct LpipsAlex {
     /// conv1 (11x11, stride 4, pad 2) .. conv5.
-    pub features: Vec<Conv2dFolded>,
+    pub features: Vec<Conv2d>,
     /// Head weights `[1, C, 1, 1]`.
     pub lin: Vec<Param<Tensor<4>>>,
     /// `[1, 3, 1, 1]`.
@@ -33,7 +33,7 @@ impl LpipsAlex {
         let features = (0..5)
             .map(|i| {
                 let (k, pad, stride) = geometry[i];
-                Ok(Conv2dFolded::load_plain(ckpt, &format!("features.{}", index[i]), [CHANNELS[i], CHANNELS[i + 1], k], pad, device)?
+                Ok(Conv2d::load_plain(ckpt, &format!("features.{}", index[i]), [CHANNELS[i], CHANNELS[i + 1], k], pad, device)?
                     .with_stride(stride))
             })
             .collect::<Result<_>>()?;

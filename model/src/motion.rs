@@ -4,7 +4,7 @@
 use burn::prelude::*;
 use burn::tensor::activation::{leaky_relu, relu};
 
-use crate::layers::{Conv2dFolded, Spade, bilinear_up2, nearest_up2};
+use crate::layers::{Conv2d, Spade, bilinear_up2, nearest_up2};
 use crate::{Checkpoint, Error, Result};
 
 /// Spectral-normed U-Net with SPADE conditioning on `x = [RGB in [-1, 1], mask, hint]`.
@@ -20,9 +20,9 @@ use crate::{Checkpoint, Error, Result};
 #[derive(Module, Debug)]
 pub struct MotionTranslator {
     /// `conv1..conv8`.
-    pub convs: Vec<Conv2dFolded>,
+    pub convs: Vec<Conv2d>,
     /// `dconv1..dconv8`.
-    pub dconvs: Vec<Conv2dFolded>,
+    pub dconvs: Vec<Conv2d>,
     /// Encoder SPADE layers after conv2..conv7: `spade_layer2_0, 4_0, 8_0, 8_1, 8_2, 8_3`.
     pub enc_spade: Vec<Spade>,
     /// Decoder SPADE layers after dconv1..dconv7: `spade_layer8_4, 8_5, 8_6, 8_7, 4_1, 2_1`,
@@ -38,12 +38,12 @@ impl MotionTranslator {
         let p = "motion_predictor";
         let enc = [6, NF, 2 * NF, 4 * NF, 8 * NF, 8 * NF, 8 * NF, 8 * NF, 8 * NF];
         let convs = (0..8)
-            .map(|i| Ok(Conv2dFolded::load(ckpt, &format!("{p}.conv{}", i + 1), [enc[i], enc[i + 1], 4], true, 1, device)?.with_stride(2)))
+            .map(|i| Ok(Conv2d::load(ckpt, &format!("{p}.conv{}", i + 1), [enc[i], enc[i + 1], 4], true, 1, device)?.with_stride(2)))
             .collect::<Result<_>>()?;
         let dec_in = [8 * NF, 16 * NF, 16 * NF, 16 * NF, 16 * NF, 8 * NF, 4 * NF, 2 * NF];
         let dec_out = [8 * NF, 8 * NF, 8 * NF, 8 * NF, 4 * NF, 2 * NF, NF, 2];
         let dconvs = (0..8)
-            .map(|i| Conv2dFolded::load(ckpt, &format!("{p}.dconv{}", i + 1), [dec_in[i], dec_out[i], 3], true, 1, device))
+            .map(|i| Conv2d::load(ckpt, &format!("{p}.dconv{}", i + 1), [dec_in[i], dec_out[i], 3], true, 1, device))
             .collect::<Result<_>>()?;
         let enc_names = [("2_0", 2), ("4_0", 4), ("8_0", 8), ("8_1", 8), ("8_2", 8), ("8_3", 8)];
         let enc_spade = enc_names

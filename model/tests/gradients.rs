@@ -63,9 +63,10 @@ fn partial_convolution_gradient_in_the_input() {
         let w = tensor_from_vec(noise(c_out * c_in * 9, 5), [c_out, c_in, 3, 3], &device);
         let b = tensor_from_vec(noise(c_out, 6), [c_out], &device);
         PartialConv {
-            conv: model::layers::Conv2dFolded {
+            conv: model::layers::Conv2d {
                 weight: burn::module::Param::from_tensor(w),
                 bias: Some(burn::module::Param::from_tensor(b)),
+                spectral: None,
                 padding: 1,
                 stride: 1,
             },

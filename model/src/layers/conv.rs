@@ -1,32 +1,87 @@
-//! A 2D convolution whose spectral normalisation is folded into the weight.
+//! A 2D convolution, optionally spectral-normalised as `torch.nn.utils.spectral_norm` does.
 
-use burn::module::Param;
+use burn::module::{Param, RunningState};
 use burn::prelude::*;
 use burn::tensor::module::conv2d;
 use burn::tensor::ops::ConvOptions;
 
-use crate::{Checkpoint, Result, tensor_from_vec};
+use crate::{Checkpoint, Result};
 
-/// `Conv2d` (square kernel, symmetric padding and stride) with an optional bias.
+/// Spectral normalisation of a weight `W` (`[out, ...]`, seen as a matrix `[out, rest]`):
+/// `W / sigma` with `sigma = u . (W v)`.
 ///
-/// Loaded from the official spectral-normed keys `weight_orig`, `weight_u`, `weight_v` (and
-/// `bias`): in eval, PyTorch's spectral norm performs no power iteration and uses
-/// `W = weight_orig / sigma`, `sigma = u . (weight_orig.reshape(out, -1) @ v)`.
+/// Training mode (an autodiff device) first runs one power iteration without gradient,
+/// `v = normalize(W^T u)`, `u = normalize(W v)` (eps 1e-12), and stores the new `u`, `v`;
+/// the gradient flows through `sigma` as in PyTorch. Eval uses the stored vectors.
+/// Keys `weight_u` (`[out]`) and `weight_v` (`[rest]`).
 #[derive(Module, Debug)]
-pub struct Conv2dFolded {
-    /// `[out, in, k, k]`.
+pub struct SpectralNorm {
+    /// Left singular vector estimate, `[out]`.
+    pub u: RunningState<Tensor<1>>,
+    /// Right singular vector estimate, `[rest]`.
+    pub v: RunningState<Tensor<1>>,
+}
+
+impl SpectralNorm {
+    /// Loads `prefix.weight_u` (`rows`) and `prefix.weight_v` (`cols`).
+    pub fn load(ckpt: &Checkpoint, prefix: &str, rows: usize, cols: usize, device: &Device) -> Result<Self> {
+        Ok(Self {
+            u: ckpt.running(&format!("{prefix}.weight_u"), [rows], device)?,
+            v: ckpt.running(&format!("{prefix}.weight_v"), [cols], device)?,
+        })
+    }
+
+    /// `w / sigma`.
+    pub fn normalize<const D: usize>(&self, w: Tensor<D>) -> Tensor<D> {
+        let dims = w.dims();
+        let rows = dims[0];
+        let cols = dims.iter().skip(1).product::<usize>();
+        let mat = w.clone().reshape([rows, cols]);
+        let (u, v) = if w.device().is_autodiff() {
+            let m = mat.clone().detach();
+            let v = unit(m.clone().transpose().matmul(self.u.value().reshape([rows, 1])));
+            let u = unit(m.matmul(v.clone()));
+            self.u.update(u.clone().reshape([rows]));
+            self.v.update(v.clone().reshape([cols]));
+            (u, v)
+        } else {
+            (self.u.value().reshape([rows, 1]), self.v.value().reshape([cols, 1]))
+        };
+        let sigma = u.transpose().matmul(mat.matmul(v)); // [1, 1]
+        w / sigma.reshape([1usize; D])
+    }
+}
+
+/// `x / max(||x||, 1e-12)` for a column vector.
+fn unit(x: Tensor<2>) -> Tensor<2> {
+    let norm = x.clone().powi_scalar(2).sum().sqrt().clamp_min(1e-12).reshape([1, 1]);
+    x / norm
+}
+
+/// `Conv2d` (square kernel, symmetric padding and stride) with an optional bias and optional
+/// spectral normalisation.
+///
+/// With spectral norm, `weight` is the official `weight_orig` and the effective weight is
+/// `weight_orig / sigma` (see [`SpectralNorm`]).
+#[derive(Module, Debug)]
+pub struct Conv2d {
+    /// `[out, in, k, k]` (`weight_orig` when spectral-normed).
     pub weight: Param<Tensor<4>>,
     /// `[out]`.
     pub bias: Option<Param<Tensor<1>>>,
+    /// Spectral normalisation of `weight`, when the official layer has it.
+    pub spectral: Option<SpectralNorm>,
     /// Padding on every side, pixels.
+    #[module(skip)]
     pub padding: usize,
     /// Stride, pixels.
+    #[module(skip)]
     pub stride: usize,
 }
 
-impl Conv2dFolded {
-    /// Loads `prefix.weight_orig/_u/_v` (+ `prefix.bias` when `bias`) for an `in -> out`
-    /// convolution with a `k x k` kernel.
+impl Conv2d {
+    /// Loads the spectral-normed `prefix.weight_orig/_u/_v` (+ `prefix.bias` when `bias`) for
+    /// an `in -> out` convolution with a `k x k` kernel.
     pub fn load(
         ckpt: &Checkpoint,
         prefix: &str,
@@ -35,27 +90,18 @@ impl Conv2dFolded {
         padding: usize,
         device: &Device,
     ) -> Result<Self> {
-        let w = ckpt.get(&format!("{prefix}.weight_orig"), &[c_out, c_in, k, k])?;
-        let u = ckpt.get(&format!("{prefix}.weight_u"), &[c_out])?;
-        let v = ckpt.get(&format!("{prefix}.weight_v"), &[c_in * k * k])?;
-        let folded = fold_spectral(&w.data, &u.data, &v.data, c_out);
-        let weight = Param::from_tensor(tensor_from_vec(folded, [c_out, c_in, k, k], device));
-        let bias = if bias {
-            let b = ckpt.get(&format!("{prefix}.bias"), &[c_out])?;
-            Some(Param::from_tensor(tensor_from_vec(b.data.clone(), [c_out], device)))
-        } else {
-            None
-        };
-        Ok(Self { weight, bias, padding, stride: 1 })
+        let weight = ckpt.param(&format!("{prefix}.weight_orig"), [c_out, c_in, k, k], device)?;
+        let spectral = Some(SpectralNorm::load(ckpt, prefix, c_out, c_in * k * k, device)?);
+        let bias = if bias { Some(ckpt.param(&format!("{prefix}.bias"), [c_out], device)?) } else { None };
+        Ok(Self { weight, bias, spectral, padding, stride: 1 })
     }
 
     /// Loads a plain (not spectral-normed) convolution: `prefix.weight` and `prefix.bias`.
     pub fn load_plain(ckpt: &Checkpoint, prefix: &str, [c_in, c_out, k]: [usize; 3], padding: usize, device: &Device) -> Result<Self> {
-        let w = ckpt.get(&format!("{prefix}.weight"), &[c_out, c_in, k, k])?;
-        let b = ckpt.get(&format!("{prefix}.bias"), &[c_out])?;
         Ok(Self {
-            weight: Param::from_tensor(tensor_from_vec(w.data.clone(), [c_out, c_in, k, k], device)),
-            bias: Some(Param::from_tensor(tensor_from_vec(b.data.clone(), [c_out], device))),
+            weight: ckpt.param(&format!("{prefix}.weight"), [c_out, c_in, k, k], device)?,
+            bias: Some(ckpt.param(&format!("{prefix}.bias"), [c_out], device)?),
+            spectral: None,
             padding,
             stride: 1,
         })
@@ -67,21 +113,24 @@ impl Conv2dFolded {
         self
     }
 
+    /// The weight the convolution applies (`weight_orig / sigma` with spectral norm). In
+    /// training mode this runs the power iteration: call it once per forward.
+    pub fn effective_weight(&self) -> Tensor<4> {
+        match &self.spectral {
+            Some(sn) => sn.normalize(self.weight.val()),
+            None => self.weight.val(),
+        }
+    }
+
+    /// Output channels.
+    pub fn out_channels(&self) -> usize {
+        self.weight.dims()[0]
+    }
+
     /// # Shapes
     /// `[batch, in, height, width] -> [batch, out, (height + 2p - k) / stride + 1, ...]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let (p, s) = (self.padding, self.stride);
-        conv2d(x, self.weight.val(), self.bias.as_ref().map(|b| b.val()), ConvOptions::new([s, s], [p, p], [1, 1], 1))
+        conv2d(x, self.effective_weight(), self.bias.as_ref().map(|b| b.val()), ConvOptions::new([s, s], [p, p], [1, 1], 1))
     }
-}
-
-/// `weight_orig / sigma` with `sigma = u . (W v)` (W as `[out, in*k*k]`), in f64.
-pub(crate) fn fold_spectral(w: &[f32], u: &[f32], v: &[f32], rows: usize) -> Vec<f32> {
-    let cols = w.len() / rows;
-    let mut sigma = 0.0f64;
-    for r in 0..rows {
-        let wv: f64 = (0..cols).map(|c| w[r * cols + c] as f64 * v[c] as f64).sum();
-        sigma += u[r] as f64 * wv;
-    }
-    w.iter().map(|&x| (x as f64 / sigma) as f32).collect()
 }

@@ -1,6 +1,7 @@
-//! The official building blocks (`models/layers/blocks.py`, `normalization.py`), in their
-//! test-mode (eval) form: spectral norm folded into the weights, NoiseBN with its stored
-//! statistics and z = 0.
+//! The official building blocks (`models/layers/blocks.py`, `normalization.py`). Every block
+//! holds the official parameters and buffers and runs in training mode on an autodiff device
+//! (batch statistics, noise, power iteration) and in eval mode otherwise (stored statistics,
+//! z = 0, stored spectral-norm vectors), as PyTorch's `train()` / `eval()`.
 
 mod conv;
 mod noise_bn;
@@ -11,8 +12,8 @@ mod resize;
 mod resnet_block;
 mod spade;
 
-pub use conv::Conv2dFolded;
-pub use noise_bn::NoiseBnEval;
+pub use conv::{Conv2d, SpectralNorm};
+pub use noise_bn::{NOISE_SIZE, NoiseBn, NoiseLinear};
 pub use pconv::{PMask, PartialConv};
 pub use pconv_block::PConvBlock;
 pub use resample::{Resample, avg_pool_down, bilinear_up2, max_pool_down, nearest_up2};

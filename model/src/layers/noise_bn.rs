@@ -1,55 +1,122 @@
-//! NoiseBN (`normalization.py: LinearNoiseLayer` with `bn_noise_misc`) in eval mode.
+//! NoiseBN (`normalization.py: LinearNoiseLayer` / `PartialLinearNoiseLayer`, from BigGAN):
+//! batch norm whose gain and bias are predicted from a noise vector z ~ N(0, I_20).
 
-use burn::module::Param;
+use burn::module::{Param, RunningState};
 use burn::prelude::*;
 
-use crate::{Checkpoint, Result, tensor_from_vec};
+use super::SpectralNorm;
+use crate::noise;
+use crate::{Checkpoint, Result};
 
-/// Batch norm with stored statistics and noise-conditioned gain/bias at z = 0:
-/// `y = x s - mean s` with `s = 1 / sqrt(stored_var + 1e-5)`. The `gain`/`bias` linear layers
-/// see z = 0 and contribute exactly gain 1 and bias 0, so they are not kept.
-#[derive(Module, Debug)]
-pub struct NoiseBnEval {
-    /// Per-channel scale `s`, `[C]`.
-    pub scale: Param<Tensor<1>>,
-    /// Per-channel shift `-mean s`, `[C]`.
-    pub shift: Param<Tensor<1>>,
-}
-
+/// The size of the noise vector.
+pub const NOISE_SIZE: usize = 20;
 /// The epsilon of the official batch norm.
 const EPS: f64 = 1e-5;
+/// The momentum of the stored statistics.
+const MOMENTUM: f32 = 0.1;
 
-impl NoiseBnEval {
-    /// Loads `prefix.bn.stored_mean` and `prefix.bn.stored_var` for `channels` channels and
-    /// marks the unused noise layers (`prefix.gain.*`, `prefix.bias.*`, the counter) as read.
+/// A spectral-normed `Linear(20 -> C, bias = False)` (keys `weight_orig`, `weight_u`, `weight_v`).
+#[derive(Module, Debug)]
+pub struct NoiseLinear {
+    /// `[C, 20]`.
+    pub weight: Param<Tensor<2>>,
+    /// Its spectral norm.
+    pub spectral: SpectralNorm,
+}
+
+impl NoiseLinear {
+    fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
+        Ok(Self {
+            weight: ckpt.param(&format!("{prefix}.weight_orig"), [channels, NOISE_SIZE], device)?,
+            spectral: SpectralNorm::load(ckpt, prefix, channels, NOISE_SIZE, device)?,
+        })
+    }
+
+    /// `[B, 20] -> [B, C]`.
+    fn forward(&self, z: Tensor<2>) -> Tensor<2> {
+        z.matmul(self.spectral.normalize(self.weight.val()).transpose())
+    }
+}
+
+/// Batch norm with noise-conditioned gain and bias:
+/// `y = x s g - (mean s g - b)` with `s = 1 / sqrt(var + 1e-5)`, `g = 1 + gain(z)`,
+/// `b = bias(z)`.
+///
+/// Training mode (autodiff device): mean and variance of the batch (`E[x^2] - E[x]^2` over
+/// batch and pixels; the partial variant divides the sums by the mask's sum + 1e-5, as
+/// `partial_manual_bn`), stored statistics updated with momentum 0.1, z drawn from
+/// [`noise`] per sample. Eval: stored statistics and z = 0, i.e. `g = 1`, `b = 0`.
+#[derive(Module, Debug)]
+pub struct NoiseBn {
+    /// `gain` (`prefix.gain`).
+    pub gain: NoiseLinear,
+    /// `bias` (`prefix.bias`).
+    pub bias: NoiseLinear,
+    /// `[C]`, key `<bn>.stored_mean`.
+    pub stored_mean: RunningState<Tensor<1>>,
+    /// `[C]`, key `<bn>.stored_var`.
+    pub stored_var: RunningState<Tensor<1>>,
+}
+
+impl NoiseBn {
+    /// Loads the NoiseBN at `prefix` (`prefix.bn.*`, `prefix.gain.*`, `prefix.bias.*`).
     pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
         Self::load_stats(ckpt, prefix, "bn", channels, device)
     }
 
-    /// The partial NoiseBN of the decoders (`prefix.pbn.*`), which in eval is the same batch
-    /// norm applied to all of x.
+    /// The partial NoiseBN of the decoders (`prefix.pbn.*`).
     pub fn load_partial(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
         Self::load_stats(ckpt, prefix, "pbn", channels, device)
     }
 
     fn load_stats(ckpt: &Checkpoint, prefix: &str, bn: &str, channels: usize, device: &Device) -> Result<Self> {
-        let mean = ckpt.get(&format!("{prefix}.{bn}.stored_mean"), &[channels])?;
-        let var = ckpt.get(&format!("{prefix}.{bn}.stored_var"), &[channels])?;
-        let scale: Vec<f32> = var.data.iter().map(|&v| (1.0 / (v as f64 + EPS).sqrt()) as f32).collect();
-        let shift: Vec<f32> = mean.data.iter().zip(&scale).map(|(&m, &s)| -m * s).collect();
-        for part in ["gain.", "bias.", &format!("{bn}.accumulation_counter")] {
-            ckpt.mark_used(&format!("{prefix}.{part}"));
-        }
+        ckpt.mark_used(&format!("{prefix}.{bn}.accumulation_counter"));
         Ok(Self {
-            scale: Param::from_tensor(tensor_from_vec(scale, [channels], device)),
-            shift: Param::from_tensor(tensor_from_vec(shift, [channels], device)),
+            gain: NoiseLinear::load(ckpt, &format!("{prefix}.gain"), channels, device)?,
+            bias: NoiseLinear::load(ckpt, &format!("{prefix}.bias"), channels, device)?,
+            stored_mean: ckpt.running(&format!("{prefix}.{bn}.stored_mean"), [channels], device)?,
+            stored_var: ckpt.running(&format!("{prefix}.{bn}.stored_var"), [channels], device)?,
         })
+    }
+
+    /// Channels.
+    pub fn channels(&self) -> usize {
+        self.stored_mean.value().dims()[0]
     }
 
     /// # Shapes
     /// `[batch, C, height, width] -> same`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let c = self.scale.dims()[0];
-        x * self.scale.val().reshape([1, c, 1, 1]) + self.shift.val().reshape([1, c, 1, 1])
+        self.forward_masked(x, None)
+    }
+
+    /// The partial batch norm: in training the statistics are sums over the batch and pixels
+    /// divided by the mask's sum + 1e-5 (`mask` `[B, C or 1, H, W]`, `channels` it stands for
+    /// on each of its channels); in eval the same as [`NoiseBn::forward`].
+    pub fn forward_masked(&self, x: Tensor<4>, mask: Option<&Tensor<4>>) -> Tensor<4> {
+        let [b, c, _, _] = x.dims();
+        let device = x.device();
+        if !device.is_autodiff() {
+            let scale = (self.stored_var.value() + EPS).sqrt().recip().reshape([1, c, 1, 1]);
+            let mean = self.stored_mean.value().reshape([1, c, 1, 1]);
+            return (x - mean) * scale;
+        }
+        let (mean, mean_sq) = match mask {
+            None => (x.clone().mean_dims(&[0, 2, 3]), x.clone().powi_scalar(2).mean_dims(&[0, 2, 3])),
+            Some(m) => {
+                let count = m.clone().sum_dims(&[0, 2, 3]) + EPS;
+                (x.clone().sum_dims(&[0, 2, 3]) / count.clone(), x.clone().powi_scalar(2).sum_dims(&[0, 2, 3]) / count)
+            }
+        };
+        let var = mean_sq - mean.clone().powi_scalar(2);
+        let keep = 1.0 - MOMENTUM;
+        self.stored_mean.update(self.stored_mean.value() * keep + mean.clone().detach().reshape([c]) * MOMENTUM);
+        self.stored_var.update(self.stored_var.value() * keep + var.clone().detach().reshape([c]) * MOMENTUM);
+        let z = noise::sample([b, NOISE_SIZE], &device);
+        let gain = (self.gain.forward(z.clone()) + 1.0).reshape([b, c, 1, 1]);
+        let bias = self.bias.forward(z).reshape([b, c, 1, 1]);
+        let scale = (var + EPS).sqrt().recip() * gain;
+        let shift = mean * scale.clone() - bias;
+        x * scale - shift
     }
 }

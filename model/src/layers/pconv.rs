@@ -5,7 +5,7 @@ use burn::prelude::*;
 use burn::tensor::module::avg_pool2d;
 use burn::tensor::ops::AvgPoolOptions;
 
-use super::Conv2dFolded;
+use super::Conv2d;
 use crate::{Checkpoint, Result};
 
 /// A partial-convolution mask. The first mask of a decoder is per channel (`[B, C, H, W]`);
@@ -46,13 +46,13 @@ impl PMask {
 #[derive(Module, Debug)]
 pub struct PartialConv {
     /// The convolution (bias applied separately).
-    pub conv: Conv2dFolded,
+    pub conv: Conv2d,
 }
 
 impl PartialConv {
     /// Loads `prefix.weight_orig/_u/_v` and `prefix.bias`.
     pub fn load(ckpt: &Checkpoint, prefix: &str, c_in: usize, c_out: usize, device: &Device) -> Result<Self> {
-        Ok(Self { conv: Conv2dFolded::load(ckpt, prefix, [c_in, c_out, 3], true, 1, device)? })
+        Ok(Self { conv: Conv2d::load(ckpt, prefix, [c_in, c_out, 3], true, 1, device)? })
     }
 
     /// # Shapes
@@ -67,7 +67,7 @@ impl PartialConv {
         let ratio = (s + 1e-8).recip() * (9.0 * c_in) * update.clone();
         let raw = burn::tensor::module::conv2d(
             x * mask.mask.clone(),
-            self.conv.weight.val(),
+            self.conv.effective_weight(),
             None,
             burn::tensor::ops::ConvOptions::new([1, 1], [1, 1], [1, 1], 1),
         );

@@ -4,28 +4,29 @@ use burn::prelude::*;
 use burn::tensor::activation::relu;
 
 use super::pconv::{PMask, PartialConv};
-use super::{Conv2dFolded, NoiseBnEval, Resample};
+use super::{Conv2d, NoiseBn, Resample};
 use crate::{Checkpoint, Result};
 
 /// `(x1, m) = PBN1(x, m)`, ReLU, `(x2, m2) = PConv(x1, m)`, PBN2, ReLU,
 /// `(x3, m3) = PConv(x2, m2)`; x3 and the skip `Conv1x1(x)` (no bias) are resampled with average
 /// pooling / bilinear, the mask with max pooling / nearest; returns `(x3 + skip, m3)`. The skip
-/// is the identity when the block neither resamples nor changes width. In eval, partial batch
-/// norm is the batch norm with stored statistics on all of x, mask unchanged.
+/// is the identity when the block neither resamples nor changes width. Partial batch norm takes
+/// its training statistics over the mask ([`NoiseBn::forward_masked`]); in eval it is the batch
+/// norm with stored statistics on all of x, mask unchanged.
 ///
 /// Keys: `bn_noise1.pbn`, `conv_aa`, `bn_noise2.pbn`, `conv_ab`, `conv_b`.
 #[derive(Module, Debug)]
 pub struct PConvBlock {
     /// PBN1.
-    pub bn1: NoiseBnEval,
+    pub bn1: NoiseBn,
     /// First partial convolution.
     pub conv_a: PartialConv,
     /// PBN2.
-    pub bn2: NoiseBnEval,
+    pub bn2: NoiseBn,
     /// Second partial convolution.
     pub conv_b: PartialConv,
     /// The 1x1 skip convolution (no bias), when used.
-    pub skip: Option<Conv2dFolded>,
+    pub skip: Option<Conv2d>,
     /// Resampling.
     #[module(skip)]
     pub resample: Resample,
@@ -36,16 +37,16 @@ impl PConvBlock {
     pub fn load(ckpt: &Checkpoint, prefix: &str, c_in: usize, c_out: usize, resample: Resample, device: &Device) -> Result<Self> {
         let skip_key = format!("{prefix}.conv_b");
         let skip = if resample != Resample::None || c_in != c_out {
-            Some(Conv2dFolded::load(ckpt, &skip_key, [c_in, c_out, 1], false, 0, device)?)
+            Some(Conv2d::load(ckpt, &skip_key, [c_in, c_out, 1], false, 0, device)?)
         } else {
             // The official block builds the skip convolution anyway and never uses it.
             ckpt.mark_used(&format!("{skip_key}."));
             None
         };
         Ok(Self {
-            bn1: NoiseBnEval::load_partial(ckpt, &format!("{prefix}.bn_noise1"), c_in, device)?,
+            bn1: NoiseBn::load_partial(ckpt, &format!("{prefix}.bn_noise1"), c_in, device)?,
             conv_a: PartialConv::load(ckpt, &format!("{prefix}.conv_aa"), c_in, c_out, device)?,
-            bn2: NoiseBnEval::load_partial(ckpt, &format!("{prefix}.bn_noise2"), c_out, device)?,
+            bn2: NoiseBn::load_partial(ckpt, &format!("{prefix}.bn_noise2"), c_out, device)?,
             conv_b: PartialConv::load(ckpt, &format!("{prefix}.conv_ab"), c_out, c_out, device)?,
             skip,
             resample,
@@ -55,9 +56,9 @@ impl PConvBlock {
     /// # Shapes
     /// `x [B, in, H, W]` with its mask `-> ([B, out, H', W'], mask)`
     pub fn forward(&self, x: Tensor<4>, mask: &PMask) -> (Tensor<4>, PMask) {
-        let a = relu(self.bn1.forward(x.clone()));
+        let a = relu(self.bn1.forward_masked(x.clone(), Some(&mask.mask)));
         let (a, m) = self.conv_a.forward(a, mask);
-        let a = relu(self.bn2.forward(a));
+        let a = relu(self.bn2.forward_masked(a, Some(&m.mask)));
         let (a, m) = self.conv_b.forward(a, &m);
         let r = self.resample;
         let a = r.features(a);

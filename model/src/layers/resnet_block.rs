@@ -3,7 +3,7 @@
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 
-use super::{Conv2dFolded, NoiseBnEval, Resample};
+use super::{Conv2d, NoiseBn, Resample};
 use crate::{Checkpoint, Result};
 
 /// `a = Conv3x3(ReLU(BN2(Conv3x3(ReLU(BN1(x))))))` then resample; the skip is `Conv1x1(x)`
@@ -14,15 +14,15 @@ use crate::{Checkpoint, Result};
 #[derive(Module, Debug)]
 pub struct ResNetBlock {
     /// BN1 on the input.
-    pub bn1: NoiseBnEval,
+    pub bn1: NoiseBn,
     /// First 3x3 convolution, `in -> out`.
-    pub conv_a: Conv2dFolded,
+    pub conv_a: Conv2d,
     /// BN2.
-    pub bn2: NoiseBnEval,
+    pub bn2: NoiseBn,
     /// Second 3x3 convolution, `out -> out`.
-    pub conv_b: Conv2dFolded,
+    pub conv_b: Conv2d,
     /// The 1x1 skip convolution.
-    pub skip: Option<Conv2dFolded>,
+    pub skip: Option<Conv2d>,
     /// Resampling of both paths.
     #[module(skip)]
     pub resample: Resample,
@@ -32,15 +32,15 @@ impl ResNetBlock {
     /// Loads the block at `prefix` (e.g. `encoder.gblocks.0`).
     pub fn load(ckpt: &Checkpoint, prefix: &str, c_in: usize, c_out: usize, resample: Resample, device: &Device) -> Result<Self> {
         let skip = if resample != Resample::None || c_in != c_out {
-            Some(Conv2dFolded::load(ckpt, &format!("{prefix}.ch_b.0"), [c_in, c_out, 1], true, 0, device)?)
+            Some(Conv2d::load(ckpt, &format!("{prefix}.ch_b.0"), [c_in, c_out, 1], true, 0, device)?)
         } else {
             None
         };
         Ok(Self {
-            bn1: NoiseBnEval::load(ckpt, &format!("{prefix}.ch_a.0"), c_in, device)?,
-            conv_a: Conv2dFolded::load(ckpt, &format!("{prefix}.ch_a.2"), [c_in, c_out, 3], true, 1, device)?,
-            bn2: NoiseBnEval::load(ckpt, &format!("{prefix}.ch_a.3"), c_out, device)?,
-            conv_b: Conv2dFolded::load(ckpt, &format!("{prefix}.ch_a.5"), [c_out, c_out, 3], true, 1, device)?,
+            bn1: NoiseBn::load(ckpt, &format!("{prefix}.ch_a.0"), c_in, device)?,
+            conv_a: Conv2d::load(ckpt, &format!("{prefix}.ch_a.2"), [c_in, c_out, 3], true, 1, device)?,
+            bn2: NoiseBn::load(ckpt, &format!("{prefix}.ch_a.3"), c_out, device)?,
+            conv_b: Conv2d::load(ckpt, &format!("{prefix}.ch_a.5"), [c_out, c_out, 3], true, 1, device)?,
             skip,
             resample,
         })

@@ -3,7 +3,7 @@
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 
-use super::{Conv2dFolded, resize_bilinear, resize_nearest};
+use super::{Conv2d, resize_bilinear, resize_nearest};
 use crate::{Checkpoint, Result};
 
 /// `InstanceNorm(h)` (no affine, eps 1e-5, biased variance) `* (1 + gamma) + beta`, with
@@ -15,20 +15,20 @@ use crate::{Checkpoint, Result};
 #[derive(Module, Debug)]
 pub struct Spade {
     /// `6 -> 128`.
-    pub mlp_shared: Conv2dFolded,
+    pub mlp_shared: Conv2d,
     /// `128 -> C`.
-    pub mlp_gamma: Conv2dFolded,
+    pub mlp_gamma: Conv2d,
     /// `128 -> C`.
-    pub mlp_beta: Conv2dFolded,
+    pub mlp_beta: Conv2d,
 }
 
 impl Spade {
     /// Loads the SPADE layer at `prefix` for `channels` channels.
     pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
         Ok(Self {
-            mlp_shared: Conv2dFolded::load_plain(ckpt, &format!("{prefix}.mlp_shared.0"), [6, 128, 3], 1, device)?,
-            mlp_gamma: Conv2dFolded::load_plain(ckpt, &format!("{prefix}.mlp_gamma"), [128, channels, 3], 1, device)?,
-            mlp_beta: Conv2dFolded::load_plain(ckpt, &format!("{prefix}.mlp_beta"), [128, channels, 3], 1, device)?,
+            mlp_shared: Conv2d::load_plain(ckpt, &format!("{prefix}.mlp_shared.0"), [6, 128, 3], 1, device)?,
+            mlp_gamma: Conv2d::load_plain(ckpt, &format!("{prefix}.mlp_gamma"), [128, channels, 3], 1, device)?,
+            mlp_beta: Conv2d::load_plain(ckpt, &format!("{prefix}.mlp_beta"), [128, channels, 3], 1, device)?,
         })
     }
 
