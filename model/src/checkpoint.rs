@@ -141,6 +141,11 @@ impl Checkpoint {
         c
     }
 
+    /// Whether this is a [`Checkpoint::fresh`] initialisation.
+    pub fn is_fresh(&self) -> bool {
+        self.fresh.is_some()
+    }
+
     /// The file it came from.
     pub fn path(&self) -> &Path {
         &self.path
@@ -295,6 +300,16 @@ impl Fresh {
                 let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
                 g.iter().map(|x| (x / norm) as f32).collect()
             }
+            // The discriminator's plain convolutions: `init_weights("xavier", 0.02)`, bias 0
+            // (its spectral-normed ones keep the default: the official init touches only the
+            // derived `weight`, not `weight_orig`).
+            "weight" if key.starts_with("netD.") && shape.len() == 4 => {
+                let fan_in: usize = shape[1..].iter().product();
+                let fan_out = shape[0] * shape[2..].iter().product::<usize>();
+                let std = 0.02 * (2.0 / (fan_in + fan_out) as f64).sqrt();
+                (0..n).map(|_| (crate::noise::gaussian(&mut self.rng) * std) as f32).collect()
+            }
+            "bias" if key.starts_with("netD.") => vec![0.0; n],
             _ => {
                 // Weights: fan_in = product of all but the first extent; biases: the fan_in of
                 // the sibling weight.
@@ -326,7 +341,8 @@ pub fn param_id(key: &str) -> ParamId {
 
 /// The tensors of `module` under the official keys it was loaded from: the inverse of loading
 /// through [`Checkpoint::param`] / [`Checkpoint::running`] (`keys` from
-/// [`Checkpoint::used_keys`]). Keys whose tensor is not in the module are left out.
+/// [`Checkpoint::used_keys`]). Keys whose tensor is not in the module are left out. The
+/// values are those of `module.valid()`, so running statistics include the latest update.
 pub fn state_dict<M: Module>(module: &M, keys: &[String]) -> BTreeMap<String, RawTensor> {
     struct Collect<'a> {
         by_id: std::collections::HashMap<ParamId, &'a String>,
@@ -342,7 +358,7 @@ pub fn state_dict<M: Module>(module: &M, keys: &[String]) -> BTreeMap<String, Ra
         }
     }
     let mut c = Collect { by_id: keys.iter().map(|k| (param_id(k), k)).collect(), out: BTreeMap::new() };
-    module.visit(&mut c);
+    module.valid().visit(&mut c);
     c.out
 }
 

@@ -1,14 +1,19 @@
 //! The SLR networks and their differentiable operators, in Burn (backend chosen by the
 //! `Device`; the CPU default is `flex`).
 //!
-//! So far: reading official SLR-SFS checkpoints ([`Checkpoint`]), the official building blocks
-//! with spectral norm and NoiseBN folded for inference ([`layers`]), the five SLR sub-networks,
-//! softmax splatting ([`splat_sum`]) and the test-mode SLR forward ([`Slr::encode`] once per
-//! video, [`Slr::render`] per frame), checked against the official forward pass, and the
-//! single-layer baseline ([`SingleLayer`]); [`Generator`] loads whichever a checkpoint holds.
+//! Official SLR-SFS checkpoints are read ([`Checkpoint`]) and written back under their keys
+//! ([`state_dict`]); [`Checkpoint::fresh`] initialises any network as PyTorch does. The
+//! official blocks ([`layers`]) run in eval mode on a plain device and in training mode on an
+//! autodiff one. Networks: the five SLR sub-networks, the single-layer baseline
+//! ([`SingleLayer`]), the SPADE U-Net motion translator, the multiscale discriminator, VGG19
+//! and LPIPS AlexNet. Operators: softmax splatting ([`splat_sum`]) and the composite. The SLR
+//! forward comes in test mode ([`Slr::encode`] once per video, [`Slr::render`] per frame,
+//! checked against the official forward pass) and training mode ([`Slr::forward_train`]);
+//! [`Generator`] loads whichever generator a checkpoint holds.
 #![warn(missing_docs)]
 
 mod checkpoint;
+mod discriminator;
 mod encoder;
 mod error;
 mod generator;
@@ -21,8 +26,14 @@ mod single_layer;
 mod slr;
 mod splat;
 mod tensor_io;
+mod training;
+mod vgg;
 
 pub use checkpoint::{Checkpoint, RawTensor, param_id, state_dict};
+pub use discriminator::{
+    DISCRIMINATOR_PREFIX, Discriminator, PatchDiscriminator, feature_matching_loss, hinge_discriminator_loss,
+    hinge_generator_loss,
+};
 pub use encoder::{FluidEncoder, FluidEncoding};
 pub use error::{Error, Result};
 pub use generator::{Generator, GeneratorKind, check_options};
@@ -33,3 +44,5 @@ pub use single_layer::{SingleLayer, SingleLayerState};
 pub use slr::{Slr, SlrFrame, SlrState};
 pub use splat::{composite, splat_sum};
 pub use tensor_io::{tensor_from_vec, tensor_to_vec};
+pub use training::{SlrTrainOutput, Triplet};
+pub use vgg::{PERCEPTUAL_WEIGHTS, VGG_PREFIX, Vgg19, perceptual_distance};

@@ -39,7 +39,7 @@ impl SpectralNorm {
         let mat = w.clone().reshape([rows, cols]);
         let (u, v) = if w.device().is_autodiff() {
             let m = mat.clone().detach();
-            let v = unit(m.clone().transpose().matmul(self.u.value().reshape([rows, 1])));
+            let v = unit(m.clone().transpose().matmul(self.u.value_sync().reshape([rows, 1])));
             let u = unit(m.matmul(v.clone()));
             self.u.update(u.clone().reshape([rows]));
             self.v.update(v.clone().reshape([cols]));

@@ -110,8 +110,8 @@ impl NoiseBn {
         };
         let var = mean_sq - mean.clone().powi_scalar(2);
         let keep = 1.0 - MOMENTUM;
-        self.stored_mean.update(self.stored_mean.value() * keep + mean.clone().detach().reshape([c]) * MOMENTUM);
-        self.stored_var.update(self.stored_var.value() * keep + var.clone().detach().reshape([c]) * MOMENTUM);
+        self.stored_mean.update(self.stored_mean.value_sync() * keep + mean.clone().detach().reshape([c]) * MOMENTUM);
+        self.stored_var.update(self.stored_var.value_sync() * keep + var.clone().detach().reshape([c]) * MOMENTUM);
         let z = noise::sample([b, NOISE_SIZE], &device);
         let gain = (self.gain.forward(z.clone()) + 1.0).reshape([b, c, 1, 1]);
         let bias = self.bias.forward(z).reshape([b, c, 1, 1]);

@@ -27,6 +27,9 @@ pub struct PConvBlock {
     pub conv_b: PartialConv,
     /// The 1x1 skip convolution (no bias), when used.
     pub skip: Option<Conv2d>,
+    /// The skip convolution the official block builds but never uses (identity skip): kept so
+    /// that parameter counts and exported checkpoints are the official ones.
+    pub idle_skip: Option<Conv2d>,
     /// Resampling.
     #[module(skip)]
     pub resample: Resample,
@@ -36,12 +39,13 @@ impl PConvBlock {
     /// Loads the block at `prefix` (e.g. `projector.eblocks.0`).
     pub fn load(ckpt: &Checkpoint, prefix: &str, c_in: usize, c_out: usize, resample: Resample, device: &Device) -> Result<Self> {
         let skip_key = format!("{prefix}.conv_b");
-        let skip = if resample != Resample::None || c_in != c_out {
-            Some(Conv2d::load(ckpt, &skip_key, [c_in, c_out, 1], false, 0, device)?)
+        let conv = || Conv2d::load(ckpt, &skip_key, [c_in, c_out, 1], false, 0, device);
+        let (skip, idle_skip) = if resample != Resample::None || c_in != c_out {
+            (Some(conv()?), None)
+        } else if ckpt.contains(&format!("{skip_key}.weight_orig")) || ckpt.is_fresh() {
+            (None, Some(conv()?))
         } else {
-            // The official block builds the skip convolution anyway and never uses it.
-            ckpt.mark_used(&format!("{skip_key}."));
-            None
+            (None, None)
         };
         Ok(Self {
             bn1: NoiseBn::load_partial(ckpt, &format!("{prefix}.bn_noise1"), c_in, device)?,
@@ -49,6 +53,7 @@ impl PConvBlock {
             bn2: NoiseBn::load_partial(ckpt, &format!("{prefix}.bn_noise2"), c_out, device)?,
             conv_b: PartialConv::load(ckpt, &format!("{prefix}.conv_ab"), c_out, c_out, device)?,
             skip,
+            idle_skip,
             resample,
         })
     }

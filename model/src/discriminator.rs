@@ -1,0 +1,128 @@
+//! The multiscale patch discriminator of the official GAN loss (`discriminators.py:
+//! MultiscaleDiscriminator` with `NLayerDiscriminator`, pix2pixHD / SPADE), the hinge loss and
+//! the feature-matching loss (`gan_loss.py`).
+
+use burn::prelude::*;
+use burn::tensor::activation::leaky_relu;
+use burn::tensor::module::avg_pool2d;
+use burn::tensor::ops::AvgPoolOptions;
+
+use crate::layers::{Conv2d, instance_norm};
+use crate::{Checkpoint, Result};
+
+/// The official key prefix (`BaseModel.netD` -> `DiscriminatorLoss.netD` -> `BaseDiscriminator.netD`).
+pub const DISCRIMINATOR_PREFIX: &str = "netD.netD.netD";
+
+/// One patch discriminator (`n_layers_D = 4`, `ndf = 64`, `norm_D = spectralinstance`):
+/// `Conv4x4/2(3 -> 64)` + LReLU(0.2); three spectral-normed `Conv4x4` (no bias) + instance norm
+/// + LReLU: `64 -> 128 /2`, `128 -> 256 /2`, `256 -> 512 /1`; `Conv4x4(512 -> 1)`. Padding 2.
+///
+/// Keys `model0.0`, `model{1,2,3}.0.0`, `model4.0`.
+#[derive(Module, Debug)]
+pub struct PatchDiscriminator {
+    /// The five convolutions.
+    pub convs: Vec<Conv2d>,
+}
+
+impl PatchDiscriminator {
+    /// Loads the discriminator at `prefix` (e.g. `netD.netD.netD.discriminator_0`).
+    pub fn load(ckpt: &Checkpoint, prefix: &str, device: &Device) -> Result<Self> {
+        let mut convs = vec![Conv2d::load_plain(ckpt, &format!("{prefix}.model0.0"), [3, 64, 4], 2, device)?.with_stride(2)];
+        for (n, (c_in, c_out, stride)) in [(64, 128, 2), (128, 256, 2), (256, 512, 1)].into_iter().enumerate() {
+            convs.push(Conv2d::load(ckpt, &format!("{prefix}.model{}.0.0", n + 1), [c_in, c_out, 4], false, 2, device)?.with_stride(stride));
+        }
+        convs.push(Conv2d::load_plain(ckpt, &format!("{prefix}.model4.0"), [512, 1, 4], 2, device)?);
+        Ok(Self { convs })
+    }
+
+    /// The output of every layer; the last is the patch logit map.
+    ///
+    /// # Shapes
+    /// `[B, 3, H, W]` (images in [-1, 1]) `-> 5 x [B, C_i, H_i, W_i]`
+    pub fn forward(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
+        let last = self.convs.len() - 1;
+        let mut outs = Vec::with_capacity(self.convs.len());
+        let mut x = x;
+        for (i, conv) in self.convs.iter().enumerate() {
+            x = conv.forward(x);
+            if i > 0 && i < last {
+                x = instance_norm(x);
+            }
+            if i < last {
+                x = leaky_relu(x, 0.2);
+            }
+            outs.push(x.clone());
+        }
+        outs
+    }
+}
+
+/// Two [`PatchDiscriminator`]s, the second on the image downsampled by
+/// `AvgPool2d(3, 2, 1, count_include_pad = False)`.
+#[derive(Module, Debug)]
+pub struct Discriminator {
+    /// `discriminator_0`, `discriminator_1`.
+    pub scales: Vec<PatchDiscriminator>,
+}
+
+impl Discriminator {
+    /// Loads `netD.netD.netD.discriminator_{0,1}.*` (or creates them with
+    /// [`Checkpoint::fresh`]).
+    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
+        let scales = (0..2).map(|i| PatchDiscriminator::load(ckpt, &format!("{DISCRIMINATOR_PREFIX}.discriminator_{i}"), device)).collect::<Result<_>>()?;
+        Ok(Self { scales })
+    }
+
+    /// Every layer's output at every scale.
+    pub fn forward(&self, x: Tensor<4>) -> Vec<Vec<Tensor<4>>> {
+        let mut x = x;
+        let mut out = Vec::with_capacity(self.scales.len());
+        for (i, d) in self.scales.iter().enumerate() {
+            out.push(d.forward(x.clone()));
+            if i + 1 < self.scales.len() {
+                x = avg_pool2d(x, AvgPoolOptions::new([3, 3]).with_stride([2, 2]).with_padding([1, 1]).with_count_include_pad(false));
+            }
+        }
+        out
+    }
+}
+
+/// The discriminator's hinge loss: the mean over scales of
+/// `mean(relu(1 - D(real))) + mean(relu(1 + D(fake)))`, as the official `D_real + D_Fake`.
+pub fn hinge_discriminator_loss(fake: &[Vec<Tensor<4>>], real: &[Vec<Tensor<4>>]) -> Tensor<1> {
+    let n = fake.len() as f32;
+    let mut total: Option<Tensor<1>> = None;
+    for (f, r) in fake.iter().zip(real) {
+        let f = f.last().expect("a logit map").clone();
+        let r = r.last().expect("a logit map").clone();
+        let term = (-r + 1.0).clamp_min(0.0).mean() + (f + 1.0).clamp_min(0.0).mean();
+        total = Some(match total {
+            Some(t) => t + term,
+            None => term,
+        });
+    }
+    total.expect("at least one scale") / n
+}
+
+/// The generator's hinge loss `-mean(D(fake))`, averaged over scales.
+pub fn hinge_generator_loss(fake: &[Vec<Tensor<4>>]) -> Tensor<1> {
+    let n = fake.len() as f32;
+    fake.iter().map(|f| -f.last().expect("a logit map").clone().mean()).reduce(|a, b| a + b).expect("at least one scale") / n
+}
+
+/// Feature matching: `sum over scales and intermediate layers of L1(fake_j, real_j) * lambda / n_scales`
+/// (the real features are detached; the logit maps are not compared).
+pub fn feature_matching_loss(fake: &[Vec<Tensor<4>>], real: &[Vec<Tensor<4>>], lambda: f32) -> Tensor<1> {
+    let n = fake.len() as f32;
+    let mut total: Option<Tensor<1>> = None;
+    for (f, r) in fake.iter().zip(real) {
+        for (fj, rj) in f.iter().zip(r).take(f.len() - 1) {
+            let term = (fj.clone() - rj.clone().detach()).abs().mean() * (lambda / n);
+            total = Some(match total {
+                Some(t) => t + term,
+                None => term,
+            });
+        }
+    }
+    total.expect("intermediate layers")
+}
