@@ -51,6 +51,10 @@ pub enum Command {
     Export(ExportArgs),
     /// Print what a checkpoint holds: architecture, working size, parts, parameter counts.
     Info(InfoArgs),
+    /// Train the SLR networks: stage fluid (1), background (2) or joint (3), from a TOML config
+    /// (configs/), on a Holynski, CLAW or folder dataset; checkpoints, --resume, validation,
+    /// JSONL logs and PNG plots go to the run directory.
+    Train(TrainArgs),
     /// Open the interactive editor in the browser: paint the water, drag motion hints, drop
     /// obstacles, preview the motion and the loop, export everything (local web server).
     Edit(EditArgs),
@@ -496,4 +500,56 @@ pub struct EditArgs {
     /// An SLR checkpoint for previews and exports (else the pixel renderer).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
+}
+
+/// The stage `slr train` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum StageArg {
+    /// Stage 1: encoder + Z + partial-convolution decoder (the single-layer network).
+    Fluid,
+    /// Stage 2: the background network against the averaged frames.
+    Background,
+    /// Stage 3: everything jointly with the alpha encoder and refiner.
+    Joint,
+}
+
+/// Options of `slr train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The stage (overrides the config's `stage`).
+    #[arg(long, value_enum)]
+    pub stage: StageArg,
+    /// The TOML config (see configs/: official values, and cpu-*.toml presets).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// The dataset layout.
+    #[arg(long, value_enum)]
+    pub dataset: DatasetArg,
+    /// The dataset root (the background and joint stages need the averaged backgrounds of
+    /// `slr prepare`).
+    #[arg(long)]
+    pub root: PathBuf,
+    /// Checkpoints to start from (official .pth or ours; several are merged, e.g. a stage-1
+    /// and a stage-2 checkpoint for stage 3; what they lack is initialised freshly).
+    #[arg(long, num_args = 1..)]
+    pub init: Vec<PathBuf>,
+    /// Continue the run in --out from its latest checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Stop at this iteration, counted from the start of the run (resumed iterations included).
+    #[arg(long)]
+    pub max_iters: Option<usize>,
+    /// The run directory.
+    #[arg(long, default_value = "runs/slr")]
+    pub out: PathBuf,
+    /// Weights of the perceptual network (VGG19 .pth or official checkpoint; LPIPS AlexNet
+    /// safetensors when perceptual_net = "alex").
+    #[arg(long)]
+    pub perceptual: Option<PathBuf>,
+    /// The device: cpu (Burn's flex backend).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// Number of devices for data-parallel training.
+    #[arg(long, default_value_t = 1)]
+    pub devices: usize,
 }

@@ -9,7 +9,8 @@
 //!   `CLAW_align_*.json` beside `test/`.
 //! - **Folder**: `<clip>/frames/*.png|jpg` (or the frames directly in `<clip>/`) and
 //!   `<clip>/flow.npy` (`[2, H, W]` or `[1, 2, H, W]`, pixels per frame, forward); optional
-//!   `avr_image/<clip>.png` (or `<clip>/background.png`) and `<clip>/rocks.png.json`.
+//!   `avr_image/<clip>.png` (or `<clip>/background.png`) and `<clip>/rocks.png.json` (or a
+//!   raster `<clip>/rocks.png`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -283,7 +284,7 @@ fn folders(root: &Path) -> Result<Vec<Clip>> {
             motion: dir.join("flow.npy"),
             input: None,
             background: opt(root.join("avr_image").join(format!("{name}.png"))).or_else(|| opt(dir.join("background.png"))),
-            rocks: opt(dir.join("rocks.png.json")),
+            rocks: opt(dir.join("rocks.png.json")).or_else(|| opt(dir.join("rocks.png"))),
             align: None,
             shallow: false,
             split: Split::Train,

@@ -132,6 +132,14 @@ pub fn clip_motion(clip: &Clip, width: usize, height: usize) -> Result<(MotionFi
         return Err(crate::Error::file(&clip.motion, format!("motion is {}x{} but the frames are {width}x{height}", flow.width(), flow.height())));
     }
     let rocks = match &clip.rocks {
+        // A raster mask (`rocks.png`, e.g. from `slr synth`) or the official polygon JSON.
+        Some(p) if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) => {
+            let m = sim::Mask::load(p).map_err(|e| crate::Error::file(p, e.to_string()))?;
+            if (m.width(), m.height()) != (width, height) {
+                return Err(crate::Error::file(p, format!("rock mask is {}x{} but the frames are {width}x{height}", m.width(), m.height())));
+            }
+            Some(m)
+        }
         Some(p) => Some(RockLabels::load(p)?.mask_for(p, width, height)?),
         None => None,
     };

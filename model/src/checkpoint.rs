@@ -132,8 +132,9 @@ impl Checkpoint {
 
     /// A checkpoint that creates every key a network asks for, initialised as PyTorch's
     /// `reset_parameters` does (the official `opt.init = ''`): weights and biases
-    /// `U(-1/sqrt(fan_in), 1/sqrt(fan_in))`, spectral-norm vectors `u`, `v` unit Gaussian
-    /// directions, batch-norm statistics mean 0 and variance 1. Same `seed`, same tensors.
+    /// `U(-1/sqrt(fan_in), 1/sqrt(fan_in))`, spectral-norm vectors `u`, `v` after 15 power
+    /// iterations on the weight, batch-norm statistics mean 0 and variance 1. Same `seed`,
+    /// same tensors.
     pub fn fresh(seed: u64, options: Option<serde_json::Value>) -> Self {
         use rand::SeedableRng;
         let mut c = Self::new(Path::new("<fresh initialisation>"), BTreeMap::new(), options);
@@ -141,9 +142,22 @@ impl Checkpoint {
         c
     }
 
+    /// The same checkpoint, creating the keys it lacks as [`Checkpoint::fresh`] does (e.g. the
+    /// alpha networks of a stage-3 run that starts from stage-1 and stage-2 weights).
+    pub fn or_fresh(mut self, seed: u64) -> Self {
+        use rand::SeedableRng;
+        self.fresh = Some(RefCell::new(Fresh { rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed), generated: BTreeMap::new() }));
+        self
+    }
+
+    /// The keys that were created rather than read (see [`Checkpoint::or_fresh`]).
+    pub fn generated_keys(&self) -> Vec<String> {
+        self.fresh.as_ref().map(|f| f.borrow().generated.keys().cloned().collect()).unwrap_or_default()
+    }
+
     /// Whether this is a [`Checkpoint::fresh`] initialisation.
     pub fn is_fresh(&self) -> bool {
-        self.fresh.is_some()
+        self.fresh.is_some() && self.tensors.is_empty()
     }
 
     /// The file it came from.
@@ -288,17 +302,54 @@ impl Checkpoint {
 }
 
 impl Fresh {
+    /// `(u, v)` of the weight `{stem}weight_orig` (or a random unit pair when it was not made).
+    fn power_iteration(&mut self, stem: &str, shape: &[usize], is_u: bool) -> (RawTensor, RawTensor) {
+        let w = self.generated.get(&format!("{stem}weight_orig")).cloned();
+        let (rows, cols) = match &w {
+            Some(w) => (w.shape[0], w.shape[1..].iter().product::<usize>()),
+            None if is_u => (shape[0], 1),
+            None => (1, shape[0]),
+        };
+        let unit = |n: usize, rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
+            let g: Vec<f64> = (0..n).map(|_| crate::noise::gaussian(rng)).collect();
+            let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
+            g.iter().map(|x| x / norm).collect()
+        };
+        let mut u = unit(rows, &mut self.rng);
+        let mut v = unit(cols, &mut self.rng);
+        if let Some(w) = &w {
+            let normalise = |x: Vec<f64>| {
+                let n = x.iter().map(|a| a * a).sum::<f64>().sqrt().max(1e-12);
+                x.into_iter().map(|a| a / n).collect::<Vec<f64>>()
+            };
+            for _ in 0..15 {
+                v = normalise((0..cols).map(|c| (0..rows).map(|r| w.data[r * cols + c] as f64 * u[r]).sum()).collect());
+                u = normalise((0..rows).map(|r| (0..cols).map(|c| w.data[r * cols + c] as f64 * v[c]).sum()).collect());
+            }
+        }
+        let f = |x: Vec<f64>| x.into_iter().map(|a| a as f32).collect::<Vec<f32>>();
+        (RawTensor { shape: vec![rows], data: f(u) }, RawTensor { shape: vec![cols], data: f(v) })
+    }
+
     fn tensor(&mut self, key: &str, shape: &[usize]) -> RawTensor {
         use rand::Rng;
+        if let Some(t) = self.generated.get(key) {
+            return t.clone();
+        }
         let n: usize = shape.iter().product();
         let leaf = key.rsplit('.').next().unwrap_or(key);
         let data: Vec<f32> = match leaf {
             "stored_mean" | "accumulation_counter" => vec![0.0; n],
             "stored_var" => vec![1.0; n],
             "weight_u" | "weight_v" => {
-                let g: Vec<f64> = (0..n).map(|_| crate::noise::gaussian(&mut self.rng)).collect();
-                let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
-                g.iter().map(|x| (x / norm) as f32).collect()
+                // From the sibling weight: 15 power iterations from a random direction (what
+                // `torch.nn.utils.parametrizations.spectral_norm` does at construction), so that
+                // a fresh network is usable in eval mode too.
+                let stem = &key[..key.len() - leaf.len()];
+                let (u, v) = self.power_iteration(stem, shape, leaf == "weight_u");
+                self.generated.insert(format!("{stem}weight_u"), u.clone());
+                self.generated.insert(format!("{stem}weight_v"), v.clone());
+                return if leaf == "weight_u" { u } else { v };
             }
             // The discriminator's plain convolutions: `init_weights("xavier", 0.02)`, bias 0
             // (its spectral-normed ones keep the default: the official init touches only the

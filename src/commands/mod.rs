@@ -9,6 +9,7 @@ mod hint_motion;
 mod metrics;
 mod motion;
 mod prepare;
+mod train;
 
 use std::process::ExitCode;
 
@@ -27,5 +28,6 @@ pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Export(args) => checkpoint::export(&args),
         Command::Info(args) => checkpoint::info(&args),
         Command::Edit(args) => edit::run(&args),
+        Command::Train(args) => train::run(&args),
     }
 }

@@ -1,2 +1,21 @@
-//! Training of SLR: the three stages and the motion translator, checkpoints, resume and
-//! validation. Nothing here yet: see the `train` issue.
+//! Training of the SLR networks on CPU or GPU (Burn, backend chosen by the `Device`): the
+//! official stages (1: fluid branch, 2: background, 3: joint with alpha), their losses
+//! (L1, perceptual, hinge GAN with feature matching, the alpha terms), two Adam optimisers
+//! with PyTorch's arithmetic, atomic checkpoints under the official keys, exact resume,
+//! validation on held-out clips, JSONL logs and PNG plots.
+#![warn(missing_docs)]
+
+mod adam;
+mod config;
+mod error;
+pub mod losses;
+mod nets;
+pub mod plot;
+pub mod run_dir;
+mod trainer;
+
+pub use adam::Adam;
+pub use config::{PerceptualNet, Stage, TrainConfig};
+pub use error::{Error, Result};
+pub use nets::{Generator, merge_checkpoints};
+pub use trainer::{Summary, TrainOptions, train};

@@ -1,0 +1,194 @@
+//! The training configuration (one TOML per stage in `configs/`), with the official values as
+//! defaults.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// What a run trains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    /// Stage 1: the fluid branch (encoder + Z + partial-convolution decoder), the single-layer
+    /// network, with L1 + perceptual + GAN.
+    Fluid,
+    /// Stage 2: the background network against each clip's averaged frame.
+    Background,
+    /// Stage 3: everything jointly, with the alpha encoder and refiner and the alpha losses.
+    Joint,
+}
+
+impl Stage {
+    /// Its name in configs and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fluid => "fluid",
+            Self::Background => "background",
+            Self::Joint => "joint",
+        }
+    }
+}
+
+/// The network that gives the perceptual loss its features.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PerceptualNet {
+    /// The official VGG19 slices (weights from `--perceptual FILE`: an official checkpoint's
+    /// `loss_function.*` keys or a torchvision `vgg19` state dict).
+    Vgg19,
+    /// Deviation: LPIPS AlexNet's five ReLU taps (the weights in `../shared/weights`), for when
+    /// no VGG19 is at hand; same per-tap L1 with the official layer weights.
+    Alex,
+    /// No perceptual term.
+    None,
+}
+
+/// Every knob of a run. Field names follow the official options where there is one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// The stage.
+    pub stage: Stage,
+    /// Working size W (square crops), pixels. Multiple of 4.
+    pub size: usize,
+    /// Items per batch.
+    pub batch: usize,
+    /// Iterations per epoch (the official 500).
+    pub epoch_iters: usize,
+    /// Epochs to run (`--max-iters` can stop earlier).
+    pub max_epochs: usize,
+    /// Generator learning rate.
+    pub lr_g: f64,
+    /// Discriminator learning rate.
+    pub lr_d: f64,
+    /// Adam beta1 (official 0).
+    pub beta1: f64,
+    /// Adam beta2 (official 0.9).
+    pub beta2: f64,
+    /// Adam epsilon (PyTorch's 1e-8; Burn's default would be 1e-5).
+    pub epsilon: f64,
+    /// Every `niter` epochs both learning rates are multiplied by `1 - 1/niter_decay` (the
+    /// official `update_learning_rate`).
+    pub niter: usize,
+    /// See `niter`.
+    pub niter_decay: usize,
+    /// Weight of the L1 image term.
+    pub l1: f32,
+    /// Weight of the perceptual term (official 10).
+    pub perceptual: f32,
+    /// Which network the perceptual term uses.
+    pub perceptual_net: PerceptualNet,
+    /// Train with the 2-scale hinge GAN and feature matching.
+    pub gan: bool,
+    /// Weight of the feature-matching term (official `lambda_feat` 10).
+    pub lambda_feat: f32,
+    /// Joint stage: weight of the background term against the averaged frame (`MVloss`).
+    pub mv: f32,
+    /// Joint stage: alpha total variation (`ATVloss`).
+    pub atv: f32,
+    /// Joint stage: refiner consistency with the splatted alpha (`ADCloss`).
+    pub adc: f32,
+    /// Joint stage: composite alpha -> 1 on moving non-rock pixels (`FluidRegionloss`).
+    pub fluid_region: f32,
+    /// Joint stage: composite alpha -> `rock_target` on moving rock pixels (`RockRegionloss`).
+    pub rock_region: f32,
+    /// After every epoch the two region weights lose `1 / rock_decay` of their value
+    /// (`RockRegionlossDecay`; 0 keeps them).
+    pub rock_decay: f32,
+    /// Target composite alpha on rocks (`RockRegionlosstarget`).
+    pub rock_target: f32,
+    /// The `gamma` of the official smooth L1, `|d| + gamma (2 sigmoid(5 |d|) - 1)`.
+    pub gamma_smoothl1: f32,
+    /// NoiseBN draws z ~ N(0, I) in training (false: z = 0, the official `bn_noise_misc`).
+    pub noise: bool,
+    /// Balanced sampling (9 in 10 items from the shallow list).
+    pub balanced: bool,
+    /// Write a checkpoint every this many iterations (and at the end).
+    pub checkpoint_every: usize,
+    /// Clips held out for validation when the dataset has no validation split (the last ones).
+    pub holdout: usize,
+    /// Validation batches (fixed items of the held-out clips).
+    pub validation_batches: usize,
+    /// Seed of the initialisation, the items and the noise.
+    pub seed: u64,
+    /// Loader threads.
+    pub workers: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            stage: Stage::Fluid,
+            size: 256,
+            batch: 16,
+            epoch_iters: 500,
+            max_epochs: 100,
+            lr_g: 5e-4,
+            lr_d: 2e-3,
+            beta1: 0.0,
+            beta2: 0.9,
+            epsilon: 1e-8,
+            niter: 100,
+            niter_decay: 10,
+            l1: 1.0,
+            perceptual: 10.0,
+            perceptual_net: PerceptualNet::Alex,
+            gan: true,
+            lambda_feat: 10.0,
+            mv: 1.0,
+            atv: 0.3,
+            adc: 1.0,
+            fluid_region: 3.0,
+            rock_region: 30.0,
+            rock_decay: 20.0,
+            rock_target: 0.25,
+            gamma_smoothl1: 0.1,
+            noise: true,
+            balanced: true,
+            checkpoint_every: 500,
+            holdout: 1,
+            validation_batches: 2,
+            seed: 0,
+            workers: 2,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Reads a TOML file; unknown keys are errors.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
+        let c: Self = toml::from_str(&text).map_err(|e| Error::file(path, format!("not a training config: {}", e.message())))?;
+        c.check().map_err(|e| Error::file(path, e))?;
+        Ok(c)
+    }
+
+    /// The config as TOML (what a run directory keeps).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a config serialises")
+    }
+
+    /// Checks the values.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if self.size == 0 || !self.size.is_multiple_of(4) {
+            return Err(format!("size {} must be a positive multiple of 4", self.size));
+        }
+        if self.batch == 0 || self.epoch_iters == 0 || self.checkpoint_every == 0 {
+            return Err("batch, epoch_iters and checkpoint_every must be positive".into());
+        }
+        if !(self.lr_g > 0.0 && self.lr_d > 0.0 && self.epsilon > 0.0) {
+            return Err("learning rates and epsilon must be positive".into());
+        }
+        if !(0.0..1.0).contains(&self.beta1) || !(0.0..1.0).contains(&self.beta2) {
+            return Err("Adam betas must be in [0, 1)".into());
+        }
+        Ok(())
+    }
+
+    /// The official options stored with the generator's weights (what `slr animate` reads).
+    pub fn options(&self) -> serde_json::Value {
+        serde_json::json!({ "W": self.size, "stage": self.stage.name(), "bn_noise_misc": !self.noise, "trained_with": "slr" })
+    }
+}

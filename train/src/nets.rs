@@ -1,0 +1,86 @@
+//! The networks a stage trains and how they are built from `--init` checkpoints (or freshly).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::prelude::*;
+use model::{BackgroundNet, Checkpoint, RawTensor, SingleLayer, Slr, state_dict};
+
+use crate::{Adam, Result, Stage};
+use burn::tensor::Gradients;
+
+/// The generator of a stage.
+#[derive(Debug, Clone)]
+pub enum Generator {
+    /// Stage 1: encoder + Z + pconv decoder.
+    Fluid(SingleLayer),
+    /// Stage 2: the background network.
+    Background(BackgroundNet),
+    /// Stage 3: SLR.
+    Joint(Slr),
+}
+
+impl Generator {
+    /// Builds the stage's generator from `ckpt` (keys it lacks are an error unless the checkpoint
+    /// creates them, see [`Checkpoint::or_fresh`]).
+    pub fn load(stage: Stage, ckpt: &Checkpoint, device: &Device) -> model::Result<Self> {
+        Ok(match stage {
+            Stage::Fluid => {
+                // Training always clamps Z' to [-20, 20] (the official default).
+                let mut s = SingleLayer::load(ckpt, device)?;
+                s.clamp_z = true;
+                Self::Fluid(s)
+            }
+            Stage::Background => Self::Background(BackgroundNet::load(ckpt, device)?),
+            Stage::Joint => Self::Joint(Slr::load(ckpt, device)?),
+        })
+    }
+
+    /// The official-key tensors (after `valid()`: running statistics up to date).
+    pub fn state_dict(&self, keys: &[String]) -> BTreeMap<String, RawTensor> {
+        match self {
+            Self::Fluid(m) => state_dict(m, keys),
+            Self::Background(m) => state_dict(m, keys),
+            Self::Joint(m) => state_dict(m, keys),
+        }
+    }
+
+    /// One optimiser step on the generator's parameters.
+    pub fn step(self, adam: &mut Adam, grads: &Gradients, lr: f64) -> Self {
+        match self {
+            Self::Fluid(m) => Self::Fluid(adam.step(m, grads, lr)),
+            Self::Background(m) => Self::Background(adam.step(m, grads, lr)),
+            Self::Joint(m) => Self::Joint(adam.step(m, grads, lr)),
+        }
+    }
+
+    /// The eval-mode copy on the plain device.
+    pub fn valid(&self) -> Self {
+        match self {
+            Self::Fluid(m) => Self::Fluid(m.valid()),
+            Self::Background(m) => Self::Background(m.valid()),
+            Self::Joint(m) => Self::Joint(m.valid()),
+        }
+    }
+}
+
+/// The tensors of several checkpoints merged (later files override earlier ones), options from
+/// the first that has them.
+pub fn merge_checkpoints(paths: &[PathBuf]) -> Result<Checkpoint> {
+    let mut tensors = BTreeMap::new();
+    let mut options = None;
+    for p in paths {
+        let c = Checkpoint::open(p)?;
+        if options.is_none() {
+            options = c.options().cloned();
+        }
+        for (k, t) in c.tensors() {
+            // The perceptual network, the discriminator and the optimiser states are not part
+            // of the generator.
+            tensors.insert(k.clone(), t.clone());
+        }
+    }
+    let name = paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" + ");
+    Ok(Checkpoint::from_tensors(Path::new(&name), tensors, options))
+}

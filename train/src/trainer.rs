@@ -1,0 +1,536 @@
+//! The training loop: batches from the loader, the stage's forward and losses, the GAN step,
+//! two Adam optimisers, checkpoints, resume, validation, logs and plots.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use burn::prelude::*;
+use data::{Batch, ClipCache, Dataset, DatasetKind, Loader, LoaderOptions, SampleOptions, Split, collate, make_item};
+use model::{
+    Checkpoint, Discriminator, LpipsAlex, Triplet, Vgg19, feature_matching_loss, hinge_discriminator_loss, hinge_generator_loss,
+    noise, tensor_from_vec, tensor_to_vec,
+};
+use sim::MotionField;
+
+use crate::losses::{Perceptual, l1, smooth_l1, total_variation};
+use crate::nets::{Generator, merge_checkpoints};
+use crate::run_dir::{self, TrainState};
+use crate::{Adam, Error, PerceptualNet, Result, Stage, TrainConfig};
+
+/// What a run is given besides its config.
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    /// The config.
+    pub config: TrainConfig,
+    /// Dataset layout.
+    pub dataset: DatasetKind,
+    /// Dataset root.
+    pub root: PathBuf,
+    /// Checkpoints to start from (merged; keys they lack are initialised freshly).
+    pub init: Vec<PathBuf>,
+    /// Continue the run in `out` from its latest checkpoint.
+    pub resume: bool,
+    /// Stop at this iteration (counted from the start of the run, resumed ones included).
+    pub max_iters: Option<usize>,
+    /// The run directory.
+    pub out: PathBuf,
+    /// Weights of the perceptual network (VGG19: an official checkpoint or a torchvision
+    /// `vgg19` state dict; AlexNet: the LPIPS weights). Default for AlexNet:
+    /// `../shared/weights/lpips_alex_v0.1.safetensors`.
+    pub perceptual_weights: Option<PathBuf>,
+    /// The training device (autodiff).
+    pub device: Device,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+/// How a run ended.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    /// Iterations done (in total).
+    pub iterations: usize,
+    /// The last checkpoint folder.
+    pub checkpoint: PathBuf,
+    /// Validation L1 before the first iteration of this invocation and at the end.
+    pub validation: (f64, f64),
+}
+
+/// Validation items: fixed, unaugmented, from the held-out clips.
+struct Validation {
+    batches: Vec<Batch>,
+}
+
+/// Everything that changes during a run.
+struct Run {
+    cfg: TrainConfig,
+    generator: Generator,
+    keys_g: Vec<String>,
+    discriminator: Option<Discriminator>,
+    keys_d: Vec<String>,
+    adam_g: Adam,
+    adam_d: Adam,
+    state: TrainState,
+    perceptual: Option<Perceptual>,
+}
+
+/// Trains as `opts` says.
+pub fn train(opts: &TrainOptions) -> Result<Summary> {
+    let cfg = &opts.config;
+    cfg.check().map_err(Error::Usage)?;
+    if !opts.device.is_autodiff() {
+        return Err(Error::Usage("training needs an autodiff device (e.g. Device::flex().autodiff())".into()));
+    }
+    std::fs::create_dir_all(&opts.out).map_err(|e| Error::file(&opts.out, e))?;
+    let (train_set, val_set) = datasets(opts)?;
+    let mut run = if opts.resume { resume(opts)? } else { start(opts)? };
+    run_dir::write_atomic(&opts.out.join("config.toml"), cfg.to_toml().as_bytes())?;
+    let eval_device = opts.device.clone().inner();
+    let validation = Validation::new(&val_set, cfg, &eval_device)?;
+    let first_val = run.validate(&validation, None)?;
+    let total = cfg.max_epochs * cfg.epoch_iters;
+    let end = opts.max_iters.map_or(total, |m| m.min(total));
+    let start_iter = run.state.iteration;
+    let loader = Loader::new(
+        Arc::new(train_set),
+        LoaderOptions {
+            batch: cfg.batch,
+            workers: cfg.workers,
+            prefetch: 2,
+            seed: cfg.seed,
+            epoch: 0,
+            batches: Some(end.saturating_sub(start_iter)),
+            first_batch: start_iter,
+            balanced: cfg.balanced,
+            sample: SampleOptions { size: cfg.size, augment: true },
+            cache_bytes: 1 << 30,
+        },
+        &opts.device,
+    );
+    let bar = progress(opts.progress, start_iter, end);
+    let mut log = std::fs::OpenOptions::new().create(true).append(true).open(opts.out.join("log.jsonl")).map_err(|e| Error::file(&opts.out, e))?;
+    let mut last_checkpoint = if start_iter > 0 { run_dir::latest(&opts.out)? } else { PathBuf::new() };
+    let mut last_val = first_val;
+    for batch in loader {
+        let batch = batch?;
+        let t0 = Instant::now();
+        let iteration = run.state.iteration + 1;
+        let terms = run.step(&batch, iteration)?;
+        run.state.iteration = iteration;
+        let mut line = serde_json::Map::new();
+        line.insert("iteration".into(), iteration.into());
+        for (k, v) in &terms {
+            line.insert(k.clone(), serde_json::json!(v));
+        }
+        line.insert("lr_g".into(), run.state.lr_g.into());
+        line.insert("lr_d".into(), run.state.lr_d.into());
+        line.insert("seconds".into(), t0.elapsed().as_secs_f64().into());
+        writeln!(log, "{}", serde_json::Value::Object(line)).map_err(|e| Error::file(&opts.out, e))?;
+        bar.set_message(format!("loss {:.4}", terms.get("total").copied().unwrap_or(f32::NAN)));
+        bar.inc(1);
+        let epoch_end = iteration.is_multiple_of(cfg.epoch_iters);
+        if epoch_end {
+            run.end_of_epoch(iteration / cfg.epoch_iters);
+        }
+        if epoch_end || iteration.is_multiple_of(cfg.checkpoint_every) || iteration == end {
+            last_val = run.validate(&validation, Some((&opts.out, iteration)))?;
+            let better = run.state.best_validation.is_none_or(|b| last_val < b);
+            if better {
+                run.state.best_validation = Some(last_val);
+            }
+            last_checkpoint = run.save(&opts.out)?;
+            if better {
+                run_dir::mark_best(&opts.out, &last_checkpoint)?;
+            }
+            run_dir::prune(&opts.out, 2);
+            crate::plot::plot_run(&opts.out);
+        }
+    }
+    bar.finish_and_clear();
+    if run.state.iteration < end {
+        return Err(Error::Usage(format!("the loader stopped at iteration {} of {end}", run.state.iteration)));
+    }
+    if last_checkpoint.as_os_str().is_empty() {
+        last_checkpoint = run.save(&opts.out)?;
+    }
+    Ok(Summary { iterations: run.state.iteration, checkpoint: last_checkpoint, validation: (first_val, last_val) })
+}
+
+fn progress(show: bool, start: usize, end: usize) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(end as u64);
+    bar.set_position(start as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} it, ETA {eta} {msg}").expect("a valid template"),
+    );
+    bar
+}
+
+/// The training and validation datasets: Holynski's validation split when it has one, else the
+/// last `holdout` clips.
+fn datasets(opts: &TrainOptions) -> Result<(Dataset, Dataset)> {
+    let cfg = &opts.config;
+    let mut train = Dataset::open(opts.dataset, &opts.root, Split::Train)?;
+    let val = match opts.dataset {
+        DatasetKind::Holynski => Dataset::open(opts.dataset, &opts.root, Split::Validation).ok(),
+        _ => None,
+    };
+    let val = match val {
+        Some(v) => v,
+        None => {
+            let n = train.clips.len();
+            if cfg.holdout == 0 || cfg.holdout >= n {
+                // Too few clips to hold any out: validate on the training clips (unaugmented).
+                train.clone()
+            } else {
+                let mut v = train.clone();
+                v.clips = train.clips.split_off(n - cfg.holdout);
+                v
+            }
+        }
+    };
+    if matches!(cfg.stage, Stage::Background | Stage::Joint) {
+        for c in train.clips.iter().chain(&val.clips) {
+            if c.background.is_none() {
+                return Err(Error::Usage(format!(
+                    "clip '{}' has no averaged background (the {} stage trains against it): run `slr prepare` on {} first",
+                    c.id,
+                    cfg.stage.name(),
+                    opts.root.display()
+                )));
+            }
+        }
+    }
+    Ok((train, val))
+}
+
+fn perceptual(opts: &TrainOptions, init: Option<&Checkpoint>) -> Result<Option<Perceptual>> {
+    let device = &opts.device;
+    Ok(match opts.config.perceptual_net {
+        PerceptualNet::None => None,
+        PerceptualNet::Vgg19 => {
+            let vgg = match (&opts.perceptual_weights, init) {
+                (Some(p), _) => Vgg19::load(&Checkpoint::open(p)?, device)?,
+                (None, Some(c)) if c.keys().any(|k| k.starts_with(model::VGG_PREFIX)) => Vgg19::load(c, device)?,
+                _ => {
+                    return Err(Error::Usage(
+                        "perceptual_net = \"vgg19\" needs VGG19 weights: --perceptual FILE (a torchvision vgg19 .pth or an official checkpoint with loss_function.* keys), or perceptual_net = \"alex\"".into(),
+                    ));
+                }
+            };
+            Some(Perceptual::Vgg(Box::new(vgg.no_grad())))
+        }
+        PerceptualNet::Alex => {
+            let path = match &opts.perceptual_weights {
+                Some(p) => p.clone(),
+                None => data::shared_path("weights/lpips_alex_v0.1.safetensors")?,
+            };
+            Some(Perceptual::Alex(Box::new(LpipsAlex::load(&Checkpoint::open(&path)?, device)?.no_grad())))
+        }
+    })
+}
+
+fn start(opts: &TrainOptions) -> Result<Run> {
+    let cfg = &opts.config;
+    let device = &opts.device;
+    let init = if opts.init.is_empty() { None } else { Some(merge_checkpoints(&opts.init)?) };
+    let perceptual = perceptual(opts, init.as_ref())?;
+    let ckpt = match init {
+        Some(c) => c.or_fresh(cfg.seed),
+        None => Checkpoint::fresh(cfg.seed, None),
+    };
+    let generator = Generator::load(cfg.stage, &ckpt, device)?;
+    let fresh: Vec<String> = ckpt.generated_keys();
+    if !opts.init.is_empty() && !fresh.is_empty() {
+        let mut nets: Vec<&str> = fresh.iter().map(|k| k.split('.').next().unwrap_or("")).collect();
+        nets.dedup();
+        tracing::info!("initialised freshly (not in --init): {}", nets.join(", "));
+    }
+    let keys_g = ckpt.used_keys();
+    let (discriminator, keys_d) = if cfg.gan && cfg.stage != Stage::Background {
+        let dc = if ckpt.keys().any(|k| k.starts_with(model::DISCRIMINATOR_PREFIX)) { ckpt } else { Checkpoint::fresh(cfg.seed ^ 0xd15c, None) };
+        let d = Discriminator::load(&dc, device)?;
+        let keys: Vec<String> = dc.used_keys().into_iter().filter(|k| k.starts_with(model::DISCRIMINATOR_PREFIX)).collect();
+        (Some(d), keys)
+    } else {
+        (None, Vec::new())
+    };
+    Ok(Run {
+        cfg: cfg.clone(),
+        generator,
+        keys_g,
+        discriminator,
+        keys_d,
+        adam_g: Adam::new((cfg.beta1, cfg.beta2), cfg.epsilon),
+        adam_d: Adam::new((cfg.beta1, cfg.beta2), cfg.epsilon),
+        state: TrainState {
+            iteration: 0,
+            lr_g: cfg.lr_g,
+            lr_d: cfg.lr_d,
+            adam_g_step: 0,
+            adam_d_step: 0,
+            region_weights: (cfg.fluid_region, cfg.rock_region),
+            best_validation: None,
+            stage: cfg.stage.name().into(),
+        },
+        perceptual,
+    })
+}
+
+fn resume(opts: &TrainOptions) -> Result<Run> {
+    let cfg = &opts.config;
+    let device = &opts.device;
+    let loaded = run_dir::load(&opts.out)?;
+    if loaded.state.stage != cfg.stage.name() {
+        return Err(Error::Usage(format!("{} holds a '{}' run, not '{}'", opts.out.display(), loaded.state.stage, cfg.stage.name())));
+    }
+    let perceptual = perceptual(opts, None)?;
+    let generator = Generator::load(cfg.stage, &loaded.generator, device)?;
+    let keys_g = loaded.generator.used_keys();
+    let (discriminator, keys_d) = match (&loaded.discriminator, cfg.gan && cfg.stage != Stage::Background) {
+        (Some(dc), true) => (Some(Discriminator::load(dc, device)?), dc.used_keys()),
+        (None, true) => return Err(Error::Usage(format!("{}: the checkpoint has no discriminator but the config trains with the GAN", opts.out.display()))),
+        _ => (None, Vec::new()),
+    };
+    let plain = device.clone().inner();
+    let split = |prefix: &str| -> BTreeMap<String, model::RawTensor> {
+        loaded.optimizer.iter().filter_map(|(k, t)| k.strip_prefix(prefix).map(|s| (s.to_string(), t.clone()))).collect()
+    };
+    let mut adam_g = Adam::new((cfg.beta1, cfg.beta2), cfg.epsilon);
+    adam_g.restore(&split("g."), loaded.state.adam_g_step, &plain);
+    let mut adam_d = Adam::new((cfg.beta1, cfg.beta2), cfg.epsilon);
+    adam_d.restore(&split("d."), loaded.state.adam_d_step, &plain);
+    Ok(Run { cfg: cfg.clone(), generator, keys_g, discriminator, keys_d, adam_g, adam_d, state: loaded.state, perceptual })
+}
+
+/// The noise seed of iteration `it` (a resumed run draws the same noise).
+fn noise_seed(seed: u64, it: usize) -> u64 {
+    (seed ^ 0x9e37_79b9_7f4a_7c15).wrapping_mul(0x0100_0000_01b3).wrapping_add(it as u64)
+}
+
+/// `(D_f, D_b)`: `Euler(M, t - s)` and `Euler(-M, e + 1 - t)` per item, `[B, 2, W, W]`.
+fn displacements(batch: &Batch, device: &Device) -> Result<(Tensor<4>, Tensor<4>)> {
+    let [b, _, h, w] = batch.flow.dims();
+    let flow = tensor_to_vec(batch.flow.clone());
+    let (mut fwd, mut bwd) = (Vec::with_capacity(flow.len()), Vec::with_capacity(flow.len()));
+    for (i, &[s, t, e]) in batch.index.iter().enumerate() {
+        let planar = flow[i * 2 * h * w..(i + 1) * 2 * h * w].to_vec();
+        let m = MotionField::from_planar(w, h, planar.clone()).map_err(|e| Error::Usage(e.to_string()))?;
+        let neg = MotionField::from_planar(w, h, planar.iter().map(|v| -v).collect()).map_err(|e| Error::Usage(e.to_string()))?;
+        fwd.extend_from_slice(sim::euler_displacement(&m, t - s).as_planar());
+        bwd.extend_from_slice(sim::euler_displacement(&neg, e + 1 - t).as_planar());
+    }
+    Ok((tensor_from_vec(fwd, [b, 2, h, w], device), tensor_from_vec(bwd, [b, 2, h, w], device)))
+}
+
+/// Where the official labels say: `(moving, rock and moving)` masks from the alpha labels
+/// (1 moving fluid, 0.25 moving rock, 0.5 static).
+fn label_masks(label: Tensor<4>) -> (Tensor<4>, Tensor<4>) {
+    let moving = (label.clone() - 0.5).abs().greater_elem(0.01).float();
+    let rock = (label - 0.25).abs().lower_elem(0.01).float();
+    (moving, rock)
+}
+
+fn scalar(t: &Tensor<1>) -> f32 {
+    tensor_to_vec(t.clone())[0]
+}
+
+/// The stage's prediction, its target, and the weighted loss terms.
+struct Forward {
+    pred: Tensor<4>,
+    target: Tensor<4>,
+    terms: Vec<(&'static str, Tensor<1>)>,
+}
+
+impl Run {
+    fn image_terms(&self, pred: Tensor<4>, target: Tensor<4>, suffix: &'static [&'static str; 2], weight: f32, terms: &mut Vec<(&'static str, Tensor<1>)>) {
+        terms.push((suffix[0], l1(pred.clone(), target.clone()) * (self.cfg.l1 * weight)));
+        if let (Some(p), true) = (&self.perceptual, self.cfg.perceptual > 0.0) {
+            terms.push((suffix[1], p.distance(pred, target) * (self.cfg.perceptual * weight)));
+        }
+    }
+
+    fn forward(&self, batch: &Batch, device: &Device) -> Result<Forward> {
+        let [start, middle, end] = batch.frames.clone();
+        let mut terms = Vec::new();
+        let (pred, target) = match &self.generator {
+            Generator::Fluid(net) => {
+                let (disp_fwd, disp_bwd) = displacements(batch, device)?;
+                let x = Triplet { start, end, disp_fwd, disp_bwd, index: batch.index.clone() };
+                let pred = net.forward_train(&x)?;
+                self.image_terms(pred.clone(), middle.clone(), &["l1", "perceptual"], 1.0, &mut terms);
+                (pred, middle)
+            }
+            Generator::Background(net) => {
+                let pred = net.background(start);
+                self.image_terms(pred.clone(), batch.background.clone(), &["l1", "perceptual"], 1.0, &mut terms);
+                (pred, batch.background.clone())
+            }
+            Generator::Joint(net) => {
+                let (disp_fwd, disp_bwd) = displacements(batch, device)?;
+                let x = Triplet { start, end, disp_fwd, disp_bwd, index: batch.index.clone() };
+                let out = net.forward_train(&x)?;
+                let c = &self.cfg;
+                self.image_terms(out.image.clone(), middle.clone(), &["l1", "perceptual"], 1.0, &mut terms);
+                if c.mv > 0.0 {
+                    self.image_terms(out.background.clone(), batch.background.clone(), &["l1_bg", "perceptual_bg"], c.mv, &mut terms);
+                }
+                if c.atv > 0.0 {
+                    terms.push(("alpha_tv", (total_variation(out.alpha_fluid_logit.clone()) + total_variation(out.alpha_b.clone())) * c.atv));
+                }
+                if c.adc > 0.0 {
+                    let m = out.landed.clone();
+                    let e = smooth_l1(out.splatted_alpha.clone().detach() * m.clone(), out.refined_alpha_logit.clone() * m, c.gamma_smoothl1);
+                    terms.push(("alpha_consistency", e.mean() * c.adc));
+                }
+                let (moving, rock) = label_masks(batch.alpha_label.clone());
+                let (fluid_w, rock_w) = self.state.region_weights;
+                if fluid_w > 0.0 {
+                    let region = moving.clone() - rock.clone();
+                    let e = smooth_l1(out.composite_alpha0.clone() * region.clone(), region, c.gamma_smoothl1);
+                    terms.push(("fluid_region", e.mean() * fluid_w));
+                }
+                if rock_w > 0.0 {
+                    let e = smooth_l1(out.composite_alpha0.clone() * rock.clone(), rock * c.rock_target, c.gamma_smoothl1);
+                    terms.push(("rock_region", e.mean() * rock_w));
+                }
+                (out.image, middle)
+            }
+        };
+        Ok(Forward { pred, target, terms })
+    }
+
+    /// One iteration; returns the loss values by name.
+    fn step(&mut self, batch: &Batch, iteration: usize) -> Result<BTreeMap<String, f32>> {
+        let device = batch.flow.device();
+        noise::reseed(noise_seed(self.cfg.seed, iteration), self.cfg.noise);
+        let f = self.forward(batch, &device)?;
+        let mut terms = f.terms;
+        if let Some(d) = &self.discriminator {
+            let fake = d.forward(f.pred.clone());
+            let real = d.forward(f.target.clone());
+            terms.push(("gan", hinge_generator_loss(&fake)));
+            terms.push(("gan_feat", feature_matching_loss(&fake, &real, self.cfg.lambda_feat)));
+        }
+        let mut values = BTreeMap::new();
+        for (name, t) in &terms {
+            let v = scalar(t);
+            if !v.is_finite() {
+                return Err(Error::NonFinite { iteration, term: (*name).into(), value: v });
+            }
+            values.insert((*name).to_string(), v);
+        }
+        let total = terms.into_iter().map(|(_, t)| t).reduce(|a, b| a + b).expect("at least one loss term");
+        values.insert("total".into(), scalar(&total));
+        let grads = total.backward();
+        self.generator = self.generator.clone().step(&mut self.adam_g, &grads, self.state.lr_g);
+        self.state.adam_g_step = self.adam_g.step;
+        if let Some(d) = self.discriminator.take() {
+            let fake = d.forward(f.pred.detach());
+            let real = d.forward(f.target);
+            let loss_d = hinge_discriminator_loss(&fake, &real);
+            let v = scalar(&loss_d);
+            if !v.is_finite() {
+                return Err(Error::NonFinite { iteration, term: "discriminator".into(), value: v });
+            }
+            values.insert("discriminator".into(), v);
+            let grads = loss_d.backward();
+            self.discriminator = Some(self.adam_d.step(d, &grads, self.state.lr_d));
+            self.state.adam_d_step = self.adam_d.step;
+        }
+        Ok(values)
+    }
+
+    /// The official per-epoch schedules: learning rates decay every `niter` epochs by
+    /// `1 - 1/niter_decay`; the joint stage's region weights by `1 - 1/rock_decay`.
+    fn end_of_epoch(&mut self, epoch: usize) {
+        let c = &self.cfg;
+        if c.niter > 0 && c.niter_decay > 0 && epoch.is_multiple_of(c.niter) {
+            let k = 1.0 - 1.0 / c.niter_decay as f64;
+            self.state.lr_g *= k;
+            self.state.lr_d *= k;
+        }
+        if c.stage == Stage::Joint && c.rock_decay > 0.0 {
+            let k = 1.0 - 1.0 / c.rock_decay;
+            self.state.region_weights = (self.state.region_weights.0 * k, self.state.region_weights.1 * k);
+        }
+    }
+
+    /// Mean L1 of the eval-mode prediction on the validation items; writes a sample grid and a
+    /// line of `validation.jsonl` when `out` is given.
+    fn validate(&self, v: &Validation, out: Option<(&Path, usize)>) -> Result<f64> {
+        let g = self.generator.valid();
+        let mut sum = 0.0;
+        let mut first: Option<(Tensor<4>, Tensor<4>)> = None;
+        for b in &v.batches {
+            let device = b.flow.device();
+            let (pred, target) = match &g {
+                Generator::Fluid(net) => {
+                    let (df, db) = displacements(b, &device)?;
+                    let x = Triplet { start: b.frames[0].clone(), end: b.frames[2].clone(), disp_fwd: df, disp_bwd: db, index: b.index.clone() };
+                    (net.forward_train(&x)?, b.frames[1].clone())
+                }
+                Generator::Background(net) => (net.background(b.frames[0].clone()), b.background.clone()),
+                Generator::Joint(net) => {
+                    let (df, db) = displacements(b, &device)?;
+                    let x = Triplet { start: b.frames[0].clone(), end: b.frames[2].clone(), disp_fwd: df, disp_bwd: db, index: b.index.clone() };
+                    (net.forward_train(&x)?.image, b.frames[1].clone())
+                }
+            };
+            sum += scalar(&l1(pred.clone(), target.clone())) as f64;
+            if first.is_none() {
+                first = Some((pred, target));
+            }
+        }
+        let l1v = sum / v.batches.len().max(1) as f64;
+        if let Some((dir, iteration)) = out {
+            let line = serde_json::json!({ "iteration": iteration, "l1": l1v });
+            let mut f = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("validation.jsonl")).map_err(|e| Error::file(dir, e))?;
+            writeln!(f, "{line}").map_err(|e| Error::file(dir, e))?;
+            if let Some((p, t)) = first {
+                crate::plot::sample_grid(&dir.join("samples").join(format!("iter-{iteration:07}.png")), p, t)?;
+            }
+        }
+        Ok(l1v)
+    }
+
+    fn save(&self, out: &Path) -> Result<PathBuf> {
+        let mut optimizer = BTreeMap::new();
+        for (k, t) in self.adam_g.state(&self.keys_g) {
+            optimizer.insert(format!("g.{k}"), t);
+        }
+        for (k, t) in self.adam_d.state(&self.keys_d) {
+            optimizer.insert(format!("d.{k}"), t);
+        }
+        let disc = self.discriminator.as_ref().map(|d| model::state_dict(d, &self.keys_d)).unwrap_or_default();
+        run_dir::save(out, self.generator.state_dict(&self.keys_g), self.cfg.options(), disc, optimizer, &self.state)
+    }
+}
+
+impl Validation {
+    fn new(set: &Dataset, cfg: &TrainConfig, device: &Device) -> Result<Self> {
+        let opts = LoaderOptions {
+            batch: cfg.batch,
+            workers: 1,
+            prefetch: 1,
+            seed: cfg.seed ^ 0x5eed,
+            epoch: 0,
+            batches: Some(cfg.validation_batches),
+            first_batch: 0,
+            balanced: false,
+            sample: SampleOptions { size: cfg.size, augment: false },
+            cache_bytes: 1 << 30,
+        };
+        let mut cache = ClipCache::new(opts.cache_bytes);
+        let mut batches = Vec::new();
+        for b in 0..cfg.validation_batches.max(1) {
+            let items = (0..cfg.batch).map(|i| make_item(set, &mut cache, &opts, (b * cfg.batch + i) as u64)).collect::<data::Result<Vec<_>>>()?;
+            batches.push(collate(&items, cfg.size, device));
+        }
+        Ok(Self { batches })
+    }
+}

@@ -1,0 +1,167 @@
+//! The training stages on synthetic clips (W = 32, a few iterations each): checkpoints that the
+//! inference side loads, exact resume, NaN stops, corrupt checkpoints.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use data::{DatasetKind, PrepareOptions, SynthOptions};
+use model::{Checkpoint, Generator, GeneratorKind};
+use train::{Error, PerceptualNet, Stage, TrainConfig, TrainOptions};
+
+/// Three synthetic clips at 32 x 32 with their averaged backgrounds.
+fn clips(dir: &Path) -> PathBuf {
+    let root = dir.join("clips");
+    let photo = image::RgbImage::from_fn(96, 64, |x, y| image::Rgb([(x * 2) as u8, (y * 3) as u8, ((x + y) % 256) as u8]));
+    data::synthesize(&photo, &root, &SynthOptions { clips: 3, size: 32, frames: 12, seed: 1, shallow_alpha: 0.3 }).unwrap();
+    data::prepare(DatasetKind::Folder, &root, &PrepareOptions::default(), |_, _, _, _| {}).unwrap();
+    root
+}
+
+fn config(stage: Stage) -> TrainConfig {
+    TrainConfig {
+        stage,
+        size: 32,
+        batch: 2,
+        epoch_iters: 2,
+        max_epochs: 2,
+        perceptual_net: if data::shared_path("weights").is_ok() { PerceptualNet::Alex } else { PerceptualNet::None },
+        gan: stage != Stage::Background,
+        checkpoint_every: 2,
+        holdout: 1,
+        validation_batches: 1,
+        workers: 1,
+        ..TrainConfig::default()
+    }
+}
+
+fn options(cfg: TrainConfig, root: &Path, out: &Path) -> TrainOptions {
+    TrainOptions {
+        config: cfg,
+        dataset: DatasetKind::Folder,
+        root: root.to_path_buf(),
+        init: Vec::new(),
+        resume: false,
+        max_iters: None,
+        out: out.to_path_buf(),
+        perceptual_weights: None,
+        device: Device::flex().autodiff(),
+        progress: false,
+    }
+}
+
+#[test]
+fn each_stage_trains_and_writes_loadable_checkpoints() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = clips(dir.path());
+    let mut last = PathBuf::new();
+    for (stage, kind) in [(Stage::Fluid, Some(GeneratorKind::SingleLayer)), (Stage::Background, None), (Stage::Joint, Some(GeneratorKind::Slr))] {
+        let out = dir.path().join(stage.name());
+        let mut opts = options(config(stage), &root, &out);
+        opts.max_iters = Some(2);
+        if stage == Stage::Joint {
+            // Stage 3 starts from a stage-1 and a stage-2 checkpoint, fresh alpha networks.
+            opts.init = vec![dir.path().join("fluid/checkpoints/latest"), last.clone()]
+                .into_iter()
+                .map(|p| if p.ends_with("latest") { train::run_dir::latest(&dir.path().join("fluid")).unwrap().join("generator.safetensors") } else { p })
+                .collect();
+        }
+        let summary = train::train(&opts).unwrap();
+        assert_eq!(summary.iterations, 2);
+        assert!(summary.validation.0.is_finite() && summary.validation.1.is_finite());
+        let g = summary.checkpoint.join("generator.safetensors");
+        let ckpt = Checkpoint::open(&g).unwrap();
+        assert_eq!(ckpt.option_usize("W"), Some(32));
+        if let Some(kind) = kind {
+            assert_eq!(GeneratorKind::of(&ckpt).unwrap(), kind);
+            Generator::load(&ckpt, &Device::flex()).unwrap();
+        }
+        let log = std::fs::read_to_string(out.join("log.jsonl")).unwrap();
+        assert_eq!(log.lines().count(), 2);
+        let first: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+        assert!(first["total"].as_f64().unwrap().is_finite());
+        if stage != Stage::Background {
+            assert!(first.get("gan").is_some() && first.get("discriminator").is_some(), "{first}");
+        }
+        if stage == Stage::Joint {
+            for term in ["alpha_tv", "alpha_consistency", "fluid_region", "l1_bg"] {
+                assert!(first.get(term).is_some(), "joint term {term} in {first}");
+            }
+        }
+        for f in ["config.toml", "loss.png", "validation.png", "checkpoints/best/state.json"] {
+            assert!(out.join(f).exists(), "{f}");
+        }
+        last = g;
+    }
+}
+
+fn tensors(run: &Path) -> std::collections::BTreeMap<String, model::RawTensor> {
+    Checkpoint::open(&train::run_dir::latest(run).unwrap().join("generator.safetensors")).unwrap().tensors().clone()
+}
+
+#[test]
+fn an_interrupted_run_resumes_to_the_same_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = clips(dir.path());
+    let cfg = TrainConfig { epoch_iters: 4, max_epochs: 1, ..config(Stage::Fluid) };
+    let straight = dir.path().join("straight");
+    train::train(&options(cfg.clone(), &root, &straight)).unwrap();
+    let split = dir.path().join("split");
+    let mut first = options(cfg.clone(), &root, &split);
+    first.max_iters = Some(2);
+    assert_eq!(train::train(&first).unwrap().iterations, 2);
+    let mut rest = options(cfg, &root, &split);
+    rest.resume = true;
+    assert_eq!(train::train(&rest).unwrap().iterations, 4);
+    let (a, b) = (tensors(&straight), tensors(&split));
+    assert_eq!(a.len(), b.len());
+    for (k, t) in &a {
+        assert_eq!(&b[k].data, &t.data, "{k} differs after resume");
+    }
+}
+
+#[test]
+fn a_non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = clips(dir.path());
+    // A learning rate that blows the weights up after the first steps.
+    let cfg = TrainConfig { lr_g: 1e30, lr_d: 1e30, checkpoint_every: 1, epoch_iters: 6, max_epochs: 1, ..config(Stage::Fluid) };
+    let out = dir.path().join("run");
+    let err = train::train(&options(cfg, &root, &out)).unwrap_err();
+    let Error::NonFinite { iteration, term, .. } = &err else { panic!("expected a non-finite loss, got {err}") };
+    assert!(!term.is_empty());
+    let msg = err.to_string();
+    assert!(msg.contains(&format!("iteration {iteration}")) && msg.contains(term.as_str()), "{msg}");
+    let latest = train::run_dir::latest(&out).unwrap();
+    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(latest.join("state.json")).unwrap()).unwrap();
+    assert_eq!(state["iteration"].as_u64().unwrap() as usize, iteration - 1, "the last good checkpoint is the one before");
+}
+
+#[test]
+fn corrupt_checkpoints_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = clips(dir.path());
+    let bad = dir.path().join("bad.safetensors");
+    std::fs::write(&bad, b"not a checkpoint at all").unwrap();
+    let mut opts = options(config(Stage::Fluid), &root, &dir.path().join("run"));
+    opts.init = vec![bad.clone()];
+    let msg = train::train(&opts).unwrap_err().to_string();
+    assert!(msg.contains("bad.safetensors"), "{msg}");
+    // --resume of a run whose latest checkpoint is damaged.
+    let run = dir.path().join("run2");
+    let mut ok = options(config(Stage::Fluid), &root, &run);
+    ok.max_iters = Some(1);
+    train::train(&ok).unwrap();
+    let latest = train::run_dir::latest(&run).unwrap();
+    let g = latest.join("generator.safetensors");
+    let bytes = std::fs::read(&g).unwrap();
+    std::fs::write(&g, &bytes[..bytes.len() / 2]).unwrap();
+    let mut again = options(config(Stage::Fluid), &root, &run);
+    again.resume = true;
+    let msg = train::train(&again).unwrap_err().to_string();
+    assert!(msg.contains("generator.safetensors"), "{msg}");
+    // A config with an unknown key.
+    let toml = dir.path().join("c.toml");
+    std::fs::write(&toml, "stage = \"fluid\"\nlearning_rate = 1\n").unwrap();
+    let msg = TrainConfig::load(&toml).unwrap_err().to_string();
+    assert!(msg.contains("c.toml") && msg.contains("learning_rate"), "{msg}");
+}
