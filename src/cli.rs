@@ -317,7 +317,10 @@ impl std::str::FromStr for Shard {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         let (i, n) = s.split_once('/').ok_or("expected i/n, e.g. 2/8")?;
-        let (i, n): (usize, usize) = (i.trim().parse().map_err(|_| "bad i")?, n.trim().parse().map_err(|_| "bad n")?);
+        let (i, n): (usize, usize) = (
+            i.trim().parse().map_err(|_| "bad i")?,
+            n.trim().parse().map_err(|_| "bad n")?,
+        );
         if n == 0 || i == 0 || i > n {
             return Err(format!("shard {i}/{n}: i must be in 1..=n"));
         }

@@ -7,11 +7,17 @@ use std::process::{Command, Output};
 use sim::npy::{read_npy, write_npy};
 
 fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples")
+        .join(name)
 }
 
 fn slr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slr")).args(args).current_dir(dir).output().expect("slr runs")
+    Command::new(env!("CARGO_BIN_EXE_slr"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("slr runs")
 }
 
 fn s(p: &Path) -> &str {
@@ -20,7 +26,11 @@ fn s(p: &Path) -> &str {
 
 fn ok(args: &[&str], dir: &Path) -> String {
     let out = slr(args, dir);
-    assert!(out.status.success(), "slr {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "slr {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -31,7 +41,11 @@ fn err(args: &[&str], dir: &Path, needles: &[&str]) {
     let lines: Vec<&str> = e.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "expected one line: {e}");
     for n in needles {
-        assert!(lines[0].contains(n), "'{}' does not mention '{n}'", lines[0]);
+        assert!(
+            lines[0].contains(n),
+            "'{}' does not mention '{n}'",
+            lines[0]
+        );
     }
 }
 
@@ -39,26 +53,53 @@ fn err(args: &[&str], dir: &Path, needles: &[&str]) {
 fn fixture_image(official: &Path, w: usize, dir: &Path) -> PathBuf {
     let i0 = read_npy(&official.join(format!("parity/w{w}_I0.npy"))).unwrap();
     let p = dir.join(format!("i{w}.npy"));
-    write_npy(&p, &[3, w, w], &i0.data.iter().map(|v| v * 0.5 + 0.5).collect::<Vec<_>>()).unwrap();
+    write_npy(
+        &p,
+        &[3, w, w],
+        &i0.data.iter().map(|v| v * 0.5 + 0.5).collect::<Vec<_>>(),
+    )
+    .unwrap();
     p
 }
 
 #[test]
 fn checkpoint_frames_equal_the_official_frames_at_w64() {
-    let Some(official) = data::shared_for_test("fixtures/official") else { return };
+    let Some(official) = data::shared_for_test("fixtures/official") else {
+        return;
+    };
     let tmp = tempfile::tempdir().unwrap();
     let image = fixture_image(&official, 64, tmp.path());
     let out = tmp.path().join("f.npy");
     let ckpt = official.join("slr_v1_random_init.pth");
     let flow = official.join("parity/w64_motion.npy");
-    ok(&["animate", "--image", s(&image), "--flow", s(&flow), "--checkpoint", s(&ckpt), "--size", "64", "--layers", "--out", s(&out)], tmp.path());
+    ok(
+        &[
+            "animate",
+            "--image",
+            s(&image),
+            "--flow",
+            s(&flow),
+            "--checkpoint",
+            s(&ckpt),
+            "--size",
+            "64",
+            "--layers",
+            "--out",
+            s(&out),
+        ],
+        tmp.path(),
+    );
     let frames = read_npy(&out).unwrap();
     assert_eq!(frames.shape, vec![60, 3, 64, 64]);
     let plane = 3 * 64 * 64;
     for t in [0, 1, 17, 59] {
         let reference = read_npy(&official.join(format!("parity/w64_t{t}_pred.npy"))).unwrap();
         let got = &frames.data[t * plane..(t + 1) * plane];
-        let max = got.iter().zip(&reference.data).map(|(a, b)| (a - (b * 0.5 + 0.5)).abs()).fold(0.0f32, f32::max);
+        let max = got
+            .iter()
+            .zip(&reference.data)
+            .map(|(a, b)| (a - (b * 0.5 + 0.5)).abs())
+            .fold(0.0f32, f32::max);
         assert!(max <= 1e-3, "t = {t}: max |diff| {max}");
     }
     // The layers composite back to the frames: frame = alpha fluid + (1 - alpha) background.
@@ -86,11 +127,19 @@ fn outputs_have_the_input_size_in_every_format() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
     // A small non-square photo with a flow of its size.
-    let img = image::RgbImage::from_fn(40, 24, |x, y| image::Rgb([(x * 6) as u8, (y * 10) as u8, 128]));
+    let img = image::RgbImage::from_fn(40, 24, |x, y| {
+        image::Rgb([(x * 6) as u8, (y * 10) as u8, 128])
+    });
     img.save(d.join("p.png")).unwrap();
-    let flow = sim::MotionField::from_fn(40, 24, |_, y| if y > 8 { [0.5, 0.1] } else { [0.0, 0.0] });
+    let flow =
+        sim::MotionField::from_fn(40, 24, |_, y| if y > 8 { [0.5, 0.1] } else { [0.0, 0.0] });
     sim::write_flo(&d.join("p.flo"), &flow).unwrap();
-    ok(&["animate", "--image", "p.png", "--flow", "p.flo", "--frames", "6", "--out", "a.npy"], d);
+    ok(
+        &[
+            "animate", "--image", "p.png", "--flow", "p.flo", "--frames", "6", "--out", "a.npy",
+        ],
+        d,
+    );
     let a = read_npy(&d.join("a.npy")).unwrap();
     assert_eq!(a.shape, vec![6, 3, 24, 40]);
     // The top rows do not move: every frame equals the photo there (the pixel renderer).
@@ -103,25 +152,73 @@ fn outputs_have_the_input_size_in_every_format() {
         }
     }
     // With --size the pixel renderer works at 32x32 and the frames come back at 40x24.
-    ok(&["animate", "--image", "p.png", "--flow", "p.flo", "--frames", "4", "--size", "32", "--out", "b.npy"], d);
-    assert_eq!(read_npy(&d.join("b.npy")).unwrap().shape, vec![4, 3, 24, 40]);
-    ok(&["animate", "--image", "p.png", "--flow", "p.flo", "--frames", "5", "--out", "frames"], d);
+    ok(
+        &[
+            "animate", "--image", "p.png", "--flow", "p.flo", "--frames", "4", "--size", "32",
+            "--out", "b.npy",
+        ],
+        d,
+    );
+    assert_eq!(
+        read_npy(&d.join("b.npy")).unwrap().shape,
+        vec![4, 3, 24, 40]
+    );
+    ok(
+        &[
+            "animate", "--image", "p.png", "--flow", "p.flo", "--frames", "5", "--out", "frames",
+        ],
+        d,
+    );
     let pngs: Vec<_> = std::fs::read_dir(d.join("frames")).unwrap().collect();
     assert_eq!(pngs.len(), 5);
     let f0 = image::open(d.join("frames/000000.png")).unwrap();
     assert_eq!((f0.width(), f0.height()), (40, 24));
-    ok(&["animate", "--image", "p.png", "--flow", "p.flo", "--frames", "5", "--out", "a.gif"], d);
+    ok(
+        &[
+            "animate", "--image", "p.png", "--flow", "p.flo", "--frames", "5", "--out", "a.gif",
+        ],
+        d,
+    );
     let gif = image::open(d.join("a.gif")).unwrap();
     assert_eq!((gif.width(), gif.height()), (40, 24));
-    ok(&["animate", "--image", "p.png", "--flow", "p.flo", "--frames", "5", "--fps", "10", "--out", "a.mp4"], d);
+    ok(
+        &[
+            "animate", "--image", "p.png", "--flow", "p.flo", "--frames", "5", "--fps", "10",
+            "--out", "a.mp4",
+        ],
+        d,
+    );
     let v = data::Video::open(&d.join("a.mp4")).unwrap();
-    assert_eq!((v.info().width, v.info().height, v.info().frames), (40, 24, 5));
+    assert_eq!(
+        (v.info().width, v.info().height, v.info().frames),
+        (40, 24, 5)
+    );
     assert!((v.info().fps - 10.0).abs() < 1e-9);
     // Network output at another size than W: frames come back at 40x24.
     if let Some(official) = data::shared_for_test("fixtures/official") {
         let ckpt = official.join("slr_v1_random_init.pth");
-        ok(&["animate", "--image", "p.png", "--flow", "p.flo", "--checkpoint", s(&ckpt), "--size", "32", "--frames", "2", "--out", "c.npy"], d);
-        assert_eq!(read_npy(&d.join("c.npy")).unwrap().shape, vec![2, 3, 24, 40]);
+        ok(
+            &[
+                "animate",
+                "--image",
+                "p.png",
+                "--flow",
+                "p.flo",
+                "--checkpoint",
+                s(&ckpt),
+                "--size",
+                "32",
+                "--frames",
+                "2",
+                "--out",
+                "c.npy",
+            ],
+            d,
+        );
+        assert_eq!(
+            read_npy(&d.join("c.npy")).unwrap().shape,
+            vec![2, 3, 24, 40]
+        );
     }
 }
 
@@ -134,16 +231,108 @@ fn bad_inputs_are_one_line_errors() {
     sim::write_flo(&d.join("p.flo"), &sim::MotionField::zeros(16, 12)).unwrap();
     sim::write_flo(&d.join("wrong.flo"), &sim::MotionField::zeros(15, 12)).unwrap();
     std::fs::write(d.join("junk.pth"), b"not a checkpoint").unwrap();
-    err(&["animate", "--image", "missing.png", "--flow", "p.flo", "--out", "a.npy"], d, &["missing.png"]);
-    err(&["animate", "--image", "p.png", "--flow", "missing.flo", "--out", "a.npy"], d, &["missing.flo"]);
-    err(&["animate", "--image", "p.png", "--flow", "wrong.flo", "--out", "a.npy"], d, &["wrong.flo", "15x12", "16x12"]);
-    err(&["animate", "--image", "p.png", "--flow", "p.flo", "--frames", "0", "--out", "a.npy"], d, &["--frames"]);
-    err(&["animate", "--image", "p.png", "--flow", "p.flo", "--out", "no/such/dir/a.npy"], d, &["no/such/dir"]);
-    err(&["animate", "--image", "p.png", "--flow", "p.flo", "--checkpoint", "junk.pth", "--out", "a.npy"], d, &["junk.pth"]);
-    err(&["animate", "--image", "p.png", "--flow", "p.flo", "--checkpoint", "none.pth", "--out", "a.npy"], d, &["none.pth"]);
-    let nan = sim::MotionField::from_fn(16, 12, |x, _| if x == 3 { [f32::NAN, 0.0] } else { [0.0, 0.0] });
+    err(
+        &[
+            "animate",
+            "--image",
+            "missing.png",
+            "--flow",
+            "p.flo",
+            "--out",
+            "a.npy",
+        ],
+        d,
+        &["missing.png"],
+    );
+    err(
+        &[
+            "animate",
+            "--image",
+            "p.png",
+            "--flow",
+            "missing.flo",
+            "--out",
+            "a.npy",
+        ],
+        d,
+        &["missing.flo"],
+    );
+    err(
+        &[
+            "animate",
+            "--image",
+            "p.png",
+            "--flow",
+            "wrong.flo",
+            "--out",
+            "a.npy",
+        ],
+        d,
+        &["wrong.flo", "15x12", "16x12"],
+    );
+    err(
+        &[
+            "animate", "--image", "p.png", "--flow", "p.flo", "--frames", "0", "--out", "a.npy",
+        ],
+        d,
+        &["--frames"],
+    );
+    err(
+        &[
+            "animate",
+            "--image",
+            "p.png",
+            "--flow",
+            "p.flo",
+            "--out",
+            "no/such/dir/a.npy",
+        ],
+        d,
+        &["no/such/dir"],
+    );
+    err(
+        &[
+            "animate",
+            "--image",
+            "p.png",
+            "--flow",
+            "p.flo",
+            "--checkpoint",
+            "junk.pth",
+            "--out",
+            "a.npy",
+        ],
+        d,
+        &["junk.pth"],
+    );
+    err(
+        &[
+            "animate",
+            "--image",
+            "p.png",
+            "--flow",
+            "p.flo",
+            "--checkpoint",
+            "none.pth",
+            "--out",
+            "a.npy",
+        ],
+        d,
+        &["none.pth"],
+    );
+    let nan = sim::MotionField::from_fn(
+        16,
+        12,
+        |x, _| if x == 3 { [f32::NAN, 0.0] } else { [0.0, 0.0] },
+    );
     sim::write_flo(&d.join("nan.flo"), &nan).unwrap();
-    err(&["animate", "--image", "p.png", "--flow", "nan.flo", "--out", "a.npy"], d, &["nan.flo"]);
+    err(
+        &[
+            "animate", "--image", "p.png", "--flow", "nan.flo", "--out", "a.npy",
+        ],
+        d,
+        &["nan.flo"],
+    );
     assert!(!d.join("a.npy").exists());
 }
 
@@ -151,16 +340,24 @@ fn bad_inputs_are_one_line_errors() {
 fn demo_writes_a_gif_and_an_mp4_that_move_inside_the_river_only() {
     let tmp = tempfile::tempdir().unwrap();
     let stdout = ok(&["demo", "--frames", "8"], tmp.path());
-    assert!(stdout.contains("demo.mp4") && stdout.contains("demo.gif"), "{stdout}");
+    assert!(
+        stdout.contains("demo.mp4") && stdout.contains("demo.gif"),
+        "{stdout}"
+    );
     let v = data::Video::open(&tmp.path().join("demo.mp4")).unwrap();
-    assert_eq!((v.info().width, v.info().height, v.info().frames), (1024, 768, 8));
+    assert_eq!(
+        (v.info().width, v.info().height, v.info().frames),
+        (1024, 768, 8)
+    );
     let frames = v.read_frames(&[0, 4]).unwrap();
     let mask = sim::Mask::load(&example("chenonceau_mask.png")).unwrap();
     let (mut inside, mut outside, mut n_in, mut n_out) = (0.0f64, 0.0f64, 0, 0);
     for y in 0..768 {
         for x in 0..1024 {
             let i = (y * 1024 + x) * 3;
-            let d: f64 = (0..3).map(|c| (frames[0].data[i + c] as f64 - frames[1].data[i + c] as f64).abs()).sum();
+            let d: f64 = (0..3)
+                .map(|c| (frames[0].data[i + c] as f64 - frames[1].data[i + c] as f64).abs())
+                .sum();
             if mask.get(x, y) {
                 inside += d;
                 n_in += 1;
@@ -171,5 +368,8 @@ fn demo_writes_a_gif_and_an_mp4_that_move_inside_the_river_only() {
         }
     }
     let (inside, outside) = (inside / n_in as f64, outside / n_out as f64);
-    assert!(inside > 5.0 * outside && inside > 2.0, "mean change inside {inside}, outside {outside}");
+    assert!(
+        inside > 5.0 * outside && inside > 2.0,
+        "mean change inside {inside}, outside {outside}"
+    );
 }

@@ -5,12 +5,20 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn slr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slr")).args(args).current_dir(dir).output().expect("slr runs")
+    Command::new(env!("CARGO_BIN_EXE_slr"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("slr runs")
 }
 
 fn ok(args: &[&str], dir: &Path) -> String {
     let out = slr(args, dir);
-    assert!(out.status.success(), "slr {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "slr {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -22,11 +30,28 @@ const KEYS: [&str; 4] = ["lpips", "lpips_slr", "psnr", "ssim"];
 
 #[test]
 fn checkpoint_on_the_claw_sample() {
-    let (Some(official), Some(claw)) = (data::shared_for_test("fixtures/official"), data::shared_for_test("data/datasets/claw_sample")) else { return };
+    let (Some(official), Some(claw)) = (
+        data::shared_for_test("fixtures/official"),
+        data::shared_for_test("data/datasets/claw_sample"),
+    ) else {
+        return;
+    };
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
     let ckpt = official.join("slr_v1_random_init.pth");
-    let base = ["eval", "--checkpoint", ckpt.to_str().unwrap(), "--dataset", "claw", "--root", claw.to_str().unwrap(), "--size", "64", "--frames", "4"];
+    let base = [
+        "eval",
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+        "--dataset",
+        "claw",
+        "--root",
+        claw.to_str().unwrap(),
+        "--size",
+        "64",
+        "--frames",
+        "4",
+    ];
     let table = ok(&[&base[..], &["--out", "all.json"]].concat(), d);
     assert!(table.contains("| **overall** | fluid |"), "{table}");
     let all = json(&d.join("all.json"));
@@ -45,20 +70,46 @@ fn checkpoint_on_the_claw_sample() {
     }
     // The water scene moves in a small part of the frame: the fluid-region PSNR is far higher.
     let forest = &videos["forest-stream-over-limestone-ledges-eulerian-warp-of-still"];
-    assert!(forest["fluid"]["psnr"].as_f64().unwrap() > forest["all"]["psnr"].as_f64().unwrap() + 3.0);
+    assert!(
+        forest["fluid"]["psnr"].as_f64().unwrap() > forest["all"]["psnr"].as_f64().unwrap() + 3.0
+    );
     // Overall = mean over all frames of all videos.
-    let frames: Vec<f64> = videos.values().flat_map(|v| v["per_frame"].as_array().unwrap().iter().map(|f| f["all"]["ssim"].as_f64().unwrap())).collect();
+    let frames: Vec<f64> = videos
+        .values()
+        .flat_map(|v| {
+            v["per_frame"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|f| f["all"]["ssim"].as_f64().unwrap())
+        })
+        .collect();
     let mean = frames.iter().sum::<f64>() / frames.len() as f64;
     assert!((mean - all["overall"]["all"]["ssim"].as_f64().unwrap()).abs() < 1e-12);
     // Shards merged give the same result.
-    ok(&[&base[..], &["--shard", "1/2", "--out", "a.json"]].concat(), d);
-    ok(&[&base[..], &["--shard", "2/2", "--out", "b.json"]].concat(), d);
-    assert_eq!(json(&d.join("a.json"))["videos"].as_object().unwrap().len(), 2);
-    ok(&["eval", "merge", "a.json", "b.json", "--out", "merged.json"], d);
+    ok(
+        &[&base[..], &["--shard", "1/2", "--out", "a.json"]].concat(),
+        d,
+    );
+    ok(
+        &[&base[..], &["--shard", "2/2", "--out", "b.json"]].concat(),
+        d,
+    );
+    assert_eq!(
+        json(&d.join("a.json"))["videos"].as_object().unwrap().len(),
+        2
+    );
+    ok(
+        &["eval", "merge", "a.json", "b.json", "--out", "merged.json"],
+        d,
+    );
     let merged = json(&d.join("merged.json"));
     for region in ["all", "fluid"] {
         for k in KEYS {
-            let (a, b) = (merged["overall"][region][k].as_f64().unwrap(), all["overall"][region][k].as_f64().unwrap());
+            let (a, b) = (
+                merged["overall"][region][k].as_f64().unwrap(),
+                all["overall"][region][k].as_f64().unwrap(),
+            );
             assert!((a - b).abs() < 1e-9, "{region} {k}: {a} vs {b}");
         }
     }
@@ -66,33 +117,112 @@ fn checkpoint_on_the_claw_sample() {
 
 #[test]
 fn one_sequence_against_its_video() {
-    let Some(claw) = data::shared_for_test("data/datasets/claw_sample") else { return };
+    let Some(claw) = data::shared_for_test("data/datasets/claw_sample") else {
+        return;
+    };
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
     let scene = claw.join("test/man-talking-in-car-qcif-carphone");
-    let (mp4, flo, jpg) = (scene.with_extension("mp4"), scene.with_extension("flo"), claw.join("test/man-talking-in-car-qcif-carphone_input.jpg"));
+    let (mp4, flo, jpg) = (
+        scene.with_extension("mp4"),
+        scene.with_extension("flo"),
+        claw.join("test/man-talking-in-car-qcif-carphone_input.jpg"),
+    );
     // The ground truth itself as prediction: perfect scores in the whole image.
     std::fs::create_dir(d.join("gt")).unwrap();
     let v = data::Video::open(&mp4).unwrap();
     for (i, f) in v.read_frames(&[0, 1, 2]).unwrap().into_iter().enumerate() {
-        f.into_image().save(d.join(format!("gt/{i:06}.png"))).unwrap();
+        f.into_image()
+            .save(d.join(format!("gt/{i:06}.png")))
+            .unwrap();
     }
-    ok(&["eval", "--pred", "gt", "--gt", mp4.to_str().unwrap(), "--flow", flo.to_str().unwrap(), "--input", jpg.to_str().unwrap(), "--out", "gt.json"], d);
+    ok(
+        &[
+            "eval",
+            "--pred",
+            "gt",
+            "--gt",
+            mp4.to_str().unwrap(),
+            "--flow",
+            flo.to_str().unwrap(),
+            "--input",
+            jpg.to_str().unwrap(),
+            "--out",
+            "gt.json",
+        ],
+        d,
+    );
     let r = json(&d.join("gt.json"));
     assert_eq!(r["overall"]["all"]["lpips"].as_f64().unwrap(), 0.0);
     assert!(r["overall"]["all"]["ssim"].as_f64().unwrap() > 0.9999);
     assert!(r["overall"]["all"]["psnr"].as_f64().unwrap() > 60.0);
     // The pixel renderer's loop, evaluated.
-    ok(&["animate", "--image", jpg.to_str().unwrap(), "--flow", flo.to_str().unwrap(), "--frames", "3", "--out", "pred"], d);
-    ok(&["eval", "--pred", "pred", "--gt", mp4.to_str().unwrap(), "--flow", flo.to_str().unwrap(), "--input", jpg.to_str().unwrap(), "--out", "pred.json"], d);
+    ok(
+        &[
+            "animate",
+            "--image",
+            jpg.to_str().unwrap(),
+            "--flow",
+            flo.to_str().unwrap(),
+            "--frames",
+            "3",
+            "--out",
+            "pred",
+        ],
+        d,
+    );
+    ok(
+        &[
+            "eval",
+            "--pred",
+            "pred",
+            "--gt",
+            mp4.to_str().unwrap(),
+            "--flow",
+            flo.to_str().unwrap(),
+            "--input",
+            jpg.to_str().unwrap(),
+            "--out",
+            "pred.json",
+        ],
+        d,
+    );
     let p = json(&d.join("pred.json"));
     assert_eq!(p["videos"]["pred"]["frames"], 3);
-    assert!(p["overall"]["all"]["psnr"].as_f64().unwrap() < r["overall"]["all"]["psnr"].as_f64().unwrap());
+    assert!(
+        p["overall"]["all"]["psnr"].as_f64().unwrap()
+            < r["overall"]["all"]["psnr"].as_f64().unwrap()
+    );
     // Errors: one line each.
     for (args, needle) in [
-        (vec!["eval", "--pred", "missing", "--gt", mp4.to_str().unwrap(), "--flow", flo.to_str().unwrap()], "missing"),
-        (vec!["eval", "--pred", "pred", "--gt", "none.mp4", "--flow", flo.to_str().unwrap()], "none.mp4"),
-        (vec!["eval", "merge", "nothing.json", "--out", "m.json"], "nothing.json"),
+        (
+            vec![
+                "eval",
+                "--pred",
+                "missing",
+                "--gt",
+                mp4.to_str().unwrap(),
+                "--flow",
+                flo.to_str().unwrap(),
+            ],
+            "missing",
+        ),
+        (
+            vec![
+                "eval",
+                "--pred",
+                "pred",
+                "--gt",
+                "none.mp4",
+                "--flow",
+                flo.to_str().unwrap(),
+            ],
+            "none.mp4",
+        ),
+        (
+            vec!["eval", "merge", "nothing.json", "--out", "m.json"],
+            "nothing.json",
+        ),
     ] {
         let out = slr(&args, d);
         let e = String::from_utf8_lossy(&out.stderr);

@@ -7,11 +7,17 @@ use std::process::{Command, Output};
 use sim::{Mask, MotionField, read_flow};
 
 fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples")
+        .join(name)
 }
 
 fn slr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slr")).args(args).current_dir(dir).output().expect("slr runs")
+    Command::new(env!("CARGO_BIN_EXE_slr"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("slr runs")
 }
 
 fn s(p: &Path) -> &str {
@@ -38,7 +44,11 @@ fn example_args(out: &Path) -> Vec<String> {
 fn run_ok(args: &[String], dir: &Path) -> String {
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
     let out = slr(&refs, dir);
-    assert!(out.status.success(), "slr failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "slr failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -51,7 +61,11 @@ fn run_err(args: &[String], dir: &Path, needles: &[&str]) {
     let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "expected one line, got: {err}");
     for n in needles {
-        assert!(lines[0].contains(n), "'{}' does not mention '{n}'", lines[0]);
+        assert!(
+            lines[0].contains(n),
+            "'{}' does not mention '{n}'",
+            lines[0]
+        );
     }
     assert!(!err.contains("panicked"), "{err}");
 }
@@ -109,8 +123,12 @@ fn every_simulation_at_a_working_size_writes_npy() {
         run_ok(&args, dir.path());
         let flow = read_flow(&out).unwrap();
         assert_eq!((flow.width(), flow.height()), (128, 128), "{sim}");
-        let mask = Mask::load(&example("chenonceau_mask.png")).unwrap().resize_nearest(128, 128);
-        let obstacles = Mask::load(&example("chenonceau_obstacles.png")).unwrap().resize_nearest(128, 128);
+        let mask = Mask::load(&example("chenonceau_mask.png"))
+            .unwrap()
+            .resize_nearest(128, 128);
+        let obstacles = Mask::load(&example("chenonceau_obstacles.png"))
+            .unwrap()
+            .resize_nearest(128, 128);
         check_zero_outside(&flow, &mask, &obstacles);
         assert!(flow.max_speed() > 0.0, "{sim}: no motion");
     }
@@ -121,20 +139,50 @@ fn a_flow_file_with_depth_and_obstacle_depth() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let (w, h) = (96, 64);
-    image::RgbImage::from_pixel(w, h, image::Rgb([40, 90, 160])).save(d.join("photo.png")).unwrap();
-    Mask::from_fn(w as usize, h as usize, |_, y| y >= 20).save_png(&d.join("mask.png")).unwrap();
+    image::RgbImage::from_pixel(w, h, image::Rgb([40, 90, 160]))
+        .save(d.join("photo.png"))
+        .unwrap();
+    Mask::from_fn(w as usize, h as usize, |_, y| y >= 20)
+        .save_png(&d.join("mask.png"))
+        .unwrap();
     let rock = |x: usize, y: usize| (x as f64 - 48.0).hypot(y as f64 - 42.0) < 6.0;
-    Mask::from_fn(w as usize, h as usize, rock).save_png(&d.join("rock.png")).unwrap();
-    let flow = MotionField::from_fn(w as usize, h as usize, |_, y| if y >= 20 { [0.8, 0.1] } else { [0.0, 0.0] });
+    Mask::from_fn(w as usize, h as usize, rock)
+        .save_png(&d.join("rock.png"))
+        .unwrap();
+    let flow = MotionField::from_fn(w as usize, h as usize, |_, y| {
+        if y >= 20 { [0.8, 0.1] } else { [0.0, 0.0] }
+    });
     sim::write_flow(&d.join("in.flo"), &flow).unwrap();
     // 16-bit depth PNG: nearer at the bottom.
-    let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(w, h, |_, y| image::Luma([(60000 / (y + 10)) as u16]));
+    let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(w, h, |_, y| {
+        image::Luma([(60000 / (y + 10)) as u16])
+    });
     depth.save(d.join("depth.png")).unwrap();
     // The rock stands out of the water (depth 10x nearer than the surface).
-    sim::npy::write_npy(&d.join("rock_depth.npy"), &[h as usize, w as usize], &vec![1.0; (w * h) as usize]).unwrap();
+    sim::npy::write_npy(
+        &d.join("rock_depth.npy"),
+        &[h as usize, w as usize],
+        &vec![1.0; (w * h) as usize],
+    )
+    .unwrap();
     let args: Vec<String> = [
-        "motion", "--image", "photo.png", "--mask", "mask.png", "--flow", "in.flo", "--depth", "depth.png", "--obstacles",
-        "rock.png", "--obstacle-depth", "rock_depth.npy", "--out", "out.npy", "--steps", "15",
+        "motion",
+        "--image",
+        "photo.png",
+        "--mask",
+        "mask.png",
+        "--flow",
+        "in.flo",
+        "--depth",
+        "depth.png",
+        "--obstacles",
+        "rock.png",
+        "--obstacle-depth",
+        "rock_depth.npy",
+        "--out",
+        "out.npy",
+        "--steps",
+        "15",
     ]
     .map(String::from)
     .to_vec();
@@ -148,7 +196,12 @@ fn a_flow_file_with_depth_and_obstacle_depth() {
         }
     }
     // A rock behind the surface (submerged) does not block: motion continues over it.
-    sim::npy::write_npy(&d.join("rock_depth.npy"), &[h as usize, w as usize], &vec![1e6; (w * h) as usize]).unwrap();
+    sim::npy::write_npy(
+        &d.join("rock_depth.npy"),
+        &[h as usize, w as usize],
+        &vec![1e6; (w * h) as usize],
+    )
+    .unwrap();
     run_ok(&args, d);
     let out = read_flow(&d.join("out.npy")).unwrap();
     assert!(out.get(48, 42)[0] > 0.1, "{:?}", out.get(48, 42));
@@ -166,13 +219,25 @@ fn bad_inputs_give_one_clear_line_and_exit_code_1() {
         a
     };
     // Mask of another size.
-    Mask::filled(100, 50, true).save_png(&d.join("small_mask.png")).unwrap();
-    run_err(&with("--mask", "small_mask.png"), d, &["small_mask.png", "100x50", "1024x768"]);
+    Mask::filled(100, 50, true)
+        .save_png(&d.join("small_mask.png"))
+        .unwrap();
+    run_err(
+        &with("--mask", "small_mask.png"),
+        d,
+        &["small_mask.png", "100x50", "1024x768"],
+    );
     // Empty mask.
-    Mask::filled(1024, 768, false).save_png(&d.join("empty.png")).unwrap();
+    Mask::filled(1024, 768, false)
+        .save_png(&d.join("empty.png"))
+        .unwrap();
     run_err(&with("--mask", "empty.png"), d, &["empty.png", "empty"]);
     // Hints outside the image.
-    std::fs::write(d.join("far.json"), r#"{"hints": [{"x": 5000, "y": 10, "u": 1, "v": 0}]}"#).unwrap();
+    std::fs::write(
+        d.join("far.json"),
+        r#"{"hints": [{"x": 5000, "y": 10, "u": 1, "v": 0}]}"#,
+    )
+    .unwrap();
     run_err(&with("--hints", "far.json"), d, &["far.json", "outside"]);
     // Not a hints file.
     std::fs::write(d.join("junk.json"), "{ nope").unwrap();
@@ -218,7 +283,21 @@ fn help_explains_the_flags() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("motion"));
     let out = slr(&["motion", "--help"], dir.path());
     let text = String::from_utf8_lossy(&out.stdout);
-    for flag in ["--image", "--mask", "--hints", "--flow", "--sim", "--depth", "--depth-kind", "--obstacles", "--steps", "--incompressibility", "--size", "--out", "--viz"] {
+    for flag in [
+        "--image",
+        "--mask",
+        "--hints",
+        "--flow",
+        "--sim",
+        "--depth",
+        "--depth-kind",
+        "--obstacles",
+        "--steps",
+        "--incompressibility",
+        "--size",
+        "--out",
+        "--viz",
+    ] {
         assert!(text.contains(flag), "motion --help lacks {flag}");
     }
 }

@@ -8,12 +8,15 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use data::{Dataset, DatasetKind, Loader, LoaderOptions, SampleOptions, Split};
 
 fn bench(c: &mut Criterion) {
-    let root = data::shared_path("data/datasets/holynski_sample").expect("the shared sample datasets");
+    let root =
+        data::shared_path("data/datasets/holynski_sample").expect("the shared sample datasets");
     let ds = Arc::new(Dataset::open(DatasetKind::Holynski, &root, Split::Train).unwrap());
     let device = burn::prelude::Device::flex();
     let batch = 8;
     let mut group = c.benchmark_group("loader");
-    group.sample_size(10).throughput(Throughput::Elements(batch as u64));
+    group
+        .sample_size(10)
+        .throughput(Throughput::Elements(batch as u64));
     let mut loader = Loader::new(
         ds,
         LoaderOptions {
@@ -25,12 +28,17 @@ fn bench(c: &mut Criterion) {
             batches: None,
             first_batch: 0,
             balanced: false,
-            sample: SampleOptions { size: 256, augment: true },
+            sample: SampleOptions {
+                size: 256,
+                augment: true,
+            },
             cache_bytes: 1 << 30,
         },
         &device,
     );
-    group.bench_function("holynski_w256_2workers_batch8", |b| b.iter(|| loader.next().unwrap().unwrap()));
+    group.bench_function("holynski_w256_2workers_batch8", |b| {
+        b.iter(|| loader.next().unwrap().unwrap())
+    });
     group.finish();
 }
 

@@ -86,12 +86,19 @@ pub struct Dataset {
 }
 
 fn layout_error(path: &Path, reason: impl Into<String>) -> Error {
-    Error::Layout { path: path.to_path_buf(), reason: reason.into() }
+    Error::Layout {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    }
 }
 
 fn list(dir: &Path) -> Result<Vec<String>> {
-    let entries = std::fs::read_dir(dir).map_err(|e| layout_error(dir, format!("cannot list: {e}")))?;
-    let mut names: Vec<String> = entries.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| layout_error(dir, format!("cannot list: {e}")))?;
+    let mut names: Vec<String> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
     names.sort();
     Ok(names)
 }
@@ -99,7 +106,8 @@ fn list(dir: &Path) -> Result<Vec<String>> {
 /// Reads an `align*.json`: `{"<id>": frames, ...}`.
 pub fn read_align(path: &Path) -> Result<BTreeMap<String, u32>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e.to_string()))?;
-    serde_json::from_str(&text).map_err(|e| Error::file(path, format!("not an align file ({{\"id\": frames}}): {e}")))
+    serde_json::from_str(&text)
+        .map_err(|e| Error::file(path, format!("not an align file ({{\"id\": frames}}): {e}")))
 }
 
 /// The first `align*.json` in `dir`, if any.
@@ -125,12 +133,23 @@ fn parse_string_list(bytes: &[u8]) -> std::result::Result<Vec<String>, String> {
     }
     let (len, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
         _ => return Err("truncated or unsupported .npy header".into()),
     };
-    let header = bytes.get(start..start + len).ok_or("truncated .npy header")?;
+    let header = bytes
+        .get(start..start + len)
+        .ok_or("truncated .npy header")?;
     let header = std::str::from_utf8(header).map_err(|_| "the .npy header is not text")?;
-    let field = |k: &str| header.find(&format!("'{k}'")).map(|p| header[p + k.len() + 2..].trim_start_matches([':', ' ']).to_string());
+    let field = |k: &str| {
+        header.find(&format!("'{k}'")).map(|p| {
+            header[p + k.len() + 2..]
+                .trim_start_matches([':', ' '])
+                .to_string()
+        })
+    };
     let descr = field("descr").ok_or("no 'descr' in the header")?;
     let descr = descr.trim_start_matches('\'');
     let big = descr.starts_with('>');
@@ -139,26 +158,47 @@ fn parse_string_list(bytes: &[u8]) -> std::result::Result<Vec<String>, String> {
         .strip_prefix('U')
         .and_then(|r| r.split('\'').next())
         .and_then(|n| n.parse().ok())
-        .ok_or(format!("not a unicode string array (descr {})", descr.split('\'').next().unwrap_or("")))?;
+        .ok_or(format!(
+            "not a unicode string array (descr {})",
+            descr.split('\'').next().unwrap_or("")
+        ))?;
     if field("fortran_order").is_some_and(|f| f.starts_with("True")) {
         return Err("Fortran order is not supported".into());
     }
     let shape = field("shape").ok_or("no 'shape' in the header")?;
-    let inner = shape.trim_start_matches('(').split(')').next().unwrap_or("");
-    let dims: Vec<usize> = inner.split(',').map(str::trim).filter(|s| !s.is_empty()).map(|s| s.parse().map_err(|_| "bad shape")).collect::<std::result::Result<_, _>>()?;
+    let inner = shape
+        .trim_start_matches('(')
+        .split(')')
+        .next()
+        .unwrap_or("");
+    let dims: Vec<usize> = inner
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().map_err(|_| "bad shape"))
+        .collect::<std::result::Result<_, _>>()?;
     let count = match dims.as_slice() {
         [n] => *n,
         _ => return Err(format!("expected a 1-D list, shape {dims:?}")),
     };
     let data = &bytes[start + len..];
     if data.len() != count * width * 4 {
-        return Err(format!("{} data bytes for {count} strings of {width} characters", data.len()));
+        return Err(format!(
+            "{} data bytes for {count} strings of {width} characters",
+            data.len()
+        ));
     }
     Ok(data
         .chunks_exact(width * 4)
         .map(|s| {
             s.chunks_exact(4)
-                .map(|c| if big { u32::from_be_bytes([c[0], c[1], c[2], c[3]]) } else { u32::from_le_bytes([c[0], c[1], c[2], c[3]]) })
+                .map(|c| {
+                    if big {
+                        u32::from_be_bytes([c[0], c[1], c[2], c[3]])
+                    } else {
+                        u32::from_le_bytes([c[0], c[1], c[2], c[3]])
+                    }
+                })
                 .take_while(|&u| u != 0)
                 .filter_map(char::from_u32)
                 .collect()
@@ -179,9 +219,16 @@ impl Dataset {
             DatasetKind::Folder => folders(root)?,
         };
         if clips.is_empty() {
-            return Err(layout_error(root, format!("no clip found in the {kind:?} layout")));
+            return Err(layout_error(
+                root,
+                format!("no clip found in the {kind:?} layout"),
+            ));
         }
-        Ok(Self { root: root.to_path_buf(), kind, clips })
+        Ok(Self {
+            root: root.to_path_buf(),
+            kind,
+            clips,
+        })
     }
 
     /// Uses the averaged backgrounds that `slr prepare --out DIR` wrote (`DIR/avr_image/<id>.png`)
@@ -209,14 +256,21 @@ fn holynski(root: &Path, split: Split) -> Result<Vec<Clip>> {
     };
     let dir = root.join(sub);
     if !dir.is_dir() {
-        return Err(layout_error(root, format!("no {sub}/ folder (not a Holynski eulerian_data root)")));
+        return Err(layout_error(
+            root,
+            format!("no {sub}/ folder (not a Holynski eulerian_data root)"),
+        ));
     }
     let align = find_align(root, "align")?;
     let shallow = match root.join("imageset_shallow.npy") {
         p if p.is_file() => read_string_list(&p)?,
         _ => Vec::new(),
     };
-    let mut ids: Vec<String> = list(&dir)?.into_iter().filter(|n| n.contains("mp4")).filter_map(|n| n.get(..11).map(str::to_string)).collect();
+    let mut ids: Vec<String> = list(&dir)?
+        .into_iter()
+        .filter(|n| n.contains("mp4"))
+        .filter_map(|n| n.get(..11).map(str::to_string))
+        .collect();
     ids.sort();
     ids.dedup();
     if split == Split::Validation {
@@ -231,10 +285,16 @@ fn holynski(root: &Path, split: Split) -> Result<Vec<Clip>> {
                 motion: dir.join(format!("{id}_motion.pth")),
                 input: opt(dir.join(format!("{id}_input.jpg"))),
                 background: opt(root.join("avr_image").join(format!("{id}.png"))),
-                rocks: opt(root.join("fluid_region_rock_labels/all").join(format!("{id}.png.json"))),
+                rocks: opt(root
+                    .join("fluid_region_rock_labels/all")
+                    .join(format!("{id}.png.json"))),
                 align: align.get(&id).copied(),
                 shallow: shallow.contains(&id),
-                split: if split == Split::Validation { Split::Validation } else { Split::Train },
+                split: if split == Split::Validation {
+                    Split::Validation
+                } else {
+                    Split::Train
+                },
                 id,
             }
         })
@@ -276,14 +336,23 @@ fn folders(root: &Path) -> Result<Vec<Clip>> {
         if !dir.is_dir() || !dir.join("flow.npy").is_file() {
             continue;
         }
-        let frames_dir = if dir.join("frames").is_dir() { dir.join("frames") } else { dir.clone() };
-        let frames: Vec<PathBuf> = list(&frames_dir)?.into_iter().filter(|n| is_frame(n)).map(|n| frames_dir.join(n)).collect();
+        let frames_dir = if dir.join("frames").is_dir() {
+            dir.join("frames")
+        } else {
+            dir.clone()
+        };
+        let frames: Vec<PathBuf> = list(&frames_dir)?
+            .into_iter()
+            .filter(|n| is_frame(n))
+            .map(|n| frames_dir.join(n))
+            .collect();
         let opt = |p: PathBuf| p.is_file().then_some(p);
         clips.push(Clip {
             frames: Frames::Images(frames),
             motion: dir.join("flow.npy"),
             input: None,
-            background: opt(root.join("avr_image").join(format!("{name}.png"))).or_else(|| opt(dir.join("background.png"))),
+            background: opt(root.join("avr_image").join(format!("{name}.png")))
+                .or_else(|| opt(dir.join("background.png"))),
             rocks: opt(dir.join("rocks.png.json")).or_else(|| opt(dir.join("rocks.png"))),
             align: None,
             shallow: false,

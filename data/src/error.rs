@@ -54,7 +54,10 @@ pub enum Error {
 impl Error {
     /// A [`Error::File`] error.
     pub fn file(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
-        Self::File { path: path.into(), reason: reason.into() }
+        Self::File {
+            path: path.into(),
+            reason: reason.into(),
+        }
     }
 }
 

@@ -24,7 +24,8 @@ pub enum FrameSource {
 }
 
 fn open_image(path: &Path) -> Result<RgbImage> {
-    sim::image_io::open_rgb(path).map_err(|e| Error::file(path, crate::motion::strip(&e.to_string(), path)))
+    sim::image_io::open_rgb(path)
+        .map_err(|e| Error::file(path, crate::motion::strip(&e.to_string(), path)))
 }
 
 /// Reads an RGB image (PNG/JPEG), naming the file in any error.
@@ -38,9 +39,17 @@ impl FrameSource {
         match &clip.frames {
             Frames::Video(p) => Ok(Self::Video(Video::open(p)?)),
             Frames::Images(paths) => {
-                let first = paths.first().ok_or_else(|| Error::Layout { path: clip.motion.parent().unwrap_or(Path::new(".")).to_path_buf(), reason: "no frame images".into() })?;
-                let (w, h) = image::image_dimensions(first).map_err(|e| Error::file(first, e.to_string()))?;
-                Ok(Self::Images { paths: paths.clone(), width: w as usize, height: h as usize })
+                let first = paths.first().ok_or_else(|| Error::Layout {
+                    path: clip.motion.parent().unwrap_or(Path::new(".")).to_path_buf(),
+                    reason: "no frame images".into(),
+                })?;
+                let (w, h) = image::image_dimensions(first)
+                    .map_err(|e| Error::file(first, e.to_string()))?;
+                Ok(Self::Images {
+                    paths: paths.clone(),
+                    width: w as usize,
+                    height: h as usize,
+                })
             }
         }
     }
@@ -69,14 +78,31 @@ impl FrameSource {
     /// The frames with these indices, in the order asked.
     pub fn read(&self, indices: &[usize]) -> Result<Vec<RgbImage>> {
         match self {
-            Self::Video(v) => Ok(v.read_frames(indices)?.into_iter().map(|f| f.into_image()).collect()),
-            Self::Images { paths, width, height } => indices
+            Self::Video(v) => Ok(v
+                .read_frames(indices)?
+                .into_iter()
+                .map(|f| f.into_image())
+                .collect()),
+            Self::Images {
+                paths,
+                width,
+                height,
+            } => indices
                 .iter()
                 .map(|&i| {
-                    let p = paths.get(i).ok_or_else(|| Error::file(&paths[0], format!("frame {i} of {}", paths.len())))?;
+                    let p = paths.get(i).ok_or_else(|| {
+                        Error::file(&paths[0], format!("frame {i} of {}", paths.len()))
+                    })?;
                     let img = open_image(p)?;
                     if (img.width() as usize, img.height() as usize) != (*width, *height) {
-                        return Err(Error::file(p, format!("is {}x{}, the first frame {width}x{height}", img.width(), img.height())));
+                        return Err(Error::file(
+                            p,
+                            format!(
+                                "is {}x{}, the first frame {width}x{height}",
+                                img.width(),
+                                img.height()
+                            ),
+                        ));
                     }
                     Ok(img)
                 })
@@ -120,5 +146,10 @@ impl FrameSource {
 /// The averaged background as the official script saves it: the mean truncated to 8 bits
 /// (`astype(uint8)`).
 pub fn mean_image(mean: &[f32], width: usize, height: usize) -> RgbImage {
-    RgbImage::from_raw(width as u32, height as u32, mean.iter().map(|&v| v.clamp(0.0, 255.0) as u8).collect()).expect("H*W*3 values")
+    RgbImage::from_raw(
+        width as u32,
+        height as u32,
+        mean.iter().map(|&v| v.clamp(0.0, 255.0) as u8).collect(),
+    )
+    .expect("H*W*3 values")
 }

@@ -28,9 +28,14 @@ impl RockLabels {
 
     /// [`load`](Self::load) on the text; the error is the reason only.
     pub fn parse(text: &str) -> std::result::Result<Self, String> {
-        let v: serde_json::Value = serde_json::from_str(text).map_err(|e| format!("not valid JSON: {e}"))?;
+        let v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| format!("not valid JSON: {e}"))?;
         let dim = |k: &str| -> std::result::Result<usize, String> {
-            v.get(k).and_then(|x| x.as_u64()).filter(|&x| x > 0).map(|x| x as usize).ok_or(format!("'{k}' is missing or not a positive integer"))
+            v.get(k)
+                .and_then(|x| x.as_u64())
+                .filter(|&x| x > 0)
+                .map(|x| x as usize)
+                .ok_or(format!("'{k}' is missing or not a positive integer"))
         };
         let (width, height) = (dim("width")?, dim("height")?);
         let results = v
@@ -41,20 +46,31 @@ impl RockLabels {
             .ok_or("'step_1.result' is missing or not a list")?;
         let mut polygons = Vec::with_capacity(results.len());
         for (i, r) in results.iter().enumerate() {
-            let points = r.get("pointList").and_then(|p| p.as_array()).ok_or(format!("polygon {i} has no 'pointList'"))?;
+            let points = r
+                .get("pointList")
+                .and_then(|p| p.as_array())
+                .ok_or(format!("polygon {i} has no 'pointList'"))?;
             let mut poly = Vec::with_capacity(points.len());
             for (j, p) in points.iter().enumerate() {
                 let coord = |k: &str| p.get(k).and_then(|c| c.as_f64()).filter(|c| c.is_finite());
                 match (coord("x"), coord("y")) {
                     (Some(x), Some(y)) => poly.push((x, y)),
-                    _ => return Err(format!("polygon {i}, point {j}: 'x' and 'y' must be numbers")),
+                    _ => {
+                        return Err(format!(
+                            "polygon {i}, point {j}: 'x' and 'y' must be numbers"
+                        ));
+                    }
                 }
             }
             if poly.len() >= 2 {
                 polygons.push(poly);
             }
         }
-        Ok(Self { width, height, polygons })
+        Ok(Self {
+            width,
+            height,
+            polygons,
+        })
     }
 
     /// The rock mask, as the official loader draws it (`ImageDraw.polygon(outline=1, fill=1)`):
@@ -73,7 +89,13 @@ impl RockLabels {
     /// loader requires).
     pub fn mask_for(&self, path: &Path, width: usize, height: usize) -> Result<Mask> {
         if (self.width, self.height) != (width, height) {
-            return Err(Error::file(path, format!("labels are for {}x{} but the clip is {width}x{height}", self.width, self.height)));
+            return Err(Error::file(
+                path,
+                format!(
+                    "labels are for {}x{} but the clip is {width}x{height}",
+                    self.width, self.height
+                ),
+            ));
         }
         Ok(self.rasterise())
     }
@@ -86,11 +108,19 @@ fn set(m: &mut Mask, x: i64, y: i64) {
 }
 
 fn round_up(v: f32) -> i64 {
-    if v >= 0.0 { (v + 0.5).floor() as i64 } else { -((v.abs() + 0.5).floor() as i64) }
+    if v >= 0.0 {
+        (v + 0.5).floor() as i64
+    } else {
+        -((v.abs() + 0.5).floor() as i64)
+    }
 }
 
 fn round_down(v: f32) -> i64 {
-    if v >= 0.0 { (v - 0.5).ceil() as i64 } else { -((v.abs() - 0.5).ceil() as i64) }
+    if v >= 0.0 {
+        (v - 0.5).ceil() as i64
+    } else {
+        -((v.abs() - 0.5).ceil() as i64)
+    }
 }
 
 struct Edge {
@@ -117,7 +147,10 @@ fn fill_polygon(m: &mut Mask, poly: &[(f64, f64)]) {
     let count = pts.len();
     // (x0, y0, x1, y1) per edge, closed. (Pillow merges runs of horizontal edges going the same
     // way; their union is the same span, so that changes nothing here.)
-    let mut raw: Vec<(i64, i64, i64, i64)> = pts.windows(2).map(|p| (p[0].0, p[0].1, p[1].0, p[1].1)).collect();
+    let mut raw: Vec<(i64, i64, i64, i64)> = pts
+        .windows(2)
+        .map(|p| (p[0].0, p[0].1, p[1].0, p[1].1))
+        .collect();
     if pts[count - 1] != pts[0] {
         raw.push((pts[count - 1].0, pts[count - 1].1, pts[0].0, pts[0].1));
     }
@@ -132,7 +165,13 @@ fn fill_polygon(m: &mut Mask, poly: &[(f64, f64)]) {
             }
             continue;
         }
-        edges.push(Edge { x0, y0, ymin: y0.min(y1), ymax: y0.max(y1), dx: (x1 - x0) as f32 / (y1 - y0) as f32 });
+        edges.push(Edge {
+            x0,
+            y0,
+            ymin: y0.min(y1),
+            ymax: y0.max(y1),
+            dx: (x1 - x0) as f32 / (y1 - y0) as f32,
+        });
     }
     let ymin = ymin.max(0);
     let ymax = ymax.min(m.height() as i64);
@@ -186,7 +225,9 @@ pub fn moving_mask(motion: &MotionField) -> Mask {
     let speed = motion.speed();
     let mean = speed.iter().map(|&s| s as f64).sum::<f64>() / speed.len().max(1) as f64;
     let w = motion.width();
-    Mask::from_fn(w, motion.height(), |x, y| speed[y * w + x] as f64 >= 0.1 * mean && mean > 0.0)
+    Mask::from_fn(w, motion.height(), |x, y| {
+        speed[y * w + x] as f64 >= 0.1 * mean && mean > 0.0
+    })
 }
 
 /// Label of the ignored (static) pixels.
@@ -199,10 +240,12 @@ pub fn alpha_labels(motion: &MotionField, rocks: Option<&Mask>) -> Vec<f32> {
     let w = motion.width();
     (0..motion.height())
         .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .map(|(x, y)| match (moving.get(x, y), rocks.is_some_and(|r| r.get(x, y))) {
-            (true, true) => 0.25,
-            (true, false) => 1.0,
-            (false, _) => ALPHA_IGNORED,
-        })
+        .map(
+            |(x, y)| match (moving.get(x, y), rocks.is_some_and(|r| r.get(x, y))) {
+                (true, true) => 0.25,
+                (true, false) => 1.0,
+                (false, _) => ALPHA_IGNORED,
+            },
+        )
         .collect()
 }

@@ -31,8 +31,12 @@ pub use frames::{FrameSource, mean_image, read_image};
 pub use labels::{ALPHA_IGNORED, RockLabels, alpha_labels, moving_mask};
 pub use loader::{Batch, ClipCache, Loader, LoaderOptions, collate, make_item};
 pub use motion::{parse_motion_pth, read_motion, read_motion_pth};
-pub use prepare::{ClipOutcome, Index, IndexEntry, PrepareOptions, PrepareSummary, all_clips, index_path, prepare};
-pub use sampling::{Augment, Sample, SampleOptions, clip_motion, item_rng, make_sample, make_sample_with, triplet};
+pub use prepare::{
+    ClipOutcome, Index, IndexEntry, PrepareOptions, PrepareSummary, all_clips, index_path, prepare,
+};
+pub use sampling::{
+    Augment, Sample, SampleOptions, clip_motion, item_rng, make_sample, make_sample_with, triplet,
+};
 pub use shared::{shared_dir, shared_for_test, shared_path};
 pub use synth::{SynthClip, SynthOptions, synthesize};
 pub use video::{RgbFrame, Video, VideoInfo, VideoWriter};

@@ -58,7 +58,13 @@ pub struct LoaderOptions {
 }
 
 /// Picks the clip of item `index`: round robin, or balanced (9 in 10 from the shallow list).
-fn pick<'a>(clips: &'a [Clip], shallow: &[usize], balanced: bool, rng: &mut impl Rng, index: u64) -> &'a Clip {
+fn pick<'a>(
+    clips: &'a [Clip],
+    shallow: &[usize],
+    balanced: bool,
+    rng: &mut impl Rng,
+    index: u64,
+) -> &'a Clip {
     if balanced && !shallow.is_empty() && rng.random_bool(0.9) {
         return &clips[shallow[rng.random_range(0..shallow.len())]];
     }
@@ -74,7 +80,12 @@ pub struct ClipCache {
 }
 
 /// A cached clip's frames, motion and rocks.
-type Cached = (Arc<Vec<image::RgbImage>>, Arc<sim::MotionField>, Option<Arc<sim::Mask>>, Option<Arc<image::RgbImage>>);
+type Cached = (
+    Arc<Vec<image::RgbImage>>,
+    Arc<sim::MotionField>,
+    Option<Arc<sim::Mask>>,
+    Option<Arc<image::RgbImage>>,
+);
 
 struct CachedClip {
     id: String,
@@ -88,20 +99,34 @@ struct CachedClip {
 impl ClipCache {
     /// A cache holding at most `budget` bytes of decoded frames (at least one clip).
     pub fn new(budget: usize) -> Self {
-        Self { budget, used: 0, entries: Vec::new() }
+        Self {
+            budget,
+            used: 0,
+            entries: Vec::new(),
+        }
     }
 
     fn get(&mut self, clip: &Clip) -> Result<Cached> {
         if let Some(i) = self.entries.iter().position(|e| e.id == clip.id) {
             let e = self.entries.remove(i);
-            let out = (e.frames.clone(), e.flow.clone(), e.rocks.clone(), e.background.clone());
+            let out = (
+                e.frames.clone(),
+                e.flow.clone(),
+                e.rocks.clone(),
+                e.background.clone(),
+            );
             self.entries.push(e);
             return Ok(out);
         }
         let source = FrameSource::open(clip)?;
         let (w, h) = source.size();
         let (flow, rocks) = crate::clip_motion(clip, w, h)?;
-        let background = clip.background.as_deref().map(crate::read_image).transpose()?.map(Arc::new);
+        let background = clip
+            .background
+            .as_deref()
+            .map(crate::read_image)
+            .transpose()?
+            .map(Arc::new);
         let mut frames = Vec::with_capacity(source.len());
         source.for_each(|_, f| frames.push(f.clone()))?;
         let bytes = frames.len() * w * h * 3;
@@ -109,8 +134,20 @@ impl ClipCache {
             let e = self.entries.remove(0);
             self.used -= e.bytes;
         }
-        let entry = CachedClip { id: clip.id.clone(), frames: Arc::new(frames), flow: Arc::new(flow), rocks: rocks.map(Arc::new), background, bytes };
-        let out = (entry.frames.clone(), entry.flow.clone(), entry.rocks.clone(), entry.background.clone());
+        let entry = CachedClip {
+            id: clip.id.clone(),
+            frames: Arc::new(frames),
+            flow: Arc::new(flow),
+            rocks: rocks.map(Arc::new),
+            background,
+            bytes,
+        };
+        let out = (
+            entry.frames.clone(),
+            entry.flow.clone(),
+            entry.rocks.clone(),
+            entry.background.clone(),
+        );
         self.used += bytes;
         self.entries.push(entry);
         Ok(out)
@@ -125,13 +162,33 @@ impl Default for ClipCache {
 }
 
 /// Makes item `index` of `epoch` (deterministic).
-pub fn make_item(dataset: &Dataset, cache: &mut ClipCache, opts: &LoaderOptions, index: u64) -> Result<Sample> {
-    let shallow: Vec<usize> = dataset.clips.iter().enumerate().filter(|(_, c)| c.shallow).map(|(i, _)| i).collect();
+pub fn make_item(
+    dataset: &Dataset,
+    cache: &mut ClipCache,
+    opts: &LoaderOptions,
+    index: u64,
+) -> Result<Sample> {
+    let shallow: Vec<usize> = dataset
+        .clips
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.shallow)
+        .map(|(i, _)| i)
+        .collect();
     let mut rng = item_rng(opts.seed, opts.epoch, index);
     let clip = pick(&dataset.clips, &shallow, opts.balanced, &mut rng, index);
     let (frames, flow, rocks, background) = cache.get(clip)?;
     let read = |idx: &[usize]| Ok(idx.iter().map(|&i| frames[i].clone()).collect());
-    make_sample_with(clip, frames.len(), &flow, rocks.as_deref(), background.as_deref(), read, &mut rng, &opts.sample)
+    make_sample_with(
+        clip,
+        frames.len(),
+        &flow,
+        rocks.as_deref(),
+        background.as_deref(),
+        read,
+        &mut rng,
+        &opts.sample,
+    )
 }
 
 /// Stacks samples into tensors on `device`.
@@ -145,7 +202,14 @@ pub fn collate(samples: &[Sample], size: usize, device: &Device) -> Batch {
     Batch {
         frames,
         flow: stack(&|s: &Sample| s.flow.as_planar().to_vec(), 2),
-        background: stack(&|s: &Sample| s.background.clone().unwrap_or_else(|| vec![0.0; 3 * size * size]), 3),
+        background: stack(
+            &|s: &Sample| {
+                s.background
+                    .clone()
+                    .unwrap_or_else(|| vec![0.0; 3 * size * size])
+            },
+            3,
+        ),
         alpha_label: stack(&|s: &Sample| s.alpha_label.clone(), 1),
         index: samples.iter().map(|s| s.index).collect(),
         clips: samples.iter().map(|s| s.clip.clone()).collect(),
@@ -160,15 +224,22 @@ pub struct Loader {
     remaining: Option<usize>,
 }
 
-fn worker(dataset: Arc<Dataset>, opts: LoaderOptions, k: usize, device: Device, tx: SyncSender<Result<Batch>>) {
+fn worker(
+    dataset: Arc<Dataset>,
+    opts: LoaderOptions,
+    k: usize,
+    device: Device,
+    tx: SyncSender<Result<Batch>>,
+) {
     let mut cache = ClipCache::new(opts.cache_bytes);
     let mut b = opts.first_batch + k;
     loop {
         if opts.batches.is_some_and(|n| b >= opts.first_batch + n) {
             return;
         }
-        let items: Result<Vec<Sample>> =
-            (0..opts.batch).map(|i| make_item(&dataset, &mut cache, &opts, (b * opts.batch + i) as u64)).collect();
+        let items: Result<Vec<Sample>> = (0..opts.batch)
+            .map(|i| make_item(&dataset, &mut cache, &opts, (b * opts.batch + i) as u64))
+            .collect();
         let batch = items.map(|s| collate(&s, opts.sample.size, &device));
         if tx.send(batch).is_err() {
             return;
@@ -190,7 +261,12 @@ impl Loader {
             handles.push(std::thread::spawn(move || worker(d, o, k, dev, tx)));
             receivers.push(rx);
         }
-        Self { receivers, handles, next: 0, remaining: opts.batches }
+        Self {
+            receivers,
+            handles,
+            next: 0,
+            remaining: opts.batches,
+        }
     }
 }
 

@@ -6,8 +6,8 @@ use std::path::Path;
 
 use sim::MotionField;
 
-use sim::pickle::unpickle_array;
 use crate::{Error, Result};
+use sim::pickle::unpickle_array;
 
 /// Reads a `_motion.pth`: LZ4 frame (linked or independent blocks, with or without content
 /// size and checksums, all verified), then the numpy pickle. The array must be `[1, 2, H, W]`
@@ -23,14 +23,23 @@ pub fn parse_motion_pth(bytes: &[u8]) -> std::result::Result<MotionField, String
         return Err("empty file".into());
     }
     if bytes.len() < 4 || bytes[..4] != [0x04, 0x22, 0x4d, 0x18] {
-        return Err("not an LZ4 frame (bad magic; a Holynski _motion.pth is an LZ4-compressed pickle)".into());
+        return Err(
+            "not an LZ4 frame (bad magic; a Holynski _motion.pth is an LZ4-compressed pickle)"
+                .into(),
+        );
     }
     let mut pickle = Vec::new();
-    lz4_flex::frame::FrameDecoder::new(bytes).read_to_end(&mut pickle).map_err(|e| format!("LZ4 frame: {e}"))?;
+    lz4_flex::frame::FrameDecoder::new(bytes)
+        .read_to_end(&mut pickle)
+        .map_err(|e| format!("LZ4 frame: {e}"))?;
     let arr = unpickle_array(&pickle)?;
     let (h, w) = match arr.shape.as_slice() {
         [1, 2, h, w] | [2, h, w] => (*h, *w),
-        s => return Err(format!("motion array has shape {s:?}, expected [1, 2, H, W]")),
+        s => {
+            return Err(format!(
+                "motion array has shape {s:?}, expected [1, 2, H, W]"
+            ));
+        }
     };
     if h == 0 || w == 0 {
         return Err("motion array is empty".into());
@@ -43,15 +52,23 @@ pub fn parse_motion_pth(bytes: &[u8]) -> std::result::Result<MotionField, String
 /// Reads any motion file by its name: `*.pth` (Holynski), `.flo` (Middlebury) or `.npy`
 /// (`[1, 2, H, W]` or `[2, H, W]`).
 pub fn read_motion(path: &Path) -> Result<MotionField> {
-    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
     match ext.as_deref() {
         Some("pth") => read_motion_pth(path),
         Some("flo" | "npy") => {
-            let f = sim::read_flow(path).map_err(|e| Error::file(path, strip(&e.to_string(), path)))?;
-            f.check_finite("flow").map_err(|e| Error::file(path, strip(&e.to_string(), path)))?;
+            let f =
+                sim::read_flow(path).map_err(|e| Error::file(path, strip(&e.to_string(), path)))?;
+            f.check_finite("flow")
+                .map_err(|e| Error::file(path, strip(&e.to_string(), path)))?;
             Ok(f)
         }
-        _ => Err(Error::file(path, "unknown motion format (expected _motion.pth, .flo or .npy)")),
+        _ => Err(Error::file(
+            path,
+            "unknown motion format (expected _motion.pth, .flo or .npy)",
+        )),
     }
 }
 

@@ -55,7 +55,10 @@ pub struct PrepareOptions {
 
 impl Default for PrepareOptions {
     fn default() -> Self {
-        Self { out: None, shard: (0, 1) }
+        Self {
+            out: None,
+            shard: (0, 1),
+        }
     }
 }
 
@@ -85,11 +88,16 @@ pub struct PrepareSummary {
 
 /// The index file of a shard: `index.json`, or `index-<i>-of-<n>.json`.
 pub fn index_path(out: &Path, shard: (usize, usize)) -> PathBuf {
-    if shard.1 <= 1 { out.join("index.json") } else { out.join(format!("index-{}-of-{}.json", shard.0 + 1, shard.1)) }
+    if shard.1 <= 1 {
+        out.join("index.json")
+    } else {
+        out.join(format!("index-{}-of-{}.json", shard.0 + 1, shard.1))
+    }
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    sim::write_atomic(path, bytes).map_err(|e| crate::Error::file(path, crate::motion::strip(&e.to_string(), path)))
+    sim::write_atomic(path, bytes)
+        .map_err(|e| crate::Error::file(path, crate::motion::strip(&e.to_string(), path)))
 }
 
 /// All clips of a dataset root (Holynski: train and validation).
@@ -120,14 +128,22 @@ fn check_clip(clip: &Clip, out: &Path) -> Result<IndexEntry> {
     if bg.is_file() {
         let img = crate::read_image(&bg)?;
         if (img.width() as usize, img.height() as usize) != (w, h) {
-            return Err(crate::Error::file(&bg, format!("is {}x{}, the clip {w}x{h}", img.width(), img.height())));
+            return Err(crate::Error::file(
+                &bg,
+                format!("is {}x{}, the clip {w}x{h}", img.width(), img.height()),
+            ));
         }
     } else {
         let mean = source.mean()?;
         let img = mean_image(&mean, w, h);
-        std::fs::create_dir_all(out.join("avr_image")).map_err(|e| crate::Error::file(out.join("avr_image"), e.to_string()))?;
+        std::fs::create_dir_all(out.join("avr_image"))
+            .map_err(|e| crate::Error::file(out.join("avr_image"), e.to_string()))?;
         let mut bytes = Vec::new();
-        img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| crate::Error::file(&bg, e.to_string()))?;
+        img.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| crate::Error::file(&bg, e.to_string()))?;
         write_atomic(&bg, &bytes)?;
     }
     Ok(IndexEntry {
@@ -145,10 +161,18 @@ fn check_clip(clip: &Clip, out: &Path) -> Result<IndexEntry> {
 }
 
 /// Runs the preparation; `on_clip(k, total, id, outcome)` reports each clip of the shard.
-pub fn prepare(kind: DatasetKind, root: &Path, opts: &PrepareOptions, mut on_clip: impl FnMut(usize, usize, &str, &ClipOutcome)) -> Result<PrepareSummary> {
+pub fn prepare(
+    kind: DatasetKind,
+    root: &Path,
+    opts: &PrepareOptions,
+    mut on_clip: impl FnMut(usize, usize, &str, &ClipOutcome),
+) -> Result<PrepareSummary> {
     let (i, n) = opts.shard;
     if n == 0 || i >= n {
-        return Err(crate::Error::Layout { path: root.to_path_buf(), reason: format!("shard {}/{n} does not exist", i + 1) });
+        return Err(crate::Error::Layout {
+            path: root.to_path_buf(),
+            reason: format!("shard {}/{n} does not exist", i + 1),
+        });
     }
     let out = opts.out.clone().unwrap_or_else(|| root.to_path_buf());
     std::fs::create_dir_all(&out).map_err(|e| crate::Error::file(&out, e.to_string()))?;
@@ -159,10 +183,19 @@ pub fn prepare(kind: DatasetKind, root: &Path, opts: &PrepareOptions, mut on_cli
     };
     index.dataset = Some(kind);
     index.failed.clear();
-    let clips: Vec<Clip> = all_clips(kind, root)?.into_iter().enumerate().filter(|(k, _)| k % n == i).map(|(_, c)| c).collect();
-    let mut summary = PrepareSummary { index: index_file.clone(), ..Default::default() };
+    let clips: Vec<Clip> = all_clips(kind, root)?
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| k % n == i)
+        .map(|(_, c)| c)
+        .collect();
+    let mut summary = PrepareSummary {
+        index: index_file.clone(),
+        ..Default::default()
+    };
     for (k, clip) in clips.iter().enumerate() {
-        let finished = index.clips.contains_key(&clip.id) && out.join(&index.clips[&clip.id].background).is_file();
+        let finished = index.clips.contains_key(&clip.id)
+            && out.join(&index.clips[&clip.id].background).is_file();
         let outcome = if finished {
             summary.skipped += 1;
             ClipOutcome::Skipped

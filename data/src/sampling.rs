@@ -20,7 +20,9 @@ pub fn item_rng(seed: u64, epoch: u64, index: u64) -> ChaCha8Rng {
     // SplitMix64 of the three numbers: distinct streams for distinct (seed, epoch, index).
     let mut z = seed ^ 0x9E37_79B9_7F4A_7C15;
     for v in [epoch, index] {
-        z = z.wrapping_add(v.wrapping_mul(0xBF58_476D_1CE4_E5B9)).wrapping_add(0x94D0_49BB_1331_11EB);
+        z = z
+            .wrapping_add(v.wrapping_mul(0xBF58_476D_1CE4_E5B9))
+            .wrapping_add(0x94D0_49BB_1331_11EB);
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^= z >> 31;
@@ -58,13 +60,26 @@ impl Augment {
         let side = width.min(height);
         let x = rng.random_range(0..=width - side);
         let y = rng.random_range(0..=height - side);
-        Self { x, y, side, flip: rng.random_bool(0.5) }
+        Self {
+            x,
+            y,
+            side,
+            flip: rng.random_bool(0.5),
+        }
     }
 
     /// Crops, resizes to `size x size` (bicubic) and flips an image.
     pub fn image(&self, img: &RgbImage, size: usize) -> RgbImage {
-        let crop = image::imageops::crop_imm(img, self.x as u32, self.y as u32, self.side as u32, self.side as u32).to_image();
-        let mut out = image::imageops::resize(&crop, size as u32, size as u32, FilterType::CatmullRom);
+        let crop = image::imageops::crop_imm(
+            img,
+            self.x as u32,
+            self.y as u32,
+            self.side as u32,
+            self.side as u32,
+        )
+        .to_image();
+        let mut out =
+            image::imageops::resize(&crop, size as u32, size as u32, FilterType::CatmullRom);
         if self.flip {
             image::imageops::flip_horizontal_in_place(&mut out);
         }
@@ -74,15 +89,29 @@ impl Augment {
     /// Crops the flow, scales it by `size / side`, resizes it bilinearly and flips it (u
     /// negated): pixels per frame at `size`.
     pub fn flow(&self, flow: &MotionField, size: usize) -> MotionField {
-        let crop = MotionField::from_fn(self.side, self.side, |x, y| flow.get(x + self.x, y + self.y));
+        let crop = MotionField::from_fn(self.side, self.side, |x, y| {
+            flow.get(x + self.x, y + self.y)
+        });
         let r = crop.resize_bilinear(size, size);
-        if self.flip { MotionField::from_fn(size, size, |x, y| { let [u, v] = r.get(size - 1 - x, y); [-u, v] }) } else { r }
+        if self.flip {
+            MotionField::from_fn(size, size, |x, y| {
+                let [u, v] = r.get(size - 1 - x, y);
+                [-u, v]
+            })
+        } else {
+            r
+        }
     }
 
     /// Crops, resizes (nearest) and flips a mask.
     pub fn mask(&self, m: &Mask, size: usize) -> Mask {
-        let crop = Mask::from_fn(self.side, self.side, |x, y| m.get(x + self.x, y + self.y)).resize_nearest(size, size);
-        if self.flip { Mask::from_fn(size, size, |x, y| crop.get(size - 1 - x, y)) } else { crop }
+        let crop = Mask::from_fn(self.side, self.side, |x, y| m.get(x + self.x, y + self.y))
+            .resize_nearest(size, size);
+        if self.flip {
+            Mask::from_fn(size, size, |x, y| crop.get(size - 1 - x, y))
+        } else {
+            crop
+        }
     }
 }
 
@@ -126,17 +155,35 @@ fn planar(img: &RgbImage) -> Vec<f32> {
 }
 
 /// Reads the clip's motion, checks it against the frames, and loads its rock mask.
-pub fn clip_motion(clip: &Clip, width: usize, height: usize) -> Result<(MotionField, Option<Mask>)> {
+pub fn clip_motion(
+    clip: &Clip,
+    width: usize,
+    height: usize,
+) -> Result<(MotionField, Option<Mask>)> {
     let flow = crate::read_motion(&clip.motion)?;
     if (flow.width(), flow.height()) != (width, height) {
-        return Err(crate::Error::file(&clip.motion, format!("motion is {}x{} but the frames are {width}x{height}", flow.width(), flow.height())));
+        return Err(crate::Error::file(
+            &clip.motion,
+            format!(
+                "motion is {}x{} but the frames are {width}x{height}",
+                flow.width(),
+                flow.height()
+            ),
+        ));
     }
     let rocks = match &clip.rocks {
         // A raster mask (`rocks.png`, e.g. from `slr synth`) or the official polygon JSON.
         Some(p) if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) => {
             let m = sim::Mask::load(p).map_err(|e| crate::Error::file(p, e.to_string()))?;
             if (m.width(), m.height()) != (width, height) {
-                return Err(crate::Error::file(p, format!("rock mask is {}x{} but the frames are {width}x{height}", m.width(), m.height())));
+                return Err(crate::Error::file(
+                    p,
+                    format!(
+                        "rock mask is {}x{} but the frames are {width}x{height}",
+                        m.width(),
+                        m.height()
+                    ),
+                ));
             }
             Some(m)
         }
@@ -148,11 +195,29 @@ pub fn clip_motion(clip: &Clip, width: usize, height: usize) -> Result<(MotionFi
 
 /// Makes one item of `clip` from `rng`: a triplet, the augmentation (training) or the
 /// anisotropic resize (validation), labels.
-pub fn make_sample(clip: &Clip, source: &FrameSource, rng: &mut impl Rng, opts: &SampleOptions) -> Result<Sample> {
+pub fn make_sample(
+    clip: &Clip,
+    source: &FrameSource,
+    rng: &mut impl Rng,
+    opts: &SampleOptions,
+) -> Result<Sample> {
     let (w, h) = source.size();
     let (flow, rocks) = clip_motion(clip, w, h)?;
-    let background = clip.background.as_deref().map(crate::read_image).transpose()?;
-    make_sample_with(clip, source.len(), &flow, rocks.as_ref(), background.as_ref(), |idx| source.read(idx), rng, opts)
+    let background = clip
+        .background
+        .as_deref()
+        .map(crate::read_image)
+        .transpose()?;
+    make_sample_with(
+        clip,
+        source.len(),
+        &flow,
+        rocks.as_ref(),
+        background.as_ref(),
+        |idx| source.read(idx),
+        rng,
+        opts,
+    )
 }
 
 /// [`make_sample`] with the clip's motion, rocks and averaged background already loaded and a
@@ -170,7 +235,10 @@ pub fn make_sample_with(
 ) -> Result<Sample> {
     let (w, h) = (flow.width(), flow.height());
     if n < 3 {
-        return Err(crate::Error::Layout { path: clip.motion.clone(), reason: format!("clip {} has {n} frames, at least 3 are needed", clip.id) });
+        return Err(crate::Error::Layout {
+            path: clip.motion.clone(),
+            reason: format!("clip {} has {n} frames, at least 3 are needed", clip.id),
+        });
     }
     let index = triplet(rng, n);
     let frames = read(&index)?;
@@ -180,12 +248,30 @@ pub fn make_sample_with(
         let aug = Augment::draw(rng, w, h);
         let imgs: Vec<RgbImage> = frames.iter().map(|f| aug.image(f, size)).collect();
         let bg = background.map(|b| aug.image(&resize_to(b, w, h), size));
-        let labels = resample_labels(&labels_full, w, h, |x, y| (x * aug.side / size + aug.x, y * aug.side / size + aug.y), size, aug.flip);
+        let labels = resample_labels(
+            &labels_full,
+            w,
+            h,
+            |x, y| (x * aug.side / size + aug.x, y * aug.side / size + aug.y),
+            size,
+            aug.flip,
+        );
         (imgs, aug.flow(flow, size), bg, labels)
     } else {
-        let imgs: Vec<RgbImage> = frames.iter().map(|f| image::imageops::resize(f, size as u32, size as u32, FilterType::Triangle)).collect();
-        let bg = background.map(|b| image::imageops::resize(b, size as u32, size as u32, FilterType::Triangle));
-        let labels = resample_labels(&labels_full, w, h, |x, y| (x * w / size, y * h / size), size, false);
+        let imgs: Vec<RgbImage> = frames
+            .iter()
+            .map(|f| image::imageops::resize(f, size as u32, size as u32, FilterType::Triangle))
+            .collect();
+        let bg = background
+            .map(|b| image::imageops::resize(b, size as u32, size as u32, FilterType::Triangle));
+        let labels = resample_labels(
+            &labels_full,
+            w,
+            h,
+            |x, y| (x * w / size, y * h / size),
+            size,
+            false,
+        );
         (imgs, flow.resize_bilinear(size, size), bg, labels)
     };
     Ok(Sample {
@@ -200,10 +286,21 @@ pub fn make_sample_with(
 }
 
 fn resize_to(img: &RgbImage, w: usize, h: usize) -> RgbImage {
-    if (img.width() as usize, img.height() as usize) == (w, h) { img.clone() } else { image::imageops::resize(img, w as u32, h as u32, FilterType::Triangle) }
+    if (img.width() as usize, img.height() as usize) == (w, h) {
+        img.clone()
+    } else {
+        image::imageops::resize(img, w as u32, h as u32, FilterType::Triangle)
+    }
 }
 
-fn resample_labels(labels: &[f32], w: usize, _h: usize, src: impl Fn(usize, usize) -> (usize, usize), size: usize, flip: bool) -> Vec<f32> {
+fn resample_labels(
+    labels: &[f32],
+    w: usize,
+    _h: usize,
+    src: impl Fn(usize, usize) -> (usize, usize),
+    size: usize,
+    flip: bool,
+) -> Vec<f32> {
     let mut out = vec![0.0; size * size];
     for y in 0..size {
         for x in 0..size {

@@ -6,7 +6,10 @@ use crate::{Error, Result};
 
 /// The repository root (the workspace folder holding this crate).
 fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
 }
 
 /// The shared folder: `$SLR_SHARED` when set, otherwise `../shared` relative to the repository
@@ -16,13 +19,21 @@ pub fn shared_dir() -> Result<PathBuf> {
         Some(p) if !p.is_empty() => PathBuf::from(p),
         _ => repo_root().join("..").join("shared"),
     };
-    if dir.is_dir() { Ok(dir) } else { Err(Error::SharedMissing { path: dir }) }
+    if dir.is_dir() {
+        Ok(dir)
+    } else {
+        Err(Error::SharedMissing { path: dir })
+    }
 }
 
 /// A file or folder inside the shared folder, which must exist.
 pub fn shared_path(relative: impl AsRef<Path>) -> Result<PathBuf> {
     let p = shared_dir()?.join(relative);
-    if p.exists() { Ok(p) } else { Err(Error::SharedFileMissing { path: p }) }
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(Error::SharedFileMissing { path: p })
+    }
 }
 
 /// For tests and benchmarks: the path of `relative` inside the shared folder, or `None` (with a

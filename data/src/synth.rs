@@ -33,7 +33,13 @@ pub struct SynthOptions {
 
 impl Default for SynthOptions {
     fn default() -> Self {
-        Self { clips: 4, size: 64, frames: 30, seed: 0, shallow_alpha: 0.3 }
+        Self {
+            clips: 4,
+            size: 64,
+            frames: 30,
+            seed: 0,
+            shallow_alpha: 0.3,
+        }
     }
 }
 
@@ -66,7 +72,8 @@ fn bilinear(m: &MotionField, x: f32, y: f32) -> [f32; 2] {
     let mut out = [0.0; 2];
     for (c, o) in out.iter_mut().enumerate() {
         let g = |xx: usize, yy: usize| m.get(xx, yy)[c];
-        *o = (1.0 - fy) * ((1.0 - fx) * g(x0, y0) + fx * g(x1, y0)) + fy * ((1.0 - fx) * g(x0, y1) + fx * g(x1, y1));
+        *o = (1.0 - fy) * ((1.0 - fx) * g(x0, y0) + fx * g(x1, y0))
+            + fy * ((1.0 - fx) * g(x0, y1) + fx * g(x1, y1));
     }
     out
 }
@@ -79,15 +86,29 @@ struct Texture {
 
 impl Texture {
     fn new(rng: &mut impl Rng, size: usize) -> Self {
-        let base = [rng.random_range(0.15..0.3), rng.random_range(0.35..0.5), rng.random_range(0.45..0.6)];
+        let base = [
+            rng.random_range(0.15..0.3),
+            rng.random_range(0.35..0.5),
+            rng.random_range(0.45..0.6),
+        ];
         let waves = (0..6)
             .map(|_| {
                 let period = rng.random_range(size as f32 / 10.0..size as f32 / 3.0);
                 let angle: f32 = rng.random_range(0.0..std::f32::consts::TAU);
                 let k = std::f32::consts::TAU / period;
                 let amp = rng.random_range(0.04..0.12);
-                let tint = [rng.random_range(0.6..1.0), rng.random_range(0.8..1.2), rng.random_range(0.9..1.3)];
-                (k * angle.cos(), k * angle.sin(), rng.random_range(0.0..std::f32::consts::TAU), amp, tint)
+                let tint = [
+                    rng.random_range(0.6..1.0),
+                    rng.random_range(0.8..1.2),
+                    rng.random_range(0.9..1.3),
+                ];
+                (
+                    k * angle.cos(),
+                    k * angle.sin(),
+                    rng.random_range(0.0..std::f32::consts::TAU),
+                    amp,
+                    tint,
+                )
             })
             .collect();
         Self { base, waves }
@@ -117,24 +138,38 @@ fn to_u8(v: f32) -> u8 {
 pub fn synthesize(photo: &RgbImage, out: &Path, opts: &SynthOptions) -> Result<Vec<SynthClip>> {
     let (w, n) = (opts.size, opts.frames);
     if w < 16 || n < 3 || opts.clips == 0 {
-        return Err(Error::file(out, "synthetic clips need size >= 16, frames >= 3 and at least one clip"));
+        return Err(Error::file(
+            out,
+            "synthetic clips need size >= 16, frames >= 3 and at least one clip",
+        ));
     }
     std::fs::create_dir_all(out).map_err(|e| io(out, e))?;
     let mut result = Vec::new();
     for k in 0..opts.clips {
-        let mut rng = ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(0x9E37_79B9).wrapping_add(k as u64));
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(0x9E37_79B9).wrapping_add(k as u64));
         let dir = out.join(format!("synth_{k:04}"));
         for sub in ["frames", "fluid"] {
             std::fs::create_dir_all(dir.join(sub)).map_err(|e| io(&dir, e))?;
         }
         // Background: a random square of the photo, with rocks drawn in the water.
         let side = photo.width().min(photo.height());
-        let (ox, oy) = (rng.random_range(0..=photo.width() - side), rng.random_range(0..=photo.height() - side));
+        let (ox, oy) = (
+            rng.random_range(0..=photo.width() - side),
+            rng.random_range(0..=photo.height() - side),
+        );
         let crop = image::imageops::crop_imm(photo, ox, oy, side, side).to_image();
-        let mut bg = image::imageops::resize(&crop, w as u32, w as u32, image::imageops::FilterType::Triangle);
+        let mut bg = image::imageops::resize(
+            &crop,
+            w as u32,
+            w as u32,
+            image::imageops::FilterType::Triangle,
+        );
         let horizon = rng.random_range(0.3..0.45) * w as f32;
         let wobble = rng.random_range(0.0..std::f32::consts::TAU);
-        let fluid = Mask::from_fn(w, w, |x, y| y as f32 > horizon + (x as f32 / w as f32 * 6.0 + wobble).sin() * w as f32 * 0.04);
+        let fluid = Mask::from_fn(w, w, |x, y| {
+            y as f32 > horizon + (x as f32 / w as f32 * 6.0 + wobble).sin() * w as f32 * 0.04
+        });
         let mut rocks = Mask::filled(w, w, false);
         let mut alpha = vec![0.0f32; w * w];
         for (i, a) in alpha.iter_mut().enumerate() {
@@ -147,33 +182,52 @@ pub fn synthesize(photo: &RgbImage, out: &Path, opts: &SynthOptions) -> Result<V
             let r = rng.random_range(w as f32 / 12.0..w as f32 / 7.0);
             let cx = rng.random_range(r..w as f32 - r);
             let cy = rng.random_range((horizon + 2.0 * r).min(w as f32 - r - 1.0)..w as f32 - r);
-            let shade: [u8; 3] = [rng.random_range(60..110), rng.random_range(50..90), rng.random_range(40..70)];
+            let shade: [u8; 3] = [
+                rng.random_range(60..110),
+                rng.random_range(50..90),
+                rng.random_range(40..70),
+            ];
             for y in 0..w {
                 for x in 0..w {
                     let d = ((x as f32 - cx).powi(2) + (y as f32 - cy).powi(2)).sqrt();
                     if d <= r && fluid.get(x, y) {
                         rocks.set(x, y, true);
                         let light = 1.0 - 0.4 * d / r;
-                        bg.put_pixel(x as u32, y as u32, Rgb(shade.map(|s| (s as f32 * light) as u8)));
+                        bg.put_pixel(
+                            x as u32,
+                            y as u32,
+                            Rgb(shade.map(|s| (s as f32 * light) as u8)),
+                        );
                     }
                     // Transparent shallows over the rock, fading out over half a radius.
                     let t = ((d - r) / (0.5 * r)).clamp(0.0, 1.0);
                     let i = y * w + x;
                     if fluid.get(x, y) {
-                        alpha[i] = alpha[i].min(opts.shallow_alpha + (1.0 - opts.shallow_alpha) * t);
+                        alpha[i] =
+                            alpha[i].min(opts.shallow_alpha + (1.0 - opts.shallow_alpha) * t);
                     }
                 }
             }
         }
         // Flow: a few hints in one general direction, densified in the fluid.
-        let dir_angle: f32 = rng.random_range(-0.6..0.6) + if rng.random_bool(0.5) { 0.0 } else { std::f32::consts::PI };
+        let dir_angle: f32 = rng.random_range(-0.6..0.6)
+            + if rng.random_bool(0.5) {
+                0.0
+            } else {
+                std::f32::consts::PI
+            };
         let speed = rng.random_range(0.4..0.9) * w as f32 / 64.0;
         let hints = Hints {
             hints: (0..3)
                 .map(|_| {
                     let a = dir_angle + rng.random_range(-0.3..0.3);
                     let s = speed * rng.random_range(0.7..1.3);
-                    Hint { x: rng.random_range(0.0..w as f32 - 1.0), y: rng.random_range(horizon..w as f32 - 1.0), u: s * a.cos(), v: 0.3 * s * a.sin() }
+                    Hint {
+                        x: rng.random_range(0.0..w as f32 - 1.0),
+                        y: rng.random_range(horizon..w as f32 - 1.0),
+                        u: s * a.cos(),
+                        v: 0.3 * s * a.sin(),
+                    }
                 })
                 .collect(),
             sigma: Some(w as f32 / 3.0),
@@ -195,20 +249,32 @@ pub fn synthesize(photo: &RgbImage, out: &Path, opts: &SynthOptions) -> Result<V
             let mut frame = RgbImage::new(w as u32, w as u32);
             for i in 0..w * w {
                 let f = tex.at(qx[i], qy[i]);
-                let b = bg.as_raw()[3 * i..3 * i + 3].iter().map(|&v| v as f32 / 255.0).collect::<Vec<_>>();
+                let b = bg.as_raw()[3 * i..3 * i + 3]
+                    .iter()
+                    .map(|&v| v as f32 / 255.0)
+                    .collect::<Vec<_>>();
                 let a = alpha[i];
                 let (x, y) = ((i % w) as u32, (i / w) as u32);
                 layer.put_pixel(x, y, Rgb(f.map(to_u8)));
-                frame.put_pixel(x, y, Rgb([0, 1, 2].map(|c| to_u8(a * f[c] + (1.0 - a) * b[c]))));
+                frame.put_pixel(
+                    x,
+                    y,
+                    Rgb([0, 1, 2].map(|c| to_u8(a * f[c] + (1.0 - a) * b[c]))),
+                );
             }
             save_png(&frame, &dir.join(format!("frames/{t:06}.png")))?;
             save_png(&layer, &dir.join(format!("fluid/{t:06}.png")))?;
         }
         save_png(&bg, &dir.join("background_gt.png"))?;
-        sim::npy::write_npy(&dir.join("flow.npy"), &[2, w, w], flow.as_planar()).map_err(|e| io(&dir, e))?;
+        sim::npy::write_npy(&dir.join("flow.npy"), &[2, w, w], flow.as_planar())
+            .map_err(|e| io(&dir, e))?;
         sim::npy::write_npy(&dir.join("alpha.npy"), &[1, w, w], &alpha).map_err(|e| io(&dir, e))?;
-        fluid.save_png(&dir.join("mask.png")).map_err(|e| io(&dir, e))?;
-        rocks.save_png(&dir.join("rocks.png")).map_err(|e| io(&dir, e))?;
+        fluid
+            .save_png(&dir.join("mask.png"))
+            .map_err(|e| io(&dir, e))?;
+        rocks
+            .save_png(&dir.join("rocks.png"))
+            .map_err(|e| io(&dir, e))?;
         let meta = serde_json::json!({
             "size": w, "frames": n, "seed": opts.seed, "clip": k,
             "shallow_alpha": opts.shallow_alpha, "hints": hints,
@@ -216,8 +282,18 @@ pub fn synthesize(photo: &RgbImage, out: &Path, opts: &SynthOptions) -> Result<V
                       "background": "background_gt.png", "fluid": "fluid/%06d.png", "alpha": "alpha.npy [1,W,W]",
                       "mask": "mask.png", "rocks": "rocks.png"}
         });
-        std::fs::write(dir.join("meta.json"), serde_json::to_string_pretty(&meta).expect("json")).map_err(|e| io(&dir, e))?;
-        result.push(SynthClip { dir, fluid, rocks, alpha, flow });
+        std::fs::write(
+            dir.join("meta.json"),
+            serde_json::to_string_pretty(&meta).expect("json"),
+        )
+        .map_err(|e| io(&dir, e))?;
+        result.push(SynthClip {
+            dir,
+            fluid,
+            rocks,
+            alpha,
+            flow,
+        });
     }
     Ok(result)
 }

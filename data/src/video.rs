@@ -9,21 +9,30 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 
 use crate::{Error, Result};
 
-const INSTALL_HINT: &str =
-    "install ffmpeg (Debian/Ubuntu: apt-get install ffmpeg; macOS: brew install ffmpeg) or point SLR_FFMPEG / SLR_FFPROBE at the executables";
+const INSTALL_HINT: &str = "install ffmpeg (Debian/Ubuntu: apt-get install ffmpeg; macOS: brew install ffmpeg) or point SLR_FFMPEG / SLR_FFPROBE at the executables";
 
 /// Finds an executable: the environment variable `var`, else `name` on `PATH`.
 fn find_tool(name: &str, var: &str) -> Result<PathBuf> {
     if let Some(p) = std::env::var_os(var) {
         let p = PathBuf::from(p);
-        return if p.is_file() { Ok(p) } else { Err(Error::ToolMissing { tool: name.into(), hint: format!("{var}={} is not a file; {INSTALL_HINT}", p.display()) }) };
+        return if p.is_file() {
+            Ok(p)
+        } else {
+            Err(Error::ToolMissing {
+                tool: name.into(),
+                hint: format!("{var}={} is not a file; {INSTALL_HINT}", p.display()),
+            })
+        };
     }
     std::env::var_os("PATH")
         .into_iter()
         .flat_map(|paths| std::env::split_paths(&paths).collect::<Vec<_>>())
         .map(|d| d.join(name))
         .find(|p| p.is_file())
-        .ok_or_else(|| Error::ToolMissing { tool: name.into(), hint: INSTALL_HINT.into() })
+        .ok_or_else(|| Error::ToolMissing {
+            tool: name.into(),
+            hint: INSTALL_HINT.into(),
+        })
 }
 
 /// The `ffmpeg` executable (`$SLR_FFMPEG`, else `PATH`).
@@ -63,7 +72,8 @@ pub struct RgbFrame {
 impl RgbFrame {
     /// As an `image` buffer.
     pub fn into_image(self) -> image::RgbImage {
-        image::RgbImage::from_raw(self.width as u32, self.height as u32, self.data).expect("H*W*3 bytes")
+        image::RgbImage::from_raw(self.width as u32, self.height as u32, self.data)
+            .expect("H*W*3 bytes")
     }
 }
 
@@ -75,13 +85,21 @@ pub struct Video {
 }
 
 fn video_error(path: &Path, reason: impl Into<String>) -> Error {
-    Error::Video { path: path.to_path_buf(), reason: reason.into() }
+    Error::Video {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    }
 }
 
 /// The last meaningful line of a tool's stderr, without ffmpeg's `[demuxer @ 0x...]` prefix.
 fn last_line(stderr: &[u8]) -> String {
     let text = String::from_utf8_lossy(stderr);
-    let line = text.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").trim();
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("")
+        .trim();
     match line.strip_prefix('[').and_then(|l| l.split_once("] ")) {
         Some((_, rest)) => rest.to_string(),
         None => line.to_string(),
@@ -97,7 +115,14 @@ impl Video {
             return Err(video_error(path, "no such file"));
         }
         let out = Command::new(ffprobe()?)
-            .args(["-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries"])
+            .args([
+                "-v",
+                "error",
+                "-select_streams",
+                "v:0",
+                "-count_frames",
+                "-show_entries",
+            ])
             .arg("stream=width,height,nb_frames,nb_read_frames,r_frame_rate")
             .args(["-of", "default=noprint_wrappers=1"])
             .arg(path)
@@ -105,22 +130,35 @@ impl Video {
             .output()
             .map_err(|e| video_error(path, format!("cannot run ffprobe: {e}")))?;
         if !out.status.success() {
-            return Err(video_error(path, format!("not a readable video ({})", last_line(&out.stderr))));
+            return Err(video_error(
+                path,
+                format!("not a readable video ({})", last_line(&out.stderr)),
+            ));
         }
         let text = String::from_utf8_lossy(&out.stdout);
-        let field = |k: &str| text.lines().find_map(|l| l.strip_prefix(k).and_then(|r| r.strip_prefix('='))).map(str::trim);
+        let field = |k: &str| {
+            text.lines()
+                .find_map(|l| l.strip_prefix(k).and_then(|r| r.strip_prefix('=')))
+                .map(str::trim)
+        };
         let num = |k: &str| field(k).and_then(|v| v.parse::<usize>().ok());
         let (Some(width), Some(height)) = (num("width"), num("height")) else {
             return Err(video_error(path, "no video stream"));
         };
         let frames = num("nb_read_frames").unwrap_or(0);
         if frames == 0 {
-            return Err(video_error(path, format!("no decodable frame ({})", last_line(&out.stderr))));
+            return Err(video_error(
+                path,
+                format!("no decodable frame ({})", last_line(&out.stderr)),
+            ));
         }
         if let Some(promised) = num("nb_frames").filter(|&n| n > frames) {
             return Err(video_error(
                 path,
-                format!("truncated or damaged: the header lists {promised} frames but only {frames} decode ({})", last_line(&out.stderr)),
+                format!(
+                    "truncated or damaged: the header lists {promised} frames but only {frames} decode ({})",
+                    last_line(&out.stderr)
+                ),
             ));
         }
         let fps = field("r_frame_rate")
@@ -130,7 +168,15 @@ impl Video {
             })
             .filter(|f| f.is_finite() && *f > 0.0)
             .unwrap_or(30.0);
-        Ok(Self { path: path.to_path_buf(), info: VideoInfo { width, height, frames, fps } })
+        Ok(Self {
+            path: path.to_path_buf(),
+            info: VideoInfo {
+                width,
+                height,
+                frames,
+                fps,
+            },
+        })
     }
 
     /// The file.
@@ -151,9 +197,17 @@ impl Video {
     /// The frames with the given indices (any order, repeats allowed), decoding from the start up
     /// to the largest one and keeping only those: memory holds the requested frames only.
     pub fn read_frames(&self, indices: &[usize]) -> Result<Vec<RgbFrame>> {
-        let Some(&last) = indices.iter().max() else { return Ok(Vec::new()) };
+        let Some(&last) = indices.iter().max() else {
+            return Ok(Vec::new());
+        };
         if last >= self.info.frames {
-            return Err(video_error(&self.path, format!("frame {last} requested, the video has {} frames", self.info.frames)));
+            return Err(video_error(
+                &self.path,
+                format!(
+                    "frame {last} requested, the video has {} frames",
+                    self.info.frames
+                ),
+            ));
         }
         let mut wanted: Vec<usize> = indices.to_vec();
         wanted.sort_unstable();
@@ -161,7 +215,9 @@ impl Video {
         let mut kept = std::collections::BTreeMap::new();
         let mut stream = self.frames()?;
         for i in 0..=last {
-            let frame = stream.next().ok_or_else(|| video_error(&self.path, format!("ended at frame {i}")))??;
+            let frame = stream
+                .next()
+                .ok_or_else(|| video_error(&self.path, format!("ended at frame {i}")))??;
             if wanted.binary_search(&i).is_ok() {
                 kept.insert(i, frame);
             }
@@ -186,7 +242,17 @@ impl FrameStream {
         let mut child = Command::new(ffmpeg()?)
             .args(["-nostdin", "-v", "error", "-i"])
             .arg(&video.path)
-            .args(["-map", "0:v:0", "-fps_mode", "passthrough", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+            .args([
+                "-map",
+                "0:v:0",
+                "-fps_mode",
+                "passthrough",
+                "-f",
+                "rawvideo",
+                "-pix_fmt",
+                "rgb24",
+                "-",
+            ])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
@@ -215,10 +281,17 @@ impl Iterator for FrameStream {
         let mut data = vec![0u8; self.width * self.height * 3];
         if let Err(e) = self.reader.read_exact(&mut data) {
             self.next = self.total;
-            return Some(Err(video_error(&self.path, format!("decoding stopped before frame {}: {e}", self.next))));
+            return Some(Err(video_error(
+                &self.path,
+                format!("decoding stopped before frame {}: {e}", self.next),
+            )));
         }
         self.next += 1;
-        Some(Ok(RgbFrame { width: self.width, height: self.height, data }))
+        Some(Ok(RgbFrame {
+            width: self.width,
+            height: self.height,
+            data,
+        }))
     }
 }
 
@@ -244,15 +317,32 @@ pub struct VideoWriter {
 impl VideoWriter {
     /// Starts the encoder for `width x height` frames at `fps`.
     pub fn create(path: &Path, width: usize, height: usize, fps: f64) -> Result<Self> {
-        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "video.mp4".into());
+        let dir = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "video.mp4".into());
         let tmp = dir.join(format!(".{name}.tmp{}.mp4", std::process::id()));
         let child = Command::new(ffmpeg()?)
-            .args(["-nostdin", "-y", "-v", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s"])
+            .args([
+                "-nostdin", "-y", "-v", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s",
+            ])
             .arg(format!("{width}x{height}"))
             .arg("-r")
             .arg(format!("{fps}"))
-            .args(["-i", "-", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-c:v", "libx264", "-pix_fmt", "yuv420p"])
+            .args([
+                "-i",
+                "-",
+                "-vf",
+                "pad=ceil(iw/2)*2:ceil(ih/2)*2",
+                "-c:v",
+                "libx264",
+                "-pix_fmt",
+                "yuv420p",
+            ])
             .args(["-crf", "18", "-movflags", "+faststart", "-f", "mp4"])
             .arg(&tmp)
             .stdin(Stdio::piped())
@@ -262,16 +352,32 @@ impl VideoWriter {
             .map_err(|e| video_error(path, format!("cannot run ffmpeg: {e}")))?;
         let mut child = child;
         let stdin = child.stdin.take();
-        Ok(Self { child: Some(child), stdin, tmp, path: path.to_path_buf(), width, height })
+        Ok(Self {
+            child: Some(child),
+            stdin,
+            tmp,
+            path: path.to_path_buf(),
+            width,
+            height,
+        })
     }
 
     /// Appends one frame, `[H, W, 3]` RGB bytes.
     pub fn write(&mut self, rgb: &[u8]) -> Result<()> {
         if rgb.len() != self.width * self.height * 3 {
-            return Err(video_error(&self.path, format!("frame of {} bytes, expected {}", rgb.len(), self.width * self.height * 3)));
+            return Err(video_error(
+                &self.path,
+                format!(
+                    "frame of {} bytes, expected {}",
+                    rgb.len(),
+                    self.width * self.height * 3
+                ),
+            ));
         }
         let stdin = self.stdin.as_mut().expect("open until finish");
-        stdin.write_all(rgb).map_err(|e| video_error(&self.path, format!("ffmpeg stopped taking frames: {e}")))
+        stdin
+            .write_all(rgb)
+            .map_err(|e| video_error(&self.path, format!("ffmpeg stopped taking frames: {e}")))
     }
 
     /// Closes the stream, waits for ffmpeg and moves the file into place.
@@ -283,7 +389,10 @@ impl VideoWriter {
             .map_err(|e| video_error(&self.path, format!("ffmpeg: {e}")))?;
         if !out.status.success() {
             let _ = std::fs::remove_file(&self.tmp);
-            return Err(video_error(&self.path, format!("ffmpeg failed: {}", last_line(&out.stderr))));
+            return Err(video_error(
+                &self.path,
+                format!("ffmpeg failed: {}", last_line(&out.stderr)),
+            ));
         }
         std::fs::rename(&self.tmp, &self.path).map_err(|e| video_error(&self.path, e.to_string()))
     }

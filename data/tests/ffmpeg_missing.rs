@@ -12,7 +12,16 @@ fn a_missing_ffmpeg_says_how_to_install_it() {
     let video = tmp.path().join("a.mp4");
     std::fs::write(&video, b"not really").unwrap();
     let e = data::Video::open(&video).unwrap_err().to_string();
-    assert!(e.contains("ffprobe not found") && e.contains("apt-get install ffmpeg"), "{e}");
-    let e = data::VideoWriter::create(&tmp.path().join("b.mp4"), 8, 8, 30.0).err().unwrap().to_string();
-    assert!(e.contains("ffmpeg not found") && e.contains("install"), "{e}");
+    assert!(
+        e.contains("ffprobe not found") && e.contains("apt-get install ffmpeg"),
+        "{e}"
+    );
+    let e = data::VideoWriter::create(&tmp.path().join("b.mp4"), 8, 8, 30.0)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("ffmpeg not found") && e.contains("install"),
+        "{e}"
+    );
 }

@@ -17,18 +17,29 @@ fn meta(dir: &Path) -> serde_json::Value {
 
 #[test]
 fn holynski_motions_equal_the_reference_arrays() {
-    let Some(root) = data::shared_for_test("data/datasets") else { return };
+    let Some(root) = data::shared_for_test("data/datasets") else {
+        return;
+    };
     let mut checked = 0;
     for split in ["train", "validation"] {
         for entry in std::fs::read_dir(root.join("holynski_sample").join(split)).unwrap() {
             let path = entry.unwrap().path();
             let name = path.file_name().unwrap().to_string_lossy().into_owned();
-            let Some(id) = name.strip_suffix("_motion.pth") else { continue };
+            let Some(id) = name.strip_suffix("_motion.pth") else {
+                continue;
+            };
             let m = data::read_motion(&path).unwrap();
             let reference = meta(&root.join("reference/holynski").join(id));
-            let shape: Vec<usize> = serde_json::from_value(reference["motion"]["shape"].clone()).unwrap();
+            let shape: Vec<usize> =
+                serde_json::from_value(reference["motion"]["shape"].clone()).unwrap();
             assert_eq!(shape, vec![1, 2, m.height(), m.width()], "{name}");
-            assert_eq!(sha_of(m.as_planar()), reference["motion"]["sha256_of_float32_le_bytes"].as_str().unwrap(), "{name}");
+            assert_eq!(
+                sha_of(m.as_planar()),
+                reference["motion"]["sha256_of_float32_le_bytes"]
+                    .as_str()
+                    .unwrap(),
+                "{name}"
+            );
             checked += 1;
         }
     }
@@ -37,7 +48,9 @@ fn holynski_motions_equal_the_reference_arrays() {
 
 #[test]
 fn every_variant_equals_its_reference() {
-    let Some(dir) = data::shared_for_test("data/datasets/variants") else { return };
+    let Some(dir) = data::shared_for_test("data/datasets/variants") else {
+        return;
+    };
     let small = sim::npy::read_npy(&dir.join("small_motion_reference.npy")).unwrap();
     let crop = sim::npy::read_npy(&dir.join("crop_motion_reference.npy")).unwrap();
     let mut checked = 0;
@@ -52,7 +65,12 @@ fn every_variant_equals_its_reference() {
         assert_eq!(reference.shape, vec![1, 2, m.height(), m.width()], "{name}");
         if name.contains("float64") {
             // Stored as float64: equal after the conversion to float32.
-            let max = m.as_planar().iter().zip(&reference.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            let max = m
+                .as_planar()
+                .iter()
+                .zip(&reference.data)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
             assert!(max == 0.0, "{name}: {max}");
         } else {
             assert_eq!(m.as_planar(), reference.data.as_slice(), "{name}");
@@ -75,7 +93,9 @@ fn flo_round_trip() {
 
 #[test]
 fn every_corrupt_motion_or_flow_is_an_error_naming_the_file() {
-    let Some(dir) = data::shared_for_test("data/datasets/corrupt") else { return };
+    let Some(dir) = data::shared_for_test("data/datasets/corrupt") else {
+        return;
+    };
     let mut checked = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();
@@ -83,7 +103,9 @@ fn every_corrupt_motion_or_flow_is_an_error_naming_the_file() {
         if !(name.ends_with(".pth") || name.ends_with(".flo")) {
             continue;
         }
-        let err = data::read_motion(&path).err().unwrap_or_else(|| panic!("{name} was accepted"));
+        let err = data::read_motion(&path)
+            .err()
+            .unwrap_or_else(|| panic!("{name} was accepted"));
         let msg = err.to_string();
         assert!(msg.contains(&name), "{msg}");
         assert!(!msg.contains('\n'), "{msg}");

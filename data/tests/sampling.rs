@@ -12,7 +12,10 @@ fn triplets_respect_the_official_ranges_and_are_deterministic() {
     for n in [3, 20, 56, 60] {
         for i in 0..200 {
             let [s, t, e] = triplet(&mut item_rng(7, 0, i), n);
-            assert!(s < (n / 3).max(1) && e >= 2 * n / 3 && e < n && s <= t && t < e, "n = {n}: {s} {t} {e}");
+            assert!(
+                s < (n / 3).max(1) && e >= 2 * n / 3 && e < n && s <= t && t < e,
+                "n = {n}: {s} {t} {e}"
+            );
         }
     }
     let draw = |seed, epoch, i| triplet(&mut item_rng(seed, epoch, i), 60);
@@ -20,7 +23,12 @@ fn triplets_respect_the_official_ranges_and_are_deterministic() {
     // Across items (what different workers get) and epochs the draws differ.
     let items: std::collections::BTreeSet<_> = (0..50).map(|i| draw(1, 0, i)).collect();
     let epochs: std::collections::BTreeSet<_> = (0..50).map(|e| draw(1, e, 0)).collect();
-    assert!(items.len() > 30 && epochs.len() > 30, "{} {}", items.len(), epochs.len());
+    assert!(
+        items.len() > 30 && epochs.len() > 30,
+        "{} {}",
+        items.len(),
+        epochs.len()
+    );
     let a = Augment::draw(&mut item_rng(1, 0, 0), 1280, 720);
     assert_eq!(a.side, 720);
 }
@@ -29,7 +37,9 @@ fn triplets_respect_the_official_ranges_and_are_deterministic() {
 fn texture(w: u32, h: u32, du: f32, dv: f32) -> image::RgbImage {
     image::RgbImage::from_fn(w, h, |x, y| {
         let (x, y) = (x as f32 - du, y as f32 - dv);
-        let v = 128.0 + 60.0 * (x * 0.09).sin() * (y * 0.07).cos() + 40.0 * ((x + 2.0 * y) * 0.05).sin();
+        let v = 128.0
+            + 60.0 * (x * 0.09).sin() * (y * 0.07).cos()
+            + 40.0 * ((x + 2.0 * y) * 0.05).sin();
         image::Rgb([v as u8, (255.0 - v) as u8, 100])
     })
 }
@@ -44,9 +54,16 @@ fn crop_resize_and_flip_keep_the_flow_consistent_with_the_frames() {
     let size = 96;
     for i in 0..8 {
         let aug = Augment::draw(&mut item_rng(3, 0, i), w as usize, h as usize);
-        let (a0, a1, af) = (aug.image(&f0, size), aug.image(&f1, size), aug.flow(&flow, size));
+        let (a0, a1, af) = (
+            aug.image(&f0, size),
+            aug.image(&f1, size),
+            aug.flow(&flow, size),
+        );
         let [u, v] = af.get(40, 40);
-        assert!((u.abs() - 3.0 * size as f32 / 180.0).abs() < 1e-4 && (v - size as f32 / 180.0).abs() < 1e-4);
+        assert!(
+            (u.abs() - 3.0 * size as f32 / 180.0).abs() < 1e-4
+                && (v - size as f32 / 180.0).abs() < 1e-4
+        );
         assert_eq!(u < 0.0, aug.flip, "u is negated by the flip");
         // Backward warp of frame 0 by the flow reproduces frame 1 (bilinear sampling).
         let (mut err, mut base, mut count) = (0.0f64, 0.0f64, 0);
@@ -57,7 +74,8 @@ fn crop_resize_and_flip_keep_the_flow_consistent_with_the_frames() {
                 let (x0, y0) = (sx.floor() as u32, sy.floor() as u32);
                 let (fx, fy) = (sx - x0 as f32, sy - y0 as f32);
                 let p = |xx: u32, yy: u32| a0.get_pixel(xx, yy)[0] as f32;
-                let warped = (1.0 - fy) * ((1.0 - fx) * p(x0, y0) + fx * p(x0 + 1, y0)) + fy * ((1.0 - fx) * p(x0, y0 + 1) + fx * p(x0 + 1, y0 + 1));
+                let warped = (1.0 - fy) * ((1.0 - fx) * p(x0, y0) + fx * p(x0 + 1, y0))
+                    + fy * ((1.0 - fx) * p(x0, y0 + 1) + fx * p(x0 + 1, y0 + 1));
                 let target = a1.get_pixel(x as u32, y as u32)[0] as f32;
                 err += (warped - target).abs() as f64;
                 base += (a0.get_pixel(x as u32, y as u32)[0] as f32 - target).abs() as f64;
@@ -65,13 +83,18 @@ fn crop_resize_and_flip_keep_the_flow_consistent_with_the_frames() {
             }
         }
         let (err, base) = (err / count as f64, base / count as f64);
-        assert!(err < 0.25 * base, "augmentation {aug:?}: warp error {err:.2} vs no-warp {base:.2}");
+        assert!(
+            err < 0.25 * base,
+            "augmentation {aug:?}: warp error {err:.2} vs no-warp {base:.2}"
+        );
     }
 }
 
 #[test]
 fn batches_are_the_same_whatever_the_number_of_workers() {
-    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else { return };
+    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else {
+        return;
+    };
     let ds = Arc::new(Dataset::open(DatasetKind::Holynski, &root, Split::Train).unwrap());
     let device = burn::prelude::Device::flex();
     let opts = |workers| LoaderOptions {
@@ -83,11 +106,18 @@ fn batches_are_the_same_whatever_the_number_of_workers() {
         batches: Some(3),
         first_batch: 0,
         balanced: false,
-        sample: SampleOptions { size: 64, augment: true },
+        sample: SampleOptions {
+            size: 64,
+            augment: true,
+        },
         cache_bytes: 1 << 30,
     };
-    let one: Vec<_> = data::Loader::new(ds.clone(), opts(1), &device).map(|b| b.unwrap()).collect();
-    let two: Vec<_> = data::Loader::new(ds.clone(), opts(2), &device).map(|b| b.unwrap()).collect();
+    let one: Vec<_> = data::Loader::new(ds.clone(), opts(1), &device)
+        .map(|b| b.unwrap())
+        .collect();
+    let two: Vec<_> = data::Loader::new(ds.clone(), opts(2), &device)
+        .map(|b| b.unwrap())
+        .collect();
     assert_eq!(one.len(), 3);
     for (a, b) in one.iter().zip(&two) {
         assert_eq!(a.index, b.index);
@@ -95,17 +125,34 @@ fn batches_are_the_same_whatever_the_number_of_workers() {
         assert_eq!(a.frames[1].dims(), [2, 3, 64, 64]);
         assert_eq!(a.flow.dims(), [2, 2, 64, 64]);
         assert_eq!(a.alpha_label.dims(), [2, 1, 64, 64]);
-        let d: f32 = (a.frames[0].clone() - b.frames[0].clone()).abs().max().into_scalar();
+        let d: f32 = (a.frames[0].clone() - b.frames[0].clone())
+            .abs()
+            .max()
+            .into_scalar();
         assert_eq!(d, 0.0);
     }
     // Another epoch gives other items.
-    let other: Vec<_> = data::Loader::new(ds, LoaderOptions { epoch: 2, ..opts(2) }, &device).map(|b| b.unwrap()).collect();
-    assert_ne!(one.iter().map(|b| b.index.clone()).collect::<Vec<_>>(), other.iter().map(|b| b.index.clone()).collect::<Vec<_>>());
+    let other: Vec<_> = data::Loader::new(
+        ds,
+        LoaderOptions {
+            epoch: 2,
+            ..opts(2)
+        },
+        &device,
+    )
+    .map(|b| b.unwrap())
+    .collect();
+    assert_ne!(
+        one.iter().map(|b| b.index.clone()).collect::<Vec<_>>(),
+        other.iter().map(|b| b.index.clone()).collect::<Vec<_>>()
+    );
 }
 
 #[test]
 fn balanced_sampling_draws_nine_in_ten_from_the_shallow_list() {
-    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else { return };
+    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else {
+        return;
+    };
     let ds = Dataset::open(DatasetKind::Holynski, &root, Split::Train).unwrap();
     let opts = LoaderOptions {
         batch: 1,
@@ -116,11 +163,16 @@ fn balanced_sampling_draws_nine_in_ten_from_the_shallow_list() {
         batches: None,
         first_batch: 0,
         balanced: true,
-        sample: SampleOptions { size: 32, augment: false },
+        sample: SampleOptions {
+            size: 32,
+            augment: false,
+        },
         cache_bytes: 1 << 30,
     };
     let mut cache = data::ClipCache::default();
-    let shallow = (0..40).filter(|&i| data::make_item(&ds, &mut cache, &opts, i).unwrap().shallow).count();
+    let shallow = (0..40)
+        .filter(|&i| data::make_item(&ds, &mut cache, &opts, i).unwrap().shallow)
+        .count();
     // 0.9 + 0.1 x (2 shallow of 4 clips) = 0.95 expected.
     assert!(shallow >= 32, "{shallow} of 40");
 }
@@ -128,8 +180,21 @@ fn balanced_sampling_draws_nine_in_ten_from_the_shallow_list() {
 #[test]
 fn synthetic_clips_have_consistent_ground_truth() {
     let tmp = tempfile::tempdir().unwrap();
-    let photo = image::RgbImage::from_fn(96, 80, |x, y| image::Rgb([(x * 2) as u8, (y * 3) as u8, 90]));
-    let clips = data::synthesize(&photo, tmp.path(), &data::SynthOptions { clips: 2, size: 32, frames: 6, seed: 1, ..Default::default() }).unwrap();
+    let photo = image::RgbImage::from_fn(96, 80, |x, y| {
+        image::Rgb([(x * 2) as u8, (y * 3) as u8, 90])
+    });
+    let clips = data::synthesize(
+        &photo,
+        tmp.path(),
+        &data::SynthOptions {
+            clips: 2,
+            size: 32,
+            frames: 6,
+            seed: 1,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(clips.len(), 2);
     let ds = Dataset::open(DatasetKind::Folder, tmp.path(), Split::Train).unwrap();
     assert_eq!(ds.clips.len(), 2);
@@ -146,9 +211,15 @@ fn synthetic_clips_have_consistent_ground_truth() {
         }
     }
     // The composite is alpha fluid + (1 - alpha) background, within 8-bit rounding.
-    let f = image::open(c.dir.join("frames/000003.png")).unwrap().to_rgb8();
-    let fl = image::open(c.dir.join("fluid/000003.png")).unwrap().to_rgb8();
-    let bg = image::open(c.dir.join("background_gt.png")).unwrap().to_rgb8();
+    let f = image::open(c.dir.join("frames/000003.png"))
+        .unwrap()
+        .to_rgb8();
+    let fl = image::open(c.dir.join("fluid/000003.png"))
+        .unwrap()
+        .to_rgb8();
+    let bg = image::open(c.dir.join("background_gt.png"))
+        .unwrap()
+        .to_rgb8();
     for (i, ((p, q), r)) in f.pixels().zip(fl.pixels()).zip(bg.pixels()).enumerate() {
         let a = c.alpha[i];
         for k in 0..3 {
@@ -157,7 +228,15 @@ fn synthetic_clips_have_consistent_ground_truth() {
         }
     }
     // The fluid moves where the flow says: frames differ inside the fluid only.
-    let f0 = image::open(c.dir.join("frames/000000.png")).unwrap().to_rgb8();
-    let moved = f0.pixels().zip(f.pixels()).enumerate().filter(|(_, (a, b))| a != b).map(|(i, _)| i).collect::<Vec<_>>();
+    let f0 = image::open(c.dir.join("frames/000000.png"))
+        .unwrap()
+        .to_rgb8();
+    let moved = f0
+        .pixels()
+        .zip(f.pixels())
+        .enumerate()
+        .filter(|(_, (a, b))| a != b)
+        .map(|(i, _)| i)
+        .collect::<Vec<_>>();
     assert!(!moved.is_empty() && moved.iter().all(|&i| c.fluid.as_slice()[i]));
 }

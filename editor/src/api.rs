@@ -33,21 +33,34 @@ pub struct ApiError {
 impl ApiError {
     /// HTTP 400.
     pub fn bad_request(message: impl Into<String>) -> Self {
-        Self { status: StatusCode::BAD_REQUEST, message: message.into() }
+        Self {
+            status: StatusCode::BAD_REQUEST,
+            message: message.into(),
+        }
     }
 
     fn not_found(message: impl Into<String>) -> Self {
-        Self { status: StatusCode::NOT_FOUND, message: message.into() }
+        Self {
+            status: StatusCode::NOT_FOUND,
+            message: message.into(),
+        }
     }
 
     fn internal(message: impl Into<String>) -> Self {
-        Self { status: StatusCode::INTERNAL_SERVER_ERROR, message: message.into() }
+        Self {
+            status: StatusCode::INTERNAL_SERVER_ERROR,
+            message: message.into(),
+        }
     }
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        (self.status, Json(serde_json::json!({ "error": self.message }))).into_response()
+        (
+            self.status,
+            Json(serde_json::json!({ "error": self.message })),
+        )
+            .into_response()
     }
 }
 
@@ -55,8 +68,14 @@ impl IntoResponse for ApiError {
 fn body<T>(r: Result<Json<T>, JsonRejection>) -> Result<T, ApiError> {
     match r {
         Ok(Json(v)) => Ok(v),
-        Err(JsonRejection::BytesRejection(_)) => Err(ApiError::bad_request(format!("request body too large or unreadable (limit {} MiB)", BODY_LIMIT >> 20))),
-        Err(e) => Err(ApiError::bad_request(format!("malformed request: {}", e.body_text()))),
+        Err(JsonRejection::BytesRejection(_)) => Err(ApiError::bad_request(format!(
+            "request body too large or unreadable (limit {} MiB)",
+            BODY_LIMIT >> 20
+        ))),
+        Err(e) => Err(ApiError::bad_request(format!(
+            "malformed request: {}",
+            e.body_text()
+        ))),
     }
 }
 
@@ -89,35 +108,78 @@ async fn photo(State(s): State<Arc<AppState>>) -> Response {
 
 /// The motion of a checked scene on `photo` (resized to `size` first when given), through the
 /// same pipeline as `slr motion`.
-fn build_motion(photo: &image::RgbImage, scene: &CheckedScene, size: Option<(usize, usize)>) -> Result<(image::RgbImage, MotionOutput), ApiError> {
+fn build_motion(
+    photo: &image::RgbImage,
+    scene: &CheckedScene,
+    size: Option<(usize, usize)>,
+) -> Result<(image::RgbImage, MotionOutput), ApiError> {
     let (w0, h0) = (photo.width() as usize, photo.height() as usize);
     let (w, h) = size.unwrap_or((w0, h0));
     let resized = (w, h) != (w0, h0);
-    let image = if resized { image::imageops::resize(photo, w as u32, h as u32, image::imageops::FilterType::Triangle) } else { photo.clone() };
-    let mut hints = if resized { scene.hints.rescaled((w0, h0), (w, h)) } else { scene.hints.clone() };
+    let image = if resized {
+        image::imageops::resize(
+            photo,
+            w as u32,
+            h as u32,
+            image::imageops::FilterType::Triangle,
+        )
+    } else {
+        photo.clone()
+    };
+    let mut hints = if resized {
+        scene.hints.rescaled((w0, h0), (w, h))
+    } else {
+        scene.hints.clone()
+    };
     if resized && let Some(s) = scene.hints.sigma {
         hints.sigma = Some(s * h as f32 / h0 as f32);
     }
     let inputs = MotionInputs {
         image: image.clone(),
-        mask: if resized { scene.mask.resize_nearest(w, h) } else { scene.mask.clone() },
-        obstacles: scene.obstacles.as_ref().map(|o| if resized { o.resize_nearest(w, h) } else { o.clone() }),
+        mask: if resized {
+            scene.mask.resize_nearest(w, h)
+        } else {
+            scene.mask.clone()
+        },
+        obstacles: scene.obstacles.as_ref().map(|o| {
+            if resized {
+                o.resize_nearest(w, h)
+            } else {
+                o.clone()
+            }
+        }),
         source: MotionSource::Hints(hints),
         depth: None,
         obstacle_depth: None,
     };
-    let request = MotionRequest { simulation: scene.simulation, surface: SurfaceOptions { sim: scene.options.clone(), stride: None }, size: None, keep_speed: true };
-    let out = sim::build_motion(&inputs, &request, &mut |_| {}).map_err(|e| ApiError::bad_request(e.to_string()))?;
+    let request = MotionRequest {
+        simulation: scene.simulation,
+        surface: SurfaceOptions {
+            sim: scene.options.clone(),
+            stride: None,
+        },
+        size: None,
+        keep_speed: true,
+    };
+    let out = sim::build_motion(&inputs, &request, &mut |_| {})
+        .map_err(|e| ApiError::bad_request(e.to_string()))?;
     Ok((image, out))
 }
 
 fn png(img: &image::RgbImage) -> Vec<u8> {
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).expect("PNG encoding to memory");
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .expect("PNG encoding to memory");
     bytes
 }
 
-async fn motion(State(s): State<Arc<AppState>>, req: Result<Json<Scene>, JsonRejection>) -> Result<Json<serde_json::Value>, ApiError> {
+async fn motion(
+    State(s): State<Arc<AppState>>,
+    req: Result<Json<Scene>, JsonRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
     let scene = body(req)?;
     let st = s.clone();
     tokio::task::spawn_blocking(move || {
@@ -125,7 +187,15 @@ async fn motion(State(s): State<Arc<AppState>>, req: Result<Json<Scene>, JsonRej
         let (image, out) = build_motion(&st.photo, &checked, None)?;
         let m = &out.motion;
         let spacing = (m.width().max(m.height()) / 24).max(12);
-        let viz = sim::render_flow(m, Some(&image), Some(out.region.fluid()), &sim::VizOptions { arrow_spacing: Some(spacing), ..Default::default() });
+        let viz = sim::render_flow(
+            m,
+            Some(&image),
+            Some(out.region.fluid()),
+            &sim::VizOptions {
+                arrow_spacing: Some(spacing),
+                ..Default::default()
+            },
+        );
         let b64 = base64::engine::general_purpose::STANDARD.encode(png(&viz));
         Ok(Json(serde_json::json!({
             "viz": format!("data:image/png;base64,{b64}"),
@@ -166,10 +236,14 @@ fn renderer(s: &AppState, choice: Option<&str>, device: &Device) -> Result<Rende
         ("pixel", _) => Ok(Renderer::Pixel),
         ("checkpoint", Some(c)) => {
             let ckpt = model::Checkpoint::open(c).map_err(|e| e.to_string())?;
-            Ok(Renderer::Network(model::Generator::load(&ckpt, device).map_err(|e| e.to_string())?))
+            Ok(Renderer::Network(
+                model::Generator::load(&ckpt, device).map_err(|e| e.to_string())?,
+            ))
         }
         ("checkpoint", None) => Err("no checkpoint: start slr edit with --checkpoint".into()),
-        (other, _) => Err(format!("renderer must be pixel or checkpoint, got '{other}'")),
+        (other, _) => Err(format!(
+            "renderer must be pixel or checkpoint, got '{other}'"
+        )),
     }
 }
 
@@ -179,16 +253,24 @@ fn fail(job: &Mutex<Job>, e: impl std::fmt::Display) {
     j.error = Some(e.to_string());
 }
 
-async fn preview(State(s): State<Arc<AppState>>, req: Result<Json<PreviewRequest>, JsonRejection>) -> Result<Json<serde_json::Value>, ApiError> {
+async fn preview(
+    State(s): State<Arc<AppState>>,
+    req: Result<Json<PreviewRequest>, JsonRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
     let started = Instant::now();
     let req = body(req)?;
     if !(16..=1024).contains(&req.size) || !(2..=240).contains(&req.frames) {
-        return Err(ApiError::bad_request("preview size must be in 16..=1024 and frames in 2..=240"));
+        return Err(ApiError::bad_request(
+            "preview size must be in 16..=1024 and frames in 2..=240",
+        ));
     }
     let (w0, h0) = (s.photo.width() as usize, s.photo.height() as usize);
     let checked = req.scene.check(w0, h0)?;
     let k = req.size as f64 / w0.max(h0) as f64;
-    let (w, h) = (((w0 as f64 * k).round() as usize).max(8), ((h0 as f64 * k).round() as usize).max(8));
+    let (w, h) = (
+        ((w0 as f64 * k).round() as usize).max(8),
+        ((h0 as f64 * k).round() as usize).max(8),
+    );
     let device = Device::flex();
     let r = renderer(&s, req.renderer.as_deref(), &device).map_err(ApiError::bad_request)?;
     let job = s.jobs.create("preview", req.frames);
@@ -200,22 +282,41 @@ async fn preview(State(s): State<Arc<AppState>>, req: Result<Json<PreviewRequest
     let st = s.clone();
     std::thread::spawn(move || {
         let run = || -> Result<(), String> {
-            let (image, out) = build_motion(&st.photo, &checked, Some((w, h))).map_err(|e| e.message)?;
+            let (image, out) =
+                build_motion(&st.photo, &checked, Some((w, h))).map_err(|e| e.message)?;
             let still = Still::from_image(&image);
-            let opts = AnimateOptions { size: None, frames: req.frames, speed: 1.0, layers: false };
-            let size = if matches!(r, Renderer::Network(_)) { Some(256) } else { None };
+            let opts = AnimateOptions {
+                size: None,
+                frames: req.frames,
+                speed: 1.0,
+                layers: false,
+            };
+            let size = if matches!(r, Renderer::Network(_)) {
+                Some(256)
+            } else {
+                None
+            };
             let opts = AnimateOptions { size, ..opts };
-            infer::animate(&r, &still, &out.motion, Some(out.region.fluid()), &opts, 0..req.frames, &device, |frame| {
-                let bytes = png(&infer::planar_to_image(&frame.image, w, h));
-                let mut j = job.lock().expect("job lock");
-                if j.first_frame_seconds.is_none() {
-                    j.first_frame_seconds = Some(started.elapsed().as_secs_f64());
-                }
-                j.pngs.push(bytes);
-                j.frames = j.pngs.len();
-                j.done = j.frames;
-                Ok(())
-            })
+            infer::animate(
+                &r,
+                &still,
+                &out.motion,
+                Some(out.region.fluid()),
+                &opts,
+                0..req.frames,
+                &device,
+                |frame| {
+                    let bytes = png(&infer::planar_to_image(&frame.image, w, h));
+                    let mut j = job.lock().expect("job lock");
+                    if j.first_frame_seconds.is_none() {
+                        j.first_frame_seconds = Some(started.elapsed().as_secs_f64());
+                    }
+                    j.pngs.push(bytes);
+                    j.frames = j.pngs.len();
+                    j.done = j.frames;
+                    Ok(())
+                },
+            )
             .map_err(|e| e.to_string())
         };
         match run() {
@@ -223,7 +324,9 @@ async fn preview(State(s): State<Arc<AppState>>, req: Result<Json<PreviewRequest
             Err(e) => fail(&job, e),
         }
     });
-    Ok(Json(serde_json::json!({ "job": id, "width": w, "height": h, "frames": req.frames })))
+    Ok(Json(
+        serde_json::json!({ "job": id, "width": w, "height": h, "frames": req.frames }),
+    ))
 }
 
 /// Options of an export.
@@ -260,22 +363,38 @@ fn default_fps() -> f64 {
 
 /// A file name that stays inside the output folder: 1 to 64 of `[A-Za-z0-9_-]`.
 pub fn safe_name(name: &str) -> Result<&str, ApiError> {
-    if name.is_empty() || name.len() > 64 || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
-        return Err(ApiError::bad_request(format!("name '{name}' is not allowed: use 1 to 64 letters, digits, '-' or '_' (files stay in the output folder)")));
+    if name.is_empty()
+        || name.len() > 64
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
+        return Err(ApiError::bad_request(format!(
+            "name '{name}' is not allowed: use 1 to 64 letters, digits, '-' or '_' (files stay in the output folder)"
+        )));
     }
     Ok(name)
 }
 
-async fn export(State(s): State<Arc<AppState>>, req: Result<Json<ExportRequest>, JsonRejection>) -> Result<Json<serde_json::Value>, ApiError> {
+async fn export(
+    State(s): State<Arc<AppState>>,
+    req: Result<Json<ExportRequest>, JsonRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
     let req = body(req)?;
     let name = safe_name(&req.name)?.to_string();
     let format = match req.format.as_str() {
         "mp4" => Format::Mp4,
         "gif" => Format::Gif,
-        other => return Err(ApiError::bad_request(format!("format must be mp4 or gif, got '{other}'"))),
+        other => {
+            return Err(ApiError::bad_request(format!(
+                "format must be mp4 or gif, got '{other}'"
+            )));
+        }
     };
     if !((1..=600).contains(&req.frames) && req.fps > 0.0 && req.fps <= 120.0) {
-        return Err(ApiError::bad_request("frames must be in 1..=600 and fps in (0, 120]"));
+        return Err(ApiError::bad_request(
+            "frames must be in 1..=600 and fps in (0, 120]",
+        ));
     }
     let (w0, h0) = (s.photo.width() as usize, s.photo.height() as usize);
     let checked = req.scene.check(w0, h0)?;
@@ -288,32 +407,53 @@ async fn export(State(s): State<Arc<AppState>>, req: Result<Json<ExportRequest>,
         let run = || -> Result<Vec<String>, String> {
             let out_dir = &st.out_dir;
             let mut files = Vec::new();
-            let mut save = |file: &str, f: &dyn Fn(&std::path::Path) -> Result<(), String>| -> Result<(), String> {
+            let mut save = |file: &str,
+                            f: &dyn Fn(&std::path::Path) -> Result<(), String>|
+             -> Result<(), String> {
                 f(&out_dir.join(file))?;
                 files.push(file.to_string());
                 Ok(())
             };
-            save("mask.png", &|p| checked.mask.save_png(p).map_err(|e| e.to_string()))?;
+            save("mask.png", &|p| {
+                checked.mask.save_png(p).map_err(|e| e.to_string())
+            })?;
             save("hints.json", &|p| {
-                let json = serde_json::to_string_pretty(&checked.hints).map_err(|e| e.to_string())?;
+                let json =
+                    serde_json::to_string_pretty(&checked.hints).map_err(|e| e.to_string())?;
                 sim::write_atomic(p, json.as_bytes()).map_err(|e| e.to_string())
             })?;
             if let Some(o) = &checked.obstacles {
-                save("obstacles.png", &|p| o.save_png(p).map_err(|e| e.to_string()))?;
+                save("obstacles.png", &|p| {
+                    o.save_png(p).map_err(|e| e.to_string())
+                })?;
             }
             let (image, out) = build_motion(&st.photo, &checked, None).map_err(|e| e.message)?;
-            save("motion.flo", &|p| sim::write_flow(p, &out.motion).map_err(|e| e.to_string()))?;
+            save("motion.flo", &|p| {
+                sim::write_flow(p, &out.motion).map_err(|e| e.to_string())
+            })?;
             let motion: MotionField = out.motion.clone();
             let anim = AnimationJob {
                 still: Still::from_image(&image),
                 motion,
                 mask: Some(out.region.fluid().clone()),
-                opts: AnimateOptions { size: None, frames: req.frames, speed: 1.0, layers: false },
+                opts: AnimateOptions {
+                    size: None,
+                    frames: req.frames,
+                    speed: 1.0,
+                    layers: false,
+                },
                 renderer: r,
             };
             let video = format!("{name}.{}", format.extension());
-            let outputs = [OutputSpec { path: out_dir.join(&video), format, gif_width: None }];
-            infer::write_animation(&anim, &outputs, req.fps, &device, |_| job.lock().expect("job lock").done += 1).map_err(|e| e.to_string())?;
+            let outputs = [OutputSpec {
+                path: out_dir.join(&video),
+                format,
+                gif_width: None,
+            }];
+            infer::write_animation(&anim, &outputs, req.fps, &device, |_| {
+                job.lock().expect("job lock").done += 1
+            })
+            .map_err(|e| e.to_string())?;
             files.push(video);
             Ok(files)
         };
@@ -330,20 +470,45 @@ async fn export(State(s): State<Arc<AppState>>, req: Result<Json<ExportRequest>,
 }
 
 fn find(s: &AppState, id: &str) -> Result<Arc<Mutex<Job>>, ApiError> {
-    let id: u64 = id.parse().map_err(|_| ApiError::bad_request(format!("job id '{id}' is not a number")))?;
-    s.jobs.get(id).ok_or_else(|| ApiError::not_found(format!("no job {id}")))
+    let id: u64 = id
+        .parse()
+        .map_err(|_| ApiError::bad_request(format!("job id '{id}' is not a number")))?;
+    s.jobs
+        .get(id)
+        .ok_or_else(|| ApiError::not_found(format!("no job {id}")))
 }
 
-async fn job(State(s): State<Arc<AppState>>, Path(id): Path<String>) -> Result<Json<serde_json::Value>, ApiError> {
+async fn job(
+    State(s): State<Arc<AppState>>,
+    Path(id): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
     let job = find(&s, &id)?;
     let j = job.lock().expect("job lock");
     Ok(Json(serde_json::to_value(&*j).expect("serialisable")))
 }
 
-async fn frame(State(s): State<Arc<AppState>>, Path((id, k)): Path<(String, String)>) -> Result<Response, ApiError> {
+async fn frame(
+    State(s): State<Arc<AppState>>,
+    Path((id, k)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
     let job = find(&s, &id)?;
-    let k: usize = k.parse().map_err(|_| ApiError::bad_request(format!("frame '{k}' is not a number")))?;
+    let k: usize = k
+        .parse()
+        .map_err(|_| ApiError::bad_request(format!("frame '{k}' is not a number")))?;
     let j = job.lock().expect("job lock");
-    let bytes = j.pngs.get(k).cloned().ok_or_else(|| ApiError::not_found(format!("frame {k} of job {} is not ready ({} are)", j.id, j.pngs.len())))?;
-    Ok(([(header::CONTENT_TYPE, "image/png"), (header::CACHE_CONTROL, "no-store")], bytes).into_response())
+    let bytes = j.pngs.get(k).cloned().ok_or_else(|| {
+        ApiError::not_found(format!(
+            "frame {k} of job {} is not ready ({} are)",
+            j.id,
+            j.pngs.len()
+        ))
+    })?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/png"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        bytes,
+    )
+        .into_response())
 }

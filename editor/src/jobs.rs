@@ -79,7 +79,15 @@ impl Jobs {
         let mut map = self.map.lock().expect("jobs lock");
         // Keep memory bounded: forget the oldest finished jobs beyond 32.
         if map.len() >= 32 {
-            let mut finished: Vec<u64> = map.iter().filter(|(_, j)| j.lock().map(|j| j.state != JobState::Running).unwrap_or(true)).map(|(k, _)| *k).collect();
+            let mut finished: Vec<u64> = map
+                .iter()
+                .filter(|(_, j)| {
+                    j.lock()
+                        .map(|j| j.state != JobState::Running)
+                        .unwrap_or(true)
+                })
+                .map(|(k, _)| *k)
+                .collect();
             finished.sort_unstable();
             for k in finished.into_iter().take(map.len() - 31) {
                 map.remove(&k);

@@ -68,17 +68,38 @@ pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
     let photo = sim::image_io::open_rgb(&config.image)?;
     let mut photo_png = Vec::new();
     photo
-        .write_to(&mut std::io::Cursor::new(&mut photo_png), image::ImageFormat::Png)
+        .write_to(
+            &mut std::io::Cursor::new(&mut photo_png),
+            image::ImageFormat::Png,
+        )
         .map_err(|e| EditorError::Io(format!("{}: {e}", config.image.display())))?;
-    std::fs::create_dir_all(&config.out_dir).map_err(|e| EditorError::Io(format!("{}: {e}", config.out_dir.display())))?;
-    let out_dir = config.out_dir.canonicalize().map_err(|e| EditorError::Io(format!("{}: {e}", config.out_dir.display())))?;
+    std::fs::create_dir_all(&config.out_dir)
+        .map_err(|e| EditorError::Io(format!("{}: {e}", config.out_dir.display())))?;
+    let out_dir = config
+        .out_dir
+        .canonicalize()
+        .map_err(|e| EditorError::Io(format!("{}: {e}", config.out_dir.display())))?;
     if let Some(c) = &config.checkpoint
         && !c.is_file()
     {
-        return Err(EditorError::Io(format!("{}: no such checkpoint", c.display())));
+        return Err(EditorError::Io(format!(
+            "{}: no such checkpoint",
+            c.display()
+        )));
     }
-    let name = config.image.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    Ok(Arc::new(AppState { photo, photo_png, name, out_dir, checkpoint: config.checkpoint.clone(), jobs: Jobs::default() }))
+    let name = config
+        .image
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    Ok(Arc::new(AppState {
+        photo,
+        photo_png,
+        name,
+        out_dir,
+        checkpoint: config.checkpoint.clone(),
+        jobs: Jobs::default(),
+    }))
 }
 
 /// A running server.
@@ -93,16 +114,26 @@ impl Server {
     /// Starts the server on its own runtime (returns once it listens).
     pub fn start(config: &EditorConfig) -> Result<Self, EditorError> {
         let state = state(config)?;
-        let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| EditorError::Io(e.to_string()))?;
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .map_err(|e| EditorError::Io(e.to_string()))?;
         let listener = runtime
             .block_on(tokio::net::TcpListener::bind(config.addr))
             .map_err(|e| EditorError::Io(format!("cannot listen on {}: {e}", config.addr)))?;
-        let addr = listener.local_addr().map_err(|e| EditorError::Io(e.to_string()))?;
+        let addr = listener
+            .local_addr()
+            .map_err(|e| EditorError::Io(e.to_string()))?;
         let app = router(state);
         let handle = runtime.spawn(async move {
             let _ = axum::serve(listener, app).await;
         });
-        Ok(Self { addr, handle, runtime: Some(runtime) })
+        Ok(Self {
+            addr,
+            handle,
+            runtime: Some(runtime),
+        })
     }
 
     /// The page's URL.

@@ -40,7 +40,11 @@ pub struct SimChoice {
 
 impl Default for SimChoice {
     fn default() -> Self {
-        Self { sim: "surface".into(), steps: 60, incompressibility: 0.75 }
+        Self {
+            sim: "surface".into(),
+            steps: 60,
+            incompressibility: 0.75,
+        }
     }
 }
 
@@ -83,10 +87,17 @@ fn bad(msg: impl Into<String>) -> ApiError {
 /// Decodes a PNG mask (data URL or base64) of `width x height`.
 pub fn decode_mask(data: &str, width: usize, height: usize) -> Result<Mask, ApiError> {
     let b64 = data.split_once(";base64,").map(|(_, b)| b).unwrap_or(data);
-    let bytes = base64::engine::general_purpose::STANDARD.decode(b64.trim()).map_err(|e| bad(format!("mask: not base64 ({e})")))?;
-    let img = image::load_from_memory(&bytes).map_err(|e| bad(format!("mask: not an image ({e})")))?;
+    let bytes = base64::engine::general_purpose::STANDARD
+        .decode(b64.trim())
+        .map_err(|e| bad(format!("mask: not base64 ({e})")))?;
+    let img =
+        image::load_from_memory(&bytes).map_err(|e| bad(format!("mask: not an image ({e})")))?;
     if (img.width() as usize, img.height() as usize) != (width, height) {
-        return Err(bad(format!("mask is {}x{} but the photo is {width}x{height}", img.width(), img.height())));
+        return Err(bad(format!(
+            "mask is {}x{} but the photo is {width}x{height}",
+            img.width(),
+            img.height()
+        )));
     }
     let luma = img.to_luma_alpha8();
     Ok(Mask::from_fn(width, height, |x, y| {
@@ -101,10 +112,14 @@ fn rasterise(obstacles: &[Obstacle], width: usize, height: usize) -> Result<Mask
         match o {
             Obstacle::Disc { x, y, r } => {
                 if !(x.is_finite() && y.is_finite() && r.is_finite() && *r > 0.0) {
-                    return Err(bad(format!("obstacle {i}: a disc needs finite x, y and a positive r")));
+                    return Err(bad(format!(
+                        "obstacle {i}: a disc needs finite x, y and a positive r"
+                    )));
                 }
                 if *x < 0.0 || *y < 0.0 || *x >= width as f32 || *y >= height as f32 {
-                    return Err(bad(format!("obstacle {i}: centre ({x}, {y}) is outside the {width}x{height} photo")));
+                    return Err(bad(format!(
+                        "obstacle {i}: centre ({x}, {y}) is outside the {width}x{height} photo"
+                    )));
                 }
                 for py in 0..height {
                     for px in 0..width {
@@ -115,8 +130,14 @@ fn rasterise(obstacles: &[Obstacle], width: usize, height: usize) -> Result<Mask
                 }
             }
             Obstacle::Polygon { points } => {
-                if points.len() < 3 || points.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
-                    return Err(bad(format!("obstacle {i}: a polygon needs at least 3 finite points")));
+                if points.len() < 3
+                    || points
+                        .iter()
+                        .any(|p| !p[0].is_finite() || !p[1].is_finite())
+                {
+                    return Err(bad(format!(
+                        "obstacle {i}: a polygon needs at least 3 finite points"
+                    )));
                 }
                 for py in 0..height {
                     for px in 0..width {
@@ -124,7 +145,9 @@ fn rasterise(obstacles: &[Obstacle], width: usize, height: usize) -> Result<Mask
                         let mut inside = false;
                         for k in 0..points.len() {
                             let (a, b) = (points[k], points[(k + 1) % points.len()]);
-                            if (a[1] > y) != (b[1] > y) && x < a[0] + (y - a[1]) * (b[0] - a[0]) / (b[1] - a[1]) {
+                            if (a[1] > y) != (b[1] > y)
+                                && x < a[0] + (y - a[1]) * (b[0] - a[0]) / (b[1] - a[1])
+                            {
                                 inside = !inside;
                             }
                         }
@@ -146,20 +169,43 @@ impl Scene {
         if mask.count() == 0 {
             return Err(bad("the fluid mask is empty: paint the water first"));
         }
-        let hints = Hints { hints: self.hints.clone(), sigma: self.sigma };
-        hints.validate(width, height, "hints").map_err(|e| bad(e.to_string()))?;
-        let obstacles = if self.obstacles.is_empty() { None } else { Some(rasterise(&self.obstacles, width, height)?) };
+        let hints = Hints {
+            hints: self.hints.clone(),
+            sigma: self.sigma,
+        };
+        hints
+            .validate(width, height, "hints")
+            .map_err(|e| bad(e.to_string()))?;
+        let obstacles = if self.obstacles.is_empty() {
+            None
+        } else {
+            Some(rasterise(&self.obstacles, width, height)?)
+        };
         let simulation = match self.sim.sim.as_str() {
             "none" => sim::Simulation::None,
             "2d" => sim::Simulation::Grid2d,
             "surface" => sim::Simulation::Surface,
-            other => return Err(bad(format!("sim must be none, 2d or surface, got '{other}'"))),
+            other => {
+                return Err(bad(format!(
+                    "sim must be none, 2d or surface, got '{other}'"
+                )));
+            }
         };
         if self.sim.steps > 500 {
             return Err(bad("steps must be at most 500"));
         }
-        let options = sim::SimOptions { steps: self.sim.steps, incompressibility: self.sim.incompressibility, ..Default::default() };
+        let options = sim::SimOptions {
+            steps: self.sim.steps,
+            incompressibility: self.sim.incompressibility,
+            ..Default::default()
+        };
         options.validate().map_err(|e| bad(e.to_string()))?;
-        Ok(CheckedScene { mask, hints, obstacles, simulation, options })
+        Ok(CheckedScene {
+            mask,
+            hints,
+            obstacles,
+            simulation,
+            options,
+        })
     }
 }

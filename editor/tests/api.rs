@@ -8,7 +8,9 @@ use base64::Engine;
 use serde_json::{Value, json};
 
 fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples")
+        .join(name)
 }
 
 fn server(out: &Path) -> editor::Server {
@@ -22,28 +24,47 @@ fn server(out: &Path) -> editor::Server {
 }
 
 fn agent() -> ureq::Agent {
-    ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(Duration::from_secs(120))).build().into()
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(120)))
+        .build()
+        .into()
 }
 
 fn post(url: &str, body: &Value) -> (u16, Value) {
     let mut r = agent().post(url).send_json(body).unwrap();
-    (r.status().as_u16(), r.body_mut().read_json().unwrap_or(Value::Null))
+    (
+        r.status().as_u16(),
+        r.body_mut().read_json().unwrap_or(Value::Null),
+    )
 }
 
 fn get(url: &str) -> (u16, Value) {
     let mut r = agent().get(url).call().unwrap();
-    (r.status().as_u16(), r.body_mut().read_json().unwrap_or(Value::Null))
+    (
+        r.status().as_u16(),
+        r.body_mut().read_json().unwrap_or(Value::Null),
+    )
 }
 
 fn png_b64(img: &image::DynamicImage) -> String {
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).unwrap();
-    format!("data:image/png;base64,{}", base64::engine::general_purpose::STANDARD.encode(bytes))
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .unwrap();
+    format!(
+        "data:image/png;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(bytes)
+    )
 }
 
 fn scene() -> Value {
     let mask = image::open(example("chenonceau_mask.png")).unwrap();
-    let hints: Value = serde_json::from_str(&std::fs::read_to_string(example("chenonceau_hints.json")).unwrap()).unwrap();
+    let hints: Value =
+        serde_json::from_str(&std::fs::read_to_string(example("chenonceau_hints.json")).unwrap())
+            .unwrap();
     json!({ "mask": png_b64(&mask), "hints": hints["hints"], "obstacles": [{"kind": "disc", "x": 520.0, "y": 640.0, "r": 20.0}], "sim": "surface", "steps": 20 })
 }
 
@@ -64,15 +85,39 @@ fn endpoints_work_and_files_stay_in_the_output_folder() {
     let out = tmp.path().join("out");
     let s = server(&out);
     let base = s.url();
-    let page = agent().get(&base).call().unwrap().body_mut().read_to_string().unwrap();
-    assert!(page.contains("slr edit") && !page.contains("http://") && !page.contains("https://"), "the page must not load anything from the network");
+    let page = agent()
+        .get(&base)
+        .call()
+        .unwrap()
+        .body_mut()
+        .read_to_string()
+        .unwrap();
+    assert!(
+        page.contains("slr edit") && !page.contains("http://") && !page.contains("https://"),
+        "the page must not load anything from the network"
+    );
     let (code, info) = get(&format!("{base}api/info"));
-    assert_eq!((code, info["width"].as_u64(), info["height"].as_u64()), (200, Some(1024), Some(768)));
-    let photo = agent().get(&format!("{base}api/photo")).call().unwrap().body_mut().read_to_vec().unwrap();
+    assert_eq!(
+        (code, info["width"].as_u64(), info["height"].as_u64()),
+        (200, Some(1024), Some(768))
+    );
+    let photo = agent()
+        .get(&format!("{base}api/photo"))
+        .call()
+        .unwrap()
+        .body_mut()
+        .read_to_vec()
+        .unwrap();
     assert_eq!(image::load_from_memory(&photo).unwrap().width(), 1024);
     let (code, m) = post(&format!("{base}api/motion"), &scene());
     assert_eq!(code, 200, "{m}");
-    assert!(m["viz"].as_str().unwrap().starts_with("data:image/png;base64,") && m["mean_speed"].as_f64().unwrap() > 0.1);
+    assert!(
+        m["viz"]
+            .as_str()
+            .unwrap()
+            .starts_with("data:image/png;base64,")
+            && m["mean_speed"].as_f64().unwrap() > 0.1
+    );
     let mut req = scene();
     req["size"] = json!(128);
     req["frames"] = json!(6);
@@ -81,7 +126,13 @@ fn endpoints_work_and_files_stay_in_the_output_folder() {
     let j = wait(&base, p["job"].as_u64().unwrap());
     assert_eq!(j["state"], "done", "{j}");
     assert_eq!(j["frames"], 6);
-    let f = agent().get(&format!("{base}api/jobs/{}/frames/5", p["job"])).call().unwrap().body_mut().read_to_vec().unwrap();
+    let f = agent()
+        .get(&format!("{base}api/jobs/{}/frames/5", p["job"]))
+        .call()
+        .unwrap()
+        .body_mut()
+        .read_to_vec()
+        .unwrap();
     assert_eq!(image::load_from_memory(&f).unwrap().width(), 128);
     let mut req = scene();
     req["name"] = json!("river");
@@ -91,12 +142,34 @@ fn endpoints_work_and_files_stay_in_the_output_folder() {
     assert_eq!(code, 200, "{e}");
     let j = wait(&base, e["job"].as_u64().unwrap());
     assert_eq!(j["state"], "done", "{j}");
-    let mut files: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut files: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     files.sort();
-    assert_eq!(files, ["hints.json", "mask.png", "motion.flo", "obstacles.png", "river.gif"]);
-    let outside: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert_eq!(outside.len(), 1, "nothing is written beside the output folder: {outside:?}");
-    assert_eq!(sim::read_flow(&out.join("motion.flo")).unwrap().width(), 1024);
+    assert_eq!(
+        files,
+        [
+            "hints.json",
+            "mask.png",
+            "motion.flo",
+            "obstacles.png",
+            "river.gif"
+        ]
+    );
+    let outside: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        outside.len(),
+        1,
+        "nothing is written beside the output folder: {outside:?}"
+    );
+    assert_eq!(
+        sim::read_flow(&out.join("motion.flo")).unwrap().width(),
+        1024
+    );
     let hints = sim::Hints::load(&out.join("hints.json")).unwrap();
     assert_eq!(hints.hints.len(), 6);
 }
@@ -109,26 +182,125 @@ fn bad_requests_are_400_and_the_server_keeps_serving() {
     let cases: Vec<(&str, Value, &str)> = vec![
         ("motion", json!("not an object"), "malformed"),
         ("motion", json!({"hints": []}), "malformed"),
-        ("motion", { let mut v = scene(); v["mask"] = json!(png_b64(&image::DynamicImage::new_luma8(64, 48))); v }, "64x48"),
-        ("motion", { let mut v = scene(); v["mask"] = json!("%%%"); v }, "base64"),
-        ("motion", { let mut v = scene(); v["hints"] = json!([{"x": 5000.0, "y": 10.0, "u": 1.0, "v": 0.0}]); v }, "outside"),
-        ("motion", { let mut v = scene(); v["hints"] = json!([]); v }, "no hints"),
-        ("motion", { let mut v = scene(); v["sim"] = json!("magic"); v }, "sim must be"),
-        ("motion", { let mut v = scene(); v["obstacles"] = json!([{"kind": "disc", "x": -5.0, "y": 1.0, "r": 3.0}]); v }, "outside"),
-        ("preview", { let mut v = scene(); v["size"] = json!(100000); v }, "size"),
-        ("export", { let mut v = scene(); v["name"] = json!("../escape"); v }, "not allowed"),
-        ("export", { let mut v = scene(); v["name"] = json!("/etc/passwd"); v }, "not allowed"),
-        ("export", { let mut v = scene(); v["format"] = json!("exe"); v }, "format"),
-        ("preview", { let mut v = scene(); v["renderer"] = json!("checkpoint"); v }, "no checkpoint"),
+        (
+            "motion",
+            {
+                let mut v = scene();
+                v["mask"] = json!(png_b64(&image::DynamicImage::new_luma8(64, 48)));
+                v
+            },
+            "64x48",
+        ),
+        (
+            "motion",
+            {
+                let mut v = scene();
+                v["mask"] = json!("%%%");
+                v
+            },
+            "base64",
+        ),
+        (
+            "motion",
+            {
+                let mut v = scene();
+                v["hints"] = json!([{"x": 5000.0, "y": 10.0, "u": 1.0, "v": 0.0}]);
+                v
+            },
+            "outside",
+        ),
+        (
+            "motion",
+            {
+                let mut v = scene();
+                v["hints"] = json!([]);
+                v
+            },
+            "no hints",
+        ),
+        (
+            "motion",
+            {
+                let mut v = scene();
+                v["sim"] = json!("magic");
+                v
+            },
+            "sim must be",
+        ),
+        (
+            "motion",
+            {
+                let mut v = scene();
+                v["obstacles"] = json!([{"kind": "disc", "x": -5.0, "y": 1.0, "r": 3.0}]);
+                v
+            },
+            "outside",
+        ),
+        (
+            "preview",
+            {
+                let mut v = scene();
+                v["size"] = json!(100000);
+                v
+            },
+            "size",
+        ),
+        (
+            "export",
+            {
+                let mut v = scene();
+                v["name"] = json!("../escape");
+                v
+            },
+            "not allowed",
+        ),
+        (
+            "export",
+            {
+                let mut v = scene();
+                v["name"] = json!("/etc/passwd");
+                v
+            },
+            "not allowed",
+        ),
+        (
+            "export",
+            {
+                let mut v = scene();
+                v["format"] = json!("exe");
+                v
+            },
+            "format",
+        ),
+        (
+            "preview",
+            {
+                let mut v = scene();
+                v["renderer"] = json!("checkpoint");
+                v
+            },
+            "no checkpoint",
+        ),
     ];
     for (endpoint, body, needle) in cases {
         let (code, r) = post(&format!("{base}api/{endpoint}"), &body);
         assert_eq!(code, 400, "{endpoint} {body}: {r}");
-        assert!(r["error"].as_str().unwrap().contains(needle), "{endpoint}: '{}' lacks '{needle}'", r["error"]);
+        assert!(
+            r["error"].as_str().unwrap().contains(needle),
+            "{endpoint}: '{}' lacks '{needle}'",
+            r["error"]
+        );
     }
     // An oversized upload.
-    let huge = format!("{{\"mask\": \"{}\", \"hints\": []}}", "A".repeat(editor::BODY_LIMIT + 1024));
-    let mut r = agent().post(&format!("{base}api/motion")).header("Content-Type", "application/json").send(huge.as_bytes()).unwrap();
+    let huge = format!(
+        "{{\"mask\": \"{}\", \"hints\": []}}",
+        "A".repeat(editor::BODY_LIMIT + 1024)
+    );
+    let mut r = agent()
+        .post(&format!("{base}api/motion"))
+        .header("Content-Type", "application/json")
+        .send(huge.as_bytes())
+        .unwrap();
     assert_eq!(r.status().as_u16(), 400);
     assert!(r.body_mut().read_to_string().unwrap().contains("too large"));
     // Unknown jobs and frames.
@@ -142,7 +314,9 @@ fn bad_requests_are_400_and_the_server_keeps_serving() {
 
 #[test]
 fn the_loop_preview_can_use_a_checkpoint() {
-    let Some(official) = data::shared_for_test("fixtures/official") else { return };
+    let Some(official) = data::shared_for_test("fixtures/official") else {
+        return;
+    };
     let tmp = tempfile::tempdir().unwrap();
     let s = editor::Server::start(&editor::EditorConfig {
         image: example("chenonceau.jpg"),
@@ -152,7 +326,12 @@ fn the_loop_preview_can_use_a_checkpoint() {
     })
     .unwrap();
     let base = s.url();
-    assert!(get(&format!("{base}api/info")).1["checkpoint"].as_str().unwrap().ends_with("slr_v1_random_init.pth"));
+    assert!(
+        get(&format!("{base}api/info")).1["checkpoint"]
+            .as_str()
+            .unwrap()
+            .ends_with("slr_v1_random_init.pth")
+    );
     let mut req = scene();
     req["size"] = json!(64);
     req["frames"] = json!(2);
@@ -162,5 +341,12 @@ fn the_loop_preview_can_use_a_checkpoint() {
     assert_eq!(code, 200, "{p}");
     let j = wait(&base, p["job"].as_u64().unwrap());
     assert_eq!(j["state"], "done", "{j}");
-    assert_eq!((j["frames"].as_u64(), j["width"].as_u64(), j["height"].as_u64()), (Some(2), Some(64), Some(48)));
+    assert_eq!(
+        (
+            j["frames"].as_u64(),
+            j["width"].as_u64(),
+            j["height"].as_u64()
+        ),
+        (Some(2), Some(64), Some(48))
+    );
 }

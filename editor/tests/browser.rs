@@ -11,7 +11,11 @@ use base64::Engine;
 use serde_json::{Value, json};
 
 fn agent() -> ureq::Agent {
-    ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(Duration::from_secs(120))).build().into()
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(120)))
+        .build()
+        .into()
 }
 
 /// A minimal W3C WebDriver client.
@@ -23,18 +27,36 @@ struct Driver {
 
 impl Driver {
     fn start(profile: &Path) -> Option<Self> {
-        let (chromium, chromedriver) = (Path::new("/usr/bin/chromium"), Path::new("/usr/bin/chromedriver"));
+        let (chromium, chromedriver) = (
+            Path::new("/usr/bin/chromium"),
+            Path::new("/usr/bin/chromedriver"),
+        );
         if !chromium.exists() || !chromedriver.exists() {
-            assert!(std::env::var_os("CI").is_none(), "chromium and chromedriver are needed in CI (.ci/run installs them)");
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "chromium and chromedriver are needed in CI (.ci/run installs them)"
+            );
             eprintln!("skipping: Debian's chromium and chromium-driver are not installed");
             return None;
         }
-        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-        let child = Command::new(chromedriver).arg(format!("--port={port}")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let child = Command::new(chromedriver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
         let base = format!("http://127.0.0.1:{port}");
         let t0 = Instant::now();
         while agent().get(&format!("{base}/status")).call().is_err() {
-            assert!(t0.elapsed() < Duration::from_secs(20), "chromedriver did not start");
+            assert!(
+                t0.elapsed() < Duration::from_secs(20),
+                "chromedriver did not start"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
         let caps = json!({"capabilities": {"alwaysMatch": {"browserName": "chrome", "goog:chromeOptions": {
@@ -43,16 +65,30 @@ impl Driver {
                      "--disable-background-networking", "--disable-component-update", "--disable-sync",
                      "--disable-dev-shm-usage", format!("--user-data-dir={}", profile.display()), "--window-size=1500,1000"]
         }}}});
-        let mut d = Self { base, session: String::new(), child };
+        let mut d = Self {
+            base,
+            session: String::new(),
+            child,
+        };
         let r = d.call("POST", "/session", Some(caps));
-        d.session = r["sessionId"].as_str().unwrap_or_else(|| panic!("no session: {r}")).to_string();
+        d.session = r["sessionId"]
+            .as_str()
+            .unwrap_or_else(|| panic!("no session: {r}"))
+            .to_string();
         Some(d)
     }
 
     fn call(&self, method: &str, path: &str, body: Option<Value>) -> Value {
-        let url = if self.session.is_empty() { format!("{}{path}", self.base) } else { format!("{}/session/{}{path}", self.base, self.session) };
+        let url = if self.session.is_empty() {
+            format!("{}{path}", self.base)
+        } else {
+            format!("{}/session/{}{path}", self.base, self.session)
+        };
         let mut r = match (method, body) {
-            ("POST", b) => agent().post(&url).send_json(b.unwrap_or(json!({}))).unwrap(),
+            ("POST", b) => agent()
+                .post(&url)
+                .send_json(b.unwrap_or(json!({})))
+                .unwrap(),
             ("DELETE", _) => agent().delete(&url).call().unwrap(),
             _ => agent().get(&url).call().unwrap(),
         };
@@ -61,12 +97,24 @@ impl Driver {
     }
 
     fn js(&self, script: &str) -> Value {
-        self.call("POST", "/execute/sync", Some(json!({"script": script, "args": []})))
+        self.call(
+            "POST",
+            "/execute/sync",
+            Some(json!({"script": script, "args": []})),
+        )
     }
 
     fn element(&self, css: &str) -> String {
-        let v = self.call("POST", "/element", Some(json!({"using": "css selector", "value": css})));
-        v.as_object().and_then(|o| o.values().next()).and_then(|e| e.as_str()).unwrap_or_else(|| panic!("no element {css}: {v}")).to_string()
+        let v = self.call(
+            "POST",
+            "/element",
+            Some(json!({"using": "css selector", "value": css})),
+        );
+        v.as_object()
+            .and_then(|o| o.values().next())
+            .and_then(|e| e.as_str())
+            .unwrap_or_else(|| panic!("no element {css}: {v}"))
+            .to_string()
     }
 
     fn click(&self, css: &str) {
@@ -76,9 +124,14 @@ impl Driver {
 
     /// A pointer drag through `points` (viewport CSS pixels).
     fn drag(&self, points: &[(f64, f64)]) {
-        let mut actions = vec![json!({"type": "pointerMove", "duration": 0, "x": points[0].0 as i64, "y": points[0].1 as i64}), json!({"type": "pointerDown", "button": 0})];
+        let mut actions = vec![
+            json!({"type": "pointerMove", "duration": 0, "x": points[0].0 as i64, "y": points[0].1 as i64}),
+            json!({"type": "pointerDown", "button": 0}),
+        ];
         for p in &points[1..] {
-            actions.push(json!({"type": "pointerMove", "duration": 30, "x": p.0 as i64, "y": p.1 as i64}));
+            actions.push(
+                json!({"type": "pointerMove", "duration": 30, "x": p.0 as i64, "y": p.1 as i64}),
+            );
         }
         actions.push(json!({"type": "pointerUp", "button": 0}));
         self.call("POST", "/actions", Some(json!({"actions": [{"type": "pointer", "id": "mouse", "parameters": {"pointerType": "mouse"}, "actions": actions}]})));
@@ -89,7 +142,9 @@ impl Driver {
 impl Drop for Driver {
     fn drop(&mut self) {
         if !self.session.is_empty() {
-            let _ = agent().delete(&format!("{}/session/{}", self.base, self.session)).call();
+            let _ = agent()
+                .delete(&format!("{}/session/{}", self.base, self.session))
+                .call();
         }
         let _ = self.child.kill();
         let _ = self.child.wait();
@@ -97,13 +152,17 @@ impl Drop for Driver {
 }
 
 fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples")
+        .join(name)
 }
 
 #[test]
 fn paint_drag_preview_in_headless_chromium() {
     let tmp = tempfile::tempdir().unwrap();
-    let Some(d) = Driver::start(&tmp.path().join("profile")) else { return };
+    let Some(d) = Driver::start(&tmp.path().join("profile")) else {
+        return;
+    };
     let server = editor::Server::start(&editor::EditorConfig {
         image: example("chenonceau.jpg"),
         out_dir: tmp.path().join("out"),
@@ -114,18 +173,33 @@ fn paint_drag_preview_in_headless_chromium() {
     d.call("POST", "/url", Some(json!({"url": server.url()})));
     let t0 = Instant::now();
     while d.js("return !!(window.slr && window.slr.ready)") != json!(true) {
-        assert!(t0.elapsed() < Duration::from_secs(30), "the page did not load");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the page did not load"
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
     // Photo pixels -> viewport CSS pixels.
     let rect = d.js("const r = document.getElementById('view').getBoundingClientRect(); return [r.left, r.top, r.width / 1024];");
-    let (left, top, k) = (rect[0].as_f64().unwrap(), rect[1].as_f64().unwrap(), rect[2].as_f64().unwrap());
+    let (left, top, k) = (
+        rect[0].as_f64().unwrap(),
+        rect[1].as_f64().unwrap(),
+        rect[2].as_f64().unwrap(),
+    );
     let at = |x: f64, y: f64| (left + x * k, top + y * k);
     // A band of water across the river: y in [580, 660] of the photo, x in [200, 800].
     d.js("const b = document.getElementById('brush'); b.value = 40; b.dispatchEvent(new Event('input'));");
-    d.drag(&[at(200.0, 620.0), at(400.0, 620.0), at(600.0, 620.0), at(800.0, 620.0)]);
+    d.drag(&[
+        at(200.0, 620.0),
+        at(400.0, 620.0),
+        at(600.0, 620.0),
+        at(800.0, 620.0),
+    ]);
     let painted = d.js("const c = window.slr.mask; const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; let n = 0; for (let i = 3; i < d.length; i += 4) if (d[i] > 128) n++; return n;");
-    assert!(painted.as_u64().unwrap() > 20_000, "the stroke painted {painted} pixels");
+    assert!(
+        painted.as_u64().unwrap() > 20_000,
+        "the stroke painted {painted} pixels"
+    );
     // One arrow, to the lower left, 2 px/frame (50 photo px at 25 px per px/frame).
     d.click("input[value=arrow]");
     d.drag(&[at(500.0, 620.0), at(480.0, 625.0), at(455.0, 642.0)]);
@@ -135,20 +209,31 @@ fn paint_drag_preview_in_headless_chromium() {
     while d.js("return window.slr.loopFrames") != json!(30) {
         let err = d.js("const s = document.getElementById('status'); return s.className === 'error' ? s.textContent : null;");
         assert!(err.is_null(), "the page reports: {err}");
-        assert!(t0.elapsed() < Duration::from_secs(120), "the preview did not finish");
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the preview did not finish"
+        );
         std::thread::sleep(Duration::from_millis(200));
     }
     let first_ms = d.js("return window.slr.firstFrameMs").as_f64().unwrap();
     eprintln!("Preview loop -> first frame shown: {first_ms:.0} ms");
     let shot = d.call("GET", "/screenshot", None);
-    let png = base64::engine::general_purpose::STANDARD.decode(shot.as_str().unwrap()).unwrap();
+    let png = base64::engine::general_purpose::STANDARD
+        .decode(shot.as_str().unwrap())
+        .unwrap();
     let path = Path::new(env!("CARGO_TARGET_TMPDIR")).join("editor_e2e.png");
     std::fs::write(&path, &png).unwrap();
     eprintln!("screenshot: {}", path.display());
     // The frames move inside the painted band and not outside it (the preview is 256x192).
     let job = d.js("return window.slr.lastJob");
     let frame = |k: usize| {
-        let bytes = agent().get(&format!("{}api/jobs/{job}/frames/{k}", server.url())).call().unwrap().body_mut().read_to_vec().unwrap();
+        let bytes = agent()
+            .get(&format!("{}api/jobs/{job}/frames/{k}", server.url()))
+            .call()
+            .unwrap()
+            .body_mut()
+            .read_to_vec()
+            .unwrap();
         image::load_from_memory(&bytes).unwrap().to_rgb8()
     };
     let (a, b) = (frame(0), frame(12));
@@ -158,7 +243,9 @@ fn paint_drag_preview_in_headless_chromium() {
     for y in 0..192u32 {
         for x in 0..256u32 {
             let (px, py) = ((x as f64 + 0.5) / s, (y as f64 + 0.5) / s);
-            let d: f64 = (0..3).map(|c| (a.get_pixel(x, y)[c] as f64 - b.get_pixel(x, y)[c] as f64).abs()).sum();
+            let d: f64 = (0..3)
+                .map(|c| (a.get_pixel(x, y)[c] as f64 - b.get_pixel(x, y)[c] as f64).abs())
+                .sum();
             let in_band = (240.0..=760.0).contains(&px) && (600.0..=640.0).contains(&py);
             let far = !(560.0..=700.0).contains(&py) || !(140.0..=860.0).contains(&px);
             if in_band {
@@ -171,6 +258,12 @@ fn paint_drag_preview_in_headless_chromium() {
         }
     }
     let (inside, outside) = (inside / n_in as f64, outside / n_out as f64);
-    assert!(inside > 3.0, "the painted water must move: mean change {inside}");
-    assert_eq!(outside, 0.0, "everything outside the painted water is static");
+    assert!(
+        inside > 3.0,
+        "the painted water must move: mean change {inside}"
+    );
+    assert_eq!(
+        outside, 0.0,
+        "everything outside the painted water is static"
+    );
 }

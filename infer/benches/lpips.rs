@@ -6,18 +6,26 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use infer::MetricNet;
 
 fn bench(c: &mut Criterion) {
-    let Some(weights) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") else { return };
+    let Some(weights) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
+        return;
+    };
     let device = Device::flex();
     let net = MetricNet::load(&weights, &device).unwrap();
     let img = |seed: usize| {
-        let data: Vec<f32> = (0..3 * 384 * 512).map(|i| ((i * 7919 + seed) % 1000) as f32 / 1000.0).collect();
+        let data: Vec<f32> = (0..3 * 384 * 512)
+            .map(|i| ((i * 7919 + seed) % 1000) as f32 / 1000.0)
+            .collect();
         model::tensor_from_vec(data, [1, 3, 384, 512], &device)
     };
     let (a, b) = (img(1), img(2));
     let mut g = c.benchmark_group("metrics");
     g.sample_size(20);
-    g.bench_function("lpips_pair_384x512", |bench| bench.iter(|| net.lpips(a.clone(), b.clone())));
-    g.bench_function("all_metrics_pair_384x512", |bench| bench.iter(|| net.evaluate(a.clone(), b.clone())));
+    g.bench_function("lpips_pair_384x512", |bench| {
+        bench.iter(|| net.lpips(a.clone(), b.clone()))
+    });
+    g.bench_function("all_metrics_pair_384x512", |bench| {
+        bench.iter(|| net.evaluate(a.clone(), b.clone()))
+    });
     g.finish();
 }
 

@@ -39,7 +39,12 @@ pub struct AnimateOptions {
 
 impl Default for AnimateOptions {
     fn default() -> Self {
-        Self { size: None, frames: 60, speed: 1.0, layers: false }
+        Self {
+            size: None,
+            frames: 60,
+            speed: 1.0,
+            layers: false,
+        }
     }
 }
 
@@ -88,10 +93,15 @@ pub fn animate(
 ) -> Result<()> {
     let n = opts.frames;
     if n == 0 {
-        return Err(Error::Options("the number of frames must be at least 1".into()));
+        return Err(Error::Options(
+            "the number of frames must be at least 1".into(),
+        ));
     }
     if !(opts.speed.is_finite()) {
-        return Err(Error::Options(format!("speed must be a finite number, got {}", opts.speed)));
+        return Err(Error::Options(format!(
+            "speed must be a finite number, got {}",
+            opts.speed
+        )));
     }
     let (w, h) = (still.width, still.height);
     let (mw, mh) = (motion.width(), motion.height());
@@ -99,7 +109,9 @@ pub fn animate(
         (Renderer::Network(_), s) => {
             let s = s.unwrap_or(DEFAULT_NETWORK_SIZE);
             if s < 8 || !s.is_multiple_of(4) {
-                return Err(Error::Options(format!("--size must be a multiple of 4 and at least 8 for the networks, got {s}")));
+                return Err(Error::Options(format!(
+                    "--size must be a multiple of 4 and at least 8 for the networks, got {s}"
+                )));
             }
             (s, s)
         }
@@ -110,10 +122,20 @@ pub fn animate(
     if let Some(m) = mask
         && (m.width(), m.height()) != (w, h)
     {
-        return Err(Error::Options(format!("the mask is {}x{} but the image is {w}x{h}", m.width(), m.height())));
+        return Err(Error::Options(format!(
+            "the mask is {}x{} but the image is {w}x{h}",
+            m.width(),
+            m.height()
+        )));
     }
-    motion.check_finite("motion").map_err(|e| Error::Options(e.to_string()))?;
-    let mut m = if (mw, mh) == (ww, wh) { motion.clone() } else { motion.resize_nearest(ww, wh) };
+    motion
+        .check_finite("motion")
+        .map_err(|e| Error::Options(e.to_string()))?;
+    let mut m = if (mw, mh) == (ww, wh) {
+        motion.clone()
+    } else {
+        motion.resize_nearest(ww, wh)
+    };
     m.scale(opts.speed, opts.speed);
     let mut neg = m.clone();
     neg.scale(-1.0, -1.0);
@@ -124,7 +146,10 @@ pub fn animate(
         if (ww, wh) == (w, h) {
             return planar;
         }
-        planar.chunks(ww * wh).flat_map(|p| sim::resample::bilinear_plane(p, ww, wh, w, h)).collect()
+        planar
+            .chunks(ww * wh)
+            .flat_map(|p| sim::resample::bilinear_plane(p, ww, wh, w, h))
+            .collect()
     };
     match renderer {
         Renderer::Pixel => {
@@ -138,9 +163,19 @@ pub fn animate(
                 let layers = opts.layers.then(|| Layers {
                     background: to_output(work.rgb.clone()),
                     fluid: to_output(f.fluid.clone()),
-                    alpha: to_output(fluid_mask.as_slice().iter().map(|&b| if b { 1.0 } else { 0.0 }).collect()),
+                    alpha: to_output(
+                        fluid_mask
+                            .as_slice()
+                            .iter()
+                            .map(|&b| if b { 1.0 } else { 0.0 })
+                            .collect(),
+                    ),
                 });
-                on_frame(Frame { index: t, image: to_output(f.image), layers })?;
+                on_frame(Frame {
+                    index: t,
+                    image: to_output(f.image),
+                    layers,
+                })?;
             }
         }
         Renderer::Network(generator) => {
@@ -159,7 +194,11 @@ pub fn animate(
                             fluid: unit(f.fluid.clone()),
                             alpha: to_output(tensor_to_vec(f.composite_alpha.clone())),
                         });
-                        on_frame(Frame { index: t, image: unit(f.image), layers })?;
+                        on_frame(Frame {
+                            index: t,
+                            image: unit(f.image),
+                            layers,
+                        })?;
                     }
                 }
                 Generator::SingleLayer(net) => {
@@ -171,8 +210,13 @@ pub fn animate(
                     let state = net.encode(input)?;
                     for t in ts {
                         check_t(t, n)?;
-                        let image = net.render(&state, disp(fwd.get(t)), disp(bwd.get(n - t)), t, n);
-                        on_frame(Frame { index: t, image: unit(image), layers: None })?;
+                        let image =
+                            net.render(&state, disp(fwd.get(t)), disp(bwd.get(n - t)), t, n);
+                        on_frame(Frame {
+                            index: t,
+                            image: unit(image),
+                            layers: None,
+                        })?;
                     }
                 }
             }
@@ -190,7 +234,9 @@ pub fn moving_region(motion: &MotionField) -> Mask {
 
 fn check_t(t: usize, n: usize) -> Result<()> {
     if t > n {
-        return Err(Error::Options(format!("frame {t} asked for a loop of {n} frames")));
+        return Err(Error::Options(format!(
+            "frame {t} asked for a loop of {n} frames"
+        )));
     }
     Ok(())
 }

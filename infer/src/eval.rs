@@ -58,7 +58,12 @@ fn mean(items: impl Iterator<Item = Metrics>) -> Metrics {
     }
     if n > 0 {
         let k = n as f64;
-        m = Metrics { lpips: m.lpips / k, lpips_slr: m.lpips_slr / k, psnr: m.psnr / k, ssim: m.ssim / k };
+        m = Metrics {
+            lpips: m.lpips / k,
+            lpips_slr: m.lpips_slr / k,
+            psnr: m.psnr / k,
+            ssim: m.ssim / k,
+        };
     }
     m
 }
@@ -66,7 +71,12 @@ fn mean(items: impl Iterator<Item = Metrics>) -> Metrics {
 impl VideoReport {
     /// From per-frame values.
     pub fn from_frames(per_frame: Vec<RegionMetrics>) -> Self {
-        Self { all: mean(per_frame.iter().map(|f| f.all)), fluid: mean(per_frame.iter().map(|f| f.fluid)), frames: per_frame.len(), per_frame }
+        Self {
+            all: mean(per_frame.iter().map(|f| f.all)),
+            fluid: mean(per_frame.iter().map(|f| f.fluid)),
+            frames: per_frame.len(),
+            per_frame,
+        }
     }
 }
 
@@ -74,7 +84,10 @@ impl EvalReport {
     /// Recomputes the overall means from every frame of every video.
     pub fn finish(&mut self) {
         let frames = || self.videos.values().flat_map(|v| v.per_frame.iter());
-        self.overall = RegionMetrics { all: mean(frames().map(|f| f.all)), fluid: mean(frames().map(|f| f.fluid)) };
+        self.overall = RegionMetrics {
+            all: mean(frames().map(|f| f.all)),
+            fluid: mean(frames().map(|f| f.fluid)),
+        };
     }
 
     /// Merges shards: the union of their videos (and failures), overall recomputed.
@@ -91,10 +104,15 @@ impl EvalReport {
 
     /// A Markdown table like the paper's Table 1 (overall, then every video).
     pub fn table(&self) -> String {
-        let mut s = String::from("| video | region | LPIPS | LPIPS (SLR-SFS) | PSNR (dB) | SSIM | frames |\n|---|---|---|---|---|---|---|\n");
+        let mut s = String::from(
+            "| video | region | LPIPS | LPIPS (SLR-SFS) | PSNR (dB) | SSIM | frames |\n|---|---|---|---|---|---|---|\n",
+        );
         let frames: usize = self.videos.values().map(|v| v.frames).sum();
         let row = |s: &mut String, name: &str, region: &str, m: &Metrics, n: usize| {
-            s.push_str(&format!("| {name} | {region} | {:.4} | {:.4} | {:.3} | {:.4} | {n} |\n", m.lpips, m.lpips_slr, m.psnr, m.ssim));
+            s.push_str(&format!(
+                "| {name} | {region} | {:.4} | {:.4} | {:.3} | {:.4} | {n} |\n",
+                m.lpips, m.lpips_slr, m.psnr, m.ssim
+            ));
         };
         row(&mut s, "**overall**", "all", &self.overall.all, frames);
         row(&mut s, "**overall**", "fluid", &self.overall.fluid, frames);
@@ -124,13 +142,36 @@ fn planar(img: &image::RgbImage) -> Vec<f32> {
 impl<'a> SequenceEvaluator<'a> {
     /// Prepares the fluid region and the input at the prediction size `width x height`:
     /// `flow` (ground truth, any size) resized bilinearly, `input` resized as PIL does.
-    pub fn new(net: &'a MetricNet, flow: &MotionField, input: &Still, width: usize, height: usize, device: &Device) -> Self {
+    pub fn new(
+        net: &'a MetricNet,
+        flow: &MotionField,
+        input: &Still,
+        width: usize,
+        height: usize,
+        device: &Device,
+    ) -> Self {
         let u = sim::resample::bilinear_plane(flow.u(), flow.width(), flow.height(), width, height);
         let v = sim::resample::bilinear_plane(flow.v(), flow.width(), flow.height(), width, height);
-        let speed: Vec<f32> = u.iter().zip(&v).map(|(a, b)| (a * a + b * b).sqrt()).collect();
-        let threshold = 0.1 * speed.iter().map(|&s| s as f64).sum::<f64>() / speed.len().max(1) as f64;
-        let mask = speed.iter().map(|&s| if s as f64 > threshold { 1.0 } else { 0.0 }).collect();
-        Self { net, device: device.clone(), width, height, mask, input: input.resized(width, height).rgb, per_frame: Vec::new() }
+        let speed: Vec<f32> = u
+            .iter()
+            .zip(&v)
+            .map(|(a, b)| (a * a + b * b).sqrt())
+            .collect();
+        let threshold =
+            0.1 * speed.iter().map(|&s| s as f64).sum::<f64>() / speed.len().max(1) as f64;
+        let mask = speed
+            .iter()
+            .map(|&s| if s as f64 > threshold { 1.0 } else { 0.0 })
+            .collect();
+        Self {
+            net,
+            device: device.clone(),
+            width,
+            height,
+            mask,
+            input: input.resized(width, height).rgb,
+            per_frame: Vec::new(),
+        }
     }
 
     /// The fluid region at the prediction size, row-major `[H, W]` of 0/1.
@@ -142,18 +183,29 @@ impl<'a> SequenceEvaluator<'a> {
     /// size (resized to the prediction's, PIL bilinear).
     pub fn add(&mut self, pred: &image::RgbImage, gt: &image::RgbImage) -> RegionMetrics {
         let (w, h) = (self.width, self.height);
-        assert_eq!((pred.width() as usize, pred.height() as usize), (w, h), "prediction size");
+        assert_eq!(
+            (pred.width() as usize, pred.height() as usize),
+            (w, h),
+            "prediction size"
+        );
         let p = planar(pred);
         let g = Still::from_image(gt).resized(w, h).rgb;
         let plane = w * h;
-        let fluid: Vec<f32> = p.iter().enumerate().map(|(i, &x)| {
-            let m = self.mask[i % plane];
-            x * m + self.input[i] * (1.0 - m)
-        }).collect();
+        let fluid: Vec<f32> = p
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                let m = self.mask[i % plane];
+                x * m + self.input[i] * (1.0 - m)
+            })
+            .collect();
         let preds = tensor_from_vec([p, fluid].concat(), [2, 3, h, w], &self.device);
         let gts = tensor_from_vec([g.clone(), g].concat(), [2, 3, h, w], &self.device);
         let m = self.net.evaluate(preds, gts);
-        let r = RegionMetrics { all: m[0], fluid: m[1] };
+        let r = RegionMetrics {
+            all: m[0],
+            fluid: m[1],
+        };
         self.per_frame.push(r);
         r
     }
@@ -173,11 +225,22 @@ pub fn evaluate_sequence(
     input: &Still,
     device: &Device,
 ) -> Result<VideoReport> {
-    let Some(first) = preds.first() else { return Err(crate::Error::Options("no predicted frame".into())) };
-    let mut ev = SequenceEvaluator::new(net, flow, input, first.width() as usize, first.height() as usize, device);
+    let Some(first) = preds.first() else {
+        return Err(crate::Error::Options("no predicted frame".into()));
+    };
+    let mut ev = SequenceEvaluator::new(
+        net,
+        flow,
+        input,
+        first.width() as usize,
+        first.height() as usize,
+        device,
+    );
     for (p, g) in preds.iter().zip(gts) {
         if p.dimensions() != first.dimensions() {
-            return Err(crate::Error::Options("predicted frames differ in size".into()));
+            return Err(crate::Error::Options(
+                "predicted frames differ in size".into(),
+            ));
         }
         ev.add(p, g);
     }
@@ -207,7 +270,11 @@ pub fn evaluate_scene(
     let source = data::FrameSource::open(clip)?;
     let n = opts.animate.frames;
     if source.len() < n {
-        return Err(crate::Error::Options(format!("{}: the video has {} frames, {n} are evaluated", clip.id, source.len())));
+        return Err(crate::Error::Options(format!(
+            "{}: the video has {} frames, {n} are evaluated",
+            clip.id,
+            source.len()
+        )));
     }
     let gts = source.read(&(0..n).collect::<Vec<_>>())?;
     let still = match &clip.input {
@@ -216,16 +283,27 @@ pub fn evaluate_scene(
     };
     let mut flow = data::read_motion(&clip.motion)?;
     if let Some(align) = &opts.align {
-        let a = align.get(&clip.id).ok_or_else(|| crate::Error::Options(format!("{}: not in the align file", clip.id)))?;
+        let a = align
+            .get(&clip.id)
+            .ok_or_else(|| crate::Error::Options(format!("{}: not in the align file", clip.id)))?;
         let k = *a as f32 / n as f32;
         flow.scale(k, k);
     }
     let mut ev = SequenceEvaluator::new(net, &flow, &still, still.width, still.height, device);
-    crate::animate(renderer, &still, &flow, None, &opts.animate, 0..n, device, |frame| {
-        let img = crate::planar_to_image(&frame.image, still.width, still.height);
-        ev.add(&img, &gts[frame.index]);
-        on_frame(frame.index);
-        Ok(())
-    })?;
+    crate::animate(
+        renderer,
+        &still,
+        &flow,
+        None,
+        &opts.animate,
+        0..n,
+        device,
+        |frame| {
+            let img = crate::planar_to_image(&frame.image, still.width, still.height);
+            ev.add(&img, &gts[frame.index]);
+            on_frame(frame.index);
+            Ok(())
+        },
+    )?;
     Ok(ev.finish())
 }

@@ -28,7 +28,12 @@ pub struct Metrics {
 
 /// Reads an image as RGB.
 pub fn load_image(path: &Path) -> Result<image::RgbImage> {
-    image::open(path).map(|i| i.to_rgb8()).map_err(|source| Error::Image { path: path.to_path_buf(), source })
+    image::open(path)
+        .map(|i| i.to_rgb8())
+        .map_err(|source| Error::Image {
+            path: path.to_path_buf(),
+            source,
+        })
 }
 
 /// An RGB image as a `[1, 3, H, W]` tensor in [0, 1] (8-bit values / 255).
@@ -50,7 +55,11 @@ pub fn image_tensor(img: &image::RgbImage, device: &Device) -> Tensor<4> {
 /// `[batch, C, H, W] x 2 -> [batch]`
 pub fn psnr(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
     let [n, c, h, w] = a.dims();
-    let mse = (a - b).powi_scalar(2).reshape([n, c * h * w]).mean_dim(1).reshape([n]);
+    let mse = (a - b)
+        .powi_scalar(2)
+        .reshape([n, c * h * w])
+        .mean_dim(1)
+        .reshape([n]);
     mse.clamp_min(1e-10).recip().log() * (10.0 / std::f32::consts::LN_10)
 }
 
@@ -61,13 +70,28 @@ pub fn psnr(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
 pub fn ssim(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
     let [n, c, h, w] = a.dims();
     let device = a.device();
-    let g: Vec<f64> = (0..11).map(|x| (-((x as f64 - 5.0).powi(2)) / (2.0 * 1.5 * 1.5)).exp()).collect();
+    let g: Vec<f64> = (0..11)
+        .map(|x| (-((x as f64 - 5.0).powi(2)) / (2.0 * 1.5 * 1.5)).exp())
+        .collect();
     let s: f64 = g.iter().sum();
-    let window: Vec<f32> = (0..121).map(|i| (g[i / 11] * g[i % 11] / (s * s)) as f32).collect();
+    let window: Vec<f32> = (0..121)
+        .map(|i| (g[i / 11] * g[i % 11] / (s * s)) as f32)
+        .collect();
     let kernel = tensor_from_vec(window.repeat(c), [c, 1, 11, 11], &device);
-    let blur = |x: Tensor<4>| conv2d(x, kernel.clone(), None, ConvOptions::new([1, 1], [5, 5], [1, 1], c));
+    let blur = |x: Tensor<4>| {
+        conv2d(
+            x,
+            kernel.clone(),
+            None,
+            ConvOptions::new([1, 1], [5, 5], [1, 1], c),
+        )
+    };
     let (mu1, mu2) = (blur(a.clone()), blur(b.clone()));
-    let (mu1_sq, mu2_sq, mu12) = (mu1.clone().powi_scalar(2), mu2.clone().powi_scalar(2), mu1 * mu2);
+    let (mu1_sq, mu2_sq, mu12) = (
+        mu1.clone().powi_scalar(2),
+        mu2.clone().powi_scalar(2),
+        mu1 * mu2,
+    );
     let s1 = blur(a.clone().powi_scalar(2)) - mu1_sq.clone();
     let s2 = blur(b.clone().powi_scalar(2)) - mu2_sq.clone();
     let s12 = blur(a * b) - mu12.clone();
@@ -86,7 +110,9 @@ impl MetricNet {
     /// file with the same keys).
     pub fn load(weights: &Path, device: &Device) -> Result<Self> {
         let ckpt = Checkpoint::open(weights)?;
-        Ok(Self { lpips: LpipsAlex::load(&ckpt, device)? })
+        Ok(Self {
+            lpips: LpipsAlex::load(&ckpt, device)?,
+        })
     }
 
     /// Loads LPIPS from the files a PyTorch user has: torchvision's ImageNet AlexNet
@@ -104,17 +130,30 @@ impl MetricNet {
         }
         for i in 0..5 {
             let key = format!("lin{i}.model.1.weight");
-            let t = lin.tensors().get(&key).or_else(|| lin.tensors().get(&format!("lin{i}.weight"))).ok_or_else(|| {
-                model::Error::MissingKey { path: heads.to_path_buf(), key: key.clone() }
-            })?;
+            let t = lin
+                .tensors()
+                .get(&key)
+                .or_else(|| lin.tensors().get(&format!("lin{i}.weight")))
+                .ok_or_else(|| model::Error::MissingKey {
+                    path: heads.to_path_buf(),
+                    key: key.clone(),
+                })?;
             tensors.insert(format!("lin{i}.weight"), t.clone());
         }
-        let shift = model::RawTensor { shape: vec![3], data: vec![-0.030, -0.088, -0.188] };
-        let scale = model::RawTensor { shape: vec![3], data: vec![0.458, 0.448, 0.450] };
+        let shift = model::RawTensor {
+            shape: vec![3],
+            data: vec![-0.030, -0.088, -0.188],
+        };
+        let scale = model::RawTensor {
+            shape: vec![3],
+            data: vec![0.458, 0.448, 0.450],
+        };
         tensors.insert("scaling.shift".into(), shift);
         tensors.insert("scaling.scale".into(), scale);
         let merged = Checkpoint::from_tensors(alexnet, tensors, None);
-        Ok(Self { lpips: LpipsAlex::load(&merged, device)? })
+        Ok(Self {
+            lpips: LpipsAlex::load(&merged, device)?,
+        })
     }
 
     /// LPIPS (standard convention) of each pair of `[batch, 3, H, W]` images in [0, 1].
@@ -129,7 +168,12 @@ impl MetricNet {
         let p = tensor_to_vec(psnr(pred.clone(), gt.clone()));
         let s = tensor_to_vec(ssim(pred, gt));
         (0..p.len())
-            .map(|i| Metrics { lpips: lpips[i] as f64, lpips_slr: lpips_slr[i] as f64, psnr: p[i] as f64, ssim: s[i] as f64 })
+            .map(|i| Metrics {
+                lpips: lpips[i] as f64,
+                lpips_slr: lpips_slr[i] as f64,
+                psnr: p[i] as f64,
+                ssim: s[i] as f64,
+            })
             .collect()
     }
 

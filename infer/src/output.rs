@@ -24,7 +24,12 @@ pub enum Format {
 impl Format {
     /// From a path's extension (`.mp4`, `.gif`, `.npy`; anything else is a PNG folder).
     pub fn from_path(path: &Path) -> Self {
-        match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
             Some("mp4") => Self::Mp4,
             Some("gif") => Self::Gif,
             Some("npy") => Self::Npy,
@@ -71,26 +76,50 @@ pub struct FrameWriter {
 enum Kind {
     Npy(BufWriter<std::fs::File>),
     Png,
-    Gif(Box<image::codecs::gif::GifEncoder<BufWriter<std::fs::File>>>, u32),
+    Gif(
+        Box<image::codecs::gif::GifEncoder<BufWriter<std::fs::File>>>,
+        u32,
+    ),
     Mp4(Box<data::VideoWriter>),
 }
 
 fn io_error(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Output { path: path.to_path_buf(), reason: e.to_string() }
+    Error::Output {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    }
 }
 
 impl FrameWriter {
     /// Starts writing `frames` frames of `channels` (1 or 3) x `height` x `width` to `path`.
-    pub fn create(path: &Path, format: Format, width: usize, height: usize, channels: usize, frames: usize, fps: f64) -> Result<Self> {
-        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    pub fn create(
+        path: &Path,
+        format: Format,
+        width: usize,
+        height: usize,
+        channels: usize,
+        frames: usize,
+        fps: f64,
+    ) -> Result<Self> {
+        let dir = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
         if !dir.is_dir() {
-            return Err(io_error(path, format!("the folder {} does not exist", dir.display())));
+            return Err(io_error(
+                path,
+                format!("the folder {} does not exist", dir.display()),
+            ));
         }
-        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "out".into());
         let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
         let kind = match format {
             Format::Npy => {
-                let mut f = BufWriter::new(std::fs::File::create(&tmp).map_err(|e| io_error(path, e))?);
+                let mut f =
+                    BufWriter::new(std::fs::File::create(&tmp).map_err(|e| io_error(path, e))?);
                 let header = sim::npy::npy_header(&[frames, channels, height, width]);
                 f.write_all(&header).map_err(|e| io_error(path, e))?;
                 Kind::Npy(f)
@@ -105,23 +134,37 @@ impl FrameWriter {
             Format::Gif => {
                 let f = BufWriter::new(std::fs::File::create(&tmp).map_err(|e| io_error(path, e))?);
                 let mut enc = image::codecs::gif::GifEncoder::new_with_speed(f, 10);
-                enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(|e| io_error(path, e))?;
+                enc.set_repeat(image::codecs::gif::Repeat::Infinite)
+                    .map_err(|e| io_error(path, e))?;
                 let delay_ms = (1000.0 / fps).round().max(10.0) as u32;
                 Kind::Gif(Box::new(enc), delay_ms)
             }
-            Format::Mp4 => Kind::Mp4(Box::new(data::VideoWriter::create(&tmp, width, height, fps).map_err(|e| match e {
-                data::Error::ToolMissing { .. } => Error::Data(e),
-                other => io_error(path, other),
-            })?)),
+            Format::Mp4 => Kind::Mp4(Box::new(
+                data::VideoWriter::create(&tmp, width, height, fps).map_err(|e| match e {
+                    data::Error::ToolMissing { .. } => Error::Data(e),
+                    other => io_error(path, other),
+                })?,
+            )),
         };
-        Ok(Self { path: path.to_path_buf(), tmp, width, height, channels, frames, count: 0, kind, scaled: None })
+        Ok(Self {
+            path: path.to_path_buf(),
+            tmp,
+            width,
+            height,
+            channels,
+            frames,
+            count: 0,
+            kind,
+            scaled: None,
+        })
     }
 
     /// GIF only: encode the frames at `width` pixels wide (aspect kept, bilinear), e.g. to keep a
     /// large animation's GIF small.
     pub fn gif_width(mut self, width: u32) -> Self {
         if matches!(self.kind, Kind::Gif(..)) && (width as usize) < self.width {
-            let height = ((self.height as f64 * width as f64 / self.width as f64).round() as u32).max(1);
+            let height =
+                ((self.height as f64 * width as f64 / self.width as f64).round() as u32).max(1);
             self.scaled = Some((width, height));
         }
         self
@@ -129,7 +172,11 @@ impl FrameWriter {
 
     /// Appends one frame, planar `[channels, H, W]` in [0, 1].
     pub fn write(&mut self, planar: &[f32]) -> Result<()> {
-        assert_eq!(planar.len(), self.channels * self.width * self.height, "frame size");
+        assert_eq!(
+            planar.len(),
+            self.channels * self.width * self.height,
+            "frame size"
+        );
         let path = self.path.clone();
         match &mut self.kind {
             Kind::Npy(f) => {
@@ -142,12 +189,21 @@ impl FrameWriter {
                 img.save(&file).map_err(|e| io_error(&path, e))?;
             }
             Kind::Gif(enc, delay) => {
-                let mut img = image::DynamicImage::ImageRgb8(planar_to_image(planar, self.width, self.height));
+                let mut img = image::DynamicImage::ImageRgb8(planar_to_image(
+                    planar,
+                    self.width,
+                    self.height,
+                ));
                 if let Some((w, h)) = self.scaled {
                     img = img.resize_exact(w, h, image::imageops::FilterType::Triangle);
                 }
                 let rgba = img.to_rgba8();
-                let frame = image::Frame::from_parts(rgba, 0, 0, image::Delay::from_numer_denom_ms(*delay, 1));
+                let frame = image::Frame::from_parts(
+                    rgba,
+                    0,
+                    0,
+                    image::Delay::from_numer_denom_ms(*delay, 1),
+                );
                 enc.encode_frame(frame).map_err(|e| io_error(&path, e))?;
             }
             Kind::Mp4(w) => {
@@ -162,7 +218,10 @@ impl FrameWriter {
     /// Finishes the file and moves it into place.
     pub fn finish(self) -> Result<PathBuf> {
         if self.count != self.frames {
-            return Err(io_error(&self.path, format!("{} frames written, {} announced", self.count, self.frames)));
+            return Err(io_error(
+                &self.path,
+                format!("{} frames written, {} announced", self.count, self.frames),
+            ));
         }
         let path = self.path.clone();
         match self.kind {

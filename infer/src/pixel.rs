@@ -23,10 +23,21 @@ pub struct PixelFrame {
 /// Renders one frame from the displacements `D_f = Euler(M, t)` and `D_b = Euler(-M, n - t)`.
 ///
 /// `still`: planar `[3, H, W]` in [0, 1]; `mask`: the fluid (only it moves).
-pub fn render_pixels(still: &[f32], mask: &Mask, disp_fwd: &MotionField, disp_bwd: &MotionField, t: usize, n: usize) -> PixelFrame {
+pub fn render_pixels(
+    still: &[f32],
+    mask: &Mask,
+    disp_fwd: &MotionField,
+    disp_bwd: &MotionField,
+    t: usize,
+    n: usize,
+) -> PixelFrame {
     let (w, h) = (mask.width(), mask.height());
     let plane = w * h;
-    let a = if n == 0 { 1.0 } else { 1.0 - t as f32 / n as f32 };
+    let a = if n == 0 {
+        1.0
+    } else {
+        1.0 - t as f32 / n as f32
+    };
     let mut acc = vec![0.0f32; 4 * plane];
     for (disp, weight) in [(disp_fwd, a), (disp_bwd, 1.0 - a)] {
         if weight <= 0.0 {
@@ -37,7 +48,12 @@ pub fn render_pixels(still: &[f32], mask: &Mask, disp_fwd: &MotionField, disp_bw
             let (x, y) = ((i % w) as f32 + du[i], (i / w) as f32 + dv[i]);
             let (x0, y0) = (x.floor(), y.floor());
             let (fx, fy) = (x - x0, y - y0);
-            let taps = [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)];
+            let taps = [
+                (0, 0, (1.0 - fx) * (1.0 - fy)),
+                (1, 0, fx * (1.0 - fy)),
+                (0, 1, (1.0 - fx) * fy),
+                (1, 1, fx * fy),
+            ];
             for (ox, oy, k) in taps {
                 let (tx, ty) = (x0 as i64 + ox, y0 as i64 + oy);
                 if tx < 0 || ty < 0 || tx >= w as i64 || ty >= h as i64 || k <= 0.0 {
@@ -73,7 +89,11 @@ mod tests {
     use super::*;
 
     fn stripes(w: usize, h: usize) -> Vec<f32> {
-        (0..3).flat_map(|_| (0..h).flat_map(move |_| (0..w).map(|x| if (x / 3) % 2 == 0 { 0.9 } else { 0.1 }))).collect()
+        (0..3)
+            .flat_map(|_| {
+                (0..h).flat_map(move |_| (0..w).map(|x| if (x / 3) % 2 == 0 { 0.9 } else { 0.1 }))
+            })
+            .collect()
     }
 
     #[test]
@@ -84,7 +104,14 @@ mod tests {
         let m = MotionField::from_fn(w, h, |_, _| [1.0, 0.0]);
         let neg = MotionField::from_fn(w, h, |_, _| [-1.0, 0.0]);
         let n = 10;
-        let f = render_pixels(&still, &mask, &sim::euler_displacement(&m, 2), &sim::euler_displacement(&neg, n - 2), 2, n);
+        let f = render_pixels(
+            &still,
+            &mask,
+            &sim::euler_displacement(&m, 2),
+            &sim::euler_displacement(&neg, n - 2),
+            2,
+            n,
+        );
         // Outside the mask: the still.
         for y in 0..10 {
             for x in 0..w {
@@ -94,10 +121,21 @@ mod tests {
         // Inside, away from the left border, mostly the forward splat (weight 0.8) shifted by 2.
         let (x, y) = (20, 15);
         let expect = 0.8 * still[y * w + x - 2] + 0.2 * still[y * w + x + 8];
-        assert!((f.image[y * w + x] - expect).abs() < 1e-5, "{} vs {expect}", f.image[y * w + x]);
+        assert!(
+            (f.image[y * w + x] - expect).abs() < 1e-5,
+            "{} vs {expect}",
+            f.image[y * w + x]
+        );
         // Frames 0 and n are the still.
         let zero = MotionField::zeros(w, h);
-        let f0 = render_pixels(&still, &mask, &zero, &sim::euler_displacement(&neg, n), 0, n);
+        let f0 = render_pixels(
+            &still,
+            &mask,
+            &zero,
+            &sim::euler_displacement(&neg, n),
+            0,
+            n,
+        );
         let fn_ = render_pixels(&still, &mask, &sim::euler_displacement(&m, n), &zero, n, n);
         assert_eq!(f0.image, still);
         assert_eq!(fn_.image, still);

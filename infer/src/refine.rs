@@ -22,15 +22,26 @@ pub fn refine_motion(
     device: &Device,
 ) -> Result<MotionField> {
     if size == 0 || !size.is_multiple_of(256) {
-        return Err(Error::Options(format!("the motion translator needs a working size divisible by 256, got {size}")));
+        return Err(Error::Options(format!(
+            "the motion translator needs a working size divisible by 256, got {size}"
+        )));
     }
     let (w, h) = (still.width, still.height);
     if (fluid.width(), fluid.height()) != (w, h) || (hint.width(), hint.height()) != (w, h) {
-        return Err(Error::Options(format!("mask and hint must be {w}x{h} like the photo")));
+        return Err(Error::Options(format!(
+            "mask and hint must be {w}x{h} like the photo"
+        )));
     }
     let rgb = still.resized(size, size).tensor(device);
     let mask = fluid.resize_nearest(size, size);
-    let mask = tensor_from_vec(mask.as_slice().iter().map(|&b| if b { 1.0 } else { 0.0 }).collect(), [1, 1, size, size], device);
+    let mask = tensor_from_vec(
+        mask.as_slice()
+            .iter()
+            .map(|&b| if b { 1.0 } else { 0.0 })
+            .collect(),
+        [1, 1, size, size],
+        device,
+    );
     let mut dense = hint.resize_nearest(size, size);
     if official_hint_scale {
         dense.scale(w as f32 / size as f32, h as f32 / size as f32);

@@ -33,9 +33,17 @@ pub struct OutputSpec {
 
 /// `<stem>_<what>.<ext>` next to `out` (`<name>_<what>` for PNG folders).
 fn layer_path(out: &Path, what: &str, format: Format) -> PathBuf {
-    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let name = match format {
-        Format::Png => format!("{}_{what}", out.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+        Format::Png => format!(
+            "{}_{what}",
+            out.file_name()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        ),
         f => format!("{stem}_{what}.{}", f.extension()),
     };
     out.with_file_name(name)
@@ -43,7 +51,13 @@ fn layer_path(out: &Path, what: &str, format: Format) -> PathBuf {
 
 /// Renders every frame of `job` once into every output (and its layers); `on_frame` is called
 /// after each frame; returns the paths written. Files appear only when complete.
-pub fn write_animation(job: &AnimationJob, outputs: &[OutputSpec], fps: f64, device: &Device, mut on_frame: impl FnMut(&Frame)) -> Result<Vec<PathBuf>> {
+pub fn write_animation(
+    job: &AnimationJob,
+    outputs: &[OutputSpec],
+    fps: f64,
+    device: &Device,
+    mut on_frame: impl FnMut(&Frame),
+) -> Result<Vec<PathBuf>> {
     let n = job.opts.frames;
     let (w, h) = (job.still.width, job.still.height);
     let mut writers = Vec::new();
@@ -54,27 +68,60 @@ pub fn write_animation(job: &AnimationJob, outputs: &[OutputSpec], fps: f64, dev
         }
         let layers = if job.opts.layers {
             Some([
-                FrameWriter::create(&layer_path(&o.path, "background", o.format), o.format, w, h, 3, n, fps)?,
-                FrameWriter::create(&layer_path(&o.path, "fluid", o.format), o.format, w, h, 3, n, fps)?,
-                FrameWriter::create(&layer_path(&o.path, "alpha", o.format), o.format, w, h, 1, n, fps)?,
+                FrameWriter::create(
+                    &layer_path(&o.path, "background", o.format),
+                    o.format,
+                    w,
+                    h,
+                    3,
+                    n,
+                    fps,
+                )?,
+                FrameWriter::create(
+                    &layer_path(&o.path, "fluid", o.format),
+                    o.format,
+                    w,
+                    h,
+                    3,
+                    n,
+                    fps,
+                )?,
+                FrameWriter::create(
+                    &layer_path(&o.path, "alpha", o.format),
+                    o.format,
+                    w,
+                    h,
+                    1,
+                    n,
+                    fps,
+                )?,
             ])
         } else {
             None
         };
         writers.push((main, layers));
     }
-    crate::animate(&job.renderer, &job.still, &job.motion, job.mask.as_ref(), &job.opts, 0..n, device, |frame| {
-        for (main, layers) in writers.iter_mut() {
-            main.write(&frame.image)?;
-            if let (Some(ws), Some(l)) = (layers.as_mut(), frame.layers.as_ref()) {
-                ws[0].write(&l.background)?;
-                ws[1].write(&l.fluid)?;
-                ws[2].write(&l.alpha)?;
+    crate::animate(
+        &job.renderer,
+        &job.still,
+        &job.motion,
+        job.mask.as_ref(),
+        &job.opts,
+        0..n,
+        device,
+        |frame| {
+            for (main, layers) in writers.iter_mut() {
+                main.write(&frame.image)?;
+                if let (Some(ws), Some(l)) = (layers.as_mut(), frame.layers.as_ref()) {
+                    ws[0].write(&l.background)?;
+                    ws[1].write(&l.fluid)?;
+                    ws[2].write(&l.alpha)?;
+                }
             }
-        }
-        on_frame(&frame);
-        Ok(())
-    })?;
+            on_frame(&frame);
+            Ok(())
+        },
+    )?;
     let mut written = Vec::new();
     for (main, layers) in writers {
         written.push(main.finish()?);

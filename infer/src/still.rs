@@ -30,28 +30,54 @@ impl Still {
                 rgb[c * w * h + i] = p[c] as f32 / 255.0;
             }
         }
-        Self { width: w, height: h, rgb, quantized: true }
+        Self {
+            width: w,
+            height: h,
+            rgb,
+            quantized: true,
+        }
     }
 
     /// Loads a PNG/JPEG, or a `.npy` float32 `[3, H, W]` (or `[1, 3, H, W]`) in [0, 1] (for exact
     /// comparisons without 8-bit quantisation).
     pub fn load(path: &Path) -> Result<Self> {
-        let bad = |reason: String| Error::Input { path: path.to_path_buf(), reason };
-        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy")) {
-            let arr = sim::npy::read_npy(path).map_err(|e| bad(strip_path(&e.to_string(), path)))?;
+        let bad = |reason: String| Error::Input {
+            path: path.to_path_buf(),
+            reason,
+        };
+        if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("npy"))
+        {
+            let arr =
+                sim::npy::read_npy(path).map_err(|e| bad(strip_path(&e.to_string(), path)))?;
             let (h, w) = match arr.shape.as_slice() {
                 [3, h, w] | [1, 3, h, w] => (*h, *w),
-                s => return Err(bad(format!("image array has shape {s:?}, expected [3, H, W] in [0, 1]"))),
+                s => {
+                    return Err(bad(format!(
+                        "image array has shape {s:?}, expected [3, H, W] in [0, 1]"
+                    )));
+                }
             };
-            if let Some(v) = arr.data.iter().find(|v| !v.is_finite() || **v < -1e-3 || **v > 1.0 + 1e-3) {
+            if let Some(v) = arr
+                .data
+                .iter()
+                .find(|v| !v.is_finite() || **v < -1e-3 || **v > 1.0 + 1e-3)
+            {
                 return Err(bad(format!("image values must be in [0, 1], found {v}")));
             }
             if w == 0 || h == 0 {
                 return Err(bad("empty image".into()));
             }
-            return Ok(Self { width: w, height: h, rgb: arr.data, quantized: false });
+            return Ok(Self {
+                width: w,
+                height: h,
+                rgb: arr.data,
+                quantized: false,
+            });
         }
-        let img = sim::image_io::open_rgb(path).map_err(|e| bad(strip_path(&e.to_string(), path)))?;
+        let img =
+            sim::image_io::open_rgb(path).map_err(|e| bad(strip_path(&e.to_string(), path)))?;
         Ok(Self::from_image(&img))
     }
 
@@ -75,7 +101,12 @@ impl Still {
             }
             rgb.extend(out);
         }
-        Self { width, height, rgb, quantized: self.quantized }
+        Self {
+            width,
+            height,
+            rgb,
+            quantized: self.quantized,
+        }
     }
 
     /// As a `[1, 3, H, W]` tensor in [-1, 1] (the networks' input).
@@ -96,7 +127,8 @@ fn strip_path(msg: &str, path: &Path) -> String {
 }
 
 fn quantize(v: &mut [f32]) {
-    v.iter_mut().for_each(|x| *x = (*x * 255.0).round().clamp(0.0, 255.0) / 255.0);
+    v.iter_mut()
+        .for_each(|x| *x = (*x * 255.0).round().clamp(0.0, 255.0) / 255.0);
 }
 
 /// PIL's `ImagingResampleHorizontal/Vertical` with the bilinear (triangle) filter: support
@@ -153,7 +185,12 @@ mod tests {
 
     #[test]
     fn resize_keeps_constants_and_means() {
-        let s = Still { width: 7, height: 5, rgb: vec![0.25; 105], quantized: false };
+        let s = Still {
+            width: 7,
+            height: 5,
+            rgb: vec![0.25; 105],
+            quantized: false,
+        };
         let r = s.resized(3, 11);
         assert!(r.rgb.iter().all(|v| (v - 0.25).abs() < 1e-6));
         // A 2x box downscale of a ramp gives the pair means (the triangle filter at scale 2

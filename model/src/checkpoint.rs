@@ -47,14 +47,23 @@ impl Checkpoint {
     /// Opens an official `.pth` (the weights under `state_dict`), a bare state dict, or a
     /// `.safetensors` file with the same keys.
     pub fn open(path: &Path) -> Result<Self> {
-        let bad = |reason: String| Error::Checkpoint { path: path.to_path_buf(), reason };
+        let bad = |reason: String| Error::Checkpoint {
+            path: path.to_path_buf(),
+            reason,
+        };
         if !path.exists() {
             return Err(bad("no such file".into()));
         }
-        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("safetensors")) {
+        if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("safetensors"))
+        {
             return Self::open_safetensors(path);
         }
-        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("bpk")) {
+        if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("bpk"))
+        {
             return Self::open_burnpack(path);
         }
         let reader = PytorchReader::with_top_level_key(path, "state_dict")
@@ -62,17 +71,34 @@ impl Checkpoint {
             .map_err(|e| bad(format!("not a PyTorch checkpoint: {e}")))?;
         let mut tensors = BTreeMap::new();
         for (name, t) in reader.tensors() {
-            let bytes = t.read().map_err(|e| bad(format!("reading '{name}': {e}")))?;
+            let bytes = t
+                .read()
+                .map_err(|e| bad(format!("reading '{name}': {e}")))?;
             let data: Vec<f32> = match t.dtype() {
-                DType::F32 => bytes.chunks_exact(4).map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]])).collect(),
+                DType::F32 => bytes
+                    .chunks_exact(4)
+                    .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect(),
                 DType::F64 => bytes
                     .chunks_exact(8)
-                    .map(|c| f64::from_ne_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+                    .map(|c| {
+                        f64::from_ne_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32
+                    })
                     .collect(),
-                other => return Err(bad(format!("tensor '{name}' has unsupported type {other:?}"))),
+                other => {
+                    return Err(bad(format!(
+                        "tensor '{name}' has unsupported type {other:?}"
+                    )));
+                }
             };
             let key = name.strip_prefix(PREFIX).unwrap_or(name).to_string();
-            tensors.insert(key, RawTensor { shape: t.shape().to_vec(), data });
+            tensors.insert(
+                key,
+                RawTensor {
+                    shape: t.shape().to_vec(),
+                    data,
+                },
+            );
         }
         if tensors.is_empty() {
             return Err(bad("the checkpoint holds no tensors".into()));
@@ -82,17 +108,29 @@ impl Checkpoint {
     }
 
     fn open_burnpack(path: &Path) -> Result<Self> {
-        let bad = |reason: String| Error::Checkpoint { path: path.to_path_buf(), reason };
-        let reader = burn_pack::Reader::from_file(path).map_err(|e| bad(format!("not a burnpack file: {e}")))?;
-        let options = reader.metadata().get("opts").and_then(|o| serde_json::from_str(o).ok());
+        let bad = |reason: String| Error::Checkpoint {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let reader = burn_pack::Reader::from_file(path)
+            .map_err(|e| bad(format!("not a burnpack file: {e}")))?;
+        let options = reader
+            .metadata()
+            .get("opts")
+            .and_then(|o| serde_json::from_str(o).ok());
         let mut tensors = BTreeMap::new();
         for t in reader.into_tensors().map_err(|e| bad(e.to_string()))? {
             let (name, dtype, shape) = (t.name.clone(), t.dtype, t.shape.as_slice().to_vec());
             if dtype != burn_pack::DType::F32 {
-                return Err(bad(format!("tensor '{name}' has unsupported type {dtype:?}")));
+                return Err(bad(format!(
+                    "tensor '{name}' has unsupported type {dtype:?}"
+                )));
             }
             let bytes = t.into_bytes().map_err(|e| bad(e.to_string()))?;
-            let data = bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            let data = bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
             tensors.insert(name, RawTensor { shape, data });
         }
         if tensors.is_empty() {
@@ -102,32 +140,62 @@ impl Checkpoint {
     }
 
     fn open_safetensors(path: &Path) -> Result<Self> {
-        let bad = |reason: String| Error::Checkpoint { path: path.to_path_buf(), reason };
+        let bad = |reason: String| Error::Checkpoint {
+            path: path.to_path_buf(),
+            reason,
+        };
         let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
-        let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+        let st = safetensors::SafeTensors::deserialize(&bytes)
+            .map_err(|e| bad(format!("not a safetensors file: {e}")))?;
         let mut tensors = BTreeMap::new();
         for (name, view) in st.tensors() {
             let raw = view.data();
             let data: Vec<f32> = match view.dtype() {
-                safetensors::Dtype::F32 => raw.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+                safetensors::Dtype::F32 => raw
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect(),
                 safetensors::Dtype::F64 => raw
                     .chunks_exact(8)
-                    .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+                    .map(|c| {
+                        f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32
+                    })
                     .collect(),
-                other => return Err(bad(format!("tensor '{name}' has unsupported type {other:?}"))),
+                other => {
+                    return Err(bad(format!(
+                        "tensor '{name}' has unsupported type {other:?}"
+                    )));
+                }
             };
             let key = name.strip_prefix(PREFIX).unwrap_or(&name).to_string();
-            tensors.insert(key, RawTensor { shape: view.shape().to_vec(), data });
+            tensors.insert(
+                key,
+                RawTensor {
+                    shape: view.shape().to_vec(),
+                    data,
+                },
+            );
         }
         if tensors.is_empty() {
             return Err(bad("the file holds no tensors".into()));
         }
-        let options = st_metadata(&bytes).and_then(|m| m.get("opts").and_then(|o| serde_json::from_str(o).ok()));
+        let options = st_metadata(&bytes)
+            .and_then(|m| m.get("opts").and_then(|o| serde_json::from_str(o).ok()));
         Ok(Self::new(path, tensors, options))
     }
 
-    fn new(path: &Path, tensors: BTreeMap<String, RawTensor>, options: Option<serde_json::Value>) -> Self {
-        Self { path: path.to_path_buf(), tensors, used: RefCell::new(BTreeSet::new()), options, fresh: None }
+    fn new(
+        path: &Path,
+        tensors: BTreeMap<String, RawTensor>,
+        options: Option<serde_json::Value>,
+    ) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            tensors,
+            used: RefCell::new(BTreeSet::new()),
+            options,
+            fresh: None,
+        }
     }
 
     /// A checkpoint that creates every key a network asks for, initialised as PyTorch's
@@ -137,8 +205,15 @@ impl Checkpoint {
     /// same tensors.
     pub fn fresh(seed: u64, options: Option<serde_json::Value>) -> Self {
         use rand::SeedableRng;
-        let mut c = Self::new(Path::new("<fresh initialisation>"), BTreeMap::new(), options);
-        c.fresh = Some(RefCell::new(Fresh { rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed), generated: BTreeMap::new() }));
+        let mut c = Self::new(
+            Path::new("<fresh initialisation>"),
+            BTreeMap::new(),
+            options,
+        );
+        c.fresh = Some(RefCell::new(Fresh {
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+            generated: BTreeMap::new(),
+        }));
         c
     }
 
@@ -146,13 +221,19 @@ impl Checkpoint {
     /// alpha networks of a stage-3 run that starts from stage-1 and stage-2 weights).
     pub fn or_fresh(mut self, seed: u64) -> Self {
         use rand::SeedableRng;
-        self.fresh = Some(RefCell::new(Fresh { rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed), generated: BTreeMap::new() }));
+        self.fresh = Some(RefCell::new(Fresh {
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+            generated: BTreeMap::new(),
+        }));
         self
     }
 
     /// The keys that were created rather than read (see [`Checkpoint::or_fresh`]).
     pub fn generated_keys(&self) -> Vec<String> {
-        self.fresh.as_ref().map(|f| f.borrow().generated.keys().cloned().collect()).unwrap_or_default()
+        self.fresh
+            .as_ref()
+            .map(|f| f.borrow().generated.keys().cloned().collect())
+            .unwrap_or_default()
     }
 
     /// Whether this is a [`Checkpoint::fresh`] initialisation.
@@ -166,7 +247,11 @@ impl Checkpoint {
     }
 
     /// A checkpoint from tensors in memory (keys without `model.module.`).
-    pub fn from_tensors(path: &Path, tensors: BTreeMap<String, RawTensor>, options: Option<serde_json::Value>) -> Self {
+    pub fn from_tensors(
+        path: &Path,
+        tensors: BTreeMap<String, RawTensor>,
+        options: Option<serde_json::Value>,
+    ) -> Self {
         Self::new(path, tensors, options)
     }
 
@@ -178,7 +263,11 @@ impl Checkpoint {
 
     /// An integer option.
     pub fn option_usize(&self, key: &str) -> Option<usize> {
-        self.options.as_ref()?.get(key)?.as_u64().map(|v| v as usize)
+        self.options
+            .as_ref()?
+            .get(key)?
+            .as_u64()
+            .map(|v| v as usize)
     }
 
     /// The tensors, by key.
@@ -188,22 +277,40 @@ impl Checkpoint {
 
     /// Writes the tensors whose key satisfies `keep` as a Burn `.bpk` (burnpack: f32, keys as
     /// here), with the options and `extra` entries in the metadata; written atomically.
-    pub fn save_burnpack(&self, out: &Path, keep: impl Fn(&str) -> bool, extra: &[(&str, String)]) -> Result<usize> {
-        let bad = |reason: String| Error::Checkpoint { path: out.to_path_buf(), reason };
+    pub fn save_burnpack(
+        &self,
+        out: &Path,
+        keep: impl Fn(&str) -> bool,
+        extra: &[(&str, String)],
+    ) -> Result<usize> {
+        let bad = |reason: String| Error::Checkpoint {
+            path: out.to_path_buf(),
+            reason,
+        };
         let tensors: Vec<burn_pack::Tensor> = self
             .tensors
             .iter()
             .filter(|(k, _)| keep(k))
             .map(|(k, t)| {
-                let bytes = burn_pack::Bytes::from_bytes_vec(t.data.iter().flat_map(|v| v.to_le_bytes()).collect());
-                burn_pack::Tensor::new(k.clone(), burn_pack::DType::F32, burn_pack::Shape::from(t.shape.clone()), None, bytes)
+                let bytes = burn_pack::Bytes::from_bytes_vec(
+                    t.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                );
+                burn_pack::Tensor::new(
+                    k.clone(),
+                    burn_pack::DType::F32,
+                    burn_pack::Shape::from(t.shape.clone()),
+                    None,
+                    bytes,
+                )
             })
             .collect();
         if tensors.is_empty() {
             return Err(bad("nothing to export (no tensor of that part)".into()));
         }
         let n = tensors.len();
-        let mut w = burn_pack::Writer::new(tensors).auto_extension(false).overwrite(true);
+        let mut w = burn_pack::Writer::new(tensors)
+            .auto_extension(false)
+            .overwrite(true);
         for (k, v) in extra {
             w = w.with_metadata(k, v);
         }
@@ -216,25 +323,60 @@ impl Checkpoint {
 
     /// Writes the tensors whose key satisfies `keep` as `.safetensors` (f32, keys as here),
     /// with the options and `extra` entries in the metadata; written atomically.
-    pub fn save_safetensors(&self, out: &Path, keep: impl Fn(&str) -> bool, extra: &[(&str, String)]) -> Result<usize> {
-        let bad = |reason: String| Error::Checkpoint { path: out.to_path_buf(), reason };
-        let selected: Vec<(&String, &RawTensor)> = self.tensors.iter().filter(|(k, _)| keep(k)).collect();
+    pub fn save_safetensors(
+        &self,
+        out: &Path,
+        keep: impl Fn(&str) -> bool,
+        extra: &[(&str, String)],
+    ) -> Result<usize> {
+        let bad = |reason: String| Error::Checkpoint {
+            path: out.to_path_buf(),
+            reason,
+        };
+        let selected: Vec<(&String, &RawTensor)> =
+            self.tensors.iter().filter(|(k, _)| keep(k)).collect();
         if selected.is_empty() {
             return Err(bad("nothing to export (no tensor of that part)".into()));
         }
-        let bytes: Vec<(String, Vec<u8>, Vec<usize>)> =
-            selected.iter().map(|(k, t)| ((*k).clone(), t.data.iter().flat_map(|v| v.to_le_bytes()).collect(), t.shape.clone())).collect();
+        let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = selected
+            .iter()
+            .map(|(k, t)| {
+                (
+                    (*k).clone(),
+                    t.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                    t.shape.clone(),
+                )
+            })
+            .collect();
         let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = bytes
             .iter()
-            .map(|(k, b, shape)| Ok((k.clone(), safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), b).map_err(|e| bad(e.to_string()))?)))
+            .map(|(k, b, shape)| {
+                Ok((
+                    k.clone(),
+                    safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), b)
+                        .map_err(|e| bad(e.to_string()))?,
+                ))
+            })
             .collect::<Result<_>>()?;
-        let mut meta: std::collections::HashMap<String, String> = extra.iter().map(|(k, v)| (k.to_string(), v.clone())).collect();
+        let mut meta: std::collections::HashMap<String, String> = extra
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect();
         if let Some(o) = &self.options {
             meta.insert("opts".into(), o.to_string());
         }
         let data = safetensors::serialize(views, Some(meta)).map_err(|e| bad(e.to_string()))?;
-        let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let tmp = dir.join(format!(".{}.tmp{}", out.file_name().map(|n| n.to_string_lossy()).unwrap_or_default(), std::process::id()));
+        let dir = out
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let tmp = dir.join(format!(
+            ".{}.tmp{}",
+            out.file_name()
+                .map(|n| n.to_string_lossy())
+                .unwrap_or_default(),
+            std::process::id()
+        ));
         std::fs::write(&tmp, &data).map_err(|e| bad(e.to_string()))?;
         std::fs::rename(&tmp, out).map_err(|e| bad(e.to_string()))?;
         Ok(selected.len())
@@ -255,10 +397,20 @@ impl Checkpoint {
         let t = match (self.tensors.get(key), &self.fresh) {
             (Some(t), _) => t.clone(),
             (None, Some(fresh)) => fresh.borrow_mut().tensor(key, shape),
-            (None, None) => return Err(Error::MissingKey { path: self.path.clone(), key: key.into() }),
+            (None, None) => {
+                return Err(Error::MissingKey {
+                    path: self.path.clone(),
+                    key: key.into(),
+                });
+            }
         };
         if t.shape != shape {
-            return Err(Error::Shape { path: self.path.clone(), key: key.into(), got: t.shape.clone(), expected: shape.to_vec() });
+            return Err(Error::Shape {
+                path: self.path.clone(),
+                key: key.into(),
+                got: t.shape.clone(),
+                expected: shape.to_vec(),
+            });
         }
         self.used.borrow_mut().insert(key.to_string());
         Ok(t)
@@ -266,7 +418,12 @@ impl Checkpoint {
 
     /// The tensor `key` as a parameter whose id is derived from the key ([`param_id`]), so
     /// that optimiser states saved with one run find their parameters in the next.
-    pub fn param<const D: usize>(&self, key: &str, shape: [usize; D], device: &Device) -> Result<Param<Tensor<D>>> {
+    pub fn param<const D: usize>(
+        &self,
+        key: &str,
+        shape: [usize; D],
+        device: &Device,
+    ) -> Result<Param<Tensor<D>>> {
         let t = self.get(key, &shape)?;
         let mut param = Param::from_tensor(tensor_from_vec(t.data, shape, device));
         param.id = param_id(key);
@@ -275,9 +432,17 @@ impl Checkpoint {
 
     /// The buffer `key` (batch-norm statistics, spectral-norm vectors): not trained, updated by
     /// the forward pass in training mode.
-    pub fn running<const D: usize>(&self, key: &str, shape: [usize; D], device: &Device) -> Result<RunningState<Tensor<D>>> {
+    pub fn running<const D: usize>(
+        &self,
+        key: &str,
+        shape: [usize; D],
+        device: &Device,
+    ) -> Result<RunningState<Tensor<D>>> {
         let t = self.get(key, &shape)?;
-        Ok(RunningState::with_id(param_id(key), tensor_from_vec(t.data, shape, device)))
+        Ok(RunningState::with_id(
+            param_id(key),
+            tensor_from_vec(t.data, shape, device),
+        ))
     }
 
     /// Every key a network took from this checkpoint (read or freshly generated).
@@ -297,13 +462,22 @@ impl Checkpoint {
     /// Keys under `prefix` that no layer used.
     pub fn unused(&self, prefix: &str) -> Vec<String> {
         let used = self.used.borrow();
-        self.tensors.keys().filter(|k| k.starts_with(prefix) && !used.contains(*k)).cloned().collect()
+        self.tensors
+            .keys()
+            .filter(|k| k.starts_with(prefix) && !used.contains(*k))
+            .cloned()
+            .collect()
     }
 }
 
 impl Fresh {
     /// `(u, v)` of the weight `{stem}weight_orig` (or a random unit pair when it was not made).
-    fn power_iteration(&mut self, stem: &str, shape: &[usize], is_u: bool) -> (RawTensor, RawTensor) {
+    fn power_iteration(
+        &mut self,
+        stem: &str,
+        shape: &[usize],
+        is_u: bool,
+    ) -> (RawTensor, RawTensor) {
         let w = self.generated.get(&format!("{stem}weight_orig")).cloned();
         let (rows, cols) = match &w {
             Some(w) => (w.shape[0], w.shape[1..].iter().product::<usize>()),
@@ -323,12 +497,29 @@ impl Fresh {
                 x.into_iter().map(|a| a / n).collect::<Vec<f64>>()
             };
             for _ in 0..15 {
-                v = normalise((0..cols).map(|c| (0..rows).map(|r| w.data[r * cols + c] as f64 * u[r]).sum()).collect());
-                u = normalise((0..rows).map(|r| (0..cols).map(|c| w.data[r * cols + c] as f64 * v[c]).sum()).collect());
+                v = normalise(
+                    (0..cols)
+                        .map(|c| (0..rows).map(|r| w.data[r * cols + c] as f64 * u[r]).sum())
+                        .collect(),
+                );
+                u = normalise(
+                    (0..rows)
+                        .map(|r| (0..cols).map(|c| w.data[r * cols + c] as f64 * v[c]).sum())
+                        .collect(),
+                );
             }
         }
         let f = |x: Vec<f64>| x.into_iter().map(|a| a as f32).collect::<Vec<f32>>();
-        (RawTensor { shape: vec![rows], data: f(u) }, RawTensor { shape: vec![cols], data: f(v) })
+        (
+            RawTensor {
+                shape: vec![rows],
+                data: f(u),
+            },
+            RawTensor {
+                shape: vec![cols],
+                data: f(v),
+            },
+        )
     }
 
     fn tensor(&mut self, key: &str, shape: &[usize]) -> RawTensor {
@@ -358,7 +549,9 @@ impl Fresh {
                 let fan_in: usize = shape[1..].iter().product();
                 let fan_out = shape[0] * shape[2..].iter().product::<usize>();
                 let std = 0.02 * (2.0 / (fan_in + fan_out) as f64).sqrt();
-                (0..n).map(|_| (crate::noise::gaussian(&mut self.rng) * std) as f32).collect()
+                (0..n)
+                    .map(|_| (crate::noise::gaussian(&mut self.rng) * std) as f32)
+                    .collect()
             }
             "bias" if key.starts_with("netD.") => vec![0.0; n],
             _ => {
@@ -375,10 +568,15 @@ impl Fresh {
                     shape[1..].iter().product::<usize>().max(1)
                 };
                 let bound = 1.0 / (fan_in as f64).sqrt();
-                (0..n).map(|_| self.rng.random_range(-bound..bound) as f32).collect()
+                (0..n)
+                    .map(|_| self.rng.random_range(-bound..bound) as f32)
+                    .collect()
             }
         };
-        let t = RawTensor { shape: shape.to_vec(), data };
+        let t = RawTensor {
+            shape: shape.to_vec(),
+            data,
+        };
         self.generated.insert(key.to_string(), t.clone());
         t
     }
@@ -386,7 +584,9 @@ impl Fresh {
 
 /// The parameter id of an official key (64-bit FNV-1a of its bytes): stable across runs.
 pub fn param_id(key: &str) -> ParamId {
-    let h = key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3));
+    let h = key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    });
     ParamId::from(h)
 }
 
@@ -404,11 +604,20 @@ pub fn state_dict<M: Module>(module: &M, keys: &[String]) -> BTreeMap<String, Ra
             if let Some(key) = self.by_id.get(&param.id) {
                 let t = param.val();
                 let shape = t.dims().to_vec();
-                self.out.insert((*key).clone(), RawTensor { shape, data: crate::tensor_to_vec(t) });
+                self.out.insert(
+                    (*key).clone(),
+                    RawTensor {
+                        shape,
+                        data: crate::tensor_to_vec(t),
+                    },
+                );
             }
         }
     }
-    let mut c = Collect { by_id: keys.iter().map(|k| (param_id(k), k)).collect(), out: BTreeMap::new() };
+    let mut c = Collect {
+        by_id: keys.iter().map(|k| (param_id(k), k)).collect(),
+        out: BTreeMap::new(),
+    };
     module.valid().visit(&mut c);
     c.out
 }
@@ -424,7 +633,11 @@ fn st_metadata(bytes: &[u8]) -> Option<std::collections::HashMap<String, String>
 fn read_pth_options(path: &Path) -> Option<serde_json::Value> {
     let file = std::fs::File::open(path).ok()?;
     let mut zip = zip::ZipArchive::new(file).ok()?;
-    let name = zip.file_names().filter_map(|n| n.ok()).find(|n| n.ends_with("/data.pkl") || n == "data.pkl")?.to_string();
+    let name = zip
+        .file_names()
+        .filter_map(|n| n.ok())
+        .find(|n| n.ends_with("/data.pkl") || n == "data.pkl")?
+        .to_string();
     let mut entry = zip.by_name(&name).ok()?;
     let mut bytes = Vec::new();
     std::io::Read::read_to_end(&mut entry, &mut bytes).ok()?;

@@ -27,11 +27,33 @@ pub struct PatchDiscriminator {
 impl PatchDiscriminator {
     /// Loads the discriminator at `prefix` (e.g. `netD.netD.netD.discriminator_0`).
     pub fn load(ckpt: &Checkpoint, prefix: &str, device: &Device) -> Result<Self> {
-        let mut convs = vec![Conv2d::load_plain(ckpt, &format!("{prefix}.model0.0"), [3, 64, 4], 2, device)?.with_stride(2)];
-        for (n, (c_in, c_out, stride)) in [(64, 128, 2), (128, 256, 2), (256, 512, 1)].into_iter().enumerate() {
-            convs.push(Conv2d::load(ckpt, &format!("{prefix}.model{}.0.0", n + 1), [c_in, c_out, 4], false, 2, device)?.with_stride(stride));
+        let mut convs = vec![
+            Conv2d::load_plain(ckpt, &format!("{prefix}.model0.0"), [3, 64, 4], 2, device)?
+                .with_stride(2),
+        ];
+        for (n, (c_in, c_out, stride)) in [(64, 128, 2), (128, 256, 2), (256, 512, 1)]
+            .into_iter()
+            .enumerate()
+        {
+            convs.push(
+                Conv2d::load(
+                    ckpt,
+                    &format!("{prefix}.model{}.0.0", n + 1),
+                    [c_in, c_out, 4],
+                    false,
+                    2,
+                    device,
+                )?
+                .with_stride(stride),
+            );
         }
-        convs.push(Conv2d::load_plain(ckpt, &format!("{prefix}.model4.0"), [512, 1, 4], 2, device)?);
+        convs.push(Conv2d::load_plain(
+            ckpt,
+            &format!("{prefix}.model4.0"),
+            [512, 1, 4],
+            2,
+            device,
+        )?);
         Ok(Self { convs })
     }
 
@@ -69,7 +91,15 @@ impl Discriminator {
     /// Loads `netD.netD.netD.discriminator_{0,1}.*` (or creates them with
     /// [`Checkpoint::fresh`]).
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        let scales = (0..2).map(|i| PatchDiscriminator::load(ckpt, &format!("{DISCRIMINATOR_PREFIX}.discriminator_{i}"), device)).collect::<Result<_>>()?;
+        let scales = (0..2)
+            .map(|i| {
+                PatchDiscriminator::load(
+                    ckpt,
+                    &format!("{DISCRIMINATOR_PREFIX}.discriminator_{i}"),
+                    device,
+                )
+            })
+            .collect::<Result<_>>()?;
         Ok(Self { scales })
     }
 
@@ -80,7 +110,13 @@ impl Discriminator {
         for (i, d) in self.scales.iter().enumerate() {
             out.push(d.forward(x.clone()));
             if i + 1 < self.scales.len() {
-                x = avg_pool2d(x, AvgPoolOptions::new([3, 3]).with_stride([2, 2]).with_padding([1, 1]).with_count_include_pad(false));
+                x = avg_pool2d(
+                    x,
+                    AvgPoolOptions::new([3, 3])
+                        .with_stride([2, 2])
+                        .with_padding([1, 1])
+                        .with_count_include_pad(false),
+                );
             }
         }
         out
@@ -107,12 +143,20 @@ pub fn hinge_discriminator_loss(fake: &[Vec<Tensor<4>>], real: &[Vec<Tensor<4>>]
 /// The generator's hinge loss `-mean(D(fake))`, averaged over scales.
 pub fn hinge_generator_loss(fake: &[Vec<Tensor<4>>]) -> Tensor<1> {
     let n = fake.len() as f32;
-    fake.iter().map(|f| -f.last().expect("a logit map").clone().mean()).reduce(|a, b| a + b).expect("at least one scale") / n
+    fake.iter()
+        .map(|f| -f.last().expect("a logit map").clone().mean())
+        .reduce(|a, b| a + b)
+        .expect("at least one scale")
+        / n
 }
 
 /// Feature matching: `sum over scales and intermediate layers of L1(fake_j, real_j) * lambda / n_scales`
 /// (the real features are detached; the logit maps are not compared).
-pub fn feature_matching_loss(fake: &[Vec<Tensor<4>>], real: &[Vec<Tensor<4>>], lambda: f32) -> Tensor<1> {
+pub fn feature_matching_loss(
+    fake: &[Vec<Tensor<4>>],
+    real: &[Vec<Tensor<4>>],
+    lambda: f32,
+) -> Tensor<1> {
     let n = fake.len() as f32;
     let mut total: Option<Tensor<1>> = None;
     for (f, r) in fake.iter().zip(real) {

@@ -28,7 +28,13 @@ pub const ENCODER_CHANNELS: [usize; 9] = [3, 32, 32, 32, 64, 64, 64, 64, 65];
 impl FluidEncoder {
     /// Loads `encoder.gblocks.*`.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        let gblocks = ResNetBlock::load_stack(ckpt, "encoder.gblocks", &ENCODER_CHANNELS, &[Resample::None; 8], device)?;
+        let gblocks = ResNetBlock::load_stack(
+            ckpt,
+            "encoder.gblocks",
+            &ENCODER_CHANNELS,
+            &[Resample::None; 8],
+            device,
+        )?;
         Ok(Self { gblocks })
     }
 
@@ -39,7 +45,11 @@ impl FluidEncoder {
     pub fn forward_blocks(&self, image: Tensor<4>) -> Result<Vec<Tensor<4>>> {
         let dims = image.dims();
         if dims[1] != 3 {
-            return Err(Error::Input { what: "image".into(), got: dims.to_vec(), expected: "[batch, 3, H, W]".into() });
+            return Err(Error::Input {
+                what: "image".into(),
+                got: dims.to_vec(),
+                expected: "[batch, 3, H, W]".into(),
+            });
         }
         let mut outs = Vec::with_capacity(self.gblocks.len());
         let mut x = image;

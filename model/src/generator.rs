@@ -53,24 +53,39 @@ impl GeneratorKind {
 const UNSUPPORTED: [(&str, &str); 4] = [
     ("use_3d_splatter", "the 3D point splatter"),
     ("use_mesh_splatter", "the mesh splatter (PyTorch3D)"),
-    ("use_softmax_splatter_v1", "softmax splatting without Z normalisation (v1)"),
-    ("use_softmax_splatter_v2", "softmax splatting with max-warp normalisation (v2)"),
+    (
+        "use_softmax_splatter_v1",
+        "softmax splatting without Z normalisation (v1)",
+    ),
+    (
+        "use_softmax_splatter_v2",
+        "softmax splatting with max-warp normalisation (v2)",
+    ),
 ];
 
 /// Checks the stored options (when there are any) for variants that are not implemented.
 pub fn check_options(ckpt: &Checkpoint) -> Result<()> {
-    let Some(opts) = ckpt.options() else { return Ok(()) };
-    let bad = |reason: String| Error::Checkpoint { path: ckpt.path().to_path_buf(), reason };
+    let Some(opts) = ckpt.options() else {
+        return Ok(());
+    };
+    let bad = |reason: String| Error::Checkpoint {
+        path: ckpt.path().to_path_buf(),
+        reason,
+    };
     for (key, what) in UNSUPPORTED {
         if opts.get(key).and_then(|v| v.as_bool()) == Some(true) {
-            return Err(bad(format!("its options ask for {what} ('{key}'), which slr does not implement")));
+            return Err(bad(format!(
+                "its options ask for {what} ('{key}'), which slr does not implement"
+            )));
         }
     }
     for key in ["refine_model_type", "alpha_refine_model_type"] {
         if let Some(t) = opts.get(key).and_then(|v| v.as_str())
             && t.contains("skip_warp")
         {
-            return Err(bad(format!("its '{key}' = '{t}' (multi-resolution warped skips) is not implemented")));
+            return Err(bad(format!(
+                "its '{key}' = '{t}' (multi-resolution warped skips) is not implemented"
+            )));
         }
     }
     Ok(())
@@ -82,7 +97,9 @@ impl Generator {
         check_options(ckpt)?;
         Ok(match GeneratorKind::of(ckpt)? {
             GeneratorKind::Slr => Self::Slr(Box::new(Slr::load(ckpt, device)?)),
-            GeneratorKind::SingleLayer => Self::SingleLayer(Box::new(SingleLayer::load(ckpt, device)?)),
+            GeneratorKind::SingleLayer => {
+                Self::SingleLayer(Box::new(SingleLayer::load(ckpt, device)?))
+            }
         })
     }
 

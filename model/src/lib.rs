@@ -20,8 +20,8 @@ mod generator;
 pub mod layers;
 mod lpips;
 mod motion;
-pub mod noise;
 mod nets;
+pub mod noise;
 mod single_layer;
 mod slr;
 mod splat;
@@ -31,8 +31,8 @@ mod vgg;
 
 pub use checkpoint::{Checkpoint, RawTensor, param_id, state_dict};
 pub use discriminator::{
-    DISCRIMINATOR_PREFIX, Discriminator, PatchDiscriminator, feature_matching_loss, hinge_discriminator_loss,
-    hinge_generator_loss,
+    DISCRIMINATOR_PREFIX, Discriminator, PatchDiscriminator, feature_matching_loss,
+    hinge_discriminator_loss, hinge_generator_loss,
 };
 pub use encoder::{FluidEncoder, FluidEncoding};
 pub use error::{Error, Result};

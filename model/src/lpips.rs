@@ -33,22 +33,41 @@ impl LpipsAlex {
         let features = (0..5)
             .map(|i| {
                 let (k, pad, stride) = geometry[i];
-                Ok(Conv2d::load_plain(ckpt, &format!("features.{}", index[i]), [CHANNELS[i], CHANNELS[i + 1], k], pad, device)?
-                    .with_stride(stride))
+                Ok(Conv2d::load_plain(
+                    ckpt,
+                    &format!("features.{}", index[i]),
+                    [CHANNELS[i], CHANNELS[i + 1], k],
+                    pad,
+                    device,
+                )?
+                .with_stride(stride))
             })
             .collect::<Result<_>>()?;
         let lin = (0..5)
             .map(|i| {
                 let c = CHANNELS[i + 1];
                 let w = ckpt.get(&format!("lin{i}.weight"), &[1, c, 1, 1])?;
-                Ok(Param::from_tensor(tensor_from_vec(w.data.clone(), [1, c, 1, 1], device)))
+                Ok(Param::from_tensor(tensor_from_vec(
+                    w.data.clone(),
+                    [1, c, 1, 1],
+                    device,
+                )))
             })
             .collect::<Result<_>>()?;
         let vec3 = |key: &str| -> Result<Param<Tensor<4>>> {
             let t = ckpt.get(key, &[3])?;
-            Ok(Param::from_tensor(tensor_from_vec(t.data.clone(), [1, 3, 1, 1], device)))
+            Ok(Param::from_tensor(tensor_from_vec(
+                t.data.clone(),
+                [1, 3, 1, 1],
+                device,
+            )))
         };
-        Ok(Self { features, lin, shift: vec3("scaling.shift")?, scale: vec3("scaling.scale")? })
+        Ok(Self {
+            features,
+            lin,
+            shift: vec3("scaling.shift")?,
+            scale: vec3("scaling.scale")?,
+        })
     }
 
     /// The five ReLU outputs of AlexNet for scaled inputs.
@@ -79,11 +98,19 @@ impl LpipsAlex {
         };
         let mut total = Tensor::<1>::zeros([batch], &a.device());
         // Both images through the backbone as one batch: one convolution call per layer.
-        for (f, lin) in self.taps(Tensor::cat(vec![a, b], 0)).into_iter().zip(&self.lin) {
+        for (f, lin) in self
+            .taps(Tensor::cat(vec![a, b], 0))
+            .into_iter()
+            .zip(&self.lin)
+        {
             let (fa, fb) = (f.clone().narrow(0, 0, batch), f.narrow(0, batch, batch));
             let d = (unit(fa) - unit(fb)).powi_scalar(2) * lin.val();
             let [_, _, h, w] = d.dims();
-            total = total + d.sum_dim(1).reshape([batch, h * w]).mean_dim(1).reshape([batch]);
+            total = total
+                + d.sum_dim(1)
+                    .reshape([batch, h * w])
+                    .mean_dim(1)
+                    .reshape([batch]);
         }
         total
     }
@@ -97,7 +124,9 @@ fn max_pool_3x3_s2(x: Tensor<4>) -> Tensor<4> {
     let mut out: Option<Tensor<4>> = None;
     for dy in 0..3 {
         for dx in 0..3 {
-            let v = x.clone().slice(s![.., .., dy..dy + 2 * oh - 1;2, dx..dx + 2 * ow - 1;2]);
+            let v = x
+                .clone()
+                .slice(s![.., .., dy..dy + 2 * oh - 1;2, dx..dx + 2 * ow - 1;2]);
             out = Some(match out {
                 Some(m) => m.max_pair(v),
                 None => v,
@@ -117,7 +146,11 @@ mod tests {
     fn strided_max_pool_equals_burns() {
         let device = Device::flex();
         for (h, w) in [(95, 127), (47, 63), (8, 9)] {
-            let x = Tensor::<4>::random([2, 3, h, w], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+            let x = Tensor::<4>::random(
+                [2, 3, h, w],
+                burn::tensor::Distribution::Normal(0.0, 1.0),
+                &device,
+            );
             let a = super::max_pool_3x3_s2(x.clone());
             let b = max_pool2d(x, MaxPoolOptions::new([3, 3]).with_stride([2, 2]));
             assert_eq!(a.dims(), b.dims());

@@ -36,26 +36,84 @@ impl MotionTranslator {
     /// Loads `motion_predictor.*` from an official motion checkpoint.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
         let p = "motion_predictor";
-        let enc = [6, NF, 2 * NF, 4 * NF, 8 * NF, 8 * NF, 8 * NF, 8 * NF, 8 * NF];
+        let enc = [
+            6,
+            NF,
+            2 * NF,
+            4 * NF,
+            8 * NF,
+            8 * NF,
+            8 * NF,
+            8 * NF,
+            8 * NF,
+        ];
         let convs = (0..8)
-            .map(|i| Ok(Conv2d::load(ckpt, &format!("{p}.conv{}", i + 1), [enc[i], enc[i + 1], 4], true, 1, device)?.with_stride(2)))
+            .map(|i| {
+                Ok(Conv2d::load(
+                    ckpt,
+                    &format!("{p}.conv{}", i + 1),
+                    [enc[i], enc[i + 1], 4],
+                    true,
+                    1,
+                    device,
+                )?
+                .with_stride(2))
+            })
             .collect::<Result<_>>()?;
-        let dec_in = [8 * NF, 16 * NF, 16 * NF, 16 * NF, 16 * NF, 8 * NF, 4 * NF, 2 * NF];
+        let dec_in = [
+            8 * NF,
+            16 * NF,
+            16 * NF,
+            16 * NF,
+            16 * NF,
+            8 * NF,
+            4 * NF,
+            2 * NF,
+        ];
         let dec_out = [8 * NF, 8 * NF, 8 * NF, 8 * NF, 4 * NF, 2 * NF, NF, 2];
         let dconvs = (0..8)
-            .map(|i| Conv2d::load(ckpt, &format!("{p}.dconv{}", i + 1), [dec_in[i], dec_out[i], 3], true, 1, device))
+            .map(|i| {
+                Conv2d::load(
+                    ckpt,
+                    &format!("{p}.dconv{}", i + 1),
+                    [dec_in[i], dec_out[i], 3],
+                    true,
+                    1,
+                    device,
+                )
+            })
             .collect::<Result<_>>()?;
-        let enc_names = [("2_0", 2), ("4_0", 4), ("8_0", 8), ("8_1", 8), ("8_2", 8), ("8_3", 8)];
+        let enc_names = [
+            ("2_0", 2),
+            ("4_0", 4),
+            ("8_0", 8),
+            ("8_1", 8),
+            ("8_2", 8),
+            ("8_3", 8),
+        ];
         let enc_spade = enc_names
             .iter()
             .map(|(n, m)| Spade::load(ckpt, &format!("{p}.spade_layer{n}"), m * NF, device))
             .collect::<Result<_>>()?;
-        let dec_names = [("8_4", 8), ("8_5", 8), ("8_6", 8), ("8_7", 8), ("4_1", 4), ("2_1", 2), ("", 1)];
+        let dec_names = [
+            ("8_4", 8),
+            ("8_5", 8),
+            ("8_6", 8),
+            ("8_7", 8),
+            ("4_1", 4),
+            ("2_1", 2),
+            ("", 1),
+        ];
         let dec_spade = dec_names
             .iter()
             .map(|(n, m)| Spade::load(ckpt, &format!("{p}.spade_layer{n}"), m * NF, device))
             .collect::<Result<_>>()?;
-        Ok(Self { convs, dconvs, enc_spade, dec_spade })
+        Ok(Self {
+            convs,
+            dconvs,
+            enc_spade,
+            dec_spade,
+        })
     }
 
     /// Runs the net and also returns the encoder outputs `e1..e8` (for parity checks).

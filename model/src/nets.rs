@@ -29,7 +29,13 @@ pub struct BackgroundNet {
 impl BackgroundNet {
     /// Loads `net_bg.eblocks.*`.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        let eblocks = ResNetBlock::load_stack(ckpt, "net_bg.eblocks", &up_down_widths(3, 64, 3), &UP_DOWN, device)?;
+        let eblocks = ResNetBlock::load_stack(
+            ckpt,
+            "net_bg.eblocks",
+            &up_down_widths(3, 64, 3),
+            &UP_DOWN,
+            device,
+        )?;
         Ok(Self { eblocks })
     }
 
@@ -54,7 +60,8 @@ impl AlphaEncoder {
     /// Loads `net_alpha_encoder.gblocks.*`.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
         let c = [3, 32, 32, 32, 64, 64, 64, 64, 2];
-        let gblocks = ResNetBlock::load_stack(ckpt, "net_alpha_encoder.gblocks", &c, &[N; 8], device)?;
+        let gblocks =
+            ResNetBlock::load_stack(ckpt, "net_alpha_encoder.gblocks", &c, &[N; 8], device)?;
         Ok(Self { gblocks })
     }
 
@@ -86,7 +93,16 @@ impl PConvDecoder {
 
     fn load(ckpt: &Checkpoint, name: &str, c: [usize; 9], device: &Device) -> Result<Self> {
         let eblocks = (0..8)
-            .map(|i| PConvBlock::load(ckpt, &format!("{name}.eblocks.{i}"), c[i], c[i + 1], UP_DOWN[i], device))
+            .map(|i| {
+                PConvBlock::load(
+                    ckpt,
+                    &format!("{name}.eblocks.{i}"),
+                    c[i],
+                    c[i + 1],
+                    UP_DOWN[i],
+                    device,
+                )
+            })
             .collect::<Result<_>>()?;
         Ok(Self { eblocks })
     }

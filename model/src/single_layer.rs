@@ -33,7 +33,11 @@ impl SingleLayer {
     /// Loads `encoder.*` and `projector.*`.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
         let clamp_z = ckpt.options().is_none_or(|o| o.get("no_clamp_Z").is_none());
-        Ok(Self { encoder: FluidEncoder::load(ckpt, device)?, projector: PConvDecoder::load_fluid_decoder(ckpt, device)?, clamp_z })
+        Ok(Self {
+            encoder: FluidEncoder::load(ckpt, device)?,
+            projector: PConvDecoder::load_fluid_decoder(ckpt, device)?,
+            clamp_z,
+        })
     }
 
     /// The per-video part: features and Z'.
@@ -43,18 +47,33 @@ impl SingleLayer {
     pub fn encode(&self, image: Tensor<4>) -> Result<SingleLayerState> {
         let enc = self.encoder.forward(image)?;
         let z = enc.z.clone() - enc.z.max().reshape([1, 1, 1, 1]);
-        let z = if self.clamp_z { z.clamp(-20.0, 20.0) } else { z };
-        Ok(SingleLayerState { features: enc.features, z })
+        let z = if self.clamp_z {
+            z.clamp(-20.0, 20.0)
+        } else {
+            z
+        };
+        Ok(SingleLayerState {
+            features: enc.features,
+            z,
+        })
     }
 
     /// Frame `t` of `n` in [-1, 1], `[B, 3, H, W]`, from the displacements `D_f = Euler(M, t)`
     /// and `D_b = Euler(-M, n - t)` (pixels). The blend weight is `1 - t / n` (no clamp in the
     /// baseline).
-    pub fn render(&self, state: &SingleLayerState, disp_fwd: Tensor<4>, disp_bwd: Tensor<4>, t: usize, n: usize) -> Tensor<4> {
+    pub fn render(
+        &self,
+        state: &SingleLayerState,
+        disp_fwd: Tensor<4>,
+        disp_bwd: Tensor<4>,
+        t: usize,
+        n: usize,
+    ) -> Tensor<4> {
         let alpha = (1.0 - t as f64 / n as f64) as f32;
         let ez = state.z.clone().exp();
         let source = Tensor::cat(vec![state.features.clone() * ez.clone(), ez], 1);
-        let s = splat_sum(source.clone() * alpha, disp_fwd) + splat_sum(source * (1.0 - alpha), disp_bwd);
+        let s = splat_sum(source.clone() * alpha, disp_fwd)
+            + splat_sum(source * (1.0 - alpha), disp_bwd);
         let c = s.dims()[1];
         let features = s.clone().narrow(1, 0, c - 1) / s.narrow(1, c - 1, 1).clamp_min(1e-8);
         self.projector.forward(features).tanh()

@@ -91,24 +91,66 @@ impl Slr {
         let alpha_f_logit = alpha_logits.clone().narrow(1, 1, 1);
         let sf = sigmoid(alpha_f_logit.clone());
         let a0 = sf.clone() / (sf + alpha_b.clone()).clamp_min(1e-8);
-        Ok(SlrState { features: enc.features, z, background: bg_raw.clone().tanh(), bg_raw, alpha_logits, alpha_b, alpha_f_logit, a0 })
+        Ok(SlrState {
+            features: enc.features,
+            z,
+            background: bg_raw.clone().tanh(),
+            bg_raw,
+            alpha_logits,
+            alpha_b,
+            alpha_f_logit,
+            a0,
+        })
     }
 
     /// The per-frame part for frame `t` of `n`, given the displacements `D_f = Euler(M, t)` and
     /// `D_b = Euler(-M, n - t)` (pixels, `[B, 2, H, W]`).
-    pub fn render(&self, state: &SlrState, disp_fwd: Tensor<4>, disp_bwd: Tensor<4>, t: usize, n: usize) -> SlrFrame {
+    pub fn render(
+        &self,
+        state: &SlrState,
+        disp_fwd: Tensor<4>,
+        disp_bwd: Tensor<4>,
+        t: usize,
+        n: usize,
+    ) -> SlrFrame {
         let alpha = (1.0 - t as f64 / n as f64).clamp(1.0 / 600.0, 599.0 / 600.0) as f32;
         let ez = state.z.clone().exp();
         let ea = state.a0.clone().exp();
-        let source = Tensor::cat(vec![state.features.clone() * ez.clone(), state.alpha_f_logit.clone() * ea.clone(), ea, ez], 1);
-        let s = splat_sum(source.clone() * alpha, disp_fwd) + splat_sum(source * (1.0 - alpha), disp_bwd);
+        let source = Tensor::cat(
+            vec![
+                state.features.clone() * ez.clone(),
+                state.alpha_f_logit.clone() * ea.clone(),
+                ea,
+                ez,
+            ],
+            1,
+        );
+        let s = splat_sum(source.clone() * alpha, disp_fwd)
+            + splat_sum(source * (1.0 - alpha), disp_bwd);
         let features = s.clone().narrow(1, 0, 64) / s.clone().narrow(1, 66, 1).clamp_min(1e-8);
         let alpha_logit = s.clone().narrow(1, 64, 1) / s.clone().narrow(1, 65, 1).clamp_min(1e-8);
         let decoder_raw = self.projector.forward(features.clone());
         let fluid = decoder_raw.clone().tanh();
-        let refiner_logit = self.net_alpha_decoder.forward(Tensor::cat(vec![features.clone(), alpha_logit.clone()], 1));
+        let refiner_logit = self
+            .net_alpha_decoder
+            .forward(Tensor::cat(vec![features.clone(), alpha_logit.clone()], 1));
         let alpha_f = sigmoid(refiner_logit.clone());
-        let (image, composite_alpha) = composite(fluid.clone(), alpha_f.clone(), state.background.clone(), state.alpha_b.clone());
-        SlrFrame { splat_sum: s, features, alpha_logit, decoder_raw, fluid, refiner_logit, alpha_f, composite_alpha, image }
+        let (image, composite_alpha) = composite(
+            fluid.clone(),
+            alpha_f.clone(),
+            state.background.clone(),
+            state.alpha_b.clone(),
+        );
+        SlrFrame {
+            splat_sum: s,
+            features,
+            alpha_logit,
+            decoder_raw,
+            fluid,
+            refiner_logit,
+            alpha_f,
+            composite_alpha,
+            image,
+        }
     }
 }

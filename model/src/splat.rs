@@ -15,17 +15,33 @@ use burn::tensor::{IndexingUpdateOp, Int};
 pub fn splat_sum(values: Tensor<4>, flow: Tensor<4>) -> Tensor<4> {
     let [b, c, h, w] = values.dims();
     let device = values.device();
-    let xs = Tensor::<1, Int>::arange(0..w as i64, &device).float().reshape([1, 1, 1, w]);
-    let ys = Tensor::<1, Int>::arange(0..h as i64, &device).float().reshape([1, 1, h, 1]);
+    let xs = Tensor::<1, Int>::arange(0..w as i64, &device)
+        .float()
+        .reshape([1, 1, 1, w]);
+    let ys = Tensor::<1, Int>::arange(0..h as i64, &device)
+        .float()
+        .reshape([1, 1, h, 1]);
     let fx = flow.clone().narrow(1, 0, 1) + xs;
     let fy = flow.narrow(1, 1, 1) + ys;
     let x0 = fx.clone().floor();
     let y0 = fy.clone().floor();
     let (x1, y1) = (x0.clone() + 1.0, y0.clone() + 1.0);
     let corners = [
-        (x0.clone(), y0.clone(), (x1.clone() - fx.clone()) * (y1.clone() - fy.clone())),
-        (x1.clone(), y0.clone(), (fx.clone() - x0.clone()) * (y1.clone() - fy.clone())),
-        (x0.clone(), y1.clone(), (x1.clone() - fx.clone()) * (fy.clone() - y0.clone())),
+        (
+            x0.clone(),
+            y0.clone(),
+            (x1.clone() - fx.clone()) * (y1.clone() - fy.clone()),
+        ),
+        (
+            x1.clone(),
+            y0.clone(),
+            (fx.clone() - x0.clone()) * (y1.clone() - fy.clone()),
+        ),
+        (
+            x0.clone(),
+            y1.clone(),
+            (x1.clone() - fx.clone()) * (fy.clone() - y0.clone()),
+        ),
         (x1, y1, (fx - x0) * (fy - y0)),
     ];
     let flat = values.reshape([b, c, h * w]);
@@ -38,7 +54,11 @@ pub fn splat_sum(values: Tensor<4>, flow: Tensor<4>) -> Tensor<4> {
             .bool_and(ty.clone().greater_equal_elem(0.0))
             .bool_and(ty.clone().lower_elem(h as f32));
         let weight = weight.mask_fill(inside.clone().bool_not(), 0.0);
-        let index = (ty * w as f32 + tx).mask_fill(inside.bool_not(), 0.0).int().reshape([b, 1, h * w]).expand([b, c, h * w]);
+        let index = (ty * w as f32 + tx)
+            .mask_fill(inside.bool_not(), 0.0)
+            .int()
+            .reshape([b, 1, h * w])
+            .expand([b, c, h * w]);
         let contribution = flat.clone() * weight.reshape([b, 1, h * w]);
         out = out.scatter(2, index, contribution, IndexingUpdateOp::Add);
     }
@@ -51,7 +71,12 @@ pub fn splat_sum(values: Tensor<4>, flow: Tensor<4>) -> Tensor<4> {
 /// # Shapes
 /// `fluid [B, 3, H, W]`, `alpha_f [B, 1, H, W]`, `background [B, 3, H, W]`, `alpha_b [B, 1, H, W]`
 /// `-> ([B, 3, H, W], [B, 1, H, W])`
-pub fn composite(fluid: Tensor<4>, alpha_f: Tensor<4>, background: Tensor<4>, alpha_b: Tensor<4>) -> (Tensor<4>, Tensor<4>) {
+pub fn composite(
+    fluid: Tensor<4>,
+    alpha_f: Tensor<4>,
+    background: Tensor<4>,
+    alpha_b: Tensor<4>,
+) -> (Tensor<4>, Tensor<4>) {
     let denom = (alpha_f.clone() + alpha_b.clone()).clamp_min(1e-8);
     let image = (fluid * alpha_f.clone() + background * alpha_b) / denom.clone();
     (image, alpha_f / denom)

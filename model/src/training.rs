@@ -36,7 +36,11 @@ impl Triplet {
             .iter()
             .map(|&[s, t, e]| {
                 let a = 1.0 - (t as f64 - s as f64) / (e as f64 - s as f64 + 1.0);
-                (if clamp { a.clamp(1.0 / 600.0, 599.0 / 600.0) } else { a }) as f32
+                (if clamp {
+                    a.clamp(1.0 / 600.0, 599.0 / 600.0)
+                } else {
+                    a
+                }) as f32
             })
             .collect();
         let b = a.len();
@@ -106,20 +110,44 @@ impl Slr {
         let alpha_fluid_logit = ls.narrow(1, 1, 1);
         let alpha_fluid_logit_end = le.narrow(1, 1, 1);
         let alpha_fluid = sigmoid(alpha_fluid_logit.clone());
-        let composite_alpha0 = alpha_fluid.clone() / (alpha_fluid.clone() + alpha_b.clone()).clamp_min(1e-8);
+        let composite_alpha0 =
+            alpha_fluid.clone() / (alpha_fluid.clone() + alpha_b.clone()).clamp_min(1e-8);
         let ea = composite_alpha0.clone().exp();
         let zs = normalise_z(fs.z, true).exp();
         let ze = normalise_z(fe.z, true).exp();
-        let src_f = Tensor::cat(vec![fs.features * zs.clone(), alpha_fluid_logit.clone() * ea.clone(), ea.clone(), zs], 1) * alpha.clone();
-        let src_b = Tensor::cat(vec![fe.features * ze.clone(), alpha_fluid_logit_end * ea.clone(), ea, ze], 1) * (-alpha + 1.0);
+        let src_f = Tensor::cat(
+            vec![
+                fs.features * zs.clone(),
+                alpha_fluid_logit.clone() * ea.clone(),
+                ea.clone(),
+                zs,
+            ],
+            1,
+        ) * alpha.clone();
+        let src_b = Tensor::cat(
+            vec![
+                fe.features * ze.clone(),
+                alpha_fluid_logit_end * ea.clone(),
+                ea,
+                ze,
+            ],
+            1,
+        ) * (-alpha + 1.0);
         let s = splat_sum(src_f, x.disp_fwd.clone()) + splat_sum(src_b, x.disp_bwd.clone());
         let z_sum = s.clone().narrow(1, 66, 1);
         let landed = z_sum.clone().greater_elem(1e-8).float().detach();
         let features = s.clone().narrow(1, 0, 64) / z_sum.clamp_min(1e-8);
         let splatted_alpha = s.clone().narrow(1, 64, 1) / s.narrow(1, 65, 1).clamp_min(1e-8);
         let fluid = self.projector.forward(features.clone()).tanh();
-        let refined_alpha_logit = self.net_alpha_decoder.forward(Tensor::cat(vec![features, splatted_alpha.clone()], 1));
-        let (image, _) = composite(fluid.clone(), sigmoid(refined_alpha_logit.clone()), background.clone(), alpha_b.clone());
+        let refined_alpha_logit = self
+            .net_alpha_decoder
+            .forward(Tensor::cat(vec![features, splatted_alpha.clone()], 1));
+        let (image, _) = composite(
+            fluid.clone(),
+            sigmoid(refined_alpha_logit.clone()),
+            background.clone(),
+            alpha_b.clone(),
+        );
         Ok(SlrTrainOutput {
             image,
             fluid,

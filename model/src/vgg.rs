@@ -48,13 +48,19 @@ impl Vgg19 {
         if !official && !ckpt.contains("features.0.weight") {
             return Err(Error::Checkpoint {
                 path: ckpt.path().to_path_buf(),
-                reason: format!("holds no VGG19 (neither '{VGG_PREFIX}.slice*' nor torchvision 'features.*' keys)"),
+                reason: format!(
+                    "holds no VGG19 (neither '{VGG_PREFIX}.slice*' nor torchvision 'features.*' keys)"
+                ),
             });
         }
         let convs = CONVS
             .iter()
             .map(|&(i, c_in, c_out, slice)| {
-                let key = if official { format!("{VGG_PREFIX}.slice{slice}.{i}") } else { format!("features.{i}") };
+                let key = if official {
+                    format!("{VGG_PREFIX}.slice{slice}.{i}")
+                } else {
+                    format!("features.{i}")
+                };
                 Conv2d::load_plain(ckpt, &key, [c_in, c_out, 3], 1, device)
             })
             .collect::<Result<_>>()?;

@@ -5,7 +5,9 @@ use model::{Checkpoint, Error, Slr};
 
 #[test]
 fn truncated_and_foreign_files_are_errors() {
-    let Some(official) = data::shared_for_test("fixtures/official") else { return };
+    let Some(official) = data::shared_for_test("fixtures/official") else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let bytes = std::fs::read(official.join("slr_v1_random_init.pth")).unwrap();
     let cut = dir.path().join("cut.pth");
@@ -16,13 +18,20 @@ fn truncated_and_foreign_files_are_errors() {
     std::fs::write(&text, "this is not a checkpoint").unwrap();
     let err = Checkpoint::open(&text).unwrap_err().to_string();
     assert!(err.contains("notes.pth"), "{err}");
-    let err = Checkpoint::open(&dir.path().join("missing.pth")).unwrap_err().to_string();
-    assert!(err.contains("missing.pth") && err.contains("no such file"), "{err}");
+    let err = Checkpoint::open(&dir.path().join("missing.pth"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("missing.pth") && err.contains("no such file"),
+        "{err}"
+    );
 }
 
 #[test]
 fn a_motion_checkpoint_is_not_an_slr_checkpoint() {
-    let Some(official) = data::shared_for_test("fixtures/official") else { return };
+    let Some(official) = data::shared_for_test("fixtures/official") else {
+        return;
+    };
     let ckpt = Checkpoint::open(&official.join("motion_random_init.pth")).unwrap();
     match Slr::load(&ckpt, &Device::flex()) {
         Err(Error::MissingKey { key, .. }) => assert!(key.starts_with("encoder."), "{key}"),
@@ -32,8 +41,16 @@ fn a_motion_checkpoint_is_not_an_slr_checkpoint() {
 
 #[test]
 fn shape_mismatches_name_the_key() {
-    let Some(official) = data::shared_for_test("fixtures/official") else { return };
+    let Some(official) = data::shared_for_test("fixtures/official") else {
+        return;
+    };
     let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth")).unwrap();
-    let err = ckpt.get("encoder.gblocks.0.ch_a.2.weight_orig", &[32, 4, 3, 3]).unwrap_err().to_string();
-    assert!(err.contains("encoder.gblocks.0.ch_a.2.weight_orig") && err.contains("[32, 3, 3, 3]"), "{err}");
+    let err = ckpt
+        .get("encoder.gblocks.0.ch_a.2.weight_orig", &[32, 4, 3, 3])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("encoder.gblocks.0.ch_a.2.weight_orig") && err.contains("[32, 3, 3, 3]"),
+        "{err}"
+    );
 }

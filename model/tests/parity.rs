@@ -26,13 +26,21 @@ struct Fixture {
 
 fn fixture() -> Option<Fixture> {
     let official = data::shared_for_test("fixtures/official")?;
-    let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth")).unwrap_or_else(|e| panic!("{e}"));
-    Some(Fixture { dir: official.join("parity"), ckpt })
+    let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    Some(Fixture {
+        dir: official.join("parity"),
+        ckpt,
+    })
 }
 
 fn load(dir: &Path, name: &str, device: &Device) -> Tensor<4> {
     let arr = sim::npy::read_npy(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"));
-    let shape: [usize; 4] = arr.shape.clone().try_into().unwrap_or_else(|_| panic!("{name}: shape {:?}", arr.shape));
+    let shape: [usize; 4] = arr
+        .shape
+        .clone()
+        .try_into()
+        .unwrap_or_else(|_| panic!("{name}: shape {:?}", arr.shape));
     tensor_from_vec(arr.data, shape, device)
 }
 
@@ -40,10 +48,22 @@ fn load(dir: &Path, name: &str, device: &Device) -> Tensor<4> {
 fn check(name: &str, got: Tensor<4>, want: Tensor<4>) -> (f32, f32) {
     assert_eq!(got.dims(), want.dims(), "{name}: shape");
     let (g, w) = (tensor_to_vec(got), tensor_to_vec(want));
-    let max = g.iter().zip(&w).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
-    let mean = g.iter().zip(&w).map(|(a, b)| (a - b).abs() as f64).sum::<f64>() / g.len() as f64;
+    let max = g
+        .iter()
+        .zip(&w)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    let mean = g
+        .iter()
+        .zip(&w)
+        .map(|(a, b)| (a - b).abs() as f64)
+        .sum::<f64>()
+        / g.len() as f64;
     println!("{name}: max |diff| {max:.2e}, mean |diff| {mean:.2e}");
-    assert!(max <= 2e-4 && mean <= 1e-5, "{name}: max {max:.3e}, mean {mean:.3e}");
+    assert!(
+        max <= 2e-4 && mean <= 1e-5,
+        "{name}: max {max:.3e}, mean {mean:.3e}"
+    );
     (max, mean as f32)
 }
 
@@ -55,12 +75,24 @@ fn fluid_encoder_matches_the_official_blocks_w64() {
     let image = load(&f.dir, "w64_I0.npy", &device);
     let blocks = encoder.forward_blocks(image.clone()).unwrap();
     for (i, out) in blocks.into_iter().enumerate() {
-        check(&format!("encoder block {i}"), out, load(&f.dir, &format!("w64_enc_block{i}_out.npy"), &device));
+        check(
+            &format!("encoder block {i}"),
+            out,
+            load(&f.dir, &format!("w64_enc_block{i}_out.npy"), &device),
+        );
     }
     let enc = encoder.forward(image).unwrap();
-    check("features", enc.features, load(&f.dir, "w64_enc_features.npy", &device));
+    check(
+        "features",
+        enc.features,
+        load(&f.dir, "w64_enc_features.npy", &device),
+    );
     check("Z", enc.z, load(&f.dir, "w64_enc_Z.npy", &device));
-    assert!(f.ckpt.unused("encoder.").is_empty(), "unused encoder keys: {:?}", f.ckpt.unused("encoder."));
+    assert!(
+        f.ckpt.unused("encoder.").is_empty(),
+        "unused encoder keys: {:?}",
+        f.ckpt.unused("encoder.")
+    );
 }
 
 #[test]
@@ -72,8 +104,13 @@ fn splat_matches_the_official_softsplat() {
     let input = load(&f.dir, "w64_t17_splatunit_input.npy", &device);
     let fwd = load(&f.dir, "w64_t17_disp_fwd.npy", &device);
     let bwd = load(&f.dir, "w64_t17_disp_bwd.npy", &device);
-    let total = model::splat_sum(input.clone(), fwd) + model::splat_sum(input * ((1.0 - a) / a), bwd);
-    check("splat unit (forward + backward)", total, load(&f.dir, "w64_t17_splatunit_output.npy", &device));
+    let total =
+        model::splat_sum(input.clone(), fwd) + model::splat_sum(input * ((1.0 - a) / a), bwd);
+    check(
+        "splat unit (forward + backward)",
+        total,
+        load(&f.dir, "w64_t17_splatunit_output.npy", &device),
+    );
 }
 
 fn motion(dir: &Path, name: &str) -> sim::MotionField {
@@ -81,7 +118,11 @@ fn motion(dir: &Path, name: &str) -> sim::MotionField {
 }
 
 fn field_tensor(m: &sim::MotionField, device: &Device) -> Tensor<4> {
-    tensor_from_vec(m.as_planar().to_vec(), [1, 2, m.height(), m.width()], device)
+    tensor_from_vec(
+        m.as_planar().to_vec(),
+        [1, 2, m.height(), m.width()],
+        device,
+    )
 }
 
 /// Encodes the fixture's I0 and renders the fixture frames, checking `names` at each frame.
@@ -92,9 +133,15 @@ fn check_slr(prefix: &str, per_video: &[PerVideo], frame_names: &[&str]) {
     let Some(f) = fixture() else { return };
     let device = Device::flex();
     let slr = model::Slr::load(&f.ckpt, &device).unwrap();
-    let state = slr.encode(load(&f.dir, &format!("{prefix}_I0.npy"), &device)).unwrap();
+    let state = slr
+        .encode(load(&f.dir, &format!("{prefix}_I0.npy"), &device))
+        .unwrap();
     for (name, get) in per_video {
-        check(&format!("{prefix} {name}"), get(&state), load(&f.dir, &format!("{prefix}_{name}.npy"), &device));
+        check(
+            &format!("{prefix} {name}"),
+            get(&state),
+            load(&f.dir, &format!("{prefix}_{name}.npy"), &device),
+        );
     }
     let m = motion(&f.dir, &format!("{prefix}_motion.npy"));
     let mut back = m.clone();
@@ -117,7 +164,11 @@ fn check_slr(prefix: &str, per_video: &[PerVideo], frame_names: &[&str]) {
                 "pred" => frame.image.clone(),
                 other => panic!("unknown fixture {other}"),
             };
-            check(&format!("{prefix} t={t} {name}"), got, load(&f.dir, &format!("{prefix}_t{t}_{name}.npy"), &device));
+            check(
+                &format!("{prefix} t={t} {name}"),
+                got,
+                load(&f.dir, &format!("{prefix}_t{t}_{name}.npy"), &device),
+            );
         }
     }
 }
@@ -150,7 +201,10 @@ fn slr_forward_matches_the_official_frames_w64() {
 fn slr_forward_matches_the_official_frames_w256() {
     check_slr(
         "w256",
-        &[("bg_img", |s| s.background.clone()), ("A0", |s| s.a0.clone())],
+        &[
+            ("bg_img", |s| s.background.clone()),
+            ("A0", |s| s.a0.clone()),
+        ],
         &["refined_alpha", "composite_alpha", "pred"],
     );
 }
@@ -159,8 +213,12 @@ fn slr_forward_matches_the_official_frames_w256() {
 fn every_slr_key_is_used() {
     let Some(f) = fixture() else { return };
     model::Slr::load(&f.ckpt, &Device::flex()).unwrap();
-    let unused: Vec<String> =
-        f.ckpt.unused("").into_iter().filter(|k| !["min_z", "max_z", "discretized_zs"].contains(&k.as_str())).collect();
+    let unused: Vec<String> = f
+        .ckpt
+        .unused("")
+        .into_iter()
+        .filter(|k| !["min_z", "max_z", "discretized_zs"].contains(&k.as_str()))
+        .collect();
     assert!(unused.is_empty(), "unused keys: {unused:?}");
 }
 
@@ -171,7 +229,11 @@ fn fluid_decoder_matches_the_official_blocks_w64_t17() {
     let decoder = model::PConvDecoder::load_fluid_decoder(&f.ckpt, &device).unwrap();
     let features = load(&f.dir, "w64_t17_splat_features.npy", &device);
     for (i, out) in decoder.forward_blocks(features).into_iter().enumerate() {
-        check(&format!("decoder block {i}"), out, load(&f.dir, &format!("w64_t17_dec_block{i}_out.npy"), &device));
+        check(
+            &format!("decoder block {i}"),
+            out,
+            load(&f.dir, &format!("w64_t17_dec_block{i}_out.npy"), &device),
+        );
     }
 }
 
@@ -204,15 +266,33 @@ fn bilinear_x2_equals_pytorch_align_corners_false() {
 
 #[test]
 fn motion_translator_matches_the_official_net() {
-    let Some(official) = data::shared_for_test("fixtures/official") else { return };
+    let Some(official) = data::shared_for_test("fixtures/official") else {
+        return;
+    };
     let dir = official.join("parity");
     let device = Device::flex();
     let ckpt = Checkpoint::open(&official.join("motion_random_init.pth")).unwrap();
     let net = model::MotionTranslator::load(&ckpt, &device).unwrap();
-    assert!(ckpt.unused("motion_predictor.").is_empty(), "unused: {:?}", ckpt.unused("motion_predictor."));
+    assert!(
+        ckpt.unused("motion_predictor.").is_empty(),
+        "unused: {:?}",
+        ckpt.unused("motion_predictor.")
+    );
     let x = load(&dir, "motion_in_concat.npy", &device);
     let (flow, e) = net.forward_with_encoder(x).unwrap();
-    check("motion e2", e[1].clone(), load(&dir, "motion_e2.npy", &device));
-    check("motion e8", e[7].clone(), load(&dir, "motion_e8.npy", &device));
-    check("motion flow", flow, load(&dir, "motion_out_flow.npy", &device));
+    check(
+        "motion e2",
+        e[1].clone(),
+        load(&dir, "motion_e2.npy", &device),
+    );
+    check(
+        "motion e8",
+        e[7].clone(),
+        load(&dir, "motion_e8.npy", &device),
+    );
+    check(
+        "motion flow",
+        flow,
+        load(&dir, "motion_out_flow.npy", &device),
+    );
 }

@@ -7,12 +7,15 @@ use std::collections::BTreeMap;
 use burn::prelude::*;
 use model::layers::{Conv2d, NoiseBn};
 use model::{
-    Checkpoint, Discriminator, MotionTranslator, SingleLayer, Slr, Triplet, Vgg19, feature_matching_loss, hinge_discriminator_loss,
-    hinge_generator_loss, noise, state_dict, tensor_from_vec, tensor_to_vec,
+    Checkpoint, Discriminator, MotionTranslator, SingleLayer, Slr, Triplet, Vgg19,
+    feature_matching_loss, hinge_discriminator_loss, hinge_generator_loss, noise, state_dict,
+    tensor_from_vec, tensor_to_vec,
 };
 
 fn is_buffer(key: &str) -> bool {
-    ["weight_u", "weight_v", "stored_mean", "stored_var"].iter().any(|b| key.ends_with(b))
+    ["weight_u", "weight_v", "stored_mean", "stored_var"]
+        .iter()
+        .any(|b| key.ends_with(b))
 }
 
 /// (parameters, buffers) per top-level key segment of a module's official state dict.
@@ -49,7 +52,10 @@ fn parameter_counts_equal_the_official_ones() {
     }
     let ckpt = Checkpoint::fresh(2, None);
     let motion = MotionTranslator::load(&ckpt, &device).unwrap();
-    assert_eq!(counts(&motion, &ckpt)["motion_predictor"], (15_565_826, 47_586));
+    assert_eq!(
+        counts(&motion, &ckpt)["motion_predictor"],
+        (15_565_826, 47_586)
+    );
     // The discriminator (not in the trimmed fixture): per scale 3*64*16+64 + 64*128*16 +
     // 128*256*16 + 256*512*16 + 512*16+1 = 2 763 841 parameters, two scales.
     let ckpt = Checkpoint::fresh(3, None);
@@ -58,18 +64,56 @@ fn parameter_counts_equal_the_official_ones() {
     // VGG19 up to relu5_1: the 13 convolutions of torchvision's `features[0..30]`.
     let ckpt = Checkpoint::fresh(4, None);
     let vgg = Vgg19::load(&ckpt, &device);
-    assert!(vgg.is_err(), "a fresh checkpoint has no VGG keys to recognise");
+    assert!(
+        vgg.is_err(),
+        "a fresh checkpoint has no VGG keys to recognise"
+    );
     let mut tensors = BTreeMap::new();
-    for (i, c_in, c_out) in [(0, 3, 64), (2, 64, 64), (5, 64, 128), (7, 128, 128), (10, 128, 256), (12, 256, 256), (14, 256, 256), (16, 256, 256), (19, 256, 512), (21, 512, 512), (23, 512, 512), (25, 512, 512), (28, 512, 512)] {
-        tensors.insert(format!("features.{i}.weight"), model::RawTensor { shape: vec![c_out, c_in, 3, 3], data: vec![0.01; c_out * c_in * 9] });
-        tensors.insert(format!("features.{i}.bias"), model::RawTensor { shape: vec![c_out], data: vec![0.0; c_out] });
+    for (i, c_in, c_out) in [
+        (0, 3, 64),
+        (2, 64, 64),
+        (5, 64, 128),
+        (7, 128, 128),
+        (10, 128, 256),
+        (12, 256, 256),
+        (14, 256, 256),
+        (16, 256, 256),
+        (19, 256, 512),
+        (21, 512, 512),
+        (23, 512, 512),
+        (25, 512, 512),
+        (28, 512, 512),
+    ] {
+        tensors.insert(
+            format!("features.{i}.weight"),
+            model::RawTensor {
+                shape: vec![c_out, c_in, 3, 3],
+                data: vec![0.01; c_out * c_in * 9],
+            },
+        );
+        tensors.insert(
+            format!("features.{i}.bias"),
+            model::RawTensor {
+                shape: vec![c_out],
+                data: vec![0.0; c_out],
+            },
+        );
     }
     let ckpt = Checkpoint::from_tensors(std::path::Path::new("vgg19.pth"), tensors, None);
     let vgg = Vgg19::load(&ckpt, &device).unwrap();
     assert_eq!(counts(&vgg, &ckpt)["features"].0, 12_944_960);
     let taps = vgg.forward(Tensor::zeros([1, 3, 32, 32], &device));
     let sizes: Vec<[usize; 4]> = taps.iter().map(|t| t.dims()).collect();
-    assert_eq!(sizes, vec![[1, 64, 32, 32], [1, 128, 16, 16], [1, 256, 8, 8], [1, 512, 4, 4], [1, 512, 2, 2]]);
+    assert_eq!(
+        sizes,
+        vec![
+            [1, 64, 32, 32],
+            [1, 128, 16, 16],
+            [1, 256, 8, 8],
+            [1, 512, 4, 4],
+            [1, 512, 2, 2]
+        ]
+    );
 }
 
 #[test]
@@ -80,8 +124,18 @@ fn an_exported_state_dict_loads_back_to_the_same_network() {
     let tensors = state_dict(&slr, &ckpt.used_keys());
     let again = Checkpoint::from_tensors(std::path::Path::new("export"), tensors, None);
     let slr2 = Slr::load(&again, &device).unwrap();
-    assert!(again.unused("").is_empty(), "every exported key is used: {:?}", again.unused(""));
-    let image = tensor_from_vec((0..3 * 16 * 16).map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0).collect(), [1, 3, 16, 16], &device);
+    assert!(
+        again.unused("").is_empty(),
+        "every exported key is used: {:?}",
+        again.unused("")
+    );
+    let image = tensor_from_vec(
+        (0..3 * 16 * 16)
+            .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
+            .collect(),
+        [1, 3, 16, 16],
+        &device,
+    );
     let a = slr.encode(image.clone()).unwrap();
     let b = slr2.encode(image).unwrap();
     assert_eq!(tensor_to_vec(a.features), tensor_to_vec(b.features));
@@ -90,7 +144,10 @@ fn an_exported_state_dict_loads_back_to_the_same_network() {
     let c = Checkpoint::fresh(7, None);
     let _ = Slr::load(&c, &device).unwrap();
     let k = "encoder.gblocks.0.ch_a.2.weight_orig";
-    assert_eq!(c.get(k, &[32, 3, 3, 3]).unwrap(), ckpt.get(k, &[32, 3, 3, 3]).unwrap());
+    assert_eq!(
+        c.get(k, &[32, 3, 3, 3]).unwrap(),
+        ckpt.get(k, &[32, 3, 3, 3]).unwrap()
+    );
 }
 
 #[test]
@@ -98,21 +155,36 @@ fn noise_bn_uses_batch_statistics_and_updates_the_stored_ones_in_training() {
     let device = Device::flex().autodiff();
     let ckpt = Checkpoint::fresh(11, None);
     let bn = NoiseBn::load(&ckpt, "bn", 3, &device).unwrap();
-    let data: Vec<f32> = (0..2 * 3 * 5 * 4).map(|i| ((i * 29 % 23) as f32) * 0.3 + (i / 20) as f32).collect();
+    let data: Vec<f32> = (0..2 * 3 * 5 * 4)
+        .map(|i| ((i * 29 % 23) as f32) * 0.3 + (i / 20) as f32)
+        .collect();
     let x = tensor_from_vec(data.clone(), [2, 3, 5, 4], &device);
     noise::reseed(0, false);
     let y = tensor_to_vec(bn.forward(x.clone()));
     let mut batch_mean = [0f64; 3];
     for c in 0..3 {
-        let vals: Vec<f64> = (0..2).flat_map(|b| (0..20).map(move |p| (b, p))).map(|(b, p)| y[(b * 3 + c) * 20 + p] as f64).collect();
+        let vals: Vec<f64> = (0..2)
+            .flat_map(|b| (0..20).map(move |p| (b, p)))
+            .map(|(b, p)| y[(b * 3 + c) * 20 + p] as f64)
+            .collect();
         let mean = vals.iter().sum::<f64>() / 40.0;
         let var = vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / 40.0;
-        assert!(mean.abs() < 1e-4 && (var - 1.0).abs() < 1e-3, "channel {c}: mean {mean}, var {var}");
-        batch_mean[c] = (0..2).flat_map(|b| (0..20).map(move |p| (b, p))).map(|(b, p)| data[(b * 3 + c) * 20 + p] as f64).sum::<f64>() / 40.0;
+        assert!(
+            mean.abs() < 1e-4 && (var - 1.0).abs() < 1e-3,
+            "channel {c}: mean {mean}, var {var}"
+        );
+        batch_mean[c] = (0..2)
+            .flat_map(|b| (0..20).map(move |p| (b, p)))
+            .map(|(b, p)| data[(b * 3 + c) * 20 + p] as f64)
+            .sum::<f64>()
+            / 40.0;
     }
     let stored = tensor_to_vec(bn.stored_mean.value_sync());
     for c in 0..3 {
-        assert!((stored[c] as f64 - 0.1 * batch_mean[c]).abs() < 1e-4, "momentum 0.1 update");
+        assert!(
+            (stored[c] as f64 - 0.1 * batch_mean[c]).abs() < 1e-4,
+            "momentum 0.1 update"
+        );
     }
     // With noise, gain and bias differ per sample, reproducibly for a seed (two copies: each
     // training forward also advances the noise layers' spectral-norm power iteration).
@@ -148,19 +220,48 @@ fn spectral_norm_power_iteration_converges_to_unit_spectral_norm() {
     let mut v = vec![1.0f64; cols];
     let mut sigma = 0.0;
     for _ in 0..500 {
-        let u: Vec<f64> = (0..rows).map(|r| (0..cols).map(|c| w[r * cols + c] as f64 * v[c]).sum()).collect();
+        let u: Vec<f64> = (0..rows)
+            .map(|r| (0..cols).map(|c| w[r * cols + c] as f64 * v[c]).sum())
+            .collect();
         let nu = u.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let vn: Vec<f64> = (0..cols).map(|c| (0..rows).map(|r| w[r * cols + c] as f64 * u[r] / nu).sum()).collect();
+        let vn: Vec<f64> = (0..cols)
+            .map(|c| (0..rows).map(|r| w[r * cols + c] as f64 * u[r] / nu).sum())
+            .collect();
         sigma = vn.iter().map(|x| x * x).sum::<f64>().sqrt();
         v = vn.iter().map(|x| x / sigma).collect();
     }
-    assert!((sigma - 1.0).abs() < 1e-3, "spectral norm after normalisation: {sigma}");
+    assert!(
+        (sigma - 1.0).abs() < 1e-3,
+        "spectral norm after normalisation: {sigma}"
+    );
 }
 
 fn triplet(device: &Device, w: usize) -> Triplet {
-    let img = |seed: usize| tensor_from_vec((0..2 * 3 * w * w).map(|i| (((i + seed) * 7919 % 997) as f32 / 498.5) - 1.0).collect(), [2, 3, w, w], device);
-    let disp = |s: f32| tensor_from_vec((0..2 * 2 * w * w).map(|i| s * ((i % 7) as f32 - 3.0) / 3.0).collect(), [2, 2, w, w], device);
-    Triplet { start: img(1), end: img(2), disp_fwd: disp(1.3), disp_bwd: disp(-0.7), index: vec![[0, 3, 9], [2, 5, 6]] }
+    let img = |seed: usize| {
+        tensor_from_vec(
+            (0..2 * 3 * w * w)
+                .map(|i| (((i + seed) * 7919 % 997) as f32 / 498.5) - 1.0)
+                .collect(),
+            [2, 3, w, w],
+            device,
+        )
+    };
+    let disp = |s: f32| {
+        tensor_from_vec(
+            (0..2 * 2 * w * w)
+                .map(|i| s * ((i % 7) as f32 - 3.0) / 3.0)
+                .collect(),
+            [2, 2, w, w],
+            device,
+        )
+    };
+    Triplet {
+        start: img(1),
+        end: img(2),
+        disp_fwd: disp(1.3),
+        disp_bwd: disp(-0.7),
+        index: vec![[0, 3, 9], [2, 5, 6]],
+    }
 }
 
 #[test]
@@ -172,22 +273,46 @@ fn training_forwards_backpropagate_into_every_sub_network() {
     let x = triplet(&device, 16);
     let out = slr.forward_train(&x).unwrap();
     assert_eq!(out.image.dims(), [2, 3, 16, 16]);
-    let loss = out.image.clone().abs().mean() + out.composite_alpha0.clone().mean() + out.refined_alpha_logit.clone().mean();
+    let loss = out.image.clone().abs().mean()
+        + out.composite_alpha0.clone().mean()
+        + out.refined_alpha_logit.clone().mean();
     let grads = loss.backward();
     for (name, w) in [
         ("encoder", slr.encoder.gblocks[0].conv_a.weight.val()),
         ("net_bg", slr.net_bg.eblocks[0].conv_a.weight.val()),
-        ("net_alpha_encoder", slr.net_alpha_encoder.gblocks[0].conv_a.weight.val()),
-        ("projector", slr.projector.eblocks[0].conv_a.conv.weight.val()),
-        ("net_alpha_decoder", slr.net_alpha_decoder.eblocks[0].conv_a.conv.weight.val()),
+        (
+            "net_alpha_encoder",
+            slr.net_alpha_encoder.gblocks[0].conv_a.weight.val(),
+        ),
+        (
+            "projector",
+            slr.projector.eblocks[0].conv_a.conv.weight.val(),
+        ),
+        (
+            "net_alpha_decoder",
+            slr.net_alpha_decoder.eblocks[0].conv_a.conv.weight.val(),
+        ),
     ] {
-        let g = tensor_to_vec(w.grad(&grads).unwrap_or_else(|| panic!("{name} has a gradient")));
-        assert!(g.iter().any(|v| *v != 0.0) && g.iter().all(|v| v.is_finite()), "{name}");
+        let g = tensor_to_vec(
+            w.grad(&grads)
+                .unwrap_or_else(|| panic!("{name} has a gradient")),
+        );
+        assert!(
+            g.iter().any(|v| *v != 0.0) && g.iter().all(|v| v.is_finite()),
+            "{name}"
+        );
     }
     let single = SingleLayer::load(&Checkpoint::fresh(18, None), &device).unwrap();
     let img = single.forward_train(&x).unwrap();
     let grads = img.abs().mean().backward();
-    assert!(single.encoder.gblocks[7].conv_b.weight.val().grad(&grads).is_some());
+    assert!(
+        single.encoder.gblocks[7]
+            .conv_b
+            .weight
+            .val()
+            .grad(&grads)
+            .is_some()
+    );
 }
 
 #[test]
@@ -200,7 +325,16 @@ fn discriminator_hinge_and_feature_matching_losses() {
     assert_eq!(fake.len(), 2);
     let dims: Vec<[usize; 4]> = fake[0].iter().map(|t| t.dims()).collect();
     // 64 -> 33 -> 17 -> 9 -> 10 -> 11 (kernel 4, padding 2).
-    assert_eq!(dims, vec![[2, 64, 33, 33], [2, 128, 17, 17], [2, 256, 9, 9], [2, 512, 10, 10], [2, 1, 11, 11]]);
+    assert_eq!(
+        dims,
+        vec![
+            [2, 64, 33, 33],
+            [2, 128, 17, 17],
+            [2, 256, 9, 9],
+            [2, 512, 10, 10],
+            [2, 1, 11, 11]
+        ]
+    );
     assert_eq!(fake[1][0].dims(), [2, 64, 17, 17]);
     let ld = tensor_to_vec(hinge_discriminator_loss(&fake, &real))[0];
     // Logits near 0 at initialisation: each hinge term is close to 1.

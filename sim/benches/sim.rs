@@ -9,7 +9,8 @@ use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use sim::{
-    DepthMap, FluidRegion, Hint, Hints, Mask, MotionField, SimOptions, SurfaceOptions, simulate_2d, simulate_surface,
+    DepthMap, FluidRegion, Hint, Hints, Mask, MotionField, SimOptions, SurfaceOptions, simulate_2d,
+    simulate_surface,
 };
 
 struct Case {
@@ -24,15 +25,35 @@ fn full_frame(size: usize) -> Case {
     let s = size as f32;
     let hints = Hints {
         hints: vec![
-            Hint { x: 0.2 * s, y: 0.3 * s, u: 1.0, v: 0.3 },
-            Hint { x: 0.7 * s, y: 0.6 * s, u: 0.6, v: -0.4 },
-            Hint { x: 0.4 * s, y: 0.9 * s, u: 1.2, v: 0.1 },
+            Hint {
+                x: 0.2 * s,
+                y: 0.3 * s,
+                u: 1.0,
+                v: 0.3,
+            },
+            Hint {
+                x: 0.7 * s,
+                y: 0.6 * s,
+                u: 0.6,
+                v: -0.4,
+            },
+            Hint {
+                x: 0.4 * s,
+                y: 0.9 * s,
+                u: 1.2,
+                v: 0.1,
+            },
         ],
         sigma: None,
     };
     let region = FluidRegion::new(&mask, None).unwrap();
     let depth = DepthMap::ground_plane(&mask, &sim::Camera::for_image(size, size));
-    Case { name: format!("full_{size}x{size}"), region, hints, depth }
+    Case {
+        name: format!("full_{size}x{size}"),
+        region,
+        hints,
+        depth,
+    }
 }
 
 fn example() -> Option<Case> {
@@ -42,7 +63,12 @@ fn example() -> Option<Case> {
     let hints = Hints::load(&dir.join("chenonceau_hints.json")).ok()?;
     let region = FluidRegion::new(&mask, Some(&obstacles)).ok()?;
     let depth = DepthMap::ground_plane(&mask, &sim::Camera::for_image(mask.width(), mask.height()));
-    Some(Case { name: "example_1024x768".into(), region, hints, depth })
+    Some(Case {
+        name: "example_1024x768".into(),
+        region,
+        hints,
+        depth,
+    })
 }
 
 fn cases() -> Vec<Case> {
@@ -56,11 +82,16 @@ fn initial(case: &Case) -> MotionField {
 }
 
 fn bench(c: &mut Criterion) {
-    let opts = SimOptions { steps: 60, ..SimOptions::default() };
+    let opts = SimOptions {
+        steps: 60,
+        ..SimOptions::default()
+    };
     let cases = cases();
     let mut g = c.benchmark_group("sim_dense");
     for case in &cases {
-        g.bench_function(&case.name, |b| b.iter(|| black_box(case.hints.densify(case.region.fluid()))));
+        g.bench_function(&case.name, |b| {
+            b.iter(|| black_box(case.hints.densify(case.region.fluid())))
+        });
     }
     g.finish();
 
@@ -68,9 +99,16 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     for case in &cases {
         let init = initial(case);
-        let so = SurfaceOptions { sim: opts.clone(), stride: None };
+        let so = SurfaceOptions {
+            sim: opts.clone(),
+            stride: None,
+        };
         g.bench_function(&case.name, |b| {
-            b.iter(|| black_box(simulate_surface(&init, &case.region, &case.depth, &so, &mut |_| {}).unwrap()))
+            b.iter(|| {
+                black_box(
+                    simulate_surface(&init, &case.region, &case.depth, &so, &mut |_| {}).unwrap(),
+                )
+            })
         });
     }
     g.finish();
@@ -79,7 +117,9 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     for case in &cases {
         let init = initial(case);
-        g.bench_function(&case.name, |b| b.iter(|| black_box(simulate_2d(&init, &case.region, &opts, &mut |_| {}).unwrap())));
+        g.bench_function(&case.name, |b| {
+            b.iter(|| black_box(simulate_2d(&init, &case.region, &opts, &mut |_| {}).unwrap()))
+        });
     }
     g.finish();
 }

@@ -24,13 +24,22 @@ impl Camera {
     /// The image spans `[-0.5, H - 0.5]`, so `fy = (H / 2) / tan(45 deg) = H / 2`.
     pub fn for_image(width: usize, height: usize) -> Self {
         let fy = height as f64 / 2.0;
-        Self { fx: fy, fy, cx: width as f64 / 2.0 - 0.5, cy: height as f64 / 2.0 - 0.5 }
+        Self {
+            fx: fy,
+            fy,
+            cx: width as f64 / 2.0 - 0.5,
+            cy: height as f64 / 2.0 - 0.5,
+        }
     }
 
     /// The 3D point at pixel `p` and depth `z`.
     #[inline]
     pub fn unproject(&self, p: DVec2, z: f64) -> DVec3 {
-        DVec3::new((p.x - self.cx) / self.fx * z, (p.y - self.cy) / self.fy * z, z)
+        DVec3::new(
+            (p.x - self.cx) / self.fx * z,
+            (p.y - self.cy) / self.fy * z,
+            z,
+        )
     }
 
     /// The pixel of a 3D point (`z > 0`).

@@ -27,15 +27,29 @@ impl DepthMap {
     /// A depth map from row-major values.
     pub fn from_vec(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
         if data.len() != width * height {
-            return Err(Error::invalid("depth", format!("{} values do not fill {width}x{height}", data.len())));
+            return Err(Error::invalid(
+                "depth",
+                format!("{} values do not fill {width}x{height}", data.len()),
+            ));
         }
-        Ok(Self { width, height, data })
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
     }
 
     /// A depth map whose value at `(x, y)` is `f(x, y)`.
     pub fn from_fn(width: usize, height: usize, mut f: impl FnMut(usize, usize) -> f32) -> Self {
-        let data = (0..height).flat_map(|y| (0..width).map(move |x| (x, y))).map(|(x, y)| f(x, y)).collect();
-        Self { width, height, data }
+        let data = (0..height)
+            .flat_map(|y| (0..width).map(move |x| (x, y)))
+            .map(|(x, y)| f(x, y))
+            .collect();
+        Self {
+            width,
+            height,
+            data,
+        }
     }
 
     /// Reads depth from a PNG (8- or 16-bit grey, or colour taken as luma) or a `.npy`
@@ -43,12 +57,21 @@ impl DepthMap {
     ///
     /// Values are not validated here; see [`DepthMap::check_positive`].
     pub fn load(path: &Path, kind: DepthKind) -> Result<Self> {
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
         let (w, h, raw) = if ext == "npy" {
             let arr = crate::npy::read_npy(path)?;
             match arr.shape.as_slice() {
                 [h, w] | [1, h, w] | [1, 1, h, w] => (*w, *h, arr.data),
-                s => return Err(Error::format(path, format!("depth must be [H,W] or [1,1,H,W], got shape {s:?}"))),
+                s => {
+                    return Err(Error::format(
+                        path,
+                        format!("depth must be [H,W] or [1,1,H,W], got shape {s:?}"),
+                    ));
+                }
             }
         } else {
             let img = crate::image_io::open(path)?.to_luma16();
@@ -59,7 +82,11 @@ impl DepthMap {
             DepthKind::Depth => raw,
             DepthKind::Disparity => raw.into_iter().map(|d| 1.0 / d).collect(),
         };
-        Ok(Self { width: w, height: h, data })
+        Ok(Self {
+            width: w,
+            height: h,
+            data,
+        })
     }
 
     /// Width in pixels.
@@ -85,7 +112,11 @@ impl DepthMap {
     /// Checks that the depth is finite and positive at every pixel of `region`; `what` names
     /// the depth in the error.
     pub fn check_positive(&self, region: &Mask, what: &str) -> Result<()> {
-        let bad = self.data.iter().zip(region.as_slice()).position(|(&d, &r)| r && !(d.is_finite() && d > 0.0));
+        let bad = self
+            .data
+            .iter()
+            .zip(region.as_slice())
+            .position(|(&d, &r)| r && !(d.is_finite() && d > 0.0));
         if let Some(i) = bad {
             return Err(Error::invalid(
                 what,
@@ -106,7 +137,10 @@ impl DepthMap {
         if self.width == width && self.height == height {
             return Ok(self.clone());
         }
-        let (a, b) = (self.width as f64 / self.height as f64, width as f64 / height as f64);
+        let (a, b) = (
+            self.width as f64 / self.height as f64,
+            width as f64 / height as f64,
+        );
         if (a / b - 1.0).abs() > 0.02 {
             return Err(Error::SizeMismatch {
                 what: format!("{what} (aspect ratio differs from the image)"),
@@ -116,8 +150,13 @@ impl DepthMap {
                 want_h: height,
             });
         }
-        let data = crate::resample::bilinear_plane(&self.data, self.width, self.height, width, height);
-        Ok(Self { width, height, data })
+        let data =
+            crate::resample::bilinear_plane(&self.data, self.width, self.height, width, height);
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
     }
 
     /// The ground-plane prior used when no depth is given: the fluid is a horizontal plane below a
@@ -126,7 +165,9 @@ impl DepthMap {
     /// the plane), which is a plane in camera space, and the farthest fluid row is 3x as far as
     /// the nearest one: a mild perspective, for photos without a depth map.
     pub fn ground_plane(region: &Mask, camera: &Camera) -> Self {
-        let (top, bottom) = region.row_range().unwrap_or((0, region.height().saturating_sub(1)));
+        let (top, bottom) = region
+            .row_range()
+            .unwrap_or((0, region.height().saturating_sub(1)));
         let horizon = top as f64 - 0.5 * (bottom - top) as f64 - 1.0;
         Self::from_fn(region.width(), region.height(), |_, y| {
             (camera.fy / (y as f64 - horizon).max(1e-3)) as f32

@@ -27,8 +27,16 @@ impl<'a> EulerIntegrator<'a> {
     pub fn new(motion: &'a MotionField) -> Self {
         let (w, h) = (motion.width(), motion.height());
         let px = (0..h).flat_map(|_| (0..w).map(|x| x as f32)).collect();
-        let py = (0..h).flat_map(|y| std::iter::repeat_n(y as f32, w)).collect();
-        Self { motion, px, py, invalid: vec![false; w * h], steps: 0 }
+        let py = (0..h)
+            .flat_map(|y| std::iter::repeat_n(y as f32, w))
+            .collect();
+        Self {
+            motion,
+            px,
+            py,
+            invalid: vec![false; w * h],
+            steps: 0,
+        }
     }
 
     /// Number of steps taken so far (k).
@@ -68,7 +76,11 @@ impl<'a> EulerIntegrator<'a> {
         let out_of_frame = w.max(h) as f32 + 1.0;
         MotionField::from_fn(w, h, |x, y| {
             let i = y * w + x;
-            if self.invalid[i] { [out_of_frame; 2] } else { [self.px[i] - x as f32, self.py[i] - y as f32] }
+            if self.invalid[i] {
+                [out_of_frame; 2]
+            } else {
+                [self.px[i] - x as f32, self.py[i] - y as f32]
+            }
         })
     }
 }
@@ -84,7 +96,10 @@ pub fn euler_displacement(motion: &MotionField, k: usize) -> MotionField {
 
 /// The displacements `Euler(M, k)` for `k = 0..=n`, computed in one incremental pass and yielded
 /// one at a time (memory does not grow with `n`).
-pub fn euler_displacements(motion: &MotionField, n: usize) -> impl Iterator<Item = MotionField> + '_ {
+pub fn euler_displacements(
+    motion: &MotionField,
+    n: usize,
+) -> impl Iterator<Item = MotionField> + '_ {
     let mut e = EulerIntegrator::new(motion);
     (0..=n).map(move |k| {
         if k > 0 {
@@ -119,7 +134,13 @@ impl<'a> EulerTable<'a> {
                 checkpoints.push(e.clone());
             }
         }
-        Self { checkpoints, segment: usize::MAX, cache: Vec::new(), stride, n }
+        Self {
+            checkpoints,
+            segment: usize::MAX,
+            cache: Vec::new(),
+            stride,
+            n,
+        }
     }
 
     /// `Euler(motion, k)`; `k` must be at most `n`.
@@ -165,14 +186,27 @@ mod tests {
     #[test]
     fn rounding_is_half_to_even() {
         // Left half moves by 0.5; at x = 0.5 the lookup rounds to 0 (even), at 1.5 to 2.
-        let m = MotionField::from_fn(6, 1, |x, _| if x == 0 { [0.5, 0.0] } else if x == 2 { [2.0, 0.0] } else { [0.0, 0.0] });
+        let m = MotionField::from_fn(6, 1, |x, _| {
+            if x == 0 {
+                [0.5, 0.0]
+            } else if x == 2 {
+                [2.0, 0.0]
+            } else {
+                [0.0, 0.0]
+            }
+        });
         // Pixel 0: 0 -> 0.5 -> round(0.5) = 0 -> 1.0 -> round(1.0) = 1 -> stays.
         assert_eq!(euler_displacement(&m, 2).get(0, 0), [1.0, 0.0]);
     }
 
     #[test]
     fn incremental_equals_from_scratch() {
-        let m = MotionField::from_fn(16, 12, |x, y| [((x * 7 + y * 3) % 5) as f32 * 0.4 - 0.8, ((x + 2 * y) % 3) as f32 * 0.3 - 0.3]);
+        let m = MotionField::from_fn(16, 12, |x, y| {
+            [
+                ((x * 7 + y * 3) % 5) as f32 * 0.4 - 0.8,
+                ((x + 2 * y) % 3) as f32 * 0.3 - 0.3,
+            ]
+        });
         for (k, d) in euler_displacements(&m, 9).enumerate() {
             assert_eq!(d, euler_displacement(&m, k), "k = {k}");
         }
@@ -180,7 +214,12 @@ mod tests {
 
     #[test]
     fn table_matches_direct_integration_in_any_order() {
-        let m = MotionField::from_fn(23, 17, |x, y| [0.7 * (y as f32 * 0.3).sin(), 0.4 * (x as f32 * 0.2).cos() - 0.1]);
+        let m = MotionField::from_fn(23, 17, |x, y| {
+            [
+                0.7 * (y as f32 * 0.3).sin(),
+                0.4 * (x as f32 * 0.2).cos() - 0.1,
+            ]
+        });
         let n = 30;
         let mut table = EulerTable::new(&m, n);
         for k in (0..=n).rev().chain([3, 29, 0, 17]) {

@@ -16,7 +16,11 @@ pub struct MotionField {
 impl MotionField {
     /// A field of zeros.
     pub fn zeros(width: usize, height: usize) -> Self {
-        Self { width, height, data: vec![0.0; 2 * width * height] }
+        Self {
+            width,
+            height,
+            data: vec![0.0; 2 * width * height],
+        }
     }
 
     /// A field from planar data `[u..., v...]` of length `2 * width * height`.
@@ -27,11 +31,19 @@ impl MotionField {
                 format!("{} values do not fill 2x{height}x{width}", data.len()),
             ));
         }
-        Ok(Self { width, height, data })
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
     }
 
     /// A field whose value at every pixel is `f(x, y)`.
-    pub fn from_fn(width: usize, height: usize, mut f: impl FnMut(usize, usize) -> [f32; 2]) -> Self {
+    pub fn from_fn(
+        width: usize,
+        height: usize,
+        mut f: impl FnMut(usize, usize) -> [f32; 2],
+    ) -> Self {
         let mut out = Self::zeros(width, height);
         for y in 0..height {
             for x in 0..width {
@@ -132,7 +144,11 @@ impl MotionField {
 
     /// Speed `sqrt(u^2 + v^2)` at every pixel (row-major `[H, W]`), pixels per frame.
     pub fn speed(&self) -> Vec<f32> {
-        self.u().iter().zip(self.v()).map(|(u, v)| (u * u + v * v).sqrt()).collect()
+        self.u()
+            .iter()
+            .zip(self.v())
+            .map(|(u, v)| (u * u + v * v).sqrt())
+            .collect()
     }
 
     /// Largest speed, pixels per frame.
@@ -143,10 +159,21 @@ impl MotionField {
     /// Mean speed over the pixels of `mask` (over all pixels when `None`), pixels per frame.
     pub fn mean_speed(&self, mask: Option<&Mask>) -> f32 {
         let speed = self.speed();
-        let (sum, count) = speed.iter().enumerate().fold((0.0f64, 0usize), |(s, c), (i, &v)| {
-            if mask.is_none_or(|m| m.as_slice()[i]) { (s + v as f64, c + 1) } else { (s, c) }
-        });
-        if count == 0 { 0.0 } else { (sum / count as f64) as f32 }
+        let (sum, count) = speed
+            .iter()
+            .enumerate()
+            .fold((0.0f64, 0usize), |(s, c), (i, &v)| {
+                if mask.is_none_or(|m| m.as_slice()[i]) {
+                    (s + v as f64, c + 1)
+                } else {
+                    (s, c)
+                }
+            });
+        if count == 0 {
+            0.0
+        } else {
+            (sum / count as f64) as f32
+        }
     }
 
     /// Sets the motion to zero wherever `keep` is false.
@@ -171,7 +198,10 @@ impl MotionField {
     /// PyTorch's default `interpolate`) and scales u and v by the per-axis size ratios, so the
     /// result is in pixels per frame at the new resolution.
     pub fn resize_nearest(&self, width: usize, height: usize) -> Self {
-        let (sx, sy) = (width as f32 / self.width as f32, height as f32 / self.height as f32);
+        let (sx, sy) = (
+            width as f32 / self.width as f32,
+            height as f32 / self.height as f32,
+        );
         let mut out = MotionField::from_fn(width, height, |x, y| {
             let xs = (x * self.width / width).min(self.width - 1);
             let ys = (y * self.height / height).min(self.height - 1);
@@ -184,12 +214,19 @@ impl MotionField {
     /// Resizes to `width x height` with bilinear interpolation (pixel centres aligned, i.e.
     /// `align_corners = false`) and scales u and v by the per-axis size ratios.
     pub fn resize_bilinear(&self, width: usize, height: usize) -> Self {
-        let (sx, sy) = (width as f32 / self.width as f32, height as f32 / self.height as f32);
+        let (sx, sy) = (
+            width as f32 / self.width as f32,
+            height as f32 / self.height as f32,
+        );
         let u = crate::resample::bilinear_plane(self.u(), self.width, self.height, width, height);
         let v = crate::resample::bilinear_plane(self.v(), self.width, self.height, width, height);
         let mut data = u;
         data.extend(v);
-        let mut out = MotionField { width, height, data };
+        let mut out = MotionField {
+            width,
+            height,
+            data,
+        };
         out.scale(sx, sy);
         out
     }

@@ -18,7 +18,10 @@ pub fn read_flow(path: &Path) -> Result<MotionField> {
     match extension(path).as_str() {
         "flo" => read_flo(path),
         "npy" => read_flow_npy(path),
-        other => Err(Error::format(path, format!("unknown flow format '.{other}' (expected .flo or .npy)"))),
+        other => Err(Error::format(
+            path,
+            format!("unknown flow format '.{other}' (expected .flo or .npy)"),
+        )),
     }
 }
 
@@ -27,12 +30,18 @@ pub fn write_flow(path: &Path, flow: &MotionField) -> Result<()> {
     match extension(path).as_str() {
         "flo" => write_flo(path, flow),
         "npy" => write_npy(path, &[1, 2, flow.height(), flow.width()], flow.as_planar()),
-        other => Err(Error::format(path, format!("unknown flow format '.{other}' (expected .flo or .npy)"))),
+        other => Err(Error::format(
+            path,
+            format!("unknown flow format '.{other}' (expected .flo or .npy)"),
+        )),
     }
 }
 
 fn extension(path: &Path) -> String {
-    path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
 }
 
 /// Reads a Middlebury `.flo` file.
@@ -44,11 +53,16 @@ pub fn read_flo(path: &Path) -> Result<MotionField> {
 /// Parses the bytes of a `.flo` file.
 pub fn parse_flo(bytes: &[u8]) -> std::result::Result<MotionField, String> {
     if bytes.len() < 12 {
-        return Err(format!("not a .flo file: {} bytes, shorter than the 12-byte header", bytes.len()));
+        return Err(format!(
+            "not a .flo file: {} bytes, shorter than the 12-byte header",
+            bytes.len()
+        ));
     }
     let word = |i: usize| [bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]];
     if f32::from_le_bytes(word(0)) != FLO_MAGIC {
-        return Err("not a .flo file (bad magic, expected 'PIEH' = 202021.25 little-endian)".into());
+        return Err(
+            "not a .flo file (bad magic, expected 'PIEH' = 202021.25 little-endian)".into(),
+        );
     }
     let (w, h) = (i32::from_le_bytes(word(4)), i32::from_le_bytes(word(8)));
     if w <= 0 || h <= 0 {
@@ -56,14 +70,23 @@ pub fn parse_flo(bytes: &[u8]) -> std::result::Result<MotionField, String> {
     }
     let (w, h) = (w as usize, h as usize);
     if w > MAX_SIDE || h > MAX_SIDE {
-        return Err(format!("implausible size {w}x{h} in header (largest side allowed: {MAX_SIDE})"));
+        return Err(format!(
+            "implausible size {w}x{h} in header (largest side allowed: {MAX_SIDE})"
+        ));
     }
     let need = 12 + 8 * w * h;
     if bytes.len() < need {
-        return Err(format!("truncated: {} bytes of flow data for {w}x{h} (need {})", bytes.len() - 12, need - 12));
+        return Err(format!(
+            "truncated: {} bytes of flow data for {w}x{h} (need {})",
+            bytes.len() - 12,
+            need - 12
+        ));
     }
     if bytes.len() > need {
-        return Err(format!("{} bytes of trailing data after the {w}x{h} flow", bytes.len() - need));
+        return Err(format!(
+            "{} bytes of trailing data after the {w}x{h} flow",
+            bytes.len() - need
+        ));
     }
     let mut flow = MotionField::zeros(w, h);
     let n = w * h;
@@ -92,9 +115,19 @@ pub fn write_flo(path: &Path, flow: &MotionField) -> Result<()> {
 /// Reads a flow stored as `.npy`: `[2, H, W]`, `[1, 2, H, W]` or `[H, W, 2]`.
 pub fn read_flow_npy(path: &Path) -> Result<MotionField> {
     let arr = read_npy(path)?;
-    let bad = || Error::format(path, format!("shape {:?} is not a flow ([2,H,W], [1,2,H,W] or [H,W,2])", arr.shape));
+    let bad = || {
+        Error::format(
+            path,
+            format!(
+                "shape {:?} is not a flow ([2,H,W], [1,2,H,W] or [H,W,2])",
+                arr.shape
+            ),
+        )
+    };
     match arr.shape.as_slice() {
-        [2, h, w] | [1, 2, h, w] => MotionField::from_planar(*w, *h, arr.data.clone()).map_err(|_| bad()),
+        [2, h, w] | [1, 2, h, w] => {
+            MotionField::from_planar(*w, *h, arr.data.clone()).map_err(|_| bad())
+        }
         [h, w, 2] => {
             let (h, w) = (*h, *w);
             let mut flow = MotionField::zeros(w, h);
@@ -115,7 +148,9 @@ mod tests {
     use super::*;
 
     fn sample() -> MotionField {
-        MotionField::from_fn(7, 5, |x, y| [x as f32 * 0.25 - 1.0, y as f32 * -0.5 + 0.125])
+        MotionField::from_fn(7, 5, |x, y| {
+            [x as f32 * 0.25 - 1.0, y as f32 * -0.5 + 0.125]
+        })
     }
 
     #[test]
@@ -157,7 +192,9 @@ mod tests {
 
     #[test]
     fn unknown_extension_is_an_error() {
-        let err = write_flow(Path::new("x.txt"), &sample()).unwrap_err().to_string();
+        let err = write_flow(Path::new("x.txt"), &sample())
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("x.txt") && err.contains(".txt"), "{err}");
     }
 }

@@ -12,8 +12,8 @@
 //! Time step: one frame; velocities in pixels per frame.
 
 use rand::{Rng, SeedableRng};
-use rayon::prelude::*;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use crate::{Error, FluidRegion, MotionField, Result, SimOptions, SpdSolver};
 
@@ -60,7 +60,11 @@ pub struct Grid2d {
 impl Grid2d {
     /// Builds the grid for `region` with face velocities from the cell-centred `initial` motion
     /// and factorises the pressure matrix.
-    pub fn new(initial: &MotionField, region: &FluidRegion, incompressibility: f32) -> Result<Self> {
+    pub fn new(
+        initial: &MotionField,
+        region: &FluidRegion,
+        incompressibility: f32,
+    ) -> Result<Self> {
         let (w, h) = (region.width(), region.height());
         initial.check_size(w, h, "initial motion")?;
         let cells: Vec<Cell> = (0..w * h)
@@ -75,7 +79,11 @@ impl Grid2d {
             })
             .collect();
         let cell = |i: i64, j: i64| -> Cell {
-            if i < 0 || j < 0 || i >= w as i64 || j >= h as i64 { Cell::Air } else { cells[j as usize * w + i as usize] }
+            if i < 0 || j < 0 || i >= w as i64 || j >= h as i64 {
+                Cell::Air
+            } else {
+                cells[j as usize * w + i as usize]
+            }
         };
         let classify = |a: Cell, b: Cell| match (a, b) {
             (Cell::Solid, _) | (_, Cell::Solid) => Face::Solid,
@@ -123,7 +131,18 @@ impl Grid2d {
             }
         }
         let (unknown, solver) = Self::factorise(w, h, &cells)?;
-        Ok(Self { w, h, cells, u, v, u_faces, v_faces, unknown, solver, kappa: incompressibility as f64 })
+        Ok(Self {
+            w,
+            h,
+            cells,
+            u,
+            v,
+            u_faces,
+            v_faces,
+            unknown,
+            solver,
+            kappa: incompressibility as f64,
+        })
     }
 
     /// Assembles and factorises `A p = -div u` over the fluid cells. A fluid component with no
@@ -196,7 +215,9 @@ impl Grid2d {
         }
         for (row, d) in diag.into_iter().enumerate() {
             if d == 0.0 {
-                return Err(Error::Solver(format!("fluid cell {row} has no free neighbour")));
+                return Err(Error::Solver(format!(
+                    "fluid cell {row} has no free neighbour"
+                )));
             }
             lower.push((row, row, d));
         }
@@ -221,7 +242,8 @@ impl Grid2d {
         for j in 0..h {
             for i in 0..w {
                 if self.cells[j * w + i] == Cell::Fluid {
-                    div[j * w + i] = self.u[j * (w + 1) + i + 1] - self.u[j * (w + 1) + i] + self.v[(j + 1) * w + i]
+                    div[j * w + i] = self.u[j * (w + 1) + i + 1] - self.u[j * (w + 1) + i]
+                        + self.v[(j + 1) * w + i]
                         - self.v[j * w + i];
                 }
             }
@@ -232,7 +254,12 @@ impl Grid2d {
     /// Largest |normal velocity| over the faces that touch a solid, pixels per frame.
     pub fn max_solid_normal_velocity(&self) -> f64 {
         let on = |faces: &[Face], vals: &[f64]| {
-            faces.iter().zip(vals).filter(|(f, _)| **f == Face::Solid).map(|(_, v)| v.abs()).fold(0.0, f64::max)
+            faces
+                .iter()
+                .zip(vals)
+                .filter(|(f, _)| **f == Face::Solid)
+                .map(|(_, v)| v.abs())
+                .fold(0.0, f64::max)
         };
         on(&self.u_faces, &self.u).max(on(&self.v_faces, &self.v))
     }
@@ -261,7 +288,8 @@ impl Grid2d {
                 let f = j * (w + 1) + i;
                 match self.u_faces[f] {
                     Face::Active => {
-                        self.u[f] -= self.kappa * (pressure(i as i64, j as i64) - pressure(i as i64 - 1, j as i64))
+                        self.u[f] -= self.kappa
+                            * (pressure(i as i64, j as i64) - pressure(i as i64 - 1, j as i64))
                     }
                     Face::Solid => self.u[f] = 0.0,
                     Face::Inactive => {}
@@ -273,7 +301,8 @@ impl Grid2d {
                 let f = j * w + i;
                 match self.v_faces[f] {
                     Face::Active => {
-                        self.v[f] -= self.kappa * (pressure(i as i64, j as i64) - pressure(i as i64, j as i64 - 1))
+                        self.v[f] -= self.kappa
+                            * (pressure(i as i64, j as i64) - pressure(i as i64, j as i64 - 1))
                     }
                     Face::Solid => self.v[f] = 0.0,
                     Face::Inactive => {}
@@ -325,11 +354,15 @@ impl Grid2d {
         let (w, h) = (self.w, self.h);
         let (nu, nv) = (self.u.len(), self.v.len());
         // One accumulator per thread, then a merge.
-        let chunk = particles.len().div_ceil(rayon::current_num_threads()).max(1);
+        let chunk = particles
+            .len()
+            .div_ceil(rayon::current_num_threads())
+            .max(1);
         let acc = particles
             .par_chunks(chunk)
             .map(|ps| {
-                let (mut su, mut wu, mut sv, mut wv) = (vec![0.0; nu], vec![0.0; nu], vec![0.0; nv], vec![0.0; nv]);
+                let (mut su, mut wu, mut sv, mut wv) =
+                    (vec![0.0; nu], vec![0.0; nu], vec![0.0; nv], vec![0.0; nv]);
                 for p in ps {
                     splat(&mut su, &mut wu, w + 1, h, p.x + 0.5, p.y, p.u);
                     splat(&mut sv, &mut wv, w, h + 1, p.x, p.y + 0.5, p.v);
@@ -377,7 +410,12 @@ fn splat(sum: &mut [f64], wsum: &mut [f64], nx: usize, ny: usize, gx: f64, gy: f
     }
     let (i0, j0) = (gx as usize, gy as usize);
     let (tx, ty) = (gx - i0 as f64, gy - j0 as f64);
-    for (di, dj, wt) in [(0, 0, (1.0 - tx) * (1.0 - ty)), (1, 0, tx * (1.0 - ty)), (0, 1, (1.0 - tx) * ty), (1, 1, tx * ty)] {
+    for (di, dj, wt) in [
+        (0, 0, (1.0 - tx) * (1.0 - ty)),
+        (1, 0, tx * (1.0 - ty)),
+        (0, 1, (1.0 - tx) * ty),
+        (1, 1, tx * ty),
+    ] {
         let (i, j) = (i0 + di, j0 + dj);
         if i < nx && j < ny && wt > 0.0 {
             sum[j * nx + i] += wt * val;
@@ -424,10 +462,17 @@ impl Grid2dSim {
                 let (i, j) = (c % w, c / w);
                 let air = |di: i64, dj: i64| {
                     let (x, y) = (i as i64 + di, j as i64 + dj);
-                    x < 0 || y < 0 || x >= w as i64 || y >= h as i64 || grid.cells[y as usize * w + x as usize] == Cell::Air
+                    x < 0
+                        || y < 0
+                        || x >= w as i64
+                        || y >= h as i64
+                        || grid.cells[y as usize * w + x as usize] == Cell::Air
                 };
                 let [u0, v0] = initial.get(i, j);
-                (air(-1, 0) && u0 > 0.0) || (air(1, 0) && u0 < 0.0) || (air(0, -1) && v0 > 0.0) || (air(0, 1) && v0 < 0.0)
+                (air(-1, 0) && u0 > 0.0)
+                    || (air(1, 0) && u0 < 0.0)
+                    || (air(0, -1) && v0 > 0.0)
+                    || (air(0, 1) && v0 < 0.0)
             })
             .collect();
         let mut particles = Vec::new();
@@ -436,7 +481,14 @@ impl Grid2dSim {
                 seed_cell(&mut particles, &grid, c, PER_CELL, None, &mut rng);
             }
         }
-        Ok(Self { grid, initial: initial.clone(), inflow, particles, rng, flip: opts.flip as f64 })
+        Ok(Self {
+            grid,
+            initial: initial.clone(),
+            inflow,
+            particles,
+            rng,
+            flip: opts.flip as f64,
+        })
     }
 
     /// The grid.
@@ -454,7 +506,11 @@ impl Grid2dSim {
     pub fn step(&mut self) {
         let (w, h) = (self.grid.w, self.grid.h);
         let grid = &self.grid;
-        let max_speed = self.particles.iter().map(|p| p.u.hypot(p.v)).fold(0.0, f64::max);
+        let max_speed = self
+            .particles
+            .iter()
+            .map(|p| p.u.hypot(p.v))
+            .fold(0.0, f64::max);
         let substeps = max_speed.ceil().max(1.0) as usize;
         let dt = 1.0 / substeps as f64;
         // Advect with RK2 (midpoint) through the grid velocity, in substeps of at most a cell.
@@ -462,8 +518,14 @@ impl Grid2dSim {
         self.particles.par_iter_mut().for_each(|p| {
             let (mut x, mut y) = (p.x, p.y);
             for _ in 0..substeps {
-                let (mx, my) = (x + 0.5 * dt * grid.sample_u(x, y), y + 0.5 * dt * grid.sample_v(x, y));
-                let (nx, ny) = (x + dt * grid.sample_u(mx, my), y + dt * grid.sample_v(mx, my));
+                let (mx, my) = (
+                    x + 0.5 * dt * grid.sample_u(x, y),
+                    y + 0.5 * dt * grid.sample_v(x, y),
+                );
+                let (nx, ny) = (
+                    x + dt * grid.sample_u(mx, my),
+                    y + dt * grid.sample_v(mx, my),
+                );
                 match grid.cell_at(nx, ny) {
                     Cell::Fluid => (x, y) = (nx, ny),
                     Cell::Solid => {}
@@ -485,7 +547,14 @@ impl Grid2dSim {
             let missing = PER_CELL.saturating_sub(counts[c] as usize);
             if missing > 0 {
                 let [u0, v0] = self.initial.get(c % w, c / w);
-                seed_cell(&mut self.particles, &self.grid, c, missing, Some([u0 as f64, v0 as f64]), &mut self.rng);
+                seed_cell(
+                    &mut self.particles,
+                    &self.grid,
+                    c,
+                    missing,
+                    Some([u0 as f64, v0 as f64]),
+                    &mut self.rng,
+                );
             }
         }
         // P2G, projection, G2P (PIC/FLIP).
@@ -521,7 +590,14 @@ pub fn simulate_2d(
 }
 
 /// Adds `count` jittered particles to cell `c`, with velocity `vel` or the grid's.
-fn seed_cell(p: &mut Vec<Particle>, grid: &Grid2d, c: usize, count: usize, vel: Option<[f64; 2]>, rng: &mut ChaCha8Rng) {
+fn seed_cell(
+    p: &mut Vec<Particle>,
+    grid: &Grid2d,
+    c: usize,
+    count: usize,
+    vel: Option<[f64; 2]>,
+    rng: &mut ChaCha8Rng,
+) {
     let (i, j) = ((c % grid.w) as f64, (c / grid.w) as f64);
     let n = PARTICLES_PER_AXIS;
     for k in 0..count {

@@ -44,7 +44,8 @@ impl Hints {
     /// Reads a hints JSON file.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        serde_json::from_str(&text).map_err(|e| Error::format(path, format!("not a hints file: {e}")))
+        serde_json::from_str(&text)
+            .map_err(|e| Error::format(path, format!("not a hints file: {e}")))
     }
 
     /// Writes the hints as pretty JSON.
@@ -61,20 +62,32 @@ impl Hints {
         }
         for (k, h) in self.hints.iter().enumerate() {
             if ![h.x, h.y, h.u, h.v].iter().all(|v| v.is_finite()) {
-                return Err(Error::invalid(what, format!("hint {k} has a non-finite value")));
+                return Err(Error::invalid(
+                    what,
+                    format!("hint {k} has a non-finite value"),
+                ));
             }
-            let inside = h.x >= -0.5 && h.y >= -0.5 && h.x <= width as f32 - 0.5 && h.y <= height as f32 - 0.5;
+            let inside = h.x >= -0.5
+                && h.y >= -0.5
+                && h.x <= width as f32 - 0.5
+                && h.y <= height as f32 - 0.5;
             if !inside {
                 return Err(Error::invalid(
                     what,
-                    format!("hint {k} at ({}, {}) lies outside the {width}x{height} image", h.x, h.y),
+                    format!(
+                        "hint {k} at ({}, {}) lies outside the {width}x{height} image",
+                        h.x, h.y
+                    ),
                 ));
             }
         }
         if let Some(s) = self.sigma
             && !(s.is_finite() && s > 0.0)
         {
-            return Err(Error::invalid(what, format!("sigma must be positive, got {s}")));
+            return Err(Error::invalid(
+                what,
+                format!("sigma must be positive, got {s}"),
+            ));
         }
         Ok(())
     }
@@ -93,9 +106,17 @@ impl Hints {
         let hints = self
             .hints
             .iter()
-            .map(|h| Hint { x: (h.x + 0.5) * sx - 0.5, y: (h.y + 0.5) * sy - 0.5, u: h.u * sx, v: h.v * sy })
+            .map(|h| Hint {
+                x: (h.x + 0.5) * sx - 0.5,
+                y: (h.y + 0.5) * sy - 0.5,
+                u: h.u * sx,
+                v: h.v * sy,
+            })
             .collect();
-        Hints { hints, sigma: Some(self.sigma_for(from.1) * sy) }
+        Hints {
+            hints,
+            sigma: Some(self.sigma_for(from.1) * sy),
+        }
     }
 
     /// The dense motion inside `mask` (zero outside), pixels per frame. See the module doc.
@@ -149,11 +170,23 @@ mod tests {
     #[test]
     fn one_hint_gives_a_uniform_field_in_the_mask() {
         let mask = Mask::from_fn(40, 30, |x, y| x > 5 && y > 10 && x < 35);
-        let hints = Hints { hints: vec![Hint { x: 20.0, y: 20.0, u: 1.5, v: -0.25 }], sigma: None };
+        let hints = Hints {
+            hints: vec![Hint {
+                x: 20.0,
+                y: 20.0,
+                u: 1.5,
+                v: -0.25,
+            }],
+            sigma: None,
+        };
         let m = hints.densify(&mask);
         for y in 0..30 {
             for x in 0..40 {
-                let want = if mask.get(x, y) { [1.5, -0.25] } else { [0.0, 0.0] };
+                let want = if mask.get(x, y) {
+                    [1.5, -0.25]
+                } else {
+                    [0.0, 0.0]
+                };
                 assert_eq!(m.get(x, y), want, "pixel ({x}, {y})");
             }
         }
@@ -163,7 +196,20 @@ mod tests {
     fn two_hints_blend_with_gaussian_weights() {
         let mask = Mask::filled(101, 50, true);
         let hints = Hints {
-            hints: vec![Hint { x: 0.0, y: 0.0, u: 1.0, v: 0.0 }, Hint { x: 100.0, y: 0.0, u: -1.0, v: 2.0 }],
+            hints: vec![
+                Hint {
+                    x: 0.0,
+                    y: 0.0,
+                    u: 1.0,
+                    v: 0.0,
+                },
+                Hint {
+                    x: 100.0,
+                    y: 0.0,
+                    u: -1.0,
+                    v: 2.0,
+                },
+            ],
             sigma: Some(30.0),
         };
         let m = hints.densify(&mask);
@@ -179,29 +225,95 @@ mod tests {
     #[test]
     fn far_away_pixels_do_not_underflow() {
         let mask = Mask::filled(2000, 3, true);
-        let hints = Hints { hints: vec![Hint { x: 0.0, y: 1.0, u: 2.0, v: 0.0 }], sigma: Some(1.0) };
+        let hints = Hints {
+            hints: vec![Hint {
+                x: 0.0,
+                y: 1.0,
+                u: 2.0,
+                v: 0.0,
+            }],
+            sigma: Some(1.0),
+        };
         assert_eq!(hints.densify(&mask).get(1999, 1), [2.0, 0.0]);
     }
 
     #[test]
     fn validation_names_the_problem() {
-        let ok = Hints { hints: vec![Hint { x: 3.0, y: 4.0, u: 1.0, v: 0.0 }], sigma: None };
+        let ok = Hints {
+            hints: vec![Hint {
+                x: 3.0,
+                y: 4.0,
+                u: 1.0,
+                v: 0.0,
+            }],
+            sigma: None,
+        };
         assert!(ok.validate(10, 10, "h.json").is_ok());
-        let outside = Hints { hints: vec![Hint { x: 30.0, y: 4.0, u: 1.0, v: 0.0 }], sigma: None };
-        assert!(outside.validate(10, 10, "h.json").unwrap_err().to_string().contains("outside"));
-        let empty = Hints { hints: vec![], sigma: None };
-        assert!(empty.validate(10, 10, "h.json").unwrap_err().to_string().contains("no hints"));
-        let nan = Hints { hints: vec![Hint { x: 3.0, y: 4.0, u: f32::NAN, v: 0.0 }], sigma: None };
+        let outside = Hints {
+            hints: vec![Hint {
+                x: 30.0,
+                y: 4.0,
+                u: 1.0,
+                v: 0.0,
+            }],
+            sigma: None,
+        };
+        assert!(
+            outside
+                .validate(10, 10, "h.json")
+                .unwrap_err()
+                .to_string()
+                .contains("outside")
+        );
+        let empty = Hints {
+            hints: vec![],
+            sigma: None,
+        };
+        assert!(
+            empty
+                .validate(10, 10, "h.json")
+                .unwrap_err()
+                .to_string()
+                .contains("no hints")
+        );
+        let nan = Hints {
+            hints: vec![Hint {
+                x: 3.0,
+                y: 4.0,
+                u: f32::NAN,
+                v: 0.0,
+            }],
+            sigma: None,
+        };
         assert!(nan.validate(10, 10, "h.json").is_err());
-        let sig = Hints { hints: ok.hints.clone(), sigma: Some(-1.0) };
+        let sig = Hints {
+            hints: ok.hints.clone(),
+            sigma: Some(-1.0),
+        };
         assert!(sig.validate(10, 10, "h.json").is_err());
     }
 
     #[test]
     fn rescaling_scales_positions_velocities_and_sigma() {
-        let h = Hints { hints: vec![Hint { x: 99.5, y: 49.5, u: 2.0, v: 1.0 }], sigma: None };
+        let h = Hints {
+            hints: vec![Hint {
+                x: 99.5,
+                y: 49.5,
+                u: 2.0,
+                v: 1.0,
+            }],
+            sigma: None,
+        };
         let r = h.rescaled((200, 100), (100, 200));
-        assert_eq!(r.hints[0], Hint { x: 49.5, y: 99.5, u: 1.0, v: 2.0 });
+        assert_eq!(
+            r.hints[0],
+            Hint {
+                x: 49.5,
+                y: 99.5,
+                u: 1.0,
+                v: 2.0
+            }
+        );
         assert_eq!(r.sigma, Some(40.0));
     }
 }

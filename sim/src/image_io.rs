@@ -12,7 +12,10 @@ pub fn open(path: &Path) -> Result<image::DynamicImage> {
     if bytes.starts_with(&[0xFF, 0xD8]) {
         let tail = &bytes[bytes.len().saturating_sub(64)..];
         if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
-            return Err(Error::format(path, "truncated JPEG (no end-of-image marker)"));
+            return Err(Error::format(
+                path,
+                "truncated JPEG (no end-of-image marker)",
+            ));
         }
     }
     let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
@@ -21,7 +24,10 @@ pub fn open(path: &Path) -> Result<image::DynamicImage> {
     if reader.format().is_none() {
         return Err(Error::format(path, "not a PNG or JPEG image"));
     }
-    reader.decode().map_err(|source| Error::Image { path: path.to_path_buf(), source })
+    reader.decode().map_err(|source| Error::Image {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Opens an RGB image and returns it with its size.

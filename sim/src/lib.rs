@@ -40,7 +40,9 @@ pub use grid2d::{Grid2d, Grid2dSim, simulate_2d};
 pub use hints::{Hint, Hints};
 pub use mask::Mask;
 pub use options::SimOptions;
-pub use pipeline::{MotionInputs, MotionOutput, MotionPaths, MotionRequest, MotionSource, Simulation, build_motion};
+pub use pipeline::{
+    MotionInputs, MotionOutput, MotionPaths, MotionRequest, MotionSource, Simulation, build_motion,
+};
 pub use region::FluidRegion;
 pub use solver::SpdSolver;
 pub use surface::{SurfaceOptions, simulate_surface};
@@ -49,8 +51,14 @@ pub use viz::{VizOptions, render_flow, save_flow_png};
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, then a rename, so a
 /// reader never sees a half-written file.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     std::fs::write(&tmp, bytes).map_err(|e| Error::io(path, e))?;
     std::fs::rename(&tmp, path).map_err(|e| {

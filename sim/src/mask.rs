@@ -15,7 +15,11 @@ pub struct Mask {
 impl Mask {
     /// A mask with every pixel set to `value`.
     pub fn filled(width: usize, height: usize, value: bool) -> Self {
-        Self { width, height, data: vec![value; width * height] }
+        Self {
+            width,
+            height,
+            data: vec![value; width * height],
+        }
     }
 
     /// A mask whose pixel `(x, y)` is `f(x, y)`.
@@ -26,7 +30,11 @@ impl Mask {
                 data.push(f(x, y));
             }
         }
-        Self { width, height, data }
+        Self {
+            width,
+            height,
+            data,
+        }
     }
 
     /// Reads a mask image (PNG or JPEG, any colour type): a pixel is set where its luma is at
@@ -34,16 +42,30 @@ impl Mask {
     pub fn load(path: &Path) -> Result<Self> {
         let img = crate::image_io::open(path)?.to_luma_alpha8();
         let (w, h) = (img.width() as usize, img.height() as usize);
-        let data = img.pixels().map(|p| p.0[0] >= 128 && p.0[1] >= 128).collect();
-        Ok(Self { width: w, height: h, data })
+        let data = img
+            .pixels()
+            .map(|p| p.0[0] >= 128 && p.0[1] >= 128)
+            .collect();
+        Ok(Self {
+            width: w,
+            height: h,
+            data,
+        })
     }
 
     /// Writes the mask as an 8-bit PNG (255 = set, 0 = not set).
     pub fn save_png(&self, path: &Path) -> Result<()> {
-        let bytes = self.data.iter().map(|&b| if b { 255u8 } else { 0 }).collect();
+        let bytes = self
+            .data
+            .iter()
+            .map(|&b| if b { 255u8 } else { 0 })
+            .collect();
         let img = image::GrayImage::from_raw(self.width as u32, self.height as u32, bytes)
             .expect("buffer length equals width * height");
-        img.save(path).map_err(|source| Error::Image { path: path.to_path_buf(), source })
+        img.save(path).map_err(|source| Error::Image {
+            path: path.to_path_buf(),
+            source,
+        })
     }
 
     /// Width in pixels.
@@ -70,7 +92,11 @@ impl Mask {
     /// Whether the integer pixel `(x, y)` lies inside the image and is set.
     #[inline]
     pub fn get_signed(&self, x: i64, y: i64) -> bool {
-        x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height && self.get(x as usize, y as usize)
+        x >= 0
+            && y >= 0
+            && (x as usize) < self.width
+            && (y as usize) < self.height
+            && self.get(x as usize, y as usize)
     }
 
     /// Sets pixel `(x, y)`.
@@ -100,26 +126,51 @@ impl Mask {
 
     /// Pixels set in `self` and not in `other` (same size).
     pub fn minus(&self, other: &Mask) -> Mask {
-        let data = self.data.iter().zip(&other.data).map(|(&a, &b)| a && !b).collect();
-        Mask { width: self.width, height: self.height, data }
+        let data = self
+            .data
+            .iter()
+            .zip(&other.data)
+            .map(|(&a, &b)| a && !b)
+            .collect();
+        Mask {
+            width: self.width,
+            height: self.height,
+            data,
+        }
     }
 
     /// Pixels set in `self` and in `other` (same size).
     pub fn and(&self, other: &Mask) -> Mask {
-        let data = self.data.iter().zip(&other.data).map(|(&a, &b)| a && b).collect();
-        Mask { width: self.width, height: self.height, data }
+        let data = self
+            .data
+            .iter()
+            .zip(&other.data)
+            .map(|(&a, &b)| a && b)
+            .collect();
+        Mask {
+            width: self.width,
+            height: self.height,
+            data,
+        }
     }
 
     /// Resizes with nearest lookup (`src = floor(dst * in / out)`).
     pub fn resize_nearest(&self, width: usize, height: usize) -> Mask {
         Mask::from_fn(width, height, |x, y| {
-            self.get((x * self.width / width).min(self.width - 1), (y * self.height / height).min(self.height - 1))
+            self.get(
+                (x * self.width / width).min(self.width - 1),
+                (y * self.height / height).min(self.height - 1),
+            )
         })
     }
 
     /// The bounding rows `(top, bottom)` of the set pixels, inclusive; `None` for an empty mask.
     pub fn row_range(&self) -> Option<(usize, usize)> {
-        let rows = |y: &usize| self.data[y * self.width..(y + 1) * self.width].iter().any(|&b| b);
+        let rows = |y: &usize| {
+            self.data[y * self.width..(y + 1) * self.width]
+                .iter()
+                .any(|&b| b)
+        };
         let top = (0..self.height).find(rows)?;
         let bottom = (0..self.height).rev().find(rows)?;
         Some((top, bottom))

@@ -36,11 +36,17 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
             if bytes.len() < 12 {
                 return Err("truncated .npy header".into());
             }
-            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
+            (
+                u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+                12,
+            )
         }
         v => return Err(format!("unsupported .npy version {v}")),
     };
-    let end = start.checked_add(header_len).filter(|&e| e <= bytes.len()).ok_or("truncated .npy header")?;
+    let end = start
+        .checked_add(header_len)
+        .filter(|&e| e <= bytes.len())
+        .ok_or("truncated .npy header")?;
     let header = std::str::from_utf8(&bytes[start..end]).map_err(|_| "header is not text")?;
     let descr = dict_value(header, "descr").ok_or("header has no 'descr'")?;
     let descr = descr.trim_matches(|c| c == '\'' || c == '"');
@@ -48,17 +54,29 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
         return Err("Fortran-order arrays are not supported".into());
     }
     let shape = parse_shape(header)?;
-    let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).ok_or("shape overflows")?;
+    let count = shape
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .ok_or("shape overflows")?;
     let (kind, size, big) = parse_descr(descr)?;
     let body = &bytes[end..];
     let need = count.checked_mul(size).ok_or("shape overflows")?;
     if body.len() < need {
-        return Err(format!("data is truncated: {} bytes for {count} values of {size} bytes", body.len()));
+        return Err(format!(
+            "data is truncated: {} bytes for {count} values of {size} bytes",
+            body.len()
+        ));
     }
     if body.len() > need {
-        return Err(format!("{} bytes of trailing data after {count} values", body.len() - need));
+        return Err(format!(
+            "{} bytes of trailing data after {count} values",
+            body.len() - need
+        ));
     }
-    let data = body.chunks_exact(size).map(|c| decode(c, kind, big)).collect();
+    let data = body
+        .chunks_exact(size)
+        .map(|c| decode(c, kind, big))
+        .collect();
     Ok(NpyArray { shape, data })
 }
 
@@ -66,7 +84,11 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
 /// and the dict, padded so that the data starts on a 64-byte boundary.
 pub fn npy_header(shape: &[usize]) -> Vec<u8> {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_txt = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
+    let shape_txt = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
     let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_txt}, }}");
     let total = MAGIC.len() + 4 + header.len() + 1;
     header.push_str(&" ".repeat((64 - total % 64) % 64));
@@ -81,7 +103,11 @@ pub fn npy_header(shape: &[usize]) -> Vec<u8> {
 
 /// Writes `data` with `shape` as a little-endian f32 `.npy` (version 1.0).
 pub fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
-    assert_eq!(shape.iter().product::<usize>(), data.len(), "shape does not match data length");
+    assert_eq!(
+        shape.iter().product::<usize>(),
+        data.len(),
+        "shape does not match data length"
+    );
     let mut out = npy_header(shape);
     out.reserve(4 * data.len());
     for v in data {
@@ -91,7 +117,9 @@ pub fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
 }
 
 fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
-    let pos = header.find(&format!("'{key}'")).or_else(|| header.find(&format!("\"{key}\"")))?;
+    let pos = header
+        .find(&format!("'{key}'"))
+        .or_else(|| header.find(&format!("\"{key}\"")))?;
     let rest = &header[pos + key.len() + 2..];
     let rest = rest.trim_start().strip_prefix(':')?.trim_start();
     let end = rest.find([',', '}']).unwrap_or(rest.len());
@@ -99,7 +127,10 @@ fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
 }
 
 fn parse_shape(header: &str) -> std::result::Result<Vec<usize>, String> {
-    let pos = header.find("'shape'").or_else(|| header.find("\"shape\"")).ok_or("header has no 'shape'")?;
+    let pos = header
+        .find("'shape'")
+        .or_else(|| header.find("\"shape\""))
+        .ok_or("header has no 'shape'")?;
     let rest = &header[pos..];
     let open = rest.find('(').ok_or("malformed shape")?;
     let close = rest.find(')').ok_or("malformed shape")?;
@@ -107,7 +138,11 @@ fn parse_shape(header: &str) -> std::result::Result<Vec<usize>, String> {
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| s.trim_end_matches('L').parse::<usize>().map_err(|_| format!("bad dimension '{s}' in shape")))
+        .map(|s| {
+            s.trim_end_matches('L')
+                .parse::<usize>()
+                .map_err(|_| format!("bad dimension '{s}' in shape"))
+        })
         .collect()
 }
 
@@ -133,7 +168,9 @@ fn parse_descr(descr: &str) -> std::result::Result<(Kind, usize, bool), String> 
         Some(b'b') => Kind::Bool,
         _ => return Err(format!("unsupported dtype '{descr}'")),
     };
-    let size: usize = rest[1..].parse().map_err(|_| format!("unsupported dtype '{descr}'"))?;
+    let size: usize = rest[1..]
+        .parse()
+        .map_err(|_| format!("unsupported dtype '{descr}'"))?;
     let ok = match kind {
         Kind::Float => matches!(size, 4 | 8),
         Kind::Signed | Kind::Unsigned => matches!(size, 1 | 2 | 4 | 8),
@@ -189,11 +226,19 @@ mod tests {
         let p = dir.path().join("a.npy");
         write_npy(&p, &[4], &[1.0, 2.0, 3.0, 4.0]).unwrap();
         let bytes = std::fs::read(&p).unwrap();
-        assert!(parse_npy(&bytes[..bytes.len() - 2]).unwrap_err().contains("truncated"));
+        assert!(
+            parse_npy(&bytes[..bytes.len() - 2])
+                .unwrap_err()
+                .contains("truncated")
+        );
         let mut longer = bytes.clone();
         longer.push(0);
         assert!(parse_npy(&longer).unwrap_err().contains("trailing"));
-        assert!(parse_npy(b"hello world, not numpy").unwrap_err().contains("magic"));
+        assert!(
+            parse_npy(b"hello world, not numpy")
+                .unwrap_err()
+                .contains("magic")
+        );
     }
 
     #[test]

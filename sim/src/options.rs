@@ -16,7 +16,12 @@ pub struct SimOptions {
 
 impl Default for SimOptions {
     fn default() -> Self {
-        Self { steps: 60, incompressibility: 0.75, flip: 0.9, seed: 0 }
+        Self {
+            steps: 60,
+            incompressibility: 0.75,
+            flip: 0.9,
+            seed: 0,
+        }
     }
 }
 
@@ -30,7 +35,10 @@ impl SimOptions {
             ));
         }
         if !(0.0..=1.0).contains(&self.flip) {
-            return Err(crate::Error::invalid("flip", format!("must be in [0, 1], got {}", self.flip)));
+            return Err(crate::Error::invalid(
+                "flip",
+                format!("must be in [0, 1], got {}", self.flip),
+            ));
         }
         Ok(())
     }

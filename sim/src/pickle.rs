@@ -92,16 +92,30 @@ impl Value {
     pub fn to_json(&self) -> serde_json::Value {
         use serde_json::Value as J;
         match self {
-            Value::None | Value::Bytes(_) | Value::Array(_) | Value::Persistent(_) | Value::Dtype(_) => J::Null,
+            Value::None
+            | Value::Bytes(_)
+            | Value::Array(_)
+            | Value::Persistent(_)
+            | Value::Dtype(_) => J::Null,
             Value::Bool(b) => J::Bool(*b),
             Value::Int(i) => J::from(*i),
-            Value::Float(f) => serde_json::Number::from_f64(*f).map(J::Number).unwrap_or(J::Null),
+            Value::Float(f) => serde_json::Number::from_f64(*f)
+                .map(J::Number)
+                .unwrap_or(J::Null),
             Value::Str(s) => J::String(s.clone()),
             Value::Tuple(v) | Value::List(v) => J::Array(v.iter().map(Value::to_json).collect()),
             Value::Dict(items) => J::Object(
                 items
                     .iter()
-                    .map(|(k, v)| (match k { Value::Str(s) => s.clone(), other => format!("{:?}", other.to_json()) }, v.to_json()))
+                    .map(|(k, v)| {
+                        (
+                            match k {
+                                Value::Str(s) => s.clone(),
+                                other => format!("{:?}", other.to_json()),
+                            },
+                            v.to_json(),
+                        )
+                    })
                     .collect(),
             ),
             Value::Global(g) => serde_json::json!({ "__class__": g }),
@@ -115,14 +129,23 @@ impl Value {
     /// The value of `key` in a dict.
     pub fn get(&self, key: &str) -> Option<&Value> {
         match self {
-            Value::Dict(items) => items.iter().find(|(k, _)| matches!(k, Value::Str(s) if s == key)).map(|(_, v)| v),
+            Value::Dict(items) => items
+                .iter()
+                .find(|(k, _)| matches!(k, Value::Str(s) if s == key))
+                .map(|(_, v)| v),
             _ => None,
         }
     }
 }
 
-const RECONSTRUCT: [&str; 2] = ["numpy.core.multiarray._reconstruct", "numpy._core.multiarray._reconstruct"];
-const FROMBUFFER: [&str; 2] = ["numpy.core.numeric._frombuffer", "numpy._core.numeric._frombuffer"];
+const RECONSTRUCT: [&str; 2] = [
+    "numpy.core.multiarray._reconstruct",
+    "numpy._core.multiarray._reconstruct",
+];
+const FROMBUFFER: [&str; 2] = [
+    "numpy.core.numeric._frombuffer",
+    "numpy._core.numeric._frombuffer",
+];
 
 struct Reader<'a> {
     bytes: &'a [u8],
@@ -131,7 +154,11 @@ struct Reader<'a> {
 
 impl<'a> Reader<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
-        let end = self.pos.checked_add(n).filter(|&e| e <= self.bytes.len()).ok_or("pickle data is truncated")?;
+        let end = self
+            .pos
+            .checked_add(n)
+            .filter(|&e| e <= self.bytes.len())
+            .ok_or("pickle data is truncated")?;
         let s = &self.bytes[self.pos..end];
         self.pos = end;
         Ok(s)
@@ -153,16 +180,21 @@ impl<'a> Reader<'a> {
     }
     fn u64(&mut self) -> Result<usize, String> {
         let b = self.take(8)?;
-        usize::try_from(u64::from_le_bytes(b.try_into().expect("8 bytes"))).map_err(|_| "length does not fit in memory".to_string())
+        usize::try_from(u64::from_le_bytes(b.try_into().expect("8 bytes")))
+            .map_err(|_| "length does not fit in memory".to_string())
     }
     fn line(&mut self) -> Result<String, String> {
         let rest = &self.bytes[self.pos..];
-        let end = rest.iter().position(|&b| b == b'\n').ok_or("pickle data is truncated")?;
+        let end = rest
+            .iter()
+            .position(|&b| b == b'\n')
+            .ok_or("pickle data is truncated")?;
         self.pos += end + 1;
         Ok(String::from_utf8_lossy(&rest[..end]).into_owned())
     }
     fn utf8(&mut self, n: usize) -> Result<String, String> {
-        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| "invalid UTF-8 in a pickled string".to_string())
+        String::from_utf8(self.take(n)?.to_vec())
+            .map_err(|_| "invalid UTF-8 in a pickled string".to_string())
     }
 }
 
@@ -171,7 +203,10 @@ pub fn unpickle_array(bytes: &[u8]) -> Result<NdArray, String> {
     match unpickle(bytes)? {
         Value::Array(Some(a)) => Ok(a),
         Value::Array(None) => Err("the pickled array has no data (BUILD missing)".into()),
-        other => Err(format!("the pickle holds {}, not a numpy array", other.describe())),
+        other => Err(format!(
+            "the pickle holds {}, not a numpy array",
+            other.describe()
+        )),
     }
 }
 
@@ -181,14 +216,20 @@ pub fn unpickle(bytes: &[u8]) -> Result<Value, String> {
     let mut stack: Vec<Value> = Vec::new();
     let mut marks: Vec<usize> = Vec::new();
     let mut memo: std::collections::HashMap<usize, Value> = std::collections::HashMap::new();
-    let pop = |stack: &mut Vec<Value>| stack.pop().ok_or_else(|| "pickle stack underflow".to_string());
+    let pop = |stack: &mut Vec<Value>| {
+        stack
+            .pop()
+            .ok_or_else(|| "pickle stack underflow".to_string())
+    };
     loop {
         let op = r.u8()?;
         match op {
             0x80 => {
                 let proto = r.u8()?;
                 if !(2..=5).contains(&proto) {
-                    return Err(format!("pickle protocol {proto} is not supported (2 to 5 are)"));
+                    return Err(format!(
+                        "pickle protocol {proto} is not supported (2 to 5 are)"
+                    ));
                 }
             }
             0x95 => {
@@ -219,7 +260,9 @@ pub fn unpickle(bytes: &[u8]) -> Result<Value, String> {
             }
             b'G' => {
                 let b = r.take(8)?;
-                stack.push(Value::Float(f64::from_be_bytes(b.try_into().expect("8 bytes"))));
+                stack.push(Value::Float(f64::from_be_bytes(
+                    b.try_into().expect("8 bytes"),
+                )));
             }
             0x8c => {
                 let n = r.u8()? as usize;
@@ -268,7 +311,11 @@ pub fn unpickle(bytes: &[u8]) -> Result<Value, String> {
                     return Err("pickle stack underflow".into());
                 }
                 let items = stack.split_off(m);
-                stack.push(if op == b't' { Value::Tuple(items) } else { Value::List(items) });
+                stack.push(if op == b't' {
+                    Value::Tuple(items)
+                } else {
+                    Value::List(items)
+                });
             }
             b']' => stack.push(Value::List(Vec::new())),
             b'}' => stack.push(Value::Dict(Vec::new())),
@@ -298,7 +345,9 @@ pub fn unpickle(bytes: &[u8]) -> Result<Value, String> {
             b'u' => {
                 let m = marks.pop().ok_or("MARK missing")?;
                 let items = stack.split_off(m.min(stack.len()));
-                let Some(Value::Dict(d)) = stack.last_mut() else { return Err("SETITEMS on a non-dict".into()) };
+                let Some(Value::Dict(d)) = stack.last_mut() else {
+                    return Err("SETITEMS on a non-dict".into());
+                };
                 let mut it = items.into_iter();
                 while let (Some(k), Some(v)) = (it.next(), it.next()) {
                     d.push((k, v));
@@ -314,11 +363,22 @@ pub fn unpickle(bytes: &[u8]) -> Result<Value, String> {
             }
             b'r' => {
                 let i = r.u32()?;
-                memo.insert(i, stack.last().ok_or("LONG_BINPUT on an empty stack")?.clone());
+                memo.insert(
+                    i,
+                    stack.last().ok_or("LONG_BINPUT on an empty stack")?.clone(),
+                );
             }
             b'h' | b'j' => {
-                let i = if op == b'h' { r.u8()? as usize } else { r.u32()? };
-                stack.push(memo.get(&i).cloned().ok_or_else(|| format!("memo entry {i} missing"))?);
+                let i = if op == b'h' {
+                    r.u8()? as usize
+                } else {
+                    r.u32()?
+                };
+                stack.push(
+                    memo.get(&i)
+                        .cloned()
+                        .ok_or_else(|| format!("memo entry {i} missing"))?,
+                );
             }
             b'c' => {
                 let module = r.line()?;
@@ -353,7 +413,12 @@ pub fn unpickle(bytes: &[u8]) -> Result<Value, String> {
                 let obj = pop(&mut stack)?;
                 stack.push(build(obj, state)?);
             }
-            other => return Err(format!("unsupported pickle opcode 0x{other:02x} at byte {}", r.pos - 1)),
+            other => {
+                return Err(format!(
+                    "unsupported pickle opcode 0x{other:02x} at byte {}",
+                    r.pos - 1
+                ));
+            }
         }
     }
 }
@@ -368,7 +433,9 @@ fn reduce(f: Value, args: Value) -> Result<Value, String> {
         Value::Object { class, .. } => format!("{class}(...)"),
         other => return Err(format!("REDUCE on {}", other.describe())),
     };
-    let Value::Tuple(args) = args else { return Err("REDUCE arguments are not a tuple".into()) };
+    let Value::Tuple(args) = args else {
+        return Err("REDUCE arguments are not a tuple".into());
+    };
     match name.as_str() {
         n if RECONSTRUCT.contains(&n) => Ok(Value::Array(None)),
         "numpy.dtype" => match args.first() {
@@ -376,9 +443,11 @@ fn reduce(f: Value, args: Value) -> Result<Value, String> {
             _ => Err("numpy.dtype without a type string".into()),
         },
         "_codecs.encode" => match args.as_slice() {
-            [Value::Str(s), Value::Str(enc)] if enc == "latin1" || enc == "latin-1" => {
-                s.chars().map(|c| u8::try_from(c as u32).map_err(|_| "non-latin-1 character".to_string())).collect::<Result<Vec<u8>, _>>().map(Value::Bytes)
-            }
+            [Value::Str(s), Value::Str(enc)] if enc == "latin1" || enc == "latin-1" => s
+                .chars()
+                .map(|c| u8::try_from(c as u32).map_err(|_| "non-latin-1 character".to_string()))
+                .collect::<Result<Vec<u8>, _>>()
+                .map(Value::Bytes),
             _ => Err("unsupported _codecs.encode call".into()),
         },
         "builtins.bytearray" => match args.as_slice() {
@@ -387,14 +456,23 @@ fn reduce(f: Value, args: Value) -> Result<Value, String> {
             _ => Err("unsupported bytearray call".into()),
         },
         n if FROMBUFFER.contains(&n) => match args.as_slice() {
-            [Value::Bytes(buf), Value::Dtype(dt), Value::Tuple(shape), Value::Str(order)] => {
+            [
+                Value::Bytes(buf),
+                Value::Dtype(dt),
+                Value::Tuple(shape),
+                Value::Str(order),
+            ] => {
                 let shape = shape_of(shape)?;
                 Ok(Value::Array(Some(decode(buf, dt, &shape, order == "F")?)))
             }
             _ => Err("unsupported _frombuffer call".into()),
         },
         "collections.OrderedDict" if args.is_empty() => Ok(Value::Dict(Vec::new())),
-        _ => Ok(Value::Object { class: name, args, state: None }),
+        _ => Ok(Value::Object {
+            class: name,
+            args,
+            state: None,
+        }),
     }
 }
 
@@ -402,7 +480,11 @@ fn build(obj: Value, state: Value) -> Result<Value, String> {
     let s = match (state, &obj) {
         (Value::Tuple(s), _) => s,
         (other, Value::Object { class, args, .. }) => {
-            return Ok(Value::Object { class: class.clone(), args: args.clone(), state: Some(Box::new(other)) });
+            return Ok(Value::Object {
+                class: class.clone(),
+                args: args.clone(),
+                state: Some(Box::new(other)),
+            });
         }
         (Value::Dict(_), Value::Dict(_)) => return Ok(obj),
         _ => return Err("BUILD state is not a tuple".into()),
@@ -420,14 +502,27 @@ fn build(obj: Value, state: Value) -> Result<Value, String> {
             Ok(Value::Dtype(dt))
         }
         Value::Array(None) => match s.as_slice() {
-            [_, Value::Tuple(shape), Value::Dtype(dt), Value::Bool(fortran), Value::Bytes(data)] => {
+            [
+                _,
+                Value::Tuple(shape),
+                Value::Dtype(dt),
+                Value::Bool(fortran),
+                Value::Bytes(data),
+            ] => {
                 let shape = shape_of(shape)?;
                 Ok(Value::Array(Some(decode(data, dt, &shape, *fortran)?)))
             }
-            [_, _, _, _, other] => Err(format!("the array data is {}, not raw bytes (object arrays are not supported)", other.describe())),
+            [_, _, _, _, other] => Err(format!(
+                "the array data is {}, not raw bytes (object arrays are not supported)",
+                other.describe()
+            )),
             _ => Err("unexpected ndarray state".into()),
         },
-        Value::Object { class, args, .. } => Ok(Value::Object { class, args, state: Some(Box::new(Value::Tuple(s))) }),
+        Value::Object { class, args, .. } => Ok(Value::Object {
+            class,
+            args,
+            state: Some(Box::new(Value::Tuple(s))),
+        }),
         other => Err(format!("BUILD on {}", other.describe())),
     }
 }
@@ -449,18 +544,33 @@ fn parse_dtype(s: &str) -> Result<Dtype, String> {
         _ => (false, s),
     };
     let kind = rest.chars().next().ok_or("empty dtype")?;
-    let size: usize = rest[1..].parse().map_err(|_| format!("unsupported dtype '{s}'"))?;
+    let size: usize = rest[1..]
+        .parse()
+        .map_err(|_| format!("unsupported dtype '{s}'"))?;
     match (kind, size) {
-        ('f', 2 | 4 | 8) | ('i' | 'u', 1 | 2 | 4 | 8) => Ok(Dtype { kind, size, big_endian }),
-        _ => Err(format!("unsupported dtype '{s}' (floating point or integer arrays only)")),
+        ('f', 2 | 4 | 8) | ('i' | 'u', 1 | 2 | 4 | 8) => Ok(Dtype {
+            kind,
+            size,
+            big_endian,
+        }),
+        _ => Err(format!(
+            "unsupported dtype '{s}' (floating point or integer arrays only)"
+        )),
     }
 }
 
 fn decode(data: &[u8], dt: &Dtype, shape: &[usize], fortran: bool) -> Result<NdArray, String> {
-    let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).ok_or("array too large")?;
+    let count = shape
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .ok_or("array too large")?;
     let need = count.checked_mul(dt.size).ok_or("array too large")?;
     if data.len() != need {
-        return Err(format!("array data has {} bytes, the shape {shape:?} of {}-byte values needs {need}", data.len(), dt.size));
+        return Err(format!(
+            "array data has {} bytes, the shape {shape:?} of {}-byte values needs {need}",
+            data.len(),
+            dt.size
+        ));
     }
     let value = |c: &[u8]| -> f32 {
         let mut b = c.to_vec();
@@ -482,8 +592,15 @@ fn decode(data: &[u8], dt: &Dtype, shape: &[usize], fortran: bool) -> Result<NdA
         }
     };
     let flat: Vec<f32> = data.chunks_exact(dt.size).map(value).collect();
-    let data = if fortran && shape.len() > 1 { fortran_to_c(&flat, shape) } else { flat };
-    Ok(NdArray { shape: shape.to_vec(), data })
+    let data = if fortran && shape.len() > 1 {
+        fortran_to_c(&flat, shape)
+    } else {
+        flat
+    };
+    Ok(NdArray {
+        shape: shape.to_vec(),
+        data,
+    })
 }
 
 fn fortran_to_c(f: &[f32], shape: &[usize]) -> Vec<f32> {
@@ -513,7 +630,13 @@ fn half_to_f32(h: u16) -> f32 {
     let frac = (h & 0x3ff) as f32;
     sign * match exp {
         0 => frac * 2f32.powi(-24),
-        31 => if frac == 0.0 { f32::INFINITY } else { f32::NAN },
+        31 => {
+            if frac == 0.0 {
+                f32::INFINITY
+            } else {
+                f32::NAN
+            }
+        }
         e => (1.0 + frac / 1024.0) * 2f32.powi(e - 15),
     }
 }

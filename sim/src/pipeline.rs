@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use image::RgbImage;
 
 use crate::{
-    DepthKind, DepthMap, Error, FluidRegion, Hints, Mask, MotionField, Result, SurfaceOptions, simulate_2d,
-    simulate_surface,
+    DepthKind, DepthMap, Error, FluidRegion, Hints, Mask, MotionField, Result, SurfaceOptions,
+    simulate_2d, simulate_surface,
 };
 
 /// Which simulation evolves the initial motion.
@@ -81,12 +81,19 @@ impl MotionInputs {
 
     /// As [`load`](Self::load), with the photo already decoded and, optionally, the flow of
     /// `paths.flow` already read (for formats this crate does not read, such as `_motion.pth`).
-    pub fn load_with(paths: &MotionPaths, image: RgbImage, flow: Option<MotionField>) -> Result<Self> {
+    pub fn load_with(
+        paths: &MotionPaths,
+        image: RgbImage,
+        flow: Option<MotionField>,
+    ) -> Result<Self> {
         let (w, h) = (image.width() as usize, image.height() as usize);
         let mask = Mask::load(&paths.mask)?;
         mask.check_size(w, h, &name(&paths.mask))?;
         if mask.count() == 0 {
-            return Err(Error::invalid(name(&paths.mask), "the fluid mask is empty (no pixel set)"));
+            return Err(Error::invalid(
+                name(&paths.mask),
+                "the fluid mask is empty (no pixel set)",
+            ));
         }
         let obstacles = match &paths.obstacles {
             Some(p) => {
@@ -111,7 +118,12 @@ impl MotionInputs {
                 flow.check_finite(&name(p))?;
                 MotionSource::Flow(flow)
             }
-            _ => return Err(Error::invalid("motion", "give exactly one of hints or a flow file")),
+            _ => {
+                return Err(Error::invalid(
+                    "motion",
+                    "give exactly one of hints or a flow file",
+                ));
+            }
         };
         let fluid = match &obstacles {
             Some(o) => mask.minus(o),
@@ -129,7 +141,10 @@ impl MotionInputs {
         let obstacle_depth = match &paths.obstacle_depth {
             Some(p) => {
                 let Some(o) = &obstacles else {
-                    return Err(Error::invalid(name(p), "an obstacle depth needs an obstacle mask"));
+                    return Err(Error::invalid(
+                        name(p),
+                        "an obstacle depth needs an obstacle mask",
+                    ));
                 };
                 let d = load_depth(p)?;
                 d.check_positive(o, &name(p))?;
@@ -137,7 +152,14 @@ impl MotionInputs {
             }
             None => None,
         };
-        Ok(Self { image, mask, obstacles, source, depth, obstacle_depth })
+        Ok(Self {
+            image,
+            mask,
+            obstacles,
+            source,
+            depth,
+            obstacle_depth,
+        })
     }
 
     /// Image width in pixels.
@@ -171,7 +193,12 @@ pub struct MotionRequest {
 
 impl Default for MotionRequest {
     fn default() -> Self {
-        Self { simulation: Simulation::default(), surface: SurfaceOptions::default(), size: None, keep_speed: true }
+        Self {
+            simulation: Simulation::default(),
+            surface: SurfaceOptions::default(),
+            size: None,
+            keep_speed: true,
+        }
     }
 }
 
@@ -186,7 +213,11 @@ pub struct MotionOutput {
 
 /// Runs the pipeline: densify the hints (or take the flow), run the simulation, and return the
 /// motion at the working resolution. `on_step(k)` is called after each simulation step.
-pub fn build_motion(inputs: &MotionInputs, request: &MotionRequest, on_step: &mut dyn FnMut(usize)) -> Result<MotionOutput> {
+pub fn build_motion(
+    inputs: &MotionInputs,
+    request: &MotionRequest,
+    on_step: &mut dyn FnMut(usize),
+) -> Result<MotionOutput> {
     request.surface.sim.validate()?;
     let (w0, h0) = (inputs.width(), inputs.height());
     let (w, h) = match request.size {
@@ -195,8 +226,18 @@ pub fn build_motion(inputs: &MotionInputs, request: &MotionRequest, on_step: &mu
         None => (w0, h0),
     };
     let resized = (w, h) != (w0, h0);
-    let mask = if resized { inputs.mask.resize_nearest(w, h) } else { inputs.mask.clone() };
-    let obstacles = inputs.obstacles.as_ref().map(|o| if resized { o.resize_nearest(w, h) } else { o.clone() });
+    let mask = if resized {
+        inputs.mask.resize_nearest(w, h)
+    } else {
+        inputs.mask.clone()
+    };
+    let obstacles = inputs.obstacles.as_ref().map(|o| {
+        if resized {
+            o.resize_nearest(w, h)
+        } else {
+            o.clone()
+        }
+    });
     let resize_depth = |d: &DepthMap| d.resized_to(w, h, "depth");
     let depth = inputs.depth.as_ref().map(resize_depth).transpose()?;
     let camera = crate::Camera::for_image(w, h);
@@ -208,24 +249,39 @@ pub fn build_motion(inputs: &MotionInputs, request: &MotionRequest, on_step: &mu
     let blocking = match (&obstacles, &inputs.obstacle_depth) {
         (Some(o), Some(od)) => {
             let od = resize_depth(od)?;
-            Some(Mask::from_fn(w, h, |x, y| o.get(x, y) && od.get(x, y) < surface_depth.get(x, y)))
+            Some(Mask::from_fn(w, h, |x, y| {
+                o.get(x, y) && od.get(x, y) < surface_depth.get(x, y)
+            }))
         }
         (o, _) => o.clone(),
     };
     let region = FluidRegion::new(&mask, blocking.as_ref())?;
     let initial = match &inputs.source {
         MotionSource::Hints(hints) => {
-            let hints = if resized { hints.rescaled((w0, h0), (w, h)) } else { hints.clone() };
+            let hints = if resized {
+                hints.rescaled((w0, h0), (w, h))
+            } else {
+                hints.clone()
+            };
             for (k, hint) in hints.hints.iter().enumerate() {
                 let (x, y) = (hint.x.round() as i64, hint.y.round() as i64);
                 if !region.fluid().get_signed(x, y) {
-                    tracing::warn!(hint = k, x = hint.x, y = hint.y, "hint lies outside the fluid; it still steers the motion inside");
+                    tracing::warn!(
+                        hint = k,
+                        x = hint.x,
+                        y = hint.y,
+                        "hint lies outside the fluid; it still steers the motion inside"
+                    );
                 }
             }
             hints.densify(region.fluid())
         }
         MotionSource::Flow(flow) => {
-            let mut f = if resized { flow.resize_nearest(w, h) } else { flow.clone() };
+            let mut f = if resized {
+                flow.resize_nearest(w, h)
+            } else {
+                flow.clone()
+            };
             f.restrict_to(region.fluid());
             f
         }
@@ -234,7 +290,9 @@ pub fn build_motion(inputs: &MotionInputs, request: &MotionRequest, on_step: &mu
     let mut motion = match request.simulation {
         Simulation::None => initial,
         Simulation::Grid2d => simulate_2d(&initial, &region, &request.surface.sim, on_step)?,
-        Simulation::Surface => simulate_surface(&initial, &region, &surface_depth, &request.surface, on_step)?,
+        Simulation::Surface => {
+            simulate_surface(&initial, &region, &surface_depth, &request.surface, on_step)?
+        }
     };
     motion.restrict_to(region.fluid());
     motion.check_finite("simulated motion")?;

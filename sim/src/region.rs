@@ -27,7 +27,11 @@ impl FluidRegion {
         if fluid.count() == 0 {
             return Err(Error::invalid(
                 "fluid mask",
-                if mask.count() == 0 { "is empty (no pixel set)" } else { "is entirely covered by obstacles" },
+                if mask.count() == 0 {
+                    "is empty (no pixel set)"
+                } else {
+                    "is entirely covered by obstacles"
+                },
             ));
         }
         Ok(Self { fluid, solid })

@@ -26,7 +26,14 @@ pub fn bilinear_plane(src: &[f32], w: usize, h: usize, ow: usize, oh: usize) -> 
 /// Samples a row-major `[h, w]` plane bilinearly at the continuous pixel position `(x, y)`
 /// (pixel centres at integers), using only the pixels where `valid` is true; `None` when no valid
 /// pixel is among the four neighbours.
-pub fn sample_masked(plane: &[f32], valid: &[bool], w: usize, h: usize, x: f64, y: f64) -> Option<f64> {
+pub fn sample_masked(
+    plane: &[f32],
+    valid: &[bool],
+    w: usize,
+    h: usize,
+    x: f64,
+    y: f64,
+) -> Option<f64> {
     let x = x.clamp(0.0, (w - 1) as f64);
     let y = y.clamp(0.0, (h - 1) as f64);
     let (x0, y0) = (x.floor() as usize, y.floor() as usize);
@@ -50,7 +57,9 @@ pub fn sample_masked(plane: &[f32], valid: &[bool], w: usize, h: usize, x: f64, 
         return Some(sum / wsum);
     }
     // All weight sat on invalid taps: fall back to any valid neighbour.
-    taps.iter().find(|t| valid[t.1 * w + t.0]).map(|t| plane[t.1 * w + t.0] as f64)
+    taps.iter()
+        .find(|t| valid[t.1 * w + t.0])
+        .map(|t| plane[t.1 * w + t.0] as f64)
 }
 
 #[cfg(test)]

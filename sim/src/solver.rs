@@ -23,13 +23,17 @@ impl SpdSolver {
     /// Factorises the `n x n` matrix given by its **lower-triangle** entries `(row, col, value)`
     /// with `row >= col`; duplicates are summed.
     pub fn new(n: usize, lower: &[(usize, usize, f64)]) -> Result<Self> {
-        let triplets: Vec<Triplet<usize, usize, f64>> =
-            lower.iter().map(|&(r, c, v)| Triplet::new(r, c, v)).collect();
+        let triplets: Vec<Triplet<usize, usize, f64>> = lower
+            .iter()
+            .map(|&(r, c, v)| Triplet::new(r, c, v))
+            .collect();
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
             .map_err(|e| Error::Solver(format!("building the {n}x{n} matrix: {e:?}")))?;
-        let llt = a
-            .sp_cholesky(Side::Lower)
-            .map_err(|e| Error::Solver(format!("the {n}x{n} pressure matrix is not positive definite: {e:?}")))?;
+        let llt = a.sp_cholesky(Side::Lower).map_err(|e| {
+            Error::Solver(format!(
+                "the {n}x{n} pressure matrix is not positive definite: {e:?}"
+            ))
+        })?;
         Ok(Self { n, llt })
     }
 
@@ -71,7 +75,11 @@ mod tests {
         let s = SpdSolver::new(n, &lower).unwrap();
         let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).sin()).collect();
         let mut b: Vec<f64> = (0..n)
-            .map(|i| 2.0 * x[i] - if i > 0 { x[i - 1] } else { 0.0 } - if i + 1 < n { x[i + 1] } else { 0.0 })
+            .map(|i| {
+                2.0 * x[i]
+                    - if i > 0 { x[i - 1] } else { 0.0 }
+                    - if i + 1 < n { x[i + 1] } else { 0.0 }
+            })
             .collect();
         s.solve_in_place(&mut b);
         for i in 0..n {

@@ -20,7 +20,11 @@ pub struct VizOptions {
 
 impl Default for VizOptions {
     fn default() -> Self {
-        Self { max_speed: None, arrow_spacing: Some(32), arrow_scale: None }
+        Self {
+            max_speed: None,
+            arrow_spacing: Some(32),
+            arrow_scale: None,
+        }
     }
 }
 
@@ -55,14 +59,23 @@ fn flow_colour(wheel: &[[f32; 3]], u: f32, v: f32) -> [u8; 3] {
     let f = fk - fk.floor();
     [0, 1, 2].map(|c| {
         let col = (1.0 - f) * wheel[k0][c] + f * wheel[k1][c];
-        let col = if rad <= 1.0 { 1.0 - rad * (1.0 - col) } else { col * 0.75 };
+        let col = if rad <= 1.0 {
+            1.0 - rad * (1.0 - col)
+        } else {
+            col * 0.75
+        };
         (255.0 * col).round().clamp(0.0, 255.0) as u8
     })
 }
 
 /// Renders the flow as colours; pixels outside `mask` show the photo dimmed (or white without
 /// a photo). With `arrow_spacing`, arrows are drawn over the result.
-pub fn render_flow(flow: &MotionField, photo: Option<&RgbImage>, mask: Option<&Mask>, opts: &VizOptions) -> RgbImage {
+pub fn render_flow(
+    flow: &MotionField,
+    photo: Option<&RgbImage>,
+    mask: Option<&Mask>,
+    opts: &VizOptions,
+) -> RgbImage {
     let (w, h) = (flow.width(), flow.height());
     let max = opts.max_speed.unwrap_or_else(|| flow.max_speed()).max(1e-6);
     let wheel = colour_wheel();
@@ -77,14 +90,18 @@ pub fn render_flow(flow: &MotionField, photo: Option<&RgbImage>, mask: Option<&M
                     // Over a photo, mix the colour with the photo's luminance so texture shows.
                     Some(p) => {
                         let q = p.get_pixel(x as u32, y as u32).0;
-                        let l = (0.299 * q[0] as f32 + 0.587 * q[1] as f32 + 0.114 * q[2] as f32) / 255.0;
+                        let l = (0.299 * q[0] as f32 + 0.587 * q[1] as f32 + 0.114 * q[2] as f32)
+                            / 255.0;
                         c.map(|ch| (ch as f32 * (0.55 + 0.45 * l)).round() as u8)
                     }
                     None => c,
                 }
             } else {
                 match photo {
-                    Some(p) => p.get_pixel(x as u32, y as u32).0.map(|ch| (ch as f32 * 0.45) as u8),
+                    Some(p) => p
+                        .get_pixel(x as u32, y as u32)
+                        .0
+                        .map(|ch| (ch as f32 * 0.45) as u8),
                     None => [255, 255, 255],
                 }
             };
@@ -119,10 +136,19 @@ pub fn save_flow_png(
     }
     render_flow(flow, photo, mask, opts)
         .save(path)
-        .map_err(|source| Error::Image { path: path.to_path_buf(), source })
+        .map_err(|source| Error::Image {
+            path: path.to_path_buf(),
+            source,
+        })
 }
 
-fn draw_arrows(img: &mut RgbImage, flow: &MotionField, mask: Option<&Mask>, spacing: usize, scale: f32) {
+fn draw_arrows(
+    img: &mut RgbImage,
+    flow: &MotionField,
+    mask: Option<&Mask>,
+    spacing: usize,
+    scale: f32,
+) {
     let (w, h) = (flow.width(), flow.height());
     let half = spacing / 2;
     for y in (half..h).step_by(spacing) {
@@ -146,7 +172,14 @@ fn draw_arrows(img: &mut RgbImage, flow: &MotionField, mask: Option<&Mask>, spac
                 for s in [-1.0f32, 1.0] {
                     let (c, sn) = (150f32.to_radians().cos(), s * 150f32.to_radians().sin());
                     let (hx, hy) = (cx * c - cy * sn, cx * sn + cy * c);
-                    line(img, x1 + ox, y1 + oy, x1 + ox + hx * head, y1 + oy + hy * head, col);
+                    line(
+                        img,
+                        x1 + ox,
+                        y1 + oy,
+                        x1 + ox + hx * head,
+                        y1 + oy + hy * head,
+                        col,
+                    );
                 }
             }
         }

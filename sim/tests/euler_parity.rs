@@ -22,7 +22,9 @@ fn negated(m: &MotionField) -> MotionField {
 }
 
 fn check(prefix: &str) {
-    let Some(dir) = data::shared_for_test("fixtures/official/parity") else { return };
+    let Some(dir) = data::shared_for_test("fixtures/official/parity") else {
+        return;
+    };
     let motion = load(&dir, &format!("{prefix}_motion.npy"));
     let back = negated(&motion);
     let mut invalid_seen = 0;
@@ -37,7 +39,10 @@ fn check(prefix: &str) {
         invalid_seen += fwd.u().iter().chain(bwd.u()).filter(|&&u| u == out).count();
     }
     // The fixture is built so that pixels leave the frame: the rule is exercised.
-    assert!(invalid_seen > 0, "{prefix}: no invalid pixel in the fixture");
+    assert!(
+        invalid_seen > 0,
+        "{prefix}: no invalid pixel in the fixture"
+    );
 }
 
 #[test]
@@ -52,7 +57,9 @@ fn euler_matches_the_official_displacements_w256() {
 
 #[test]
 fn one_incremental_pass_gives_every_frame_of_the_video() {
-    let Some(dir) = data::shared_for_test("fixtures/official/parity") else { return };
+    let Some(dir) = data::shared_for_test("fixtures/official/parity") else {
+        return;
+    };
     let motion = load(&dir, "w64_motion.npy");
     let back = negated(&motion);
     // Forward frames in increasing t, backward frames need Euler(-M, N - t) for t = 0..N-1,
@@ -70,8 +77,16 @@ fn one_incremental_pass_gives_every_frame_of_the_video() {
     }
     for t in 0..N {
         if TIMES.contains(&t) {
-            assert_eq!(fwd.displacement(), load(&dir, &format!("w64_t{t}_disp_fwd.npy")), "t={t}");
-            assert_eq!(bwd_at[&(N - t)], load(&dir, &format!("w64_t{t}_disp_bwd.npy")), "t={t}");
+            assert_eq!(
+                fwd.displacement(),
+                load(&dir, &format!("w64_t{t}_disp_fwd.npy")),
+                "t={t}"
+            );
+            assert_eq!(
+                bwd_at[&(N - t)],
+                load(&dir, &format!("w64_t{t}_disp_bwd.npy")),
+                "t={t}"
+            );
         }
         fwd.step();
     }

@@ -9,13 +9,15 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sim::surface::{SurfaceMesh, SurfaceSim, VertexKind, cotan_laplacian};
 use sim::{
-    Camera, DepthMap, FluidRegion, Grid2d, Grid2dSim, Mask, MotionField, SimOptions, SurfaceOptions, simulate_2d,
-    simulate_surface,
+    Camera, DepthMap, FluidRegion, Grid2d, Grid2dSim, Mask, MotionField, SimOptions,
+    SurfaceOptions, simulate_2d, simulate_surface,
 };
 
 fn random_field(w: usize, h: usize, seed: u64) -> MotionField {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    MotionField::from_fn(w, h, |_, _| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+    MotionField::from_fn(w, h, |_, _| {
+        [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]
+    })
 }
 
 fn disc(w: usize, h: usize, cx: f64, cy: f64, r: f64) -> Mask {
@@ -23,7 +25,11 @@ fn disc(w: usize, h: usize, cx: f64, cy: f64, r: f64) -> Mask {
 }
 
 fn opts(steps: usize, kappa: f32) -> SimOptions {
-    SimOptions { steps, incompressibility: kappa, ..SimOptions::default() }
+    SimOptions {
+        steps,
+        incompressibility: kappa,
+        ..SimOptions::default()
+    }
 }
 
 fn rms(v: &[f64]) -> f64 {
@@ -49,7 +55,11 @@ fn full_projection_removes_the_interior_divergence_of_a_random_field() {
 #[test]
 fn solid_faces_carry_no_normal_velocity_after_a_simulation() {
     let (w, h) = (80, 60);
-    let region = FluidRegion::new(&Mask::filled(w, h, true), Some(&disc(w, h, 40.0, 30.0, 8.0))).unwrap();
+    let region = FluidRegion::new(
+        &Mask::filled(w, h, true),
+        Some(&disc(w, h, 40.0, 30.0, 8.0)),
+    )
+    .unwrap();
     let initial = MotionField::from_fn(w, h, |_, _| [1.0, 0.2]);
     let mut sim = Grid2dSim::new(&initial, &region, &opts(0, 0.75)).unwrap();
     for _ in 0..20 {
@@ -76,7 +86,11 @@ fn disc_probe(flow: &MotionField, cx: usize, cy: usize, r: usize) -> (f32, f32, 
 #[test]
 fn flow_around_a_disc_stagnates_upstream_and_speeds_up_at_the_sides_2d() {
     let (w, h, r) = (160, 120, 14);
-    let region = FluidRegion::new(&Mask::filled(w, h, true), Some(&disc(w, h, 80.0, 60.0, r as f64))).unwrap();
+    let region = FluidRegion::new(
+        &Mask::filled(w, h, true),
+        Some(&disc(w, h, 80.0, 60.0, r as f64)),
+    )
+    .unwrap();
     let initial = MotionField::from_fn(w, h, |_, _| [1.0, 0.0]);
     let flow = simulate_2d(&initial, &region, &opts(30, 1.0), &mut |_| {}).unwrap();
     let (up, sides, free) = disc_probe(&flow, 80, 60, r);
@@ -89,10 +103,17 @@ fn flow_around_a_disc_stagnates_upstream_and_speeds_up_at_the_sides_2d() {
 #[test]
 fn flow_around_a_disc_stagnates_upstream_and_speeds_up_at_the_sides_surface() {
     let (w, h, r) = (160, 120, 14);
-    let region = FluidRegion::new(&Mask::filled(w, h, true), Some(&disc(w, h, 80.0, 60.0, r as f64))).unwrap();
+    let region = FluidRegion::new(
+        &Mask::filled(w, h, true),
+        Some(&disc(w, h, 80.0, 60.0, r as f64)),
+    )
+    .unwrap();
     let initial = MotionField::from_fn(w, h, |_, _| [1.0, 0.0]);
     let depth = DepthMap::from_fn(w, h, |_, _| 5.0);
-    let o = SurfaceOptions { sim: opts(30, 1.0), stride: Some(2) };
+    let o = SurfaceOptions {
+        sim: opts(30, 1.0),
+        stride: Some(2),
+    };
     let flow = simulate_surface(&initial, &region, &depth, &o, &mut |_| {}).unwrap();
     let (up, sides, free) = disc_probe(&flow, 80, 60, r);
     println!("surface: upstream {up:.3}, sides {sides:.3}, free stream {free:.3}");
@@ -110,11 +131,16 @@ fn fronto_parallel_surface_matches_the_2d_simulation() {
     let (w, h) = (128, 96);
     let mask = Mask::from_fn(w, h, |x, y| y > 8 && y < 88 && x > 2);
     let region = FluidRegion::new(&mask, Some(&disc(w, h, 60.0, 48.0, 10.0))).unwrap();
-    let initial = MotionField::from_fn(w, h, |x, y| [0.8 + 0.2 * (y as f32 / 96.0), 0.15 * (x as f32 / 128.0)]);
+    let initial = MotionField::from_fn(w, h, |x, y| {
+        [0.8 + 0.2 * (y as f32 / 96.0), 0.15 * (x as f32 / 128.0)]
+    });
     let mut initial = initial;
     initial.restrict_to(region.fluid());
     let depth = DepthMap::from_fn(w, h, |_, _| 3.0);
-    let o = SurfaceOptions { sim: opts(20, 1.0), stride: Some(2) };
+    let o = SurfaceOptions {
+        sim: opts(20, 1.0),
+        stride: Some(2),
+    };
     let a = simulate_2d(&initial, &region, &o.sim, &mut |_| {}).unwrap();
     let b = simulate_surface(&initial, &region, &depth, &o, &mut |_| {}).unwrap();
     let (mut diff, mut norm, mut n) = (0.0f64, 0.0f64, 0);
@@ -160,7 +186,10 @@ fn a_uniform_flow_on_a_tilted_plane_is_foreshortened_and_preserved() {
     let s = |y: usize| initial.get(80, y);
     assert!(s(115)[0] > 2.0 * s(70)[0], "{:?} vs {:?}", s(115), s(70));
     let region = FluidRegion::new(&mask, None).unwrap();
-    let o = SurfaceOptions { sim: opts(30, 1.0), stride: Some(2) };
+    let o = SurfaceOptions {
+        sim: opts(30, 1.0),
+        stride: Some(2),
+    };
     let out = simulate_surface(&initial, &region, &depth, &o, &mut |_| {}).unwrap();
     let (mut diff, mut norm) = (0.0f64, 0.0f64);
     for y in 0..h {
@@ -173,7 +202,11 @@ fn a_uniform_flow_on_a_tilted_plane_is_foreshortened_and_preserved() {
         }
     }
     let rel = diff / norm;
-    println!("uniform plane flow: relative change {rel:.4}; near {:?} far {:?}", out.get(80, 115), out.get(80, 70));
+    println!(
+        "uniform plane flow: relative change {rel:.4}; near {:?} far {:?}",
+        out.get(80, 115),
+        out.get(80, 70)
+    );
     assert!(rel < 0.01, "relative change {rel}");
     assert!(out.get(80, 115)[0] > 2.0 * out.get(80, 70)[0]);
 }
@@ -185,8 +218,14 @@ fn tilted_plane_mesh() -> SurfaceMesh {
     // over the whole image for this n).
     let n = DVec3::new(0.1, -0.3, 0.9).normalize();
     let d = 3.0;
-    let depth = DepthMap::from_fn(w, h, |x, y| (d / n.dot(cam.ray(glam::DVec2::new(x as f64, y as f64)))) as f32);
-    let region = FluidRegion::new(&Mask::filled(w, h, true), Some(&disc(w, h, 30.0, 25.0, 5.0))).unwrap();
+    let depth = DepthMap::from_fn(w, h, |x, y| {
+        (d / n.dot(cam.ray(glam::DVec2::new(x as f64, y as f64)))) as f32
+    });
+    let region = FluidRegion::new(
+        &Mask::filled(w, h, true),
+        Some(&disc(w, h, 30.0, 25.0, 5.0)),
+    )
+    .unwrap();
     let mut mesh = SurfaceMesh::build(&region, &depth, &cam, 3).unwrap();
     // Depth maps are f32; put the vertices on the plane exactly (f64) for a 1e-9 check.
     for (q, p) in mesh.positions.iter_mut().zip(&mesh.pixels) {
@@ -207,7 +246,10 @@ fn cotangent_laplacian_is_symmetric_and_annihilates_linear_functions() {
     }
     let scale = entries.iter().map(|e| e.2.abs()).fold(0.0, f64::max);
     for (&(i, j), &v) in &map {
-        assert!((v - map.get(&(j, i)).copied().unwrap_or(0.0)).abs() <= 1e-12 * scale, "L[{i},{j}]");
+        assert!(
+            (v - map.get(&(j, i)).copied().unwrap_or(0.0)).abs() <= 1e-12 * scale,
+            "L[{i},{j}]"
+        );
     }
     let apply = |f: &dyn Fn(DVec3) -> f64| {
         let mut out = vec![0.0; nv];
@@ -221,12 +263,24 @@ fn cotangent_laplacian_is_symmetric_and_annihilates_linear_functions() {
     let lin_b = apply(&|p| p.y);
     let mut interior = 0;
     for v in 0..nv {
-        assert!(constant[v].abs() <= 1e-9 * scale, "constant at {v}: {}", constant[v]);
+        assert!(
+            constant[v].abs() <= 1e-9 * scale,
+            "constant at {v}: {}",
+            constant[v]
+        );
         if mesh.vertex_kinds[v] == VertexKind::Interior && !on_boundary(&mesh, v) {
             interior += 1;
             let size = mesh.positions[v].length();
-            assert!(lin_a[v].abs() <= 1e-9 * scale * size, "linear at {v}: {}", lin_a[v]);
-            assert!(lin_b[v].abs() <= 1e-9 * scale * size, "linear at {v}: {}", lin_b[v]);
+            assert!(
+                lin_a[v].abs() <= 1e-9 * scale * size,
+                "linear at {v}: {}",
+                lin_a[v]
+            );
+            assert!(
+                lin_b[v].abs() <= 1e-9 * scale * size,
+                "linear at {v}: {}",
+                lin_b[v]
+            );
         }
     }
     assert!(interior > 100, "only {interior} interior vertices");
@@ -234,7 +288,10 @@ fn cotangent_laplacian_is_symmetric_and_annihilates_linear_functions() {
 
 fn on_boundary(mesh: &SurfaceMesh, v: usize) -> bool {
     mesh.triangles.iter().enumerate().any(|(f, t)| {
-        (0..3).any(|k| mesh.neighbours[f][k] == sim::surface::NONE && (t[(k + 1) % 3] as usize == v || t[(k + 2) % 3] as usize == v))
+        (0..3).any(|k| {
+            mesh.neighbours[f][k] == sim::surface::NONE
+                && (t[(k + 1) % 3] as usize == v || t[(k + 2) % 3] as usize == v)
+        })
     })
 }
 
@@ -243,9 +300,23 @@ fn surface_projection_makes_the_flow_weakly_divergence_free() {
     let (w, h) = (96, 72);
     let (mask, depth, _) = ground(w, h);
     let region = FluidRegion::new(&mask, Some(&disc(w, h, 48.0, 58.0, 5.0))).unwrap();
-    let sim = SurfaceSim::new(&random_field(w, h, 3), &region, &depth, &SurfaceOptions { sim: opts(0, 1.0), stride: Some(2) }).unwrap();
-    let div = sim.projection().divergence(sim.mesh(), sim.face_velocities());
-    let free: Vec<f64> = (0..div.len()).filter(|&v| sim.projection().is_free(v)).map(|v| div[v]).collect();
+    let sim = SurfaceSim::new(
+        &random_field(w, h, 3),
+        &region,
+        &depth,
+        &SurfaceOptions {
+            sim: opts(0, 1.0),
+            stride: Some(2),
+        },
+    )
+    .unwrap();
+    let div = sim
+        .projection()
+        .divergence(sim.mesh(), sim.face_velocities());
+    let free: Vec<f64> = (0..div.len())
+        .filter(|&v| sim.projection().is_free(v))
+        .map(|v| div[v])
+        .collect();
     let faces = sim.face_velocities();
     let scale = faces.iter().map(|v| v.length()).sum::<f64>() / faces.len() as f64;
     let worst = free.iter().map(|d| d.abs()).fold(0.0, f64::max);
@@ -258,13 +329,26 @@ fn mesh_has_open_and_solid_boundaries_and_indexes_every_fluid_pixel() {
     let (w, h) = (80, 60);
     let mask = Mask::from_fn(w, h, |x, y| y > 10 && x > 3);
     let region = FluidRegion::new(&mask, Some(&disc(w, h, 40.0, 35.0, 7.0))).unwrap();
-    let mesh = SurfaceMesh::build(&region, &DepthMap::from_fn(w, h, |_, _| 2.0), &Camera::for_image(w, h), 3).unwrap();
+    let mesh = SurfaceMesh::build(
+        &region,
+        &DepthMap::from_fn(w, h, |_, _| 2.0),
+        &Camera::for_image(w, h),
+        3,
+    )
+    .unwrap();
     let kinds = |k: VertexKind| mesh.vertex_kinds.iter().filter(|&&v| v == k).count();
-    assert!(kinds(VertexKind::Open) > 20 && kinds(VertexKind::Solid) > 8 && kinds(VertexKind::Interior) > 200);
+    assert!(
+        kinds(VertexKind::Open) > 20
+            && kinds(VertexKind::Solid) > 8
+            && kinds(VertexKind::Interior) > 200
+    );
     for y in 0..h {
         for x in 0..w {
             if region.fluid().get(x, y) {
-                assert!(mesh.face_at_pixel(x as i64, y as i64).is_some(), "pixel ({x}, {y})");
+                assert!(
+                    mesh.face_at_pixel(x as i64, y as i64).is_some(),
+                    "pixel ({x}, {y})"
+                );
             }
         }
     }

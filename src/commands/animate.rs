@@ -32,8 +32,12 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
     let still = Still::load(&args.image)?;
     let mut size = args.size;
     let renderer = match (args.renderer, &args.checkpoint) {
-        (Some(RendererArg::Pixel), Some(_)) => anyhow::bail!("--renderer pixel and --checkpoint exclude each other"),
-        (Some(RendererArg::Network), None) => anyhow::bail!("--renderer network needs --checkpoint"),
+        (Some(RendererArg::Pixel), Some(_)) => {
+            anyhow::bail!("--renderer pixel and --checkpoint exclude each other")
+        }
+        (Some(RendererArg::Network), None) => {
+            anyhow::bail!("--renderer network needs --checkpoint")
+        }
         (_, Some(c)) => {
             let ckpt = model::Checkpoint::open(c)?;
             // The working size the checkpoint was trained at, unless --size says otherwise.
@@ -49,7 +53,10 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
     let (motion, mask) = match (&args.flow, &args.hints) {
         (Some(flow), _) => {
             let m = data::read_motion(flow)?;
-            let ok_sizes = [(still.width, still.height)].into_iter().chain(work.map(|s| (s, s))).collect::<Vec<_>>();
+            let ok_sizes = [(still.width, still.height)]
+                .into_iter()
+                .chain(work.map(|s| (s, s)))
+                .collect::<Vec<_>>();
             if !ok_sizes.contains(&(m.width(), m.height())) {
                 anyhow::bail!(
                     "{}: the flow is {}x{} but the image is {}x{}{}",
@@ -58,20 +65,42 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
                     m.height(),
                     still.width,
                     still.height,
-                    work.map(|s| format!(" (and the working size {s}x{s})")).unwrap_or_default()
+                    work.map(|s| format!(" (and the working size {s}x{s})"))
+                        .unwrap_or_default()
                 );
             }
-            let mask = args.mask.as_ref().map(|p| load_mask(p, &still)).transpose()?;
+            let mask = args
+                .mask
+                .as_ref()
+                .map(|p| load_mask(p, &still))
+                .transpose()?;
             let motion = translate_flow(args, &still, m, mask.as_ref(), &device)?;
             (motion, mask)
         }
         (None, Some(hints)) => {
-            let mask_path = args.mask.as_ref().expect("clap requires --mask with --hints");
+            let mask_path = args
+                .mask
+                .as_ref()
+                .expect("clap requires --mask with --hints");
             let photo = still.to_image();
-            let inputs = hint_motion::load_inputs(&args.image, photo, mask_path, Some(hints), None, &args.sim)?;
+            let inputs = hint_motion::load_inputs(
+                &args.image,
+                photo,
+                mask_path,
+                Some(hints),
+                None,
+                &args.sim,
+            )?;
             let out = hint_motion::build(&inputs, &args.sim, None)?;
             let fluid = out.region.fluid().clone();
-            let motion = match hint_motion::translate(&args.translator, &still, &fluid, &out.motion, work, &device)? {
+            let motion = match hint_motion::translate(
+                &args.translator,
+                &still,
+                &fluid,
+                &out.motion,
+                work,
+                &device,
+            )? {
                 Some(refined) => refined,
                 None => out.motion,
             };
@@ -79,22 +108,62 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
         }
         (None, None) => unreachable!("clap requires --flow or --hints"),
     };
-    let opts = AnimateOptions { size, frames: args.frames, speed: args.speed, layers: args.layers };
-    let job = Job { still, motion, mask, renderer, opts };
-    let written = write_animation(&job, &[Output { path: args.out.clone(), format, gif_width: None }], args.fps, &device)?;
-    println!("wrote {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+    let opts = AnimateOptions {
+        size,
+        frames: args.frames,
+        speed: args.speed,
+        layers: args.layers,
+    };
+    let job = Job {
+        still,
+        motion,
+        mask,
+        renderer,
+        opts,
+    };
+    let written = write_animation(
+        &job,
+        &[Output {
+            path: args.out.clone(),
+            format,
+            gif_width: None,
+        }],
+        args.fps,
+        &device,
+    )?;
+    println!(
+        "wrote {}",
+        written
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     Ok(ExitCode::SUCCESS)
 }
 
 /// With `--motion-checkpoint` and a flow: the translator refines the flow itself (fluid = the
 /// mask, else where the flow moves).
-fn translate_flow(args: &AnimateArgs, still: &Still, flow: MotionField, mask: Option<&Mask>, device: &Device) -> anyhow::Result<MotionField> {
+fn translate_flow(
+    args: &AnimateArgs,
+    still: &Still,
+    flow: MotionField,
+    mask: Option<&Mask>,
+    device: &Device,
+) -> anyhow::Result<MotionField> {
     if args.translator.motion_checkpoint.is_none() {
         return Ok(flow);
     }
-    let flow = if (flow.width(), flow.height()) == (still.width, still.height) { flow } else { flow.resize_nearest(still.width, still.height) };
+    let flow = if (flow.width(), flow.height()) == (still.width, still.height) {
+        flow
+    } else {
+        flow.resize_nearest(still.width, still.height)
+    };
     let fluid = mask.cloned().unwrap_or_else(|| infer::moving_region(&flow));
-    Ok(hint_motion::translate(&args.translator, still, &fluid, &flow, args.size, device)?.expect("translator given"))
+    Ok(
+        hint_motion::translate(&args.translator, still, &fluid, &flow, args.size, device)?
+            .expect("translator given"),
+    )
 }
 
 fn load_mask(path: &Path, still: &Still) -> anyhow::Result<Mask> {
@@ -104,11 +173,19 @@ fn load_mask(path: &Path, still: &Still) -> anyhow::Result<Mask> {
 }
 
 /// Renders `job` into `outputs` with a progress bar (see [`infer::write_animation`]).
-pub fn write_animation(job: &Job, outputs: &[Output], fps: f64, device: &Device) -> anyhow::Result<Vec<PathBuf>> {
+pub fn write_animation(
+    job: &Job,
+    outputs: &[Output],
+    fps: f64,
+    device: &Device,
+) -> anyhow::Result<Vec<PathBuf>> {
     let bar = progress::bar(job.opts.frames as u64, "rendering");
     let started = std::time::Instant::now();
     let written = infer::write_animation(job, outputs, fps, device, |_| bar.inc(1))?;
     bar.finish_and_clear();
-    tracing::info!(seconds_per_frame = started.elapsed().as_secs_f64() / job.opts.frames as f64, "rendered");
+    tracing::info!(
+        seconds_per_frame = started.elapsed().as_secs_f64() / job.opts.frames as f64,
+        "rendered"
+    );
     Ok(written)
 }

@@ -20,18 +20,39 @@ const PARTS: [(&str, &str); 8] = [
     ("loss_function.", "perceptual VGG19 (frozen)"),
 ];
 
-const GENERATOR: [&str; 5] = ["encoder.", "projector.", "net_bg.", "net_alpha_encoder.", "net_alpha_decoder."];
+const GENERATOR: [&str; 5] = [
+    "encoder.",
+    "projector.",
+    "net_bg.",
+    "net_alpha_encoder.",
+    "net_alpha_decoder.",
+];
 
 /// Buffers, not parameters: spectral-norm vectors, batch-norm statistics, Z bookkeeping.
 fn is_buffer(key: &str) -> bool {
-    ["weight_u", "weight_v", "running_mean", "running_var", "stored_mean", "stored_var", "num_batches_tracked", "accumulation_counter"]
-        .iter()
-        .any(|b| key.ends_with(b))
+    [
+        "weight_u",
+        "weight_v",
+        "running_mean",
+        "running_var",
+        "stored_mean",
+        "stored_var",
+        "num_batches_tracked",
+        "accumulation_counter",
+    ]
+    .iter()
+    .any(|b| key.ends_with(b))
         || ["min_z", "max_z", "discretized_zs"].contains(&key)
 }
 
 fn format_of(ckpt: &Checkpoint) -> &'static str {
-    match ckpt.path().extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+    match ckpt
+        .path()
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
         Some("safetensors") => "safetensors",
         Some("bpk") => "Burn burnpack",
         _ => "PyTorch (official SLR-SFS torch.save)",
@@ -41,16 +62,46 @@ fn format_of(ckpt: &Checkpoint) -> &'static str {
 /// Runs `slr info`.
 pub fn info(args: &InfoArgs) -> anyhow::Result<ExitCode> {
     let ckpt = Checkpoint::open(&args.checkpoint)?;
-    println!("checkpoint: {} ({})", args.checkpoint.display(), format_of(&ckpt));
+    println!(
+        "checkpoint: {} ({})",
+        args.checkpoint.display(),
+        format_of(&ckpt)
+    );
     let generator = GeneratorKind::of(&ckpt).ok();
     let motion = ckpt.keys().any(|k| k.starts_with("motion_predictor."));
-    let holds: Vec<&str> = generator.map(|g| g.name()).into_iter().chain(motion.then_some("motion translator")).collect();
-    println!("holds: {}", if holds.is_empty() { "no network slr knows".to_string() } else { holds.join(" + ") });
+    let holds: Vec<&str> = generator
+        .map(|g| g.name())
+        .into_iter()
+        .chain(motion.then_some("motion translator"))
+        .collect();
+    println!(
+        "holds: {}",
+        if holds.is_empty() {
+            "no network slr knows".to_string()
+        } else {
+            holds.join(" + ")
+        }
+    );
     match ckpt.options() {
         Some(o) => {
-            let get = |k: &str| o.get(k).map(|v| v.to_string().trim_matches('"').to_string());
-            println!("options: {} stored", o.as_object().map(|m| m.len()).unwrap_or(0));
-            for k in ["W", "model_type", "refine_model_type", "alpha_refine_model_type", "losses", "lr_g", "lr_d", "batch_size"] {
+            let get = |k: &str| {
+                o.get(k)
+                    .map(|v| v.to_string().trim_matches('"').to_string())
+            };
+            println!(
+                "options: {} stored",
+                o.as_object().map(|m| m.len()).unwrap_or(0)
+            );
+            for k in [
+                "W",
+                "model_type",
+                "refine_model_type",
+                "alpha_refine_model_type",
+                "losses",
+                "lr_g",
+                "lr_d",
+                "batch_size",
+            ] {
                 if let Some(v) = get(k) {
                     println!("  {k} = {v}");
                 }
@@ -65,7 +116,11 @@ pub fn info(args: &InfoArgs) -> anyhow::Result<ExitCode> {
     let mut other = (0usize, 0usize, 0usize);
     for (k, t) in ckpt.tensors() {
         let n = t.data.len();
-        let slot = PARTS.iter().find(|(p, _)| k.starts_with(p)).map(|(p, _)| rows.entry(p).or_default()).unwrap_or(&mut other);
+        let slot = PARTS
+            .iter()
+            .find(|(p, _)| k.starts_with(p))
+            .map(|(p, _)| rows.entry(p).or_default())
+            .unwrap_or(&mut other);
         slot.0 += 1;
         slot.2 += n;
         if !is_buffer(k) {
@@ -76,15 +131,24 @@ pub fn info(args: &InfoArgs) -> anyhow::Result<ExitCode> {
     let (mut tp, mut tv) = (0, 0);
     for (prefix, what) in PARTS {
         if let Some((t, p, v)) = rows.get(prefix) {
-            println!("| {} | {what} | {t} | {p} | {v} |", prefix.trim_end_matches('.'));
+            println!(
+                "| {} | {what} | {t} | {p} | {v} |",
+                prefix.trim_end_matches('.')
+            );
             tp += p;
             tv += v;
         }
     }
     if other.0 > 0 {
-        println!("| (other) | buffers and unknown keys | {} | {} | {} |", other.0, other.1, other.2);
+        println!(
+            "| (other) | buffers and unknown keys | {} | {} | {} |",
+            other.0, other.1, other.2
+        );
     }
-    println!("total: {tp} parameters, {} values (parameters exclude spectral-norm u/v and batch-norm statistics)", tv + other.2);
+    println!(
+        "total: {tp} parameters, {} values (parameters exclude spectral-norm u/v and batch-norm statistics)",
+        tv + other.2
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -105,12 +169,27 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
                 ExportPart::Motion => k.starts_with("motion_predictor."),
             }
     };
-    let kind = GeneratorKind::of(&ckpt).ok().map(|g| format!("{g:?}")).unwrap_or_default();
-    let extra = [("format", "slr".to_string()), ("generator", kind), ("source", args.checkpoint.display().to_string())];
+    let kind = GeneratorKind::of(&ckpt)
+        .ok()
+        .map(|g| format!("{g:?}"))
+        .unwrap_or_default();
+    let extra = [
+        ("format", "slr".to_string()),
+        ("generator", kind),
+        ("source", args.checkpoint.display().to_string()),
+    ];
     let n = match args.to {
         ExportFormat::Burnpack => ckpt.save_burnpack(&args.out, keep, &extra)?,
         ExportFormat::Safetensors => ckpt.save_safetensors(&args.out, keep, &extra)?,
     };
-    println!("wrote {} ({n} tensors{})", args.out.display(), if ckpt.options().is_some() { ", with the stored options" } else { "" });
+    println!(
+        "wrote {} ({n} tensors{})",
+        args.out.display(),
+        if ckpt.options().is_some() {
+            ", with the stored options"
+        } else {
+            ""
+        }
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -34,7 +34,10 @@ struct SimOnly {
 /// checkpoint), written as demo.mp4 (full size) and demo.gif (at most 512 px wide).
 pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     if !args.out_dir.is_dir() {
-        anyhow::bail!("{}: the output folder does not exist", args.out_dir.display());
+        anyhow::bail!(
+            "{}: the output folder does not exist",
+            args.out_dir.display()
+        );
     }
     let ex = examples_dir()?;
     let device = Device::flex();
@@ -43,10 +46,20 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let still = Still::from_image(&photo);
     let mut sim_args = SimOnly::parse_from(["demo"]).sim;
     sim_args.obstacles = Some(ex.join("chenonceau_obstacles.png"));
-    let inputs = hint_motion::load_inputs(&image, photo, &ex.join("chenonceau_mask.png"), Some(&ex.join("chenonceau_hints.json")), None, &sim_args)?;
+    let inputs = hint_motion::load_inputs(
+        &image,
+        photo,
+        &ex.join("chenonceau_mask.png"),
+        Some(&ex.join("chenonceau_hints.json")),
+        None,
+        &sim_args,
+    )?;
     let out = hint_motion::build(&inputs, &sim_args, None)?;
     let renderer = match &args.checkpoint {
-        Some(c) => Renderer::Network(model::Generator::load(&model::Checkpoint::open(c)?, &device)?),
+        Some(c) => Renderer::Network(model::Generator::load(
+            &model::Checkpoint::open(c)?,
+            &device,
+        )?),
         None => Renderer::Pixel,
     };
     let job = animate::Job {
@@ -54,16 +67,34 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         motion: out.motion,
         mask: Some(out.region.fluid().clone()),
         renderer,
-        opts: AnimateOptions { size: args.size, frames: args.frames, speed: 1.0, layers: false },
+        opts: AnimateOptions {
+            size: args.size,
+            frames: args.frames,
+            speed: 1.0,
+            layers: false,
+        },
     };
     // The GIF at most 512 px wide: a full-size 60-frame GIF of the example is ~30 MB.
     let outputs = [
-        animate::Output { path: args.out_dir.join("demo.mp4"), format: Format::Mp4, gif_width: None },
-        animate::Output { path: args.out_dir.join("demo.gif"), format: Format::Gif, gif_width: Some(512) },
+        animate::Output {
+            path: args.out_dir.join("demo.mp4"),
+            format: Format::Mp4,
+            gif_width: None,
+        },
+        animate::Output {
+            path: args.out_dir.join("demo.gif"),
+            format: Format::Gif,
+            gif_width: Some(512),
+        },
     ];
     let written = animate::write_animation(&job, &outputs, 30.0, &device)?;
     for p in &written {
-        println!("wrote {}", std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()).display());
+        println!(
+            "wrote {}",
+            std::fs::canonicalize(p)
+                .unwrap_or_else(|_| p.clone())
+                .display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -13,7 +13,11 @@ pub fn run(args: &EditArgs) -> anyhow::Result<ExitCode> {
         addr: std::net::SocketAddr::new(args.host, args.port),
     };
     let server = editor::Server::start(&config)?;
-    println!("slr edit: open {} (exports go to {}; Ctrl-C stops)", server.url(), args.out.display());
+    println!(
+        "slr edit: open {} (exports go to {}; Ctrl-C stops)",
+        server.url(),
+        args.out.display()
+    );
     server.wait();
     Ok(ExitCode::SUCCESS)
 }

@@ -30,8 +30,12 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         check_output(out, &["json"], "--out")?;
         let mut reports = Vec::new();
         for p in parts {
-            let text = std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            reports.push(serde_json::from_str::<EvalReport>(&text).map_err(|e| anyhow::anyhow!("{}: not an slr eval result: {e}", p.display()))?);
+            let text =
+                std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            reports
+                .push(serde_json::from_str::<EvalReport>(&text).map_err(|e| {
+                    anyhow::anyhow!("{}: not an slr eval result: {e}", p.display())
+                })?);
         }
         write_report(&EvalReport::merge(reports), Some(out))?;
         return Ok(ExitCode::SUCCESS);
@@ -47,18 +51,44 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     if let Some(pred) = &args.pred {
         return sequence(args, pred, &net, &device);
     }
-    let (Some(ckpt), Some(dataset), Some(root)) = (&args.checkpoint, args.dataset, &args.root) else {
-        anyhow::bail!("give --pred, --gt and --flow (one sequence), or --checkpoint, --dataset and --root");
+    let (Some(ckpt), Some(dataset), Some(root)) = (&args.checkpoint, args.dataset, &args.root)
+    else {
+        anyhow::bail!(
+            "give --pred, --gt and --flow (one sequence), or --checkpoint, --dataset and --root"
+        );
     };
-    let renderer = Renderer::Network(model::Generator::load(&model::Checkpoint::open(ckpt)?, &device)?);
+    let renderer = Renderer::Network(model::Generator::load(
+        &model::Checkpoint::open(ckpt)?,
+        &device,
+    )?);
     let ds = match dataset {
         EvalDatasetArg::Claw => Dataset::open(DatasetKind::Claw, root, Split::Test)?,
-        EvalDatasetArg::HolynskiVal => Dataset::open(DatasetKind::Holynski, root, Split::Validation)?,
+        EvalDatasetArg::HolynskiVal => {
+            Dataset::open(DatasetKind::Holynski, root, Split::Validation)?
+        }
     };
-    let align = args.align.as_ref().map(|p| data::read_align(p)).transpose()?;
-    let opts = SceneOptions { animate: AnimateOptions { size: args.size, frames: args.frames, speed: 1.0, layers: false }, align };
+    let align = args
+        .align
+        .as_ref()
+        .map(|p| data::read_align(p))
+        .transpose()?;
+    let opts = SceneOptions {
+        animate: AnimateOptions {
+            size: args.size,
+            frames: args.frames,
+            speed: 1.0,
+            layers: false,
+        },
+        align,
+    };
     let (i, n) = args.shard.map(|s| (s.0 - 1, s.1)).unwrap_or((0, 1));
-    let clips: Vec<_> = ds.clips.iter().enumerate().filter(|(k, _)| k % n == i).map(|(_, c)| c).collect();
+    let clips: Vec<_> = ds
+        .clips
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| k % n == i)
+        .map(|(_, c)| c)
+        .collect();
     let bar = progress::bar((clips.len() * args.frames) as u64, "evaluating");
     let mut report = EvalReport::default();
     for clip in clips {
@@ -75,23 +105,43 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     report.finish();
     write_report(&report, args.out.as_deref())?;
-    Ok(if report.failed.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(2) })
+    Ok(if report.failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
 }
 
 /// One predicted sequence against its ground truth.
-fn sequence(args: &EvalArgs, pred: &Path, net: &MetricNet, device: &Device) -> anyhow::Result<ExitCode> {
-    let (gt, flow) = (args.gt.as_ref().expect("clap requires --gt"), args.flow.as_ref().expect("clap requires --flow"));
+fn sequence(
+    args: &EvalArgs,
+    pred: &Path,
+    net: &MetricNet,
+    device: &Device,
+) -> anyhow::Result<ExitCode> {
+    let (gt, flow) = (
+        args.gt.as_ref().expect("clap requires --gt"),
+        args.flow.as_ref().expect("clap requires --flow"),
+    );
     if !pred.is_dir() {
         anyhow::bail!("{}: --pred must be a folder of PNG frames", pred.display());
     }
-    let mut names: Vec<_> = std::fs::read_dir(pred)?.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"))).collect();
+    let mut names: Vec<_> = std::fs::read_dir(pred)?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+        .collect();
     names.sort();
     names.truncate(args.frames);
     if names.is_empty() {
         anyhow::bail!("{}: no PNG frames", pred.display());
     }
     let frames = if gt.is_dir() {
-        let mut f: Vec<_> = std::fs::read_dir(gt)?.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.is_file()).collect();
+        let mut f: Vec<_> = std::fs::read_dir(gt)?
+            .filter_map(|e| e.ok())
+            .map(|e| e.path())
+            .filter(|p| p.is_file())
+            .collect();
         f.sort();
         Frames::Images(f)
     } else {
@@ -110,10 +160,18 @@ fn sequence(args: &EvalArgs, pred: &Path, net: &MetricNet, device: &Device) -> a
     };
     let source = data::FrameSource::open(&clip)?;
     if source.len() < names.len() {
-        anyhow::bail!("{}: {} frames, {} predicted", gt.display(), source.len(), names.len());
+        anyhow::bail!(
+            "{}: {} frames, {} predicted",
+            gt.display(),
+            source.len(),
+            names.len()
+        );
     }
     let gts = source.read(&(0..names.len()).collect::<Vec<_>>())?;
-    let preds = names.iter().map(|p| Ok(data::read_image(p)?)).collect::<anyhow::Result<Vec<_>>>()?;
+    let preds = names
+        .iter()
+        .map(|p| Ok(data::read_image(p)?))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let input = match &args.input {
         Some(p) => Still::load(p)?,
         None => Still::from_image(&gts[0]),
@@ -121,7 +179,12 @@ fn sequence(args: &EvalArgs, pred: &Path, net: &MetricNet, device: &Device) -> a
     let flow = data::read_motion(flow)?;
     let video = infer::evaluate_sequence(net, &preds, &gts, &flow, &input, device)?;
     let mut report = EvalReport::default();
-    report.videos.insert(pred.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(), video);
+    report.videos.insert(
+        pred.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        video,
+    );
     report.finish();
     write_report(&report, args.out.as_deref())?;
     Ok(ExitCode::SUCCESS)

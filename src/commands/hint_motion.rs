@@ -6,15 +6,22 @@ use std::path::{Path, PathBuf};
 use burn::prelude::*;
 use infer::Still;
 use sim::{
-    DepthKind, Mask, MotionField, MotionInputs, MotionOutput, MotionPaths, MotionRequest, MotionSource, SimOptions, Simulation,
-    SurfaceOptions,
+    DepthKind, Mask, MotionField, MotionInputs, MotionOutput, MotionPaths, MotionRequest,
+    MotionSource, SimOptions, Simulation, SurfaceOptions,
 };
 
 use crate::cli::{DepthKindArg, SimArg, SimArgs, TranslatorArgs};
 use crate::progress;
 
 /// Loads the inputs of the motion pipeline (`flow` may be any format `data` reads).
-pub fn load_inputs(image: &Path, photo: image::RgbImage, mask: &Path, hints: Option<&PathBuf>, flow: Option<&PathBuf>, sim: &SimArgs) -> anyhow::Result<MotionInputs> {
+pub fn load_inputs(
+    image: &Path,
+    photo: image::RgbImage,
+    mask: &Path,
+    hints: Option<&PathBuf>,
+    flow: Option<&PathBuf>,
+    sim: &SimArgs,
+) -> anyhow::Result<MotionInputs> {
     let paths = MotionPaths {
         image: image.to_path_buf(),
         mask: mask.to_path_buf(),
@@ -39,7 +46,11 @@ pub fn load_inputs(image: &Path, photo: image::RgbImage, mask: &Path, hints: Opt
 }
 
 /// Runs the pipeline (densify, simulate) with a progress bar.
-pub fn build(inputs: &MotionInputs, sim: &SimArgs, size: Option<usize>) -> anyhow::Result<MotionOutput> {
+pub fn build(
+    inputs: &MotionInputs,
+    sim: &SimArgs,
+    size: Option<usize>,
+) -> anyhow::Result<MotionOutput> {
     let simulation = match sim.sim {
         SimArg::None => Simulation::None,
         SimArg::Grid2d => Simulation::Grid2d,
@@ -48,13 +59,19 @@ pub fn build(inputs: &MotionInputs, sim: &SimArgs, size: Option<usize>) -> anyho
     let request = MotionRequest {
         simulation,
         surface: SurfaceOptions {
-            sim: SimOptions { steps: sim.steps, incompressibility: sim.incompressibility, flip: sim.flip, seed: sim.seed },
+            sim: SimOptions {
+                steps: sim.steps,
+                incompressibility: sim.incompressibility,
+                flip: sim.flip,
+                seed: sim.seed,
+            },
             stride: sim.stride,
         },
         size,
         keep_speed: !sim.keep_sim_speed,
     };
-    let bar = (simulation != Simulation::None && sim.steps > 0).then(|| progress::bar(sim.steps as u64, "simulating"));
+    let bar = (simulation != Simulation::None && sim.steps > 0)
+        .then(|| progress::bar(sim.steps as u64, "simulating"));
     let started = std::time::Instant::now();
     let out = sim::build_motion(inputs, &request, &mut |k| {
         if let Some(b) = &bar {
@@ -71,11 +88,21 @@ pub fn build(inputs: &MotionInputs, sim: &SimArgs, size: Option<usize>) -> anyho
 /// Applies the motion translator when `--motion-checkpoint` is given: the refined motion at
 /// the translator's working size (`--motion-size`, else `size`, else 256), in pixels per frame
 /// at that size. `motion` and `fluid` are at the photo's size.
-pub fn translate(t: &TranslatorArgs, still: &Still, fluid: &Mask, motion: &MotionField, size: Option<usize>, device: &Device) -> anyhow::Result<Option<MotionField>> {
-    let Some(path) = &t.motion_checkpoint else { return Ok(None) };
+pub fn translate(
+    t: &TranslatorArgs,
+    still: &Still,
+    fluid: &Mask,
+    motion: &MotionField,
+    size: Option<usize>,
+    device: &Device,
+) -> anyhow::Result<Option<MotionField>> {
+    let Some(path) = &t.motion_checkpoint else {
+        return Ok(None);
+    };
     let w = t.motion_size.or(size).unwrap_or(256);
     let ckpt = model::Checkpoint::open(path)?;
     let net = model::MotionTranslator::load(&ckpt, device)?;
-    let refined = infer::refine_motion(&net, still, fluid, motion, w, t.official_hint_scale, device)?;
+    let refined =
+        infer::refine_motion(&net, still, fluid, motion, w, t.official_hint_scale, device)?;
     Ok(Some(refined))
 }

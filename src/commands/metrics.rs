@@ -37,7 +37,10 @@ pub fn run(args: &MetricsArgs) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string(&m)?);
     } else {
         println!("| lpips | lpips_slr | psnr (dB) | ssim |\n|---|---|---|---|");
-        println!("| {:.4} | {:.4} | {:.3} | {:.4} |", m.lpips, m.lpips_slr, m.psnr, m.ssim);
+        println!(
+            "| {:.4} | {:.4} | {:.3} | {:.4} |",
+            m.lpips, m.lpips_slr, m.psnr, m.ssim
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

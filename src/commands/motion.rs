@@ -15,17 +15,43 @@ pub fn run(args: &MotionArgs) -> anyhow::Result<ExitCode> {
         check_output(v, &["png"], "--viz")?;
     }
     let photo = sim::image_io::open_rgb(&args.image)?;
-    let inputs = hint_motion::load_inputs(&args.image, photo, &args.mask, args.hints.as_ref(), args.flow.as_ref(), &args.sim)?;
+    let inputs = hint_motion::load_inputs(
+        &args.image,
+        photo,
+        &args.mask,
+        args.hints.as_ref(),
+        args.flow.as_ref(),
+        &args.sim,
+    )?;
     let translating = args.translator.motion_checkpoint.is_some();
-    let out = hint_motion::build(&inputs, &args.sim, if translating { None } else { args.size })?;
+    let out = hint_motion::build(
+        &inputs,
+        &args.sim,
+        if translating { None } else { args.size },
+    )?;
     let mut motion = out.motion.clone();
     let mut fluid = out.region.fluid().clone();
     if translating {
         let device = Device::flex();
         let still = infer::Still::from_image(&inputs.image);
-        let refined = hint_motion::translate(&args.translator, &still, &fluid, &motion, args.size, &device)?.expect("translator given");
-        let (w, h) = args.size.map(|s| (s, s)).unwrap_or((inputs.width(), inputs.height()));
-        motion = if (refined.width(), refined.height()) == (w, h) { refined } else { refined.resize_bilinear(w, h) };
+        let refined = hint_motion::translate(
+            &args.translator,
+            &still,
+            &fluid,
+            &motion,
+            args.size,
+            &device,
+        )?
+        .expect("translator given");
+        let (w, h) = args
+            .size
+            .map(|s| (s, s))
+            .unwrap_or((inputs.width(), inputs.height()));
+        motion = if (refined.width(), refined.height()) == (w, h) {
+            refined
+        } else {
+            refined.resize_bilinear(w, h)
+        };
         fluid = fluid.resize_nearest(w, h);
     }
     sim::write_flow(&args.out, &motion)?;
@@ -33,10 +59,18 @@ pub fn run(args: &MotionArgs) -> anyhow::Result<ExitCode> {
         let photo = if motion.width() == inputs.width() && motion.height() == inputs.height() {
             inputs.image.clone()
         } else {
-            image::imageops::resize(&inputs.image, motion.width() as u32, motion.height() as u32, image::imageops::FilterType::Triangle)
+            image::imageops::resize(
+                &inputs.image,
+                motion.width() as u32,
+                motion.height() as u32,
+                image::imageops::FilterType::Triangle,
+            )
         };
         let spacing = (motion.width().max(motion.height()) / 24).max(12);
-        let opts = VizOptions { arrow_spacing: Some(spacing), ..VizOptions::default() };
+        let opts = VizOptions {
+            arrow_spacing: Some(spacing),
+            ..VizOptions::default()
+        };
         sim::save_flow_png(viz, &motion, Some(&photo), Some(&fluid), &opts)?;
     }
     println!(
@@ -46,16 +80,27 @@ pub fn run(args: &MotionArgs) -> anyhow::Result<ExitCode> {
         motion.height(),
         motion.mean_speed(Some(&fluid)),
         motion.max_speed(),
-        args.viz.as_ref().map(|v| format!(" and {}", v.display())).unwrap_or_default()
+        args.viz
+            .as_ref()
+            .map(|v| format!(" and {}", v.display()))
+            .unwrap_or_default()
     );
     Ok(ExitCode::SUCCESS)
 }
 
 /// Checks an output path before any work: a known extension and an existing folder.
 pub fn check_output(path: &std::path::Path, extensions: &[&str], flag: &str) -> anyhow::Result<()> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     if !extensions.contains(&ext.as_str()) {
-        anyhow::bail!("{}: {flag} must end in .{}", path.display(), extensions.join(" or ."));
+        anyhow::bail!(
+            "{}: {flag} must end in .{}",
+            path.display(),
+            extensions.join(" or .")
+        );
     }
     check_folder(path)
 }
@@ -65,7 +110,11 @@ pub fn check_folder(path: &std::path::Path) -> anyhow::Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
         && !dir.is_dir()
     {
-        anyhow::bail!("{}: the folder {} does not exist", path.display(), dir.display());
+        anyhow::bail!(
+            "{}: the folder {} does not exist",
+            path.display(),
+            dir.display()
+        );
     }
     Ok(())
 }

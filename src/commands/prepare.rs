@@ -20,15 +20,23 @@ pub fn kind(d: DatasetArg) -> DatasetKind {
 /// stderr), 1 on an error that stops the run.
 pub fn run(args: &PrepareArgs) -> anyhow::Result<ExitCode> {
     let shard = args.shard.map(|s| (s.0 - 1, s.1)).unwrap_or((0, 1));
-    let opts = PrepareOptions { out: args.out.clone(), shard };
+    let opts = PrepareOptions {
+        out: args.out.clone(),
+        shard,
+    };
     let mut bar: Option<indicatif::ProgressBar> = None;
-    let summary = data::prepare(kind(args.dataset), &args.root, &opts, |k, total, id, outcome| {
-        let b = bar.get_or_insert_with(|| progress::bar(total as u64, "preparing"));
-        if let ClipOutcome::Failed(e) = outcome {
-            b.suspend(|| eprintln!("skipped {id}: {e}"));
-        }
-        b.set_position(k as u64 + 1);
-    })?;
+    let summary = data::prepare(
+        kind(args.dataset),
+        &args.root,
+        &opts,
+        |k, total, id, outcome| {
+            let b = bar.get_or_insert_with(|| progress::bar(total as u64, "preparing"));
+            if let ClipOutcome::Failed(e) = outcome {
+                b.suspend(|| eprintln!("skipped {id}: {e}"));
+            }
+            b.set_position(k as u64 + 1);
+        },
+    )?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
@@ -39,7 +47,11 @@ pub fn run(args: &PrepareArgs) -> anyhow::Result<ExitCode> {
         summary.failed.len(),
         summary.index.display()
     );
-    Ok(if summary.failed.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(2) })
+    Ok(if summary.failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
 }
 
 /// Runs `slr synth`.
@@ -48,8 +60,21 @@ pub fn synth(args: &SynthArgs) -> anyhow::Result<ExitCode> {
         Some(p) => data::read_image(p)?,
         None => data::read_image(&crate::commands::demo::examples_dir()?.join("chenonceau.jpg"))?,
     };
-    let opts = SynthOptions { clips: args.clips, size: args.size, frames: args.frames, seed: args.seed, ..Default::default() };
+    let opts = SynthOptions {
+        clips: args.clips,
+        size: args.size,
+        frames: args.frames,
+        seed: args.seed,
+        ..Default::default()
+    };
     let clips = data::synthesize(&photo, &args.out, &opts)?;
-    println!("wrote {} synthetic clips ({}x{}, {} frames) under {}", clips.len(), args.size, args.size, args.frames, args.out.display());
+    println!(
+        "wrote {} synthetic clips ({}x{}, {} frames) under {}",
+        clips.len(),
+        args.size,
+        args.size,
+        args.frames,
+        args.out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -10,10 +10,16 @@ use crate::cli::{StageArg, TrainArgs};
 /// Runs `slr train`.
 pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
     if args.device != "cpu" {
-        anyhow::bail!("--device {}: this build trains on the CPU backend only (--device cpu)", args.device);
+        anyhow::bail!(
+            "--device {}: this build trains on the CPU backend only (--device cpu)",
+            args.device
+        );
     }
     if args.devices != 1 {
-        anyhow::bail!("--devices {}: data-parallel training is not available in this build; use --devices 1", args.devices);
+        anyhow::bail!(
+            "--devices {}: data-parallel training is not available in this build; use --devices 1",
+            args.devices
+        );
     }
     let mut config = TrainConfig::load(&args.config)?;
     config.stage = match args.stage {

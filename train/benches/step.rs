@@ -1,1 +1,85 @@
-fn main() {}
+//! Seconds per training iteration of stage 3 (joint, GAN and perceptual terms included),
+//! batch 1, W = 256, on the CPU backend: median of the per-iteration times the run logs
+//! (`cargo bench -p train --bench step`; `SLR_BENCH_ITERS` sets the iterations, default 6).
+
+use burn::prelude::*;
+use data::{DatasetKind, PrepareOptions, SynthOptions};
+use train::{PerceptualNet, Stage, TrainConfig, TrainOptions};
+
+fn main() {
+    let iters: usize = std::env::var("SLR_BENCH_ITERS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(6);
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let root = dir.path().join("clips");
+    let photo = image::RgbImage::from_fn(384, 256, |x, y| {
+        image::Rgb([(x % 256) as u8, (y % 256) as u8, ((x * y) % 256) as u8])
+    });
+    data::synthesize(
+        &photo,
+        &root,
+        &SynthOptions {
+            clips: 2,
+            size: 256,
+            frames: 12,
+            seed: 0,
+            shallow_alpha: 0.3,
+        },
+    )
+    .expect("synthetic clips");
+    data::prepare(
+        DatasetKind::Folder,
+        &root,
+        &PrepareOptions::default(),
+        |_, _, _, _| {},
+    )
+    .expect("backgrounds");
+    let config = TrainConfig {
+        stage: Stage::Joint,
+        size: 256,
+        batch: 1,
+        epoch_iters: 1000,
+        max_epochs: 1,
+        perceptual_net: if data::shared_path("weights").is_ok() {
+            PerceptualNet::Alex
+        } else {
+            PerceptualNet::None
+        },
+        gan: true,
+        checkpoint_every: 1000,
+        holdout: 1,
+        validation_batches: 1,
+        workers: 1,
+        ..TrainConfig::default()
+    };
+    let out = dir.path().join("run");
+    let opts = TrainOptions {
+        config,
+        dataset: DatasetKind::Folder,
+        root,
+        init: Vec::new(),
+        resume: false,
+        max_iters: Some(iters),
+        out: out.clone(),
+        perceptual_weights: None,
+        device: Device::flex().autodiff(),
+        progress: false,
+    };
+    train::train(&opts).expect("the run");
+    let log = std::fs::read_to_string(out.join("log.jsonl")).expect("the log");
+    // The first iteration includes one-off allocations: leave it out.
+    let mut secs: Vec<f64> = log
+        .lines()
+        .skip(1)
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["seconds"].as_f64())
+        .collect();
+    secs.sort_by(|a, b| a.total_cmp(b));
+    let median = secs[secs.len() / 2];
+    println!(
+        "train_step joint W=256 batch=1 (GAN + perceptual): median {median:.2} s over {} iterations (min {:.2}, max {:.2})",
+        secs.len(),
+        secs[0],
+        secs[secs.len() - 1]
+    );
+}

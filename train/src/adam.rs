@@ -24,14 +24,23 @@ pub struct Adam {
 impl Adam {
     /// A fresh optimiser.
     pub fn new(betas: (f64, f64), epsilon: f64) -> Self {
-        Self { betas, epsilon, step: 0, moments: HashMap::new() }
+        Self {
+            betas,
+            epsilon,
+            step: 0,
+            moments: HashMap::new(),
+        }
     }
 
     /// One step with learning rate `lr` on every parameter of `module` that has a gradient in
     /// `grads` (parameters without one are left as they are).
     pub fn step<M: Module>(&mut self, module: M, grads: &Gradients, lr: f64) -> M {
         self.step += 1;
-        let mut m = Mapper { adam: self, grads, lr };
+        let mut m = Mapper {
+            adam: self,
+            grads,
+            lr,
+        };
         module.map(&mut m)
     }
 
@@ -42,8 +51,20 @@ impl Adam {
         for k in keys {
             if let Some((m, v)) = self.moments.get(&param_id(k)) {
                 let n = m.dims()[0];
-                out.insert(format!("adam.m.{k}"), RawTensor { shape: vec![n], data: tensor_to_vec(m.clone()) });
-                out.insert(format!("adam.v.{k}"), RawTensor { shape: vec![n], data: tensor_to_vec(v.clone()) });
+                out.insert(
+                    format!("adam.m.{k}"),
+                    RawTensor {
+                        shape: vec![n],
+                        data: tensor_to_vec(m.clone()),
+                    },
+                );
+                out.insert(
+                    format!("adam.v.{k}"),
+                    RawTensor {
+                        shape: vec![n],
+                        data: tensor_to_vec(v.clone()),
+                    },
+                );
             }
         }
         out
@@ -53,12 +74,19 @@ impl Adam {
     pub fn restore(&mut self, state: &BTreeMap<String, RawTensor>, step: u64, device: &Device) {
         self.step = step;
         for (k, m) in state {
-            let Some(key) = k.strip_prefix("adam.m.") else { continue };
-            let Some(v) = state.get(&format!("adam.v.{key}")) else { continue };
+            let Some(key) = k.strip_prefix("adam.m.") else {
+                continue;
+            };
+            let Some(v) = state.get(&format!("adam.v.{key}")) else {
+                continue;
+            };
             let n = m.data.len();
             self.moments.insert(
                 param_id(key),
-                (tensor_from_vec(m.data.clone(), [n], device), tensor_from_vec(v.data.clone(), [n], device)),
+                (
+                    tensor_from_vec(m.data.clone(), [n], device),
+                    tensor_from_vec(v.data.clone(), [n], device),
+                ),
             );
         }
     }
@@ -82,8 +110,14 @@ impl ModuleMapper for Mapper<'_> {
         let t = self.adam.step as i32;
         let g = grad.reshape([n]);
         let (m, v) = match self.adam.moments.remove(&id) {
-            Some((m, v)) => (m * b1 + g.clone() * (1.0 - b1), v * b2 + g.clone().powi_scalar(2) * (1.0 - b2)),
-            None => (g.clone() * (1.0 - b1), g.clone().powi_scalar(2) * (1.0 - b2)),
+            Some((m, v)) => (
+                m * b1 + g.clone() * (1.0 - b1),
+                v * b2 + g.clone().powi_scalar(2) * (1.0 - b2),
+            ),
+            None => (
+                g.clone() * (1.0 - b1),
+                g.clone().powi_scalar(2) * (1.0 - b2),
+            ),
         };
         let m_hat = m.clone() / (1.0 - b1.powi(t));
         let v_hat = v.clone() / (1.0 - b2.powi(t));

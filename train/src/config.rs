@@ -160,7 +160,8 @@ impl TrainConfig {
     /// Reads a TOML file; unknown keys are errors.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
-        let c: Self = toml::from_str(&text).map_err(|e| Error::file(path, format!("not a training config: {}", e.message())))?;
+        let c: Self = toml::from_str(&text)
+            .map_err(|e| Error::file(path, format!("not a training config: {}", e.message())))?;
         c.check().map_err(|e| Error::file(path, e))?;
         Ok(c)
     }
@@ -173,7 +174,10 @@ impl TrainConfig {
     /// Checks the values.
     pub fn check(&self) -> std::result::Result<(), String> {
         if self.size == 0 || !self.size.is_multiple_of(4) {
-            return Err(format!("size {} must be a positive multiple of 4", self.size));
+            return Err(format!(
+                "size {} must be a positive multiple of 4",
+                self.size
+            ));
         }
         if self.batch == 0 || self.epoch_iters == 0 || self.checkpoint_every == 0 {
             return Err("batch, epoch_iters and checkpoint_every must be positive".into());

@@ -20,7 +20,9 @@ pub enum Error {
     #[error(transparent)]
     Data(#[from] data::Error),
     /// A loss became NaN or infinite; the last good checkpoint is kept.
-    #[error("iteration {iteration}: the loss term '{term}' is {value} (stopped; the last good checkpoint is kept)")]
+    #[error(
+        "iteration {iteration}: the loss term '{term}' is {value} (stopped; the last good checkpoint is kept)"
+    )]
     NonFinite {
         /// The iteration (1-based).
         iteration: usize,
@@ -37,7 +39,10 @@ pub enum Error {
 impl Error {
     /// A [`Error::File`].
     pub fn file(path: &Path, reason: impl std::fmt::Display) -> Self {
-        Self::File { path: path.to_path_buf(), reason: reason.to_string() }
+        Self::File {
+            path: path.to_path_buf(),
+            reason: reason.to_string(),
+        }
     }
 }
 

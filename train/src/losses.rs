@@ -18,8 +18,12 @@ pub fn smooth_l1(a: Tensor<4>, b: Tensor<4>, gamma: f32) -> Tensor<4> {
 /// `mean |x[.., :, 1:] - x[.., :, :-1]| + mean |x[.., 1:, :] - x[.., :-1, :]|`.
 pub fn total_variation(x: Tensor<4>) -> Tensor<1> {
     let [_, _, h, w] = x.dims();
-    let dx = (x.clone().narrow(3, 0, w - 1) - x.clone().narrow(3, 1, w - 1)).abs().mean();
-    let dy = (x.clone().narrow(2, 0, h - 1) - x.narrow(2, 1, h - 1)).abs().mean();
+    let dx = (x.clone().narrow(3, 0, w - 1) - x.clone().narrow(3, 1, w - 1))
+        .abs()
+        .mean();
+    let dy = (x.clone().narrow(2, 0, h - 1) - x.narrow(2, 1, h - 1))
+        .abs()
+        .mean();
     dx + dy
 }
 

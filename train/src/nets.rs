@@ -81,6 +81,10 @@ pub fn merge_checkpoints(paths: &[PathBuf]) -> Result<Checkpoint> {
             tensors.insert(k.clone(), t.clone());
         }
     }
-    let name = paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" + ");
+    let name = paths
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(" + ");
     Ok(Checkpoint::from_tensors(Path::new(&name), tensors, options))
 }

@@ -61,7 +61,11 @@ pub fn checkpoint_dir(run: &Path, iteration: usize) -> PathBuf {
     run.join("checkpoints").join(format!("iter-{iteration:07}"))
 }
 
-fn tensors_file(path: &Path, tensors: BTreeMap<String, RawTensor>, options: Option<serde_json::Value>) -> Result<()> {
+fn tensors_file(
+    path: &Path,
+    tensors: BTreeMap<String, RawTensor>,
+    options: Option<serde_json::Value>,
+) -> Result<()> {
     if tensors.is_empty() {
         return Ok(());
     }
@@ -93,7 +97,10 @@ pub fn save(
         std::fs::remove_dir_all(&dir).map_err(|e| Error::file(&dir, e))?;
     }
     std::fs::rename(&tmp, &dir).map_err(|e| Error::file(&dir, e))?;
-    write_atomic(&root.join("latest"), dir.file_name().expect("named").to_string_lossy().as_bytes())?;
+    write_atomic(
+        &root.join("latest"),
+        dir.file_name().expect("named").to_string_lossy().as_bytes(),
+    )?;
     Ok(dir)
 }
 
@@ -105,7 +112,8 @@ pub fn mark_best(run: &Path, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, e))?;
     for entry in std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))? {
         let entry = entry.map_err(|e| Error::file(dir, e))?;
-        std::fs::copy(entry.path(), tmp.join(entry.file_name())).map_err(|e| Error::file(&entry.path(), e))?;
+        std::fs::copy(entry.path(), tmp.join(entry.file_name()))
+            .map_err(|e| Error::file(&entry.path(), e))?;
     }
     let best = root.join("best");
     if best.exists() {
@@ -117,9 +125,17 @@ pub fn mark_best(run: &Path, dir: &Path) -> Result<()> {
 /// Keeps the newest `keep` iteration checkpoints.
 pub fn prune(run: &Path, keep: usize) {
     let root = run.join("checkpoints");
-    let Ok(entries) = std::fs::read_dir(&root) else { return };
-    let mut dirs: Vec<PathBuf> =
-        entries.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("iter-"))).collect();
+    let Ok(entries) = std::fs::read_dir(&root) else {
+        return;
+    };
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("iter-"))
+        })
+        .collect();
     dirs.sort();
     let n = dirs.len().saturating_sub(keep);
     for d in dirs.into_iter().take(n) {
@@ -130,7 +146,13 @@ pub fn prune(run: &Path, keep: usize) {
 /// Writes `bytes` to `path` through a temporary file and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
-    let tmp = dir.join(format!(".{}.tmp{}", path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default(), std::process::id()));
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        path.file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default(),
+        std::process::id()
+    ));
     std::fs::write(&tmp, bytes).map_err(|e| Error::file(path, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::file(path, e))
 }
@@ -138,20 +160,39 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// The newest complete checkpoint of a run (what `--resume` continues from).
 pub fn latest(run: &Path) -> Result<PathBuf> {
     let pointer = run.join("checkpoints").join("latest");
-    let name = std::fs::read_to_string(&pointer).map_err(|e| Error::file(&pointer, format!("no checkpoint to resume from ({e})")))?;
+    let name = std::fs::read_to_string(&pointer)
+        .map_err(|e| Error::file(&pointer, format!("no checkpoint to resume from ({e})")))?;
     Ok(run.join("checkpoints").join(name.trim()))
 }
 
 /// Reads checkpoint folder `dir` (or a run directory, meaning its latest checkpoint).
 pub fn load(dir: &Path) -> Result<Loaded> {
-    let dir = if dir.join("checkpoints").is_dir() { latest(dir)? } else { dir.to_path_buf() };
+    let dir = if dir.join("checkpoints").is_dir() {
+        latest(dir)?
+    } else {
+        dir.to_path_buf()
+    };
     let state_path = dir.join("state.json");
     let text = std::fs::read_to_string(&state_path).map_err(|e| Error::file(&state_path, e))?;
-    let state: TrainState = serde_json::from_str(&text).map_err(|e| Error::file(&state_path, format!("not a training state: {e}")))?;
+    let state: TrainState = serde_json::from_str(&text)
+        .map_err(|e| Error::file(&state_path, format!("not a training state: {e}")))?;
     let generator = Checkpoint::open(&dir.join("generator.safetensors"))?;
     let d = dir.join("discriminator.safetensors");
-    let discriminator = if d.exists() { Some(Checkpoint::open(&d)?) } else { None };
+    let discriminator = if d.exists() {
+        Some(Checkpoint::open(&d)?)
+    } else {
+        None
+    };
     let o = dir.join("optimizer.safetensors");
-    let optimizer = if o.exists() { Checkpoint::open(&o)?.tensors().clone() } else { BTreeMap::new() };
-    Ok(Loaded { generator, discriminator, optimizer, state })
+    let optimizer = if o.exists() {
+        Checkpoint::open(&o)?.tensors().clone()
+    } else {
+        BTreeMap::new()
+    };
+    Ok(Loaded {
+        generator,
+        discriminator,
+        optimizer,
+        state,
+    })
 }

@@ -8,10 +8,13 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use burn::prelude::*;
-use data::{Batch, ClipCache, Dataset, DatasetKind, Loader, LoaderOptions, SampleOptions, Split, collate, make_item};
+use data::{
+    Batch, ClipCache, Dataset, DatasetKind, Loader, LoaderOptions, SampleOptions, Split, collate,
+    make_item,
+};
 use model::{
-    Checkpoint, Discriminator, LpipsAlex, Triplet, Vgg19, feature_matching_loss, hinge_discriminator_loss, hinge_generator_loss,
-    noise, tensor_from_vec, tensor_to_vec,
+    Checkpoint, Discriminator, LpipsAlex, Triplet, Vgg19, feature_matching_loss,
+    hinge_discriminator_loss, hinge_generator_loss, noise, tensor_from_vec, tensor_to_vec,
 };
 use sim::MotionField;
 
@@ -81,11 +84,17 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
     let cfg = &opts.config;
     cfg.check().map_err(Error::Usage)?;
     if !opts.device.is_autodiff() {
-        return Err(Error::Usage("training needs an autodiff device (e.g. Device::flex().autodiff())".into()));
+        return Err(Error::Usage(
+            "training needs an autodiff device (e.g. Device::flex().autodiff())".into(),
+        ));
     }
     std::fs::create_dir_all(&opts.out).map_err(|e| Error::file(&opts.out, e))?;
     let (train_set, val_set) = datasets(opts)?;
-    let mut run = if opts.resume { resume(opts)? } else { start(opts)? };
+    let mut run = if opts.resume {
+        resume(opts)?
+    } else {
+        start(opts)?
+    };
     run_dir::write_atomic(&opts.out.join("config.toml"), cfg.to_toml().as_bytes())?;
     let eval_device = opts.device.clone().inner();
     let validation = Validation::new(&val_set, cfg, &eval_device)?;
@@ -104,14 +113,25 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
             batches: Some(end.saturating_sub(start_iter)),
             first_batch: start_iter,
             balanced: cfg.balanced,
-            sample: SampleOptions { size: cfg.size, augment: true },
+            sample: SampleOptions {
+                size: cfg.size,
+                augment: true,
+            },
             cache_bytes: 1 << 30,
         },
         &opts.device,
     );
     let bar = progress(opts.progress, start_iter, end);
-    let mut log = std::fs::OpenOptions::new().create(true).append(true).open(opts.out.join("log.jsonl")).map_err(|e| Error::file(&opts.out, e))?;
-    let mut last_checkpoint = if start_iter > 0 { run_dir::latest(&opts.out)? } else { PathBuf::new() };
+    let mut log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(opts.out.join("log.jsonl"))
+        .map_err(|e| Error::file(&opts.out, e))?;
+    let mut last_checkpoint = if start_iter > 0 {
+        run_dir::latest(&opts.out)?
+    } else {
+        PathBuf::new()
+    };
     let mut last_val = first_val;
     for batch in loader {
         let batch = batch?;
@@ -127,8 +147,12 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
         line.insert("lr_g".into(), run.state.lr_g.into());
         line.insert("lr_d".into(), run.state.lr_d.into());
         line.insert("seconds".into(), t0.elapsed().as_secs_f64().into());
-        writeln!(log, "{}", serde_json::Value::Object(line)).map_err(|e| Error::file(&opts.out, e))?;
-        bar.set_message(format!("loss {:.4}", terms.get("total").copied().unwrap_or(f32::NAN)));
+        writeln!(log, "{}", serde_json::Value::Object(line))
+            .map_err(|e| Error::file(&opts.out, e))?;
+        bar.set_message(format!(
+            "loss {:.4}",
+            terms.get("total").copied().unwrap_or(f32::NAN)
+        ));
         bar.inc(1);
         let epoch_end = iteration.is_multiple_of(cfg.epoch_iters);
         if epoch_end {
@@ -150,12 +174,19 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
     }
     bar.finish_and_clear();
     if run.state.iteration < end {
-        return Err(Error::Usage(format!("the loader stopped at iteration {} of {end}", run.state.iteration)));
+        return Err(Error::Usage(format!(
+            "the loader stopped at iteration {} of {end}",
+            run.state.iteration
+        )));
     }
     if last_checkpoint.as_os_str().is_empty() {
         last_checkpoint = run.save(&opts.out)?;
     }
-    Ok(Summary { iterations: run.state.iteration, checkpoint: last_checkpoint, validation: (first_val, last_val) })
+    Ok(Summary {
+        iterations: run.state.iteration,
+        checkpoint: last_checkpoint,
+        validation: (first_val, last_val),
+    })
 }
 
 fn progress(show: bool, start: usize, end: usize) -> indicatif::ProgressBar {
@@ -165,7 +196,8 @@ fn progress(show: bool, start: usize, end: usize) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(end as u64);
     bar.set_position(start as u64);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} it, ETA {eta} {msg}").expect("a valid template"),
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} it, ETA {eta} {msg}")
+            .expect("a valid template"),
     );
     bar
 }
@@ -215,7 +247,9 @@ fn perceptual(opts: &TrainOptions, init: Option<&Checkpoint>) -> Result<Option<P
         PerceptualNet::Vgg19 => {
             let vgg = match (&opts.perceptual_weights, init) {
                 (Some(p), _) => Vgg19::load(&Checkpoint::open(p)?, device)?,
-                (None, Some(c)) if c.keys().any(|k| k.starts_with(model::VGG_PREFIX)) => Vgg19::load(c, device)?,
+                (None, Some(c)) if c.keys().any(|k| k.starts_with(model::VGG_PREFIX)) => {
+                    Vgg19::load(c, device)?
+                }
                 _ => {
                     return Err(Error::Usage(
                         "perceptual_net = \"vgg19\" needs VGG19 weights: --perceptual FILE (a torchvision vgg19 .pth or an official checkpoint with loss_function.* keys), or perceptual_net = \"alex\"".into(),
@@ -229,7 +263,9 @@ fn perceptual(opts: &TrainOptions, init: Option<&Checkpoint>) -> Result<Option<P
                 Some(p) => p.clone(),
                 None => data::shared_path("weights/lpips_alex_v0.1.safetensors")?,
             };
-            Some(Perceptual::Alex(Box::new(LpipsAlex::load(&Checkpoint::open(&path)?, device)?.no_grad())))
+            Some(Perceptual::Alex(Box::new(
+                LpipsAlex::load(&Checkpoint::open(&path)?, device)?.no_grad(),
+            )))
         }
     })
 }
@@ -237,7 +273,11 @@ fn perceptual(opts: &TrainOptions, init: Option<&Checkpoint>) -> Result<Option<P
 fn start(opts: &TrainOptions) -> Result<Run> {
     let cfg = &opts.config;
     let device = &opts.device;
-    let init = if opts.init.is_empty() { None } else { Some(merge_checkpoints(&opts.init)?) };
+    let init = if opts.init.is_empty() {
+        None
+    } else {
+        Some(merge_checkpoints(&opts.init)?)
+    };
     let perceptual = perceptual(opts, init.as_ref())?;
     let ckpt = match init {
         Some(c) => c.or_fresh(cfg.seed),
@@ -246,15 +286,29 @@ fn start(opts: &TrainOptions) -> Result<Run> {
     let generator = Generator::load(cfg.stage, &ckpt, device)?;
     let fresh: Vec<String> = ckpt.generated_keys();
     if !opts.init.is_empty() && !fresh.is_empty() {
-        let mut nets: Vec<&str> = fresh.iter().map(|k| k.split('.').next().unwrap_or("")).collect();
+        let mut nets: Vec<&str> = fresh
+            .iter()
+            .map(|k| k.split('.').next().unwrap_or(""))
+            .collect();
         nets.dedup();
         tracing::info!("initialised freshly (not in --init): {}", nets.join(", "));
     }
     let keys_g = ckpt.used_keys();
     let (discriminator, keys_d) = if cfg.gan && cfg.stage != Stage::Background {
-        let dc = if ckpt.keys().any(|k| k.starts_with(model::DISCRIMINATOR_PREFIX)) { ckpt } else { Checkpoint::fresh(cfg.seed ^ 0xd15c, None) };
+        let dc = if ckpt
+            .keys()
+            .any(|k| k.starts_with(model::DISCRIMINATOR_PREFIX))
+        {
+            ckpt
+        } else {
+            Checkpoint::fresh(cfg.seed ^ 0xd15c, None)
+        };
         let d = Discriminator::load(&dc, device)?;
-        let keys: Vec<String> = dc.used_keys().into_iter().filter(|k| k.starts_with(model::DISCRIMINATOR_PREFIX)).collect();
+        let keys: Vec<String> = dc
+            .used_keys()
+            .into_iter()
+            .filter(|k| k.starts_with(model::DISCRIMINATOR_PREFIX))
+            .collect();
         (Some(d), keys)
     } else {
         (None, Vec::new())
@@ -286,45 +340,82 @@ fn resume(opts: &TrainOptions) -> Result<Run> {
     let device = &opts.device;
     let loaded = run_dir::load(&opts.out)?;
     if loaded.state.stage != cfg.stage.name() {
-        return Err(Error::Usage(format!("{} holds a '{}' run, not '{}'", opts.out.display(), loaded.state.stage, cfg.stage.name())));
+        return Err(Error::Usage(format!(
+            "{} holds a '{}' run, not '{}'",
+            opts.out.display(),
+            loaded.state.stage,
+            cfg.stage.name()
+        )));
     }
     let perceptual = perceptual(opts, None)?;
     let generator = Generator::load(cfg.stage, &loaded.generator, device)?;
     let keys_g = loaded.generator.used_keys();
-    let (discriminator, keys_d) = match (&loaded.discriminator, cfg.gan && cfg.stage != Stage::Background) {
+    let (discriminator, keys_d) = match (
+        &loaded.discriminator,
+        cfg.gan && cfg.stage != Stage::Background,
+    ) {
         (Some(dc), true) => (Some(Discriminator::load(dc, device)?), dc.used_keys()),
-        (None, true) => return Err(Error::Usage(format!("{}: the checkpoint has no discriminator but the config trains with the GAN", opts.out.display()))),
+        (None, true) => {
+            return Err(Error::Usage(format!(
+                "{}: the checkpoint has no discriminator but the config trains with the GAN",
+                opts.out.display()
+            )));
+        }
         _ => (None, Vec::new()),
     };
     let plain = device.clone().inner();
     let split = |prefix: &str| -> BTreeMap<String, model::RawTensor> {
-        loaded.optimizer.iter().filter_map(|(k, t)| k.strip_prefix(prefix).map(|s| (s.to_string(), t.clone()))).collect()
+        loaded
+            .optimizer
+            .iter()
+            .filter_map(|(k, t)| k.strip_prefix(prefix).map(|s| (s.to_string(), t.clone())))
+            .collect()
     };
     let mut adam_g = Adam::new((cfg.beta1, cfg.beta2), cfg.epsilon);
     adam_g.restore(&split("g."), loaded.state.adam_g_step, &plain);
     let mut adam_d = Adam::new((cfg.beta1, cfg.beta2), cfg.epsilon);
     adam_d.restore(&split("d."), loaded.state.adam_d_step, &plain);
-    Ok(Run { cfg: cfg.clone(), generator, keys_g, discriminator, keys_d, adam_g, adam_d, state: loaded.state, perceptual })
+    Ok(Run {
+        cfg: cfg.clone(),
+        generator,
+        keys_g,
+        discriminator,
+        keys_d,
+        adam_g,
+        adam_d,
+        state: loaded.state,
+        perceptual,
+    })
 }
 
 /// The noise seed of iteration `it` (a resumed run draws the same noise).
 fn noise_seed(seed: u64, it: usize) -> u64 {
-    (seed ^ 0x9e37_79b9_7f4a_7c15).wrapping_mul(0x0100_0000_01b3).wrapping_add(it as u64)
+    (seed ^ 0x9e37_79b9_7f4a_7c15)
+        .wrapping_mul(0x0100_0000_01b3)
+        .wrapping_add(it as u64)
 }
 
 /// `(D_f, D_b)`: `Euler(M, t - s)` and `Euler(-M, e + 1 - t)` per item, `[B, 2, W, W]`.
 fn displacements(batch: &Batch, device: &Device) -> Result<(Tensor<4>, Tensor<4>)> {
     let [b, _, h, w] = batch.flow.dims();
     let flow = tensor_to_vec(batch.flow.clone());
-    let (mut fwd, mut bwd) = (Vec::with_capacity(flow.len()), Vec::with_capacity(flow.len()));
+    let (mut fwd, mut bwd) = (
+        Vec::with_capacity(flow.len()),
+        Vec::with_capacity(flow.len()),
+    );
     for (i, &[s, t, e]) in batch.index.iter().enumerate() {
         let planar = flow[i * 2 * h * w..(i + 1) * 2 * h * w].to_vec();
-        let m = MotionField::from_planar(w, h, planar.clone()).map_err(|e| Error::Usage(e.to_string()))?;
-        let neg = MotionField::from_planar(w, h, planar.iter().map(|v| -v).collect()).map_err(|e| Error::Usage(e.to_string()))?;
+        let m = MotionField::from_planar(w, h, planar.clone())
+            .map_err(|e| Error::Usage(e.to_string()))?;
+        let neg = MotionField::from_planar(w, h, planar.iter().map(|v| -v).collect())
+            .map_err(|e| Error::Usage(e.to_string()))?;
         fwd.extend_from_slice(sim::euler_displacement(&m, t - s).as_planar());
         bwd.extend_from_slice(sim::euler_displacement(&neg, e + 1 - t).as_planar());
     }
-    Ok((tensor_from_vec(fwd, [b, 2, h, w], device), tensor_from_vec(bwd, [b, 2, h, w], device)))
+    Ok((
+        tensor_from_vec(fwd, [b, 2, h, w], device),
+        tensor_from_vec(bwd, [b, 2, h, w], device),
+    ))
 }
 
 /// Where the official labels say: `(moving, rock and moving)` masks from the alpha labels
@@ -347,10 +438,23 @@ struct Forward {
 }
 
 impl Run {
-    fn image_terms(&self, pred: Tensor<4>, target: Tensor<4>, suffix: &'static [&'static str; 2], weight: f32, terms: &mut Vec<(&'static str, Tensor<1>)>) {
-        terms.push((suffix[0], l1(pred.clone(), target.clone()) * (self.cfg.l1 * weight)));
+    fn image_terms(
+        &self,
+        pred: Tensor<4>,
+        target: Tensor<4>,
+        suffix: &'static [&'static str; 2],
+        weight: f32,
+        terms: &mut Vec<(&'static str, Tensor<1>)>,
+    ) {
+        terms.push((
+            suffix[0],
+            l1(pred.clone(), target.clone()) * (self.cfg.l1 * weight),
+        ));
         if let (Some(p), true) = (&self.perceptual, self.cfg.perceptual > 0.0) {
-            terms.push((suffix[1], p.distance(pred, target) * (self.cfg.perceptual * weight)));
+            terms.push((
+                suffix[1],
+                p.distance(pred, target) * (self.cfg.perceptual * weight),
+            ));
         }
     }
 
@@ -360,48 +464,105 @@ impl Run {
         let (pred, target) = match &self.generator {
             Generator::Fluid(net) => {
                 let (disp_fwd, disp_bwd) = displacements(batch, device)?;
-                let x = Triplet { start, end, disp_fwd, disp_bwd, index: batch.index.clone() };
+                let x = Triplet {
+                    start,
+                    end,
+                    disp_fwd,
+                    disp_bwd,
+                    index: batch.index.clone(),
+                };
                 let pred = net.forward_train(&x)?;
-                self.image_terms(pred.clone(), middle.clone(), &["l1", "perceptual"], 1.0, &mut terms);
+                self.image_terms(
+                    pred.clone(),
+                    middle.clone(),
+                    &["l1", "perceptual"],
+                    1.0,
+                    &mut terms,
+                );
                 (pred, middle)
             }
             Generator::Background(net) => {
                 let pred = net.background(start);
-                self.image_terms(pred.clone(), batch.background.clone(), &["l1", "perceptual"], 1.0, &mut terms);
+                self.image_terms(
+                    pred.clone(),
+                    batch.background.clone(),
+                    &["l1", "perceptual"],
+                    1.0,
+                    &mut terms,
+                );
                 (pred, batch.background.clone())
             }
             Generator::Joint(net) => {
                 let (disp_fwd, disp_bwd) = displacements(batch, device)?;
-                let x = Triplet { start, end, disp_fwd, disp_bwd, index: batch.index.clone() };
+                let x = Triplet {
+                    start,
+                    end,
+                    disp_fwd,
+                    disp_bwd,
+                    index: batch.index.clone(),
+                };
                 let out = net.forward_train(&x)?;
                 let c = &self.cfg;
-                self.image_terms(out.image.clone(), middle.clone(), &["l1", "perceptual"], 1.0, &mut terms);
+                self.image_terms(
+                    out.image.clone(),
+                    middle.clone(),
+                    &["l1", "perceptual"],
+                    1.0,
+                    &mut terms,
+                );
                 if c.mv > 0.0 {
-                    self.image_terms(out.background.clone(), batch.background.clone(), &["l1_bg", "perceptual_bg"], c.mv, &mut terms);
+                    self.image_terms(
+                        out.background.clone(),
+                        batch.background.clone(),
+                        &["l1_bg", "perceptual_bg"],
+                        c.mv,
+                        &mut terms,
+                    );
                 }
                 if c.atv > 0.0 {
-                    terms.push(("alpha_tv", (total_variation(out.alpha_fluid_logit.clone()) + total_variation(out.alpha_b.clone())) * c.atv));
+                    terms.push((
+                        "alpha_tv",
+                        (total_variation(out.alpha_fluid_logit.clone())
+                            + total_variation(out.alpha_b.clone()))
+                            * c.atv,
+                    ));
                 }
                 if c.adc > 0.0 {
                     let m = out.landed.clone();
-                    let e = smooth_l1(out.splatted_alpha.clone().detach() * m.clone(), out.refined_alpha_logit.clone() * m, c.gamma_smoothl1);
+                    let e = smooth_l1(
+                        out.splatted_alpha.clone().detach() * m.clone(),
+                        out.refined_alpha_logit.clone() * m,
+                        c.gamma_smoothl1,
+                    );
                     terms.push(("alpha_consistency", e.mean() * c.adc));
                 }
                 let (moving, rock) = label_masks(batch.alpha_label.clone());
                 let (fluid_w, rock_w) = self.state.region_weights;
                 if fluid_w > 0.0 {
                     let region = moving.clone() - rock.clone();
-                    let e = smooth_l1(out.composite_alpha0.clone() * region.clone(), region, c.gamma_smoothl1);
+                    let e = smooth_l1(
+                        out.composite_alpha0.clone() * region.clone(),
+                        region,
+                        c.gamma_smoothl1,
+                    );
                     terms.push(("fluid_region", e.mean() * fluid_w));
                 }
                 if rock_w > 0.0 {
-                    let e = smooth_l1(out.composite_alpha0.clone() * rock.clone(), rock * c.rock_target, c.gamma_smoothl1);
+                    let e = smooth_l1(
+                        out.composite_alpha0.clone() * rock.clone(),
+                        rock * c.rock_target,
+                        c.gamma_smoothl1,
+                    );
                     terms.push(("rock_region", e.mean() * rock_w));
                 }
                 (out.image, middle)
             }
         };
-        Ok(Forward { pred, target, terms })
+        Ok(Forward {
+            pred,
+            target,
+            terms,
+        })
     }
 
     /// One iteration; returns the loss values by name.
@@ -414,20 +575,34 @@ impl Run {
             let fake = d.forward(f.pred.clone());
             let real = d.forward(f.target.clone());
             terms.push(("gan", hinge_generator_loss(&fake)));
-            terms.push(("gan_feat", feature_matching_loss(&fake, &real, self.cfg.lambda_feat)));
+            terms.push((
+                "gan_feat",
+                feature_matching_loss(&fake, &real, self.cfg.lambda_feat),
+            ));
         }
         let mut values = BTreeMap::new();
         for (name, t) in &terms {
             let v = scalar(t);
             if !v.is_finite() {
-                return Err(Error::NonFinite { iteration, term: (*name).into(), value: v });
+                return Err(Error::NonFinite {
+                    iteration,
+                    term: (*name).into(),
+                    value: v,
+                });
             }
             values.insert((*name).to_string(), v);
         }
-        let total = terms.into_iter().map(|(_, t)| t).reduce(|a, b| a + b).expect("at least one loss term");
+        let total = terms
+            .into_iter()
+            .map(|(_, t)| t)
+            .reduce(|a, b| a + b)
+            .expect("at least one loss term");
         values.insert("total".into(), scalar(&total));
         let grads = total.backward();
-        self.generator = self.generator.clone().step(&mut self.adam_g, &grads, self.state.lr_g);
+        self.generator = self
+            .generator
+            .clone()
+            .step(&mut self.adam_g, &grads, self.state.lr_g);
         self.state.adam_g_step = self.adam_g.step;
         if let Some(d) = self.discriminator.take() {
             let fake = d.forward(f.pred.detach());
@@ -435,7 +610,11 @@ impl Run {
             let loss_d = hinge_discriminator_loss(&fake, &real);
             let v = scalar(&loss_d);
             if !v.is_finite() {
-                return Err(Error::NonFinite { iteration, term: "discriminator".into(), value: v });
+                return Err(Error::NonFinite {
+                    iteration,
+                    term: "discriminator".into(),
+                    value: v,
+                });
             }
             values.insert("discriminator".into(), v);
             let grads = loss_d.backward();
@@ -456,7 +635,10 @@ impl Run {
         }
         if c.stage == Stage::Joint && c.rock_decay > 0.0 {
             let k = 1.0 - 1.0 / c.rock_decay;
-            self.state.region_weights = (self.state.region_weights.0 * k, self.state.region_weights.1 * k);
+            self.state.region_weights = (
+                self.state.region_weights.0 * k,
+                self.state.region_weights.1 * k,
+            );
         }
     }
 
@@ -471,13 +653,27 @@ impl Run {
             let (pred, target) = match &g {
                 Generator::Fluid(net) => {
                     let (df, db) = displacements(b, &device)?;
-                    let x = Triplet { start: b.frames[0].clone(), end: b.frames[2].clone(), disp_fwd: df, disp_bwd: db, index: b.index.clone() };
+                    let x = Triplet {
+                        start: b.frames[0].clone(),
+                        end: b.frames[2].clone(),
+                        disp_fwd: df,
+                        disp_bwd: db,
+                        index: b.index.clone(),
+                    };
                     (net.forward_train(&x)?, b.frames[1].clone())
                 }
-                Generator::Background(net) => (net.background(b.frames[0].clone()), b.background.clone()),
+                Generator::Background(net) => {
+                    (net.background(b.frames[0].clone()), b.background.clone())
+                }
                 Generator::Joint(net) => {
                     let (df, db) = displacements(b, &device)?;
-                    let x = Triplet { start: b.frames[0].clone(), end: b.frames[2].clone(), disp_fwd: df, disp_bwd: db, index: b.index.clone() };
+                    let x = Triplet {
+                        start: b.frames[0].clone(),
+                        end: b.frames[2].clone(),
+                        disp_fwd: df,
+                        disp_bwd: db,
+                        index: b.index.clone(),
+                    };
                     (net.forward_train(&x)?.image, b.frames[1].clone())
                 }
             };
@@ -489,10 +685,18 @@ impl Run {
         let l1v = sum / v.batches.len().max(1) as f64;
         if let Some((dir, iteration)) = out {
             let line = serde_json::json!({ "iteration": iteration, "l1": l1v });
-            let mut f = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("validation.jsonl")).map_err(|e| Error::file(dir, e))?;
+            let mut f = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(dir.join("validation.jsonl"))
+                .map_err(|e| Error::file(dir, e))?;
             writeln!(f, "{line}").map_err(|e| Error::file(dir, e))?;
             if let Some((p, t)) = first {
-                crate::plot::sample_grid(&dir.join("samples").join(format!("iter-{iteration:07}.png")), p, t)?;
+                crate::plot::sample_grid(
+                    &dir.join("samples").join(format!("iter-{iteration:07}.png")),
+                    p,
+                    t,
+                )?;
             }
         }
         Ok(l1v)
@@ -506,8 +710,19 @@ impl Run {
         for (k, t) in self.adam_d.state(&self.keys_d) {
             optimizer.insert(format!("d.{k}"), t);
         }
-        let disc = self.discriminator.as_ref().map(|d| model::state_dict(d, &self.keys_d)).unwrap_or_default();
-        run_dir::save(out, self.generator.state_dict(&self.keys_g), self.cfg.options(), disc, optimizer, &self.state)
+        let disc = self
+            .discriminator
+            .as_ref()
+            .map(|d| model::state_dict(d, &self.keys_d))
+            .unwrap_or_default();
+        run_dir::save(
+            out,
+            self.generator.state_dict(&self.keys_g),
+            self.cfg.options(),
+            disc,
+            optimizer,
+            &self.state,
+        )
     }
 }
 
@@ -522,13 +737,18 @@ impl Validation {
             batches: Some(cfg.validation_batches),
             first_batch: 0,
             balanced: false,
-            sample: SampleOptions { size: cfg.size, augment: false },
+            sample: SampleOptions {
+                size: cfg.size,
+                augment: false,
+            },
             cache_bytes: 1 << 30,
         };
         let mut cache = ClipCache::new(opts.cache_bytes);
         let mut batches = Vec::new();
         for b in 0..cfg.validation_batches.max(1) {
-            let items = (0..cfg.batch).map(|i| make_item(set, &mut cache, &opts, (b * cfg.batch + i) as u64)).collect::<data::Result<Vec<_>>>()?;
+            let items = (0..cfg.batch)
+                .map(|i| make_item(set, &mut cache, &opts, (b * cfg.batch + i) as u64))
+                .collect::<data::Result<Vec<_>>>()?;
             batches.push(collate(&items, cfg.size, device));
         }
         Ok(Self { batches })

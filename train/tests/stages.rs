@@ -11,9 +11,28 @@ use train::{Error, PerceptualNet, Stage, TrainConfig, TrainOptions};
 /// Three synthetic clips at 32 x 32 with their averaged backgrounds.
 fn clips(dir: &Path) -> PathBuf {
     let root = dir.join("clips");
-    let photo = image::RgbImage::from_fn(96, 64, |x, y| image::Rgb([(x * 2) as u8, (y * 3) as u8, ((x + y) % 256) as u8]));
-    data::synthesize(&photo, &root, &SynthOptions { clips: 3, size: 32, frames: 12, seed: 1, shallow_alpha: 0.3 }).unwrap();
-    data::prepare(DatasetKind::Folder, &root, &PrepareOptions::default(), |_, _, _, _| {}).unwrap();
+    let photo = image::RgbImage::from_fn(96, 64, |x, y| {
+        image::Rgb([(x * 2) as u8, (y * 3) as u8, ((x + y) % 256) as u8])
+    });
+    data::synthesize(
+        &photo,
+        &root,
+        &SynthOptions {
+            clips: 3,
+            size: 32,
+            frames: 12,
+            seed: 1,
+            shallow_alpha: 0.3,
+        },
+    )
+    .unwrap();
+    data::prepare(
+        DatasetKind::Folder,
+        &root,
+        &PrepareOptions::default(),
+        |_, _, _, _| {},
+    )
+    .unwrap();
     root
 }
 
@@ -24,7 +43,11 @@ fn config(stage: Stage) -> TrainConfig {
         batch: 2,
         epoch_iters: 2,
         max_epochs: 2,
-        perceptual_net: if data::shared_path("weights").is_ok() { PerceptualNet::Alex } else { PerceptualNet::None },
+        perceptual_net: if data::shared_path("weights").is_ok() {
+            PerceptualNet::Alex
+        } else {
+            PerceptualNet::None
+        },
         gan: stage != Stage::Background,
         checkpoint_every: 2,
         holdout: 1,
@@ -54,7 +77,11 @@ fn each_stage_trains_and_writes_loadable_checkpoints() {
     let dir = tempfile::tempdir().unwrap();
     let root = clips(dir.path());
     let mut last = PathBuf::new();
-    for (stage, kind) in [(Stage::Fluid, Some(GeneratorKind::SingleLayer)), (Stage::Background, None), (Stage::Joint, Some(GeneratorKind::Slr))] {
+    for (stage, kind) in [
+        (Stage::Fluid, Some(GeneratorKind::SingleLayer)),
+        (Stage::Background, None),
+        (Stage::Joint, Some(GeneratorKind::Slr)),
+    ] {
         let out = dir.path().join(stage.name());
         let mut opts = options(config(stage), &root, &out);
         opts.max_iters = Some(2);
@@ -62,7 +89,15 @@ fn each_stage_trains_and_writes_loadable_checkpoints() {
             // Stage 3 starts from a stage-1 and a stage-2 checkpoint, fresh alpha networks.
             opts.init = vec![dir.path().join("fluid/checkpoints/latest"), last.clone()]
                 .into_iter()
-                .map(|p| if p.ends_with("latest") { train::run_dir::latest(&dir.path().join("fluid")).unwrap().join("generator.safetensors") } else { p })
+                .map(|p| {
+                    if p.ends_with("latest") {
+                        train::run_dir::latest(&dir.path().join("fluid"))
+                            .unwrap()
+                            .join("generator.safetensors")
+                    } else {
+                        p
+                    }
+                })
                 .collect();
         }
         let summary = train::train(&opts).unwrap();
@@ -80,14 +115,22 @@ fn each_stage_trains_and_writes_loadable_checkpoints() {
         let first: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
         assert!(first["total"].as_f64().unwrap().is_finite());
         if stage != Stage::Background {
-            assert!(first.get("gan").is_some() && first.get("discriminator").is_some(), "{first}");
+            assert!(
+                first.get("gan").is_some() && first.get("discriminator").is_some(),
+                "{first}"
+            );
         }
         if stage == Stage::Joint {
             for term in ["alpha_tv", "alpha_consistency", "fluid_region", "l1_bg"] {
                 assert!(first.get(term).is_some(), "joint term {term} in {first}");
             }
         }
-        for f in ["config.toml", "loss.png", "validation.png", "checkpoints/best/state.json"] {
+        for f in [
+            "config.toml",
+            "loss.png",
+            "validation.png",
+            "checkpoints/best/state.json",
+        ] {
             assert!(out.join(f).exists(), "{f}");
         }
         last = g;
@@ -95,14 +138,25 @@ fn each_stage_trains_and_writes_loadable_checkpoints() {
 }
 
 fn tensors(run: &Path) -> std::collections::BTreeMap<String, model::RawTensor> {
-    Checkpoint::open(&train::run_dir::latest(run).unwrap().join("generator.safetensors")).unwrap().tensors().clone()
+    Checkpoint::open(
+        &train::run_dir::latest(run)
+            .unwrap()
+            .join("generator.safetensors"),
+    )
+    .unwrap()
+    .tensors()
+    .clone()
 }
 
 #[test]
 fn an_interrupted_run_resumes_to_the_same_weights() {
     let dir = tempfile::tempdir().unwrap();
     let root = clips(dir.path());
-    let cfg = TrainConfig { epoch_iters: 4, max_epochs: 1, ..config(Stage::Fluid) };
+    let cfg = TrainConfig {
+        epoch_iters: 4,
+        max_epochs: 1,
+        ..config(Stage::Fluid)
+    };
     let straight = dir.path().join("straight");
     train::train(&options(cfg.clone(), &root, &straight)).unwrap();
     let split = dir.path().join("split");
@@ -124,16 +178,36 @@ fn a_non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let root = clips(dir.path());
     // A learning rate that blows the weights up after the first steps.
-    let cfg = TrainConfig { lr_g: 1e30, lr_d: 1e30, checkpoint_every: 1, epoch_iters: 6, max_epochs: 1, ..config(Stage::Fluid) };
+    let cfg = TrainConfig {
+        lr_g: 1e30,
+        lr_d: 1e30,
+        checkpoint_every: 1,
+        epoch_iters: 6,
+        max_epochs: 1,
+        ..config(Stage::Fluid)
+    };
     let out = dir.path().join("run");
     let err = train::train(&options(cfg, &root, &out)).unwrap_err();
-    let Error::NonFinite { iteration, term, .. } = &err else { panic!("expected a non-finite loss, got {err}") };
+    let Error::NonFinite {
+        iteration, term, ..
+    } = &err
+    else {
+        panic!("expected a non-finite loss, got {err}")
+    };
     assert!(!term.is_empty());
     let msg = err.to_string();
-    assert!(msg.contains(&format!("iteration {iteration}")) && msg.contains(term.as_str()), "{msg}");
+    assert!(
+        msg.contains(&format!("iteration {iteration}")) && msg.contains(term.as_str()),
+        "{msg}"
+    );
     let latest = train::run_dir::latest(&out).unwrap();
-    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(latest.join("state.json")).unwrap()).unwrap();
-    assert_eq!(state["iteration"].as_u64().unwrap() as usize, iteration - 1, "the last good checkpoint is the one before");
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(latest.join("state.json")).unwrap()).unwrap();
+    assert_eq!(
+        state["iteration"].as_u64().unwrap() as usize,
+        iteration - 1,
+        "the last good checkpoint is the one before"
+    );
 }
 
 #[test]
@@ -163,5 +237,8 @@ fn corrupt_checkpoints_are_clear_errors() {
     let toml = dir.path().join("c.toml");
     std::fs::write(&toml, "stage = \"fluid\"\nlearning_rate = 1\n").unwrap();
     let msg = TrainConfig::load(&toml).unwrap_err().to_string();
-    assert!(msg.contains("c.toml") && msg.contains("learning_rate"), "{msg}");
+    assert!(
+        msg.contains("c.toml") && msg.contains("learning_rate"),
+        "{msg}"
+    );
 }

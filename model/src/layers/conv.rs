@@ -24,7 +24,13 @@ pub struct SpectralNorm {
 
 impl SpectralNorm {
     /// Loads `prefix.weight_u` (`rows`) and `prefix.weight_v` (`cols`).
-    pub fn load(ckpt: &Checkpoint, prefix: &str, rows: usize, cols: usize, device: &Device) -> Result<Self> {
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        rows: usize,
+        cols: usize,
+        device: &Device,
+    ) -> Result<Self> {
         Ok(Self {
             u: ckpt.running(&format!("{prefix}.weight_u"), [rows], device)?,
             v: ckpt.running(&format!("{prefix}.weight_v"), [cols], device)?,
@@ -39,13 +45,20 @@ impl SpectralNorm {
         let mat = w.clone().reshape([rows, cols]);
         let (u, v) = if w.device().is_autodiff() {
             let m = mat.clone().detach();
-            let v = unit(m.clone().transpose().matmul(self.u.value_sync().reshape([rows, 1])));
+            let v = unit(
+                m.clone()
+                    .transpose()
+                    .matmul(self.u.value_sync().reshape([rows, 1])),
+            );
             let u = unit(m.matmul(v.clone()));
             self.u.update(u.clone().reshape([rows]));
             self.v.update(v.clone().reshape([cols]));
             (u, v)
         } else {
-            (self.u.value().reshape([rows, 1]), self.v.value().reshape([cols, 1]))
+            (
+                self.u.value().reshape([rows, 1]),
+                self.v.value().reshape([cols, 1]),
+            )
         };
         let sigma = u.transpose().matmul(mat.matmul(v)); // [1, 1]
         w / sigma.reshape([1usize; D])
@@ -54,7 +67,13 @@ impl SpectralNorm {
 
 /// `x / max(||x||, 1e-12)` for a column vector.
 fn unit(x: Tensor<2>) -> Tensor<2> {
-    let norm = x.clone().powi_scalar(2).sum().sqrt().clamp_min(1e-12).reshape([1, 1]);
+    let norm = x
+        .clone()
+        .powi_scalar(2)
+        .sum()
+        .sqrt()
+        .clamp_min(1e-12)
+        .reshape([1, 1]);
     x / norm
 }
 
@@ -90,14 +109,40 @@ impl Conv2d {
         padding: usize,
         device: &Device,
     ) -> Result<Self> {
-        let weight = ckpt.param(&format!("{prefix}.weight_orig"), [c_out, c_in, k, k], device)?;
-        let spectral = Some(SpectralNorm::load(ckpt, prefix, c_out, c_in * k * k, device)?);
-        let bias = if bias { Some(ckpt.param(&format!("{prefix}.bias"), [c_out], device)?) } else { None };
-        Ok(Self { weight, bias, spectral, padding, stride: 1 })
+        let weight = ckpt.param(
+            &format!("{prefix}.weight_orig"),
+            [c_out, c_in, k, k],
+            device,
+        )?;
+        let spectral = Some(SpectralNorm::load(
+            ckpt,
+            prefix,
+            c_out,
+            c_in * k * k,
+            device,
+        )?);
+        let bias = if bias {
+            Some(ckpt.param(&format!("{prefix}.bias"), [c_out], device)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            weight,
+            bias,
+            spectral,
+            padding,
+            stride: 1,
+        })
     }
 
     /// Loads a plain (not spectral-normed) convolution: `prefix.weight` and `prefix.bias`.
-    pub fn load_plain(ckpt: &Checkpoint, prefix: &str, [c_in, c_out, k]: [usize; 3], padding: usize, device: &Device) -> Result<Self> {
+    pub fn load_plain(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        [c_in, c_out, k]: [usize; 3],
+        padding: usize,
+        device: &Device,
+    ) -> Result<Self> {
         Ok(Self {
             weight: ckpt.param(&format!("{prefix}.weight"), [c_out, c_in, k, k], device)?,
             bias: Some(ckpt.param(&format!("{prefix}.bias"), [c_out], device)?),
@@ -131,6 +176,11 @@ impl Conv2d {
     /// `[batch, in, height, width] -> [batch, out, (height + 2p - k) / stride + 1, ...]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let (p, s) = (self.padding, self.stride);
-        conv2d(x, self.effective_weight(), self.bias.as_ref().map(|b| b.val()), ConvOptions::new([s, s], [p, p], [1, 1], 1))
+        conv2d(
+            x,
+            self.effective_weight(),
+            self.bias.as_ref().map(|b| b.val()),
+            ConvOptions::new([s, s], [p, p], [1, 1], 1),
+        )
     }
 }

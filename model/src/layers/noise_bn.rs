@@ -27,7 +27,11 @@ pub struct NoiseLinear {
 impl NoiseLinear {
     fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
         Ok(Self {
-            weight: ckpt.param(&format!("{prefix}.weight_orig"), [channels, NOISE_SIZE], device)?,
+            weight: ckpt.param(
+                &format!("{prefix}.weight_orig"),
+                [channels, NOISE_SIZE],
+                device,
+            )?,
             spectral: SpectralNorm::load(ckpt, prefix, channels, NOISE_SIZE, device)?,
         })
     }
@@ -65,11 +69,22 @@ impl NoiseBn {
     }
 
     /// The partial NoiseBN of the decoders (`prefix.pbn.*`).
-    pub fn load_partial(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
+    pub fn load_partial(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        channels: usize,
+        device: &Device,
+    ) -> Result<Self> {
         Self::load_stats(ckpt, prefix, "pbn", channels, device)
     }
 
-    fn load_stats(ckpt: &Checkpoint, prefix: &str, bn: &str, channels: usize, device: &Device) -> Result<Self> {
+    fn load_stats(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        bn: &str,
+        channels: usize,
+        device: &Device,
+    ) -> Result<Self> {
         ckpt.mark_used(&format!("{prefix}.{bn}.accumulation_counter"));
         Ok(Self {
             gain: NoiseLinear::load(ckpt, &format!("{prefix}.gain"), channels, device)?,
@@ -97,21 +112,34 @@ impl NoiseBn {
         let [b, c, _, _] = x.dims();
         let device = x.device();
         if !device.is_autodiff() {
-            let scale = (self.stored_var.value() + EPS).sqrt().recip().reshape([1, c, 1, 1]);
+            let scale = (self.stored_var.value() + EPS)
+                .sqrt()
+                .recip()
+                .reshape([1, c, 1, 1]);
             let mean = self.stored_mean.value().reshape([1, c, 1, 1]);
             return (x - mean) * scale;
         }
         let (mean, mean_sq) = match mask {
-            None => (x.clone().mean_dims(&[0, 2, 3]), x.clone().powi_scalar(2).mean_dims(&[0, 2, 3])),
+            None => (
+                x.clone().mean_dims(&[0, 2, 3]),
+                x.clone().powi_scalar(2).mean_dims(&[0, 2, 3]),
+            ),
             Some(m) => {
                 let count = m.clone().sum_dims(&[0, 2, 3]) + EPS;
-                (x.clone().sum_dims(&[0, 2, 3]) / count.clone(), x.clone().powi_scalar(2).sum_dims(&[0, 2, 3]) / count)
+                (
+                    x.clone().sum_dims(&[0, 2, 3]) / count.clone(),
+                    x.clone().powi_scalar(2).sum_dims(&[0, 2, 3]) / count,
+                )
             }
         };
         let var = mean_sq - mean.clone().powi_scalar(2);
         let keep = 1.0 - MOMENTUM;
-        self.stored_mean.update(self.stored_mean.value_sync() * keep + mean.clone().detach().reshape([c]) * MOMENTUM);
-        self.stored_var.update(self.stored_var.value_sync() * keep + var.clone().detach().reshape([c]) * MOMENTUM);
+        self.stored_mean.update(
+            self.stored_mean.value_sync() * keep + mean.clone().detach().reshape([c]) * MOMENTUM,
+        );
+        self.stored_var.update(
+            self.stored_var.value_sync() * keep + var.clone().detach().reshape([c]) * MOMENTUM,
+        );
         let z = noise::sample([b, NOISE_SIZE], &device);
         let gain = (self.gain.forward(z.clone()) + 1.0).reshape([b, c, 1, 1]);
         let bias = self.bias.forward(z).reshape([b, c, 1, 1]);

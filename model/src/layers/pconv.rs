@@ -23,17 +23,27 @@ impl PMask {
     /// The mask `(x != 0)` per channel, as the official decoders start.
     pub fn nonzero(x: &Tensor<4>) -> Self {
         let channels = x.dims()[1];
-        Self { mask: x.clone().not_equal_elem(0.0).float(), channels }
+        Self {
+            mask: x.clone().not_equal_elem(0.0).float(),
+            channels,
+        }
     }
 
     /// `sum_c m_c`, `[B, 1, H, W]`.
     fn channel_sum(&self) -> Tensor<4> {
-        if self.mask.dims()[1] == 1 { self.mask.clone() * self.channels as f32 } else { self.mask.clone().sum_dim(1) }
+        if self.mask.dims()[1] == 1 {
+            self.mask.clone() * self.channels as f32
+        } else {
+            self.mask.clone().sum_dim(1)
+        }
     }
 
     /// The mask resampled with `f` (max pooling or nearest for the official blocks).
     pub fn map(&self, f: impl Fn(Tensor<4>) -> Tensor<4>) -> Self {
-        Self { mask: f(self.mask.clone()), channels: self.channels }
+        Self {
+            mask: f(self.mask.clone()),
+            channels: self.channels,
+        }
     }
 }
 
@@ -51,8 +61,16 @@ pub struct PartialConv {
 
 impl PartialConv {
     /// Loads `prefix.weight_orig/_u/_v` and `prefix.bias`.
-    pub fn load(ckpt: &Checkpoint, prefix: &str, c_in: usize, c_out: usize, device: &Device) -> Result<Self> {
-        Ok(Self { conv: Conv2d::load(ckpt, prefix, [c_in, c_out, 3], true, 1, device)? })
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        c_in: usize,
+        c_out: usize,
+        device: &Device,
+    ) -> Result<Self> {
+        Ok(Self {
+            conv: Conv2d::load(ckpt, prefix, [c_in, c_out, 3], true, 1, device)?,
+        })
     }
 
     /// # Shapes
@@ -61,7 +79,10 @@ impl PartialConv {
         let c_in = mask.channels as f32;
         let s = avg_pool2d(
             mask.channel_sum(),
-            AvgPoolOptions::new([3, 3]).with_stride([1, 1]).with_padding([1, 1]).with_count_include_pad(true),
+            AvgPoolOptions::new([3, 3])
+                .with_stride([1, 1])
+                .with_padding([1, 1])
+                .with_count_include_pad(true),
         ) * 9.0;
         let update = s.clone().clamp(0.0, 1.0);
         let ratio = (s + 1e-8).recip() * (9.0 * c_in) * update.clone();
@@ -72,8 +93,20 @@ impl PartialConv {
             burn::tensor::ops::ConvOptions::new([1, 1], [1, 1], [1, 1], 1),
         );
         let c_out = self.conv.weight.dims()[0];
-        let bias = self.conv.bias.as_ref().expect("partial convolutions have a bias").val().reshape([1, c_out, 1, 1]);
+        let bias = self
+            .conv
+            .bias
+            .as_ref()
+            .expect("partial convolutions have a bias")
+            .val()
+            .reshape([1, c_out, 1, 1]);
         let out = (raw * ratio + bias) * update.clone();
-        (out, PMask { mask: update, channels: c_out })
+        (
+            out,
+            PMask {
+                mask: update,
+                channels: c_out,
+            },
+        )
     }
 }

@@ -37,7 +37,14 @@ pub struct PConvBlock {
 
 impl PConvBlock {
     /// Loads the block at `prefix` (e.g. `projector.eblocks.0`).
-    pub fn load(ckpt: &Checkpoint, prefix: &str, c_in: usize, c_out: usize, resample: Resample, device: &Device) -> Result<Self> {
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        c_in: usize,
+        c_out: usize,
+        resample: Resample,
+        device: &Device,
+    ) -> Result<Self> {
         let skip_key = format!("{prefix}.conv_b");
         let conv = || Conv2d::load(ckpt, &skip_key, [c_in, c_out, 1], false, 0, device);
         let (skip, idle_skip) = if resample != Resample::None || c_in != c_out {

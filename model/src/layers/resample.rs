@@ -26,12 +26,23 @@ pub enum Resample {
 /// # Shapes
 /// `[batch, C, H, W] -> [batch, C, ceil(H / 2), ceil(W / 2)]`
 pub fn avg_pool_down(x: Tensor<4>) -> Tensor<4> {
-    avg_pool2d(x, AvgPoolOptions::new([3, 3]).with_stride([2, 2]).with_padding([1, 1]).with_count_include_pad(true))
+    avg_pool2d(
+        x,
+        AvgPoolOptions::new([3, 3])
+            .with_stride([2, 2])
+            .with_padding([1, 1])
+            .with_count_include_pad(true),
+    )
 }
 
 /// `MaxPool2d(kernel 3, stride 2, padding 1)`.
 pub fn max_pool_down(x: Tensor<4>) -> Tensor<4> {
-    max_pool2d(x, MaxPoolOptions::new([3, 3]).with_stride([2, 2]).with_padding([1, 1]))
+    max_pool2d(
+        x,
+        MaxPoolOptions::new([3, 3])
+            .with_stride([2, 2])
+            .with_padding([1, 1]),
+    )
 }
 
 /// Bilinear x2 upsampling with `align_corners = False` along dims 2 and 3.
@@ -50,8 +61,17 @@ fn up2_axis(x: Tensor<4>, dim: usize) -> Tensor<4> {
         (x.clone(), x.clone())
     } else {
         (
-            Tensor::cat(vec![x.clone().narrow(dim, 0, 1), x.clone().narrow(dim, 0, n - 1)], dim),
-            Tensor::cat(vec![x.clone().narrow(dim, 1, n - 1), x.clone().narrow(dim, n - 1, 1)], dim),
+            Tensor::cat(
+                vec![x.clone().narrow(dim, 0, 1), x.clone().narrow(dim, 0, n - 1)],
+                dim,
+            ),
+            Tensor::cat(
+                vec![
+                    x.clone().narrow(dim, 1, n - 1),
+                    x.clone().narrow(dim, n - 1, 1),
+                ],
+                dim,
+            ),
         )
     };
     let even = prev * 0.25 + x.clone() * 0.75;
@@ -62,7 +82,11 @@ fn up2_axis(x: Tensor<4>, dim: usize) -> Tensor<4> {
 /// Interleaves two tensors along `dim` (even, odd, even, odd, ...).
 fn interleave(even: Tensor<4>, odd: Tensor<4>, dim: usize, [b, c, h, w]: [usize; 4]) -> Tensor<4> {
     let stacked: Tensor<5> = Tensor::stack(vec![even, odd], dim + 1);
-    if dim == 3 { stacked.reshape([b, c, h, 2 * w]) } else { stacked.reshape([b, c, 2 * h, w]) }
+    if dim == 3 {
+        stacked.reshape([b, c, h, 2 * w])
+    } else {
+        stacked.reshape([b, c, 2 * h, w])
+    }
 }
 
 /// Nearest x2 upsampling (`nn.Upsample(scale_factor=2, mode="nearest")`).

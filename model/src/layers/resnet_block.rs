@@ -30,17 +30,45 @@ pub struct ResNetBlock {
 
 impl ResNetBlock {
     /// Loads the block at `prefix` (e.g. `encoder.gblocks.0`).
-    pub fn load(ckpt: &Checkpoint, prefix: &str, c_in: usize, c_out: usize, resample: Resample, device: &Device) -> Result<Self> {
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        c_in: usize,
+        c_out: usize,
+        resample: Resample,
+        device: &Device,
+    ) -> Result<Self> {
         let skip = if resample != Resample::None || c_in != c_out {
-            Some(Conv2d::load(ckpt, &format!("{prefix}.ch_b.0"), [c_in, c_out, 1], true, 0, device)?)
+            Some(Conv2d::load(
+                ckpt,
+                &format!("{prefix}.ch_b.0"),
+                [c_in, c_out, 1],
+                true,
+                0,
+                device,
+            )?)
         } else {
             None
         };
         Ok(Self {
             bn1: NoiseBn::load(ckpt, &format!("{prefix}.ch_a.0"), c_in, device)?,
-            conv_a: Conv2d::load(ckpt, &format!("{prefix}.ch_a.2"), [c_in, c_out, 3], true, 1, device)?,
+            conv_a: Conv2d::load(
+                ckpt,
+                &format!("{prefix}.ch_a.2"),
+                [c_in, c_out, 3],
+                true,
+                1,
+                device,
+            )?,
             bn2: NoiseBn::load(ckpt, &format!("{prefix}.ch_a.3"), c_out, device)?,
-            conv_b: Conv2d::load(ckpt, &format!("{prefix}.ch_a.5"), [c_out, c_out, 3], true, 1, device)?,
+            conv_b: Conv2d::load(
+                ckpt,
+                &format!("{prefix}.ch_a.5"),
+                [c_out, c_out, 3],
+                true,
+                1,
+                device,
+            )?,
             skip,
             resample,
         })
@@ -56,7 +84,16 @@ impl ResNetBlock {
         device: &Device,
     ) -> Result<Vec<Self>> {
         (0..widths.len() - 1)
-            .map(|i| Self::load(ckpt, &format!("{prefix}.{i}"), widths[i], widths[i + 1], resample[i], device))
+            .map(|i| {
+                Self::load(
+                    ckpt,
+                    &format!("{prefix}.{i}"),
+                    widths[i],
+                    widths[i + 1],
+                    resample[i],
+                    device,
+                )
+            })
             .collect()
     }
 

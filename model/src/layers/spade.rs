@@ -26,9 +26,27 @@ impl Spade {
     /// Loads the SPADE layer at `prefix` for `channels` channels.
     pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
         Ok(Self {
-            mlp_shared: Conv2d::load_plain(ckpt, &format!("{prefix}.mlp_shared.0"), [6, 128, 3], 1, device)?,
-            mlp_gamma: Conv2d::load_plain(ckpt, &format!("{prefix}.mlp_gamma"), [128, channels, 3], 1, device)?,
-            mlp_beta: Conv2d::load_plain(ckpt, &format!("{prefix}.mlp_beta"), [128, channels, 3], 1, device)?,
+            mlp_shared: Conv2d::load_plain(
+                ckpt,
+                &format!("{prefix}.mlp_shared.0"),
+                [6, 128, 3],
+                1,
+                device,
+            )?,
+            mlp_gamma: Conv2d::load_plain(
+                ckpt,
+                &format!("{prefix}.mlp_gamma"),
+                [128, channels, 3],
+                1,
+                device,
+            )?,
+            mlp_beta: Conv2d::load_plain(
+                ckpt,
+                &format!("{prefix}.mlp_beta"),
+                [128, channels, 3],
+                1,
+                device,
+            )?,
         })
     }
 

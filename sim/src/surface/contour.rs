@@ -19,7 +19,12 @@ pub fn boundary_loops(region: &Mask) -> Vec<Vec<DVec2>> {
     let mut segments: Vec<[(i64, i64); 2]> = Vec::new();
     for j in -1..h {
         for i in -1..w {
-            let (a, b, c, d) = (inside(i, j), inside(i + 1, j), inside(i + 1, j + 1), inside(i, j + 1));
+            let (a, b, c, d) = (
+                inside(i, j),
+                inside(i + 1, j),
+                inside(i + 1, j + 1),
+                inside(i, j + 1),
+            );
             let top = (2 * i + 1, 2 * j);
             let right = (2 * i + 2, 2 * j + 1);
             let bottom = (2 * i + 1, 2 * j + 2);
@@ -55,7 +60,9 @@ pub fn boundary_loops(region: &Mask) -> Vec<Vec<DVec2>> {
     let mut at: HashMap<(i64, i64), [usize; 2]> = HashMap::with_capacity(segments.len() * 2);
     for (s, seg) in segments.iter().enumerate() {
         for p in seg {
-            at.entry(*p).and_modify(|e| e[1] = s).or_insert([s, usize::MAX]);
+            at.entry(*p)
+                .and_modify(|e| e[1] = s)
+                .or_insert([s, usize::MAX]);
         }
     }
     let mut used = vec![false; segments.len()];
@@ -81,7 +88,11 @@ pub fn boundary_loops(region: &Mask) -> Vec<Vec<DVec2>> {
             let s = segments[next];
             cur = if s[0] == cur { s[1] } else { s[0] };
         }
-        loops.push(pts.into_iter().map(|(x, y)| DVec2::new(x as f64 / 2.0, y as f64 / 2.0)).collect());
+        loops.push(
+            pts.into_iter()
+                .map(|(x, y)| DVec2::new(x as f64 / 2.0, y as f64 / 2.0))
+                .collect(),
+        );
     }
     loops
 }
@@ -126,7 +137,11 @@ pub fn snap_inside(points: &[DVec2], region: &Mask) -> Vec<DVec2> {
         } else {
             (DVec2::new(p.x, p.y.floor()), DVec2::new(p.x, p.y.ceil()))
         };
-        let q = if region.get_signed(a.x as i64, a.y as i64) { a } else { b };
+        let q = if region.get_signed(a.x as i64, a.y as i64) {
+            a
+        } else {
+            b
+        };
         if out.last() != Some(&q) {
             out.push(q);
         }
@@ -143,7 +158,9 @@ mod tests {
 
     #[test]
     fn a_square_with_a_hole_has_two_loops() {
-        let m = Mask::from_fn(10, 10, |x, y| (2..8).contains(&x) && (2..8).contains(&y) && !(x == 4 && y == 4));
+        let m = Mask::from_fn(10, 10, |x, y| {
+            (2..8).contains(&x) && (2..8).contains(&y) && !(x == 4 && y == 4)
+        });
         let loops = boundary_loops(&m);
         assert_eq!(loops.len(), 2);
         let mut lens: Vec<usize> = loops.iter().map(|l| l.len()).collect();
@@ -157,7 +174,11 @@ mod tests {
         let m = Mask::filled(5, 4, true);
         let loops = boundary_loops(&m);
         assert_eq!(loops.len(), 1);
-        assert!(loops[0].iter().all(|p| p.x == -0.5 || p.y == -0.5 || p.x == 4.5 || p.y == 3.5));
+        assert!(
+            loops[0]
+                .iter()
+                .all(|p| p.x == -0.5 || p.y == -0.5 || p.x == 4.5 || p.y == 3.5)
+        );
     }
 
     #[test]

@@ -69,7 +69,12 @@ pub struct SurfaceMesh {
 impl SurfaceMesh {
     /// Triangulates `region` with grid vertices every `stride` pixels and lifts it with `depth`
     /// (already validated: finite and positive on the fluid pixels) and `camera`.
-    pub fn build(region: &FluidRegion, depth: &DepthMap, camera: &Camera, stride: usize) -> Result<Self> {
+    pub fn build(
+        region: &FluidRegion,
+        depth: &DepthMap,
+        camera: &Camera,
+        stride: usize,
+    ) -> Result<Self> {
         let (w, h) = (region.width(), region.height());
         let stride = stride.max(1);
         let fluid = region.fluid();
@@ -100,9 +105,12 @@ impl SurfaceMesh {
             }
         }
         if pixels.len() < 3 {
-            return Err(Error::Mesh("the fluid region is too small to triangulate".into()));
+            return Err(Error::Mesh(
+                "the fluid region is too small to triangulate".into(),
+            ));
         }
-        let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> = ConstrainedDelaunayTriangulation::new();
+        let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
+            ConstrainedDelaunayTriangulation::new();
         let mut handles = Vec::with_capacity(pixels.len());
         for p in &pixels {
             let hnd = cdt
@@ -112,12 +120,16 @@ impl SurfaceMesh {
         }
         let mut skipped = 0;
         for [a, b] in constraints {
-            if handles[a] != handles[b] && cdt.try_add_constraint(handles[a], handles[b]).is_empty() {
+            if handles[a] != handles[b] && cdt.try_add_constraint(handles[a], handles[b]).is_empty()
+            {
                 skipped += 1;
             }
         }
         if skipped > 0 {
-            tracing::debug!(skipped, "boundary segments crossing other boundaries were left out");
+            tracing::debug!(
+                skipped,
+                "boundary segments crossing other boundaries were left out"
+            );
         }
         // Keep faces whose centroid pixel is fluid.
         let mut remap: HashMap<usize, u32> = HashMap::new();
@@ -149,7 +161,9 @@ impl SurfaceMesh {
             triangles.push(tri);
         }
         if triangles.is_empty() {
-            return Err(Error::Mesh("no triangle lies inside the fluid region".into()));
+            return Err(Error::Mesh(
+                "no triangle lies inside the fluid region".into(),
+            ));
         }
         let pixels = out_pixels;
         let positions = lift(&pixels, region, depth, camera);
@@ -217,11 +231,23 @@ impl SurfaceMesh {
         let mut map = vec![NONE; w * h];
         for (f, tri) in self.triangles.iter().enumerate() {
             let p = tri.map(|v| self.pixels[v as usize]);
-            let (x0, x1) = (p.iter().map(|q| q.x).fold(f64::INFINITY, f64::min), p.iter().map(|q| q.x).fold(f64::NEG_INFINITY, f64::max));
-            let (y0, y1) = (p.iter().map(|q| q.y).fold(f64::INFINITY, f64::min), p.iter().map(|q| q.y).fold(f64::NEG_INFINITY, f64::max));
+            let (x0, x1) = (
+                p.iter().map(|q| q.x).fold(f64::INFINITY, f64::min),
+                p.iter().map(|q| q.x).fold(f64::NEG_INFINITY, f64::max),
+            );
+            let (y0, y1) = (
+                p.iter().map(|q| q.y).fold(f64::INFINITY, f64::min),
+                p.iter().map(|q| q.y).fold(f64::NEG_INFINITY, f64::max),
+            );
             let area2 = (p[1] - p[0]).perp_dot(p[2] - p[0]);
-            let (xs, xe) = ((x0.ceil() as i64).max(0), (x1.floor() as i64).min(w as i64 - 1));
-            let (ys, ye) = ((y0.ceil() as i64).max(0), (y1.floor() as i64).min(h as i64 - 1));
+            let (xs, xe) = (
+                (x0.ceil() as i64).max(0),
+                (x1.floor() as i64).min(w as i64 - 1),
+            );
+            let (ys, ye) = (
+                (y0.ceil() as i64).max(0),
+                (y1.floor() as i64).min(h as i64 - 1),
+            );
             for y in ys..=ye {
                 for x in xs..=xe {
                     let q = DVec2::new(x as f64, y as f64);
@@ -238,7 +264,12 @@ impl SurfaceMesh {
         let mut queue: VecDeque<usize> = (0..w * h).filter(|&i| map[i] != NONE).collect();
         while let Some(i) = queue.pop_front() {
             let (x, y) = (i % w, i / w);
-            let nbs = [(x > 0).then(|| i - 1), (x + 1 < w).then(|| i + 1), (y > 0).then(|| i - w), (y + 1 < h).then(|| i + w)];
+            let nbs = [
+                (x > 0).then(|| i - 1),
+                (x + 1 < w).then(|| i + 1),
+                (y > 0).then(|| i - w),
+                (y + 1 < h).then(|| i + w),
+            ];
             for k in nbs.into_iter().flatten() {
                 if map[k] == NONE && wanted(k) {
                     map[k] = map[i];
@@ -260,14 +291,27 @@ impl SurfaceMesh {
 fn distance_to_outside(mask: &crate::Mask) -> Vec<f64> {
     let (w, h) = (mask.width(), mask.height());
     let big = (w + h) as f64 * 2.0;
-    let mut d: Vec<f64> = mask.as_slice().iter().map(|&m| if m { big } else { 0.0 }).collect();
+    let mut d: Vec<f64> = mask
+        .as_slice()
+        .iter()
+        .map(|&m| if m { big } else { 0.0 })
+        .collect();
     let s2 = std::f64::consts::SQRT_2;
-    let at = |d: &[f64], x: i64, y: i64| if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 { 0.0 } else { d[y as usize * w + x as usize] };
+    let at = |d: &[f64], x: i64, y: i64| {
+        if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+            0.0
+        } else {
+            d[y as usize * w + x as usize]
+        }
+    };
     for y in 0..h as i64 {
         for x in 0..w as i64 {
             let i = y as usize * w + x as usize;
             if d[i] > 0.0 {
-                let m = (at(&d, x - 1, y) + 1.0).min(at(&d, x, y - 1) + 1.0).min(at(&d, x - 1, y - 1) + s2).min(at(&d, x + 1, y - 1) + s2);
+                let m = (at(&d, x - 1, y) + 1.0)
+                    .min(at(&d, x, y - 1) + 1.0)
+                    .min(at(&d, x - 1, y - 1) + s2)
+                    .min(at(&d, x + 1, y - 1) + s2);
                 d[i] = d[i].min(m);
             }
         }
@@ -276,7 +320,10 @@ fn distance_to_outside(mask: &crate::Mask) -> Vec<f64> {
         for x in (0..w as i64).rev() {
             let i = y as usize * w + x as usize;
             if d[i] > 0.0 {
-                let m = (at(&d, x + 1, y) + 1.0).min(at(&d, x, y + 1) + 1.0).min(at(&d, x + 1, y + 1) + s2).min(at(&d, x - 1, y + 1) + s2);
+                let m = (at(&d, x + 1, y) + 1.0)
+                    .min(at(&d, x, y + 1) + 1.0)
+                    .min(at(&d, x + 1, y + 1) + s2)
+                    .min(at(&d, x - 1, y + 1) + s2);
                 d[i] = d[i].min(m);
             }
         }
@@ -299,13 +346,24 @@ fn lift(pixels: &[DVec2], region: &FluidRegion, depth: &DepthMap, camera: &Camer
         .collect()
 }
 
-fn nearest_valid_depth(depth: &DepthMap, valid: &[bool], w: usize, h: usize, p: DVec2) -> Option<f64> {
+fn nearest_valid_depth(
+    depth: &DepthMap,
+    valid: &[bool],
+    w: usize,
+    h: usize,
+    p: DVec2,
+) -> Option<f64> {
     let (cx, cy) = (p.x.round() as i64, p.y.round() as i64);
     for r in 1..8i64 {
         for dy in -r..=r {
             for dx in -r..=r {
                 let (x, y) = (cx + dx, cy + dy);
-                if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && valid[y as usize * w + x as usize] {
+                if x >= 0
+                    && y >= 0
+                    && (x as usize) < w
+                    && (y as usize) < h
+                    && valid[y as usize * w + x as usize]
+                {
                     return Some(depth.get(x as usize, y as usize) as f64);
                 }
             }
@@ -335,7 +393,12 @@ fn face_neighbours(triangles: &[[u32; 3]]) -> Vec<[u32; 3]> {
 
 /// Classifies each boundary edge by what lies beyond it: march outward from its midpoint along
 /// the image normal until leaving the fluid; an obstacle pixel makes it solid, anything else open.
-fn classify_edges(pixels: &[DVec2], triangles: &[[u32; 3]], neighbours: &[[u32; 3]], region: &FluidRegion) -> Vec<[EdgeKind; 3]> {
+fn classify_edges(
+    pixels: &[DVec2],
+    triangles: &[[u32; 3]],
+    neighbours: &[[u32; 3]],
+    region: &FluidRegion,
+) -> Vec<[EdgeKind; 3]> {
     triangles
         .iter()
         .zip(neighbours)
@@ -345,7 +408,11 @@ fn classify_edges(pixels: &[DVec2], triangles: &[[u32; 3]], neighbours: &[[u32; 
                 if nb[k] != NONE {
                     continue;
                 }
-                let (a, b, c) = (pixels[tri[(k + 1) % 3] as usize], pixels[tri[(k + 2) % 3] as usize], pixels[tri[k] as usize]);
+                let (a, b, c) = (
+                    pixels[tri[(k + 1) % 3] as usize],
+                    pixels[tri[(k + 2) % 3] as usize],
+                    pixels[tri[k] as usize],
+                );
                 let mid = (a + b) / 2.0;
                 let mut n = (b - a).perp().normalize_or_zero();
                 if n.dot(mid - c) < 0.0 {

@@ -46,6 +46,8 @@ pub struct SurfaceOptions {
 impl SurfaceOptions {
     /// The stride used for an image of `width x height`.
     pub fn stride_for(&self, width: usize, height: usize) -> usize {
-        self.stride.unwrap_or_else(|| width.max(height).div_ceil(256).max(3)).max(1)
+        self.stride
+            .unwrap_or_else(|| width.max(height).div_ceil(256).max(3))
+            .max(1)
     }
 }

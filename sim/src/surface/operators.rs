@@ -38,8 +38,17 @@ pub fn face_geometry(mesh: &SurfaceMesh) -> Vec<FaceGeometry> {
             let cross = (b - a).cross(c - a);
             let area2 = cross.length().max(1e-300);
             let n = cross / area2;
-            let grads = [n.cross(c - b) / area2, n.cross(a - c) / area2, n.cross(b - a) / area2];
-            FaceGeometry { area: 0.5 * area2, normal: n, grads, centroid: (a + b + c) / 3.0 }
+            let grads = [
+                n.cross(c - b) / area2,
+                n.cross(a - c) / area2,
+                n.cross(b - a) / area2,
+            ];
+            FaceGeometry {
+                area: 0.5 * area2,
+                normal: n,
+                grads,
+                centroid: (a + b + c) / 3.0,
+            }
         })
         .collect()
 }
@@ -91,7 +100,11 @@ impl Projection {
     /// with no open vertex (enclosed by solids) gets one vertex pinned at pressure 0.
     pub fn new(mesh: &SurfaceMesh, kappa: f64) -> Result<Self> {
         let nv = mesh.num_vertices();
-        let mut pinned: Vec<bool> = mesh.vertex_kinds.iter().map(|k| *k == VertexKind::Open).collect();
+        let mut pinned: Vec<bool> = mesh
+            .vertex_kinds
+            .iter()
+            .map(|k| *k == VertexKind::Open)
+            .collect();
         // Components (through shared vertices) without an open vertex.
         let mut parent: Vec<usize> = (0..nv).collect();
         fn find(parent: &mut [usize], mut i: usize) -> usize {
@@ -103,7 +116,10 @@ impl Projection {
         }
         for tri in &mesh.triangles {
             for k in 1..3 {
-                let (a, b) = (find(&mut parent, tri[0] as usize), find(&mut parent, tri[k] as usize));
+                let (a, b) = (
+                    find(&mut parent, tri[0] as usize),
+                    find(&mut parent, tri[k] as usize),
+                );
                 parent[a] = b;
             }
         }
@@ -135,7 +151,12 @@ impl Projection {
             })
             .collect();
         let solver = SpdSolver::new(n, &lower)?;
-        Ok(Self { geometry: face_geometry(mesh), unknown, solver, kappa })
+        Ok(Self {
+            geometry: face_geometry(mesh),
+            unknown,
+            solver,
+            kappa,
+        })
     }
 
     /// The face geometry the projection uses.

@@ -3,9 +3,9 @@
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
+use super::SurfaceOptions;
 use super::mesh::{EdgeKind, NONE, SurfaceMesh};
 use super::operators::{FaceGeometry, Projection};
-use super::SurfaceOptions;
 use crate::{Camera, DepthMap, Error, FluidRegion, MotionField, Result};
 
 /// Barycentric positions of the 4 material points seeded on a face.
@@ -41,34 +41,65 @@ pub struct SurfaceSim {
 impl SurfaceSim {
     /// Builds the mesh, factorises the projection and seeds the points from the 2D flow
     /// `initial` (pixels per frame). `depth` must be finite and positive on the fluid.
-    pub fn new(initial: &MotionField, region: &FluidRegion, depth: &DepthMap, opts: &SurfaceOptions) -> Result<Self> {
+    pub fn new(
+        initial: &MotionField,
+        region: &FluidRegion,
+        depth: &DepthMap,
+        opts: &SurfaceOptions,
+    ) -> Result<Self> {
         opts.sim.validate()?;
         let (w, h) = (region.width(), region.height());
         initial.check_size(w, h, "initial motion")?;
         initial.check_finite("initial motion")?;
         if depth.width() != w || depth.height() != h {
-            return Err(Error::SizeMismatch { what: "depth".into(), got_w: depth.width(), got_h: depth.height(), want_w: w, want_h: h });
+            return Err(Error::SizeMismatch {
+                what: "depth".into(),
+                got_w: depth.width(),
+                got_h: depth.height(),
+                want_w: w,
+                want_h: h,
+            });
         }
         depth.check_positive(region.fluid(), "depth")?;
         let camera = Camera::for_image(w, h);
         let mesh = SurfaceMesh::build(region, depth, &camera, opts.stride_for(w, h))?;
         let projection = Projection::new(&mesh, opts.sim.incompressibility as f64)?;
-        tracing::debug!(vertices = mesh.num_vertices(), faces = mesh.num_faces(), "surface mesh");
+        tracing::debug!(
+            vertices = mesh.num_vertices(),
+            faces = mesh.num_faces(),
+            "surface mesh"
+        );
         let valid = region.fluid().as_slice();
         let vel: Vec<DVec3> = (0..mesh.num_faces())
             .into_par_iter()
-            .map(|f| face_velocity_from_flow(&mesh, &camera, projection.geometry()[f].centroid, f, initial, valid))
+            .map(|f| {
+                face_velocity_from_flow(
+                    &mesh,
+                    &camera,
+                    projection.geometry()[f].centroid,
+                    f,
+                    initial,
+                    valid,
+                )
+            })
             .collect();
         let inflow = (0..mesh.num_faces() as u32)
             .filter(|&f| {
                 let tri = mesh.triangles[f as usize];
                 (0..3).any(|k| {
                     mesh.edge_kinds[f as usize][k] == EdgeKind::Open && {
-                        let (a, b) = (mesh.positions[tri[(k + 1) % 3] as usize], mesh.positions[tri[(k + 2) % 3] as usize]);
+                        let (a, b) = (
+                            mesh.positions[tri[(k + 1) % 3] as usize],
+                            mesh.positions[tri[(k + 2) % 3] as usize],
+                        );
                         let c = mesh.positions[tri[k] as usize];
                         // Outward in-plane normal of the edge.
                         let n = projection.geometry()[f as usize].normal.cross(b - a);
-                        let n = if n.dot((a + b) * 0.5 - c) < 0.0 { -n } else { n };
+                        let n = if n.dot((a + b) * 0.5 - c) < 0.0 {
+                            -n
+                        } else {
+                            n
+                        };
                         vel[f as usize].dot(n) < 0.0
                     }
                 })
@@ -115,7 +146,11 @@ impl SurfaceSim {
     fn seed(&mut self, f: usize, count: usize, vel: DVec3) {
         let [a, b, c] = self.mesh.corners(f);
         for s in SEEDS.iter().take(count) {
-            self.points.push(Point { pos: a * s[0] + b * s[1] + c * s[2], vel, face: f as u32 });
+            self.points.push(Point {
+                pos: a * s[0] + b * s[1] + c * s[2],
+                vel,
+                face: f as u32,
+            });
         }
     }
 
@@ -195,7 +230,11 @@ impl SurfaceSim {
                 asum[v as usize] += geometry[f].area;
             }
         }
-        let vvel: Vec<DVec3> = vsum.iter().zip(&asum).map(|(s, a)| if *a > 0.0 { *s / *a } else { DVec3::ZERO }).collect();
+        let vvel: Vec<DVec3> = vsum
+            .iter()
+            .zip(&asum)
+            .map(|(s, a)| if *a > 0.0 { *s / *a } else { DVec3::ZERO })
+            .collect();
         let (w, h) = (mesh.width, mesh.height);
         let fluid = region.fluid().as_slice();
         let rows: Vec<Vec<[f32; 2]>> = (0..h)
@@ -213,11 +252,17 @@ impl SurfaceSim {
                         let ray = self.camera.ray(DVec2::new(x as f64, y as f64));
                         let n = geometry[f].normal;
                         let denom = n.dot(ray);
-                        let q = if denom.abs() > 1e-12 { ray * (n.dot(a) / denom) } else { geometry[f].centroid };
+                        let q = if denom.abs() > 1e-12 {
+                            ray * (n.dot(a) / denom)
+                        } else {
+                            geometry[f].centroid
+                        };
                         let q = if q.z > 0.0 { q } else { geometry[f].centroid };
                         let l = barycentric(q, a, b, c);
                         let tri = mesh.triangles[f];
-                        let v = vvel[tri[0] as usize] * l[0] + vvel[tri[1] as usize] * l[1] + vvel[tri[2] as usize] * l[2];
+                        let v = vvel[tri[0] as usize] * l[0]
+                            + vvel[tri[1] as usize] * l[1]
+                            + vvel[tri[2] as usize] * l[2];
                         let uv = self.camera.project_velocity(q, v);
                         [uv.x as f32, uv.y as f32]
                     })
@@ -236,7 +281,14 @@ impl SurfaceSim {
 
 /// The 3D velocity in face `f`'s plane whose image projection at the face's centroid equals the
 /// 2D flow there (bilinear over fluid pixels). Zero for faces seen edge-on.
-fn face_velocity_from_flow(mesh: &SurfaceMesh, camera: &Camera, centroid: DVec3, f: usize, flow: &MotionField, valid: &[bool]) -> DVec3 {
+fn face_velocity_from_flow(
+    mesh: &SurfaceMesh,
+    camera: &Camera,
+    centroid: DVec3,
+    f: usize,
+    flow: &MotionField,
+    valid: &[bool],
+) -> DVec3 {
     let [a, b, c] = mesh.corners(f);
     let (e1, e2) = (b - a, c - a);
     let px = camera.project(centroid);
@@ -271,11 +323,19 @@ fn inside(geometry: &[FaceGeometry], f: usize, q: DVec3) -> Option<DVec3> {
 /// neighbour; otherwise the face covering the point's pixel (the mesh's spatial index) and its
 /// neighbours are tried, and the nearest point among them is taken. `None` when the point has
 /// left the surface through an open boundary (its pixel is air or outside the frame).
-fn locate(mesh: &SurfaceMesh, geometry: &[FaceGeometry], camera: &Camera, q: DVec3, from: usize) -> Option<(usize, DVec3)> {
+fn locate(
+    mesh: &SurfaceMesh,
+    geometry: &[FaceGeometry],
+    camera: &Camera,
+    q: DVec3,
+    from: usize,
+) -> Option<(usize, DVec3)> {
     if q.z <= 0.0 || !q.is_finite() {
         return None;
     }
-    let near = |f: usize| std::iter::once(f as u32).chain(mesh.neighbours[f].iter().copied().filter(|&n| n != NONE));
+    let near = |f: usize| {
+        std::iter::once(f as u32).chain(mesh.neighbours[f].iter().copied().filter(|&n| n != NONE))
+    };
     for f in near(from) {
         if let Some(p) = inside(geometry, f as usize, q) {
             return Some((f as usize, p));
