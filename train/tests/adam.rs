@@ -1,6 +1,5 @@
 //! Adam against PyTorch's update rule, step by step.
 
-use burn::module::Param;
 use burn::prelude::*;
 use model::layers::Conv2d;
 use model::{Checkpoint, tensor_from_vec, tensor_to_vec};
@@ -15,7 +14,10 @@ fn adam_follows_torch_optim_adam() {
     let (b1, b2, eps, lr) = (0.5f64, 0.9f64, 1e-8f64, 0.01f64);
     let mut adam = Adam::new((b1, b2), eps);
     // Reference in f64: loss = sum(conv(x)^2) = sum_p (w . x_p + b)^2.
-    let mut w: Vec<f64> = tensor_to_vec(conv.weight.val()).iter().map(|&v| v as f64).collect();
+    let mut w: Vec<f64> = tensor_to_vec(conv.weight.val())
+        .iter()
+        .map(|&v| v as f64)
+        .collect();
     let mut b = tensor_to_vec(conv.bias.as_ref().unwrap().val())[0] as f64;
     let (mut m, mut v) = (vec![0.0; 3], vec![0.0; 3]);
     let xs = [[1.0, 0.5], [-2.0, 3.0]];
@@ -24,10 +26,10 @@ fn adam_follows_torch_optim_adam() {
         let grads = y.powi_scalar(2).sum().backward();
         conv = adam.step(conv, &grads, lr);
         let mut g = [0.0f64; 3];
-        for p in 0..2 {
-            let out = w[0] * xs[p][0] + w[1] * xs[p][1] + b;
-            g[0] += 2.0 * out * xs[p][0];
-            g[1] += 2.0 * out * xs[p][1];
+        for xp in &xs {
+            let out = w[0] * xp[0] + w[1] * xp[1] + b;
+            g[0] += 2.0 * out * xp[0];
+            g[1] += 2.0 * out * xp[1];
             g[2] += 2.0 * out;
         }
         let mut params = [w[0], w[1], b];
@@ -41,10 +43,13 @@ fn adam_follows_torch_optim_adam() {
         (w[0], w[1], b) = (params[0], params[1], params[2]);
         let got_w = tensor_to_vec(conv.weight.val());
         let got_b = tensor_to_vec(conv.bias.as_ref().unwrap().val())[0];
-        assert!((got_w[0] as f64 - w[0]).abs() < 1e-6 && (got_w[1] as f64 - w[1]).abs() < 1e-6, "step {t}: {got_w:?} vs {w:?}");
-        assert!((got_b as f64 - b).abs() < 1e-6, "step {t}: bias {got_b} vs {b}");
+        assert!(
+            (got_w[0] as f64 - w[0]).abs() < 1e-6 && (got_w[1] as f64 - w[1]).abs() < 1e-6,
+            "step {t}: {got_w:?} vs {w:?}"
+        );
+        assert!(
+            (got_b as f64 - b).abs() < 1e-6,
+            "step {t}: bias {got_b} vs {b}"
+        );
     }
-    // A parameter without a gradient is left alone.
-    let frozen = Param::from_tensor(tensor_from_vec(vec![1.0f32], [1], &device));
-    let _ = frozen;
 }
