@@ -75,9 +75,9 @@ pub fn merge_checkpoints(paths: &[PathBuf]) -> Result<Checkpoint> {
         if options.is_none() {
             options = c.options().cloned();
         }
+        // Everything is kept: the generator takes its keys, the discriminator its `netD.*`
+        // and a VGG19 perceptual network its `loss_function.*`.
         for (k, t) in c.tensors() {
-            // The perceptual network, the discriminator and the optimiser states are not part
-            // of the generator.
             tensors.insert(k.clone(), t.clone());
         }
     }

@@ -395,8 +395,10 @@ fn noise_seed(seed: u64, it: usize) -> u64 {
         .wrapping_add(it as u64)
 }
 
-/// `(D_f, D_b)`: `Euler(M, t - s)` and `Euler(-M, e + 1 - t)` per item, `[B, 2, W, W]`.
-fn displacements(batch: &Batch, device: &Device) -> Result<(Tensor<4>, Tensor<4>)> {
+/// The batch as a training triplet, with `D_f = Euler(M, t - s)` and `D_b = Euler(-M, e + 1 - t)`
+/// per item (`[B, 2, W, W]`, on the batch's device).
+fn triplet(batch: &Batch) -> Result<Triplet> {
+    let device = &batch.flow.device();
     let [b, _, h, w] = batch.flow.dims();
     let flow = tensor_to_vec(batch.flow.clone());
     let (mut fwd, mut bwd) = (
@@ -412,10 +414,13 @@ fn displacements(batch: &Batch, device: &Device) -> Result<(Tensor<4>, Tensor<4>
         fwd.extend_from_slice(sim::euler_displacement(&m, t - s).as_planar());
         bwd.extend_from_slice(sim::euler_displacement(&neg, e + 1 - t).as_planar());
     }
-    Ok((
-        tensor_from_vec(fwd, [b, 2, h, w], device),
-        tensor_from_vec(bwd, [b, 2, h, w], device),
-    ))
+    Ok(Triplet {
+        start: batch.frames[0].clone(),
+        end: batch.frames[2].clone(),
+        disp_fwd: tensor_from_vec(fwd, [b, 2, h, w], device),
+        disp_bwd: tensor_from_vec(bwd, [b, 2, h, w], device),
+        index: batch.index.clone(),
+    })
 }
 
 /// Where the official labels say: `(moving, rock and moving)` masks from the alpha labels
@@ -458,19 +463,12 @@ impl Run {
         }
     }
 
-    fn forward(&self, batch: &Batch, device: &Device) -> Result<Forward> {
-        let [start, middle, end] = batch.frames.clone();
+    fn forward(&self, batch: &Batch) -> Result<Forward> {
+        let [start, middle, _] = batch.frames.clone();
         let mut terms = Vec::new();
         let (pred, target) = match &self.generator {
             Generator::Fluid(net) => {
-                let (disp_fwd, disp_bwd) = displacements(batch, device)?;
-                let x = Triplet {
-                    start,
-                    end,
-                    disp_fwd,
-                    disp_bwd,
-                    index: batch.index.clone(),
-                };
+                let x = triplet(batch)?;
                 let pred = net.forward_train(&x)?;
                 self.image_terms(
                     pred.clone(),
@@ -493,14 +491,7 @@ impl Run {
                 (pred, batch.background.clone())
             }
             Generator::Joint(net) => {
-                let (disp_fwd, disp_bwd) = displacements(batch, device)?;
-                let x = Triplet {
-                    start,
-                    end,
-                    disp_fwd,
-                    disp_bwd,
-                    index: batch.index.clone(),
-                };
+                let x = triplet(batch)?;
                 let out = net.forward_train(&x)?;
                 let c = &self.cfg;
                 self.image_terms(
@@ -567,9 +558,8 @@ impl Run {
 
     /// One iteration; returns the loss values by name.
     fn step(&mut self, batch: &Batch, iteration: usize) -> Result<BTreeMap<String, f32>> {
-        let device = batch.flow.device();
         noise::reseed(noise_seed(self.cfg.seed, iteration), self.cfg.noise);
-        let f = self.forward(batch, &device)?;
+        let f = self.forward(batch)?;
         let mut terms = f.terms;
         if let Some(d) = &self.discriminator {
             let fake = d.forward(f.pred.clone());
@@ -649,32 +639,13 @@ impl Run {
         let mut sum = 0.0;
         let mut first: Option<(Tensor<4>, Tensor<4>)> = None;
         for b in &v.batches {
-            let device = b.flow.device();
             let (pred, target) = match &g {
-                Generator::Fluid(net) => {
-                    let (df, db) = displacements(b, &device)?;
-                    let x = Triplet {
-                        start: b.frames[0].clone(),
-                        end: b.frames[2].clone(),
-                        disp_fwd: df,
-                        disp_bwd: db,
-                        index: b.index.clone(),
-                    };
-                    (net.forward_train(&x)?, b.frames[1].clone())
-                }
+                Generator::Fluid(net) => (net.forward_train(&triplet(b)?)?, b.frames[1].clone()),
                 Generator::Background(net) => {
                     (net.background(b.frames[0].clone()), b.background.clone())
                 }
                 Generator::Joint(net) => {
-                    let (df, db) = displacements(b, &device)?;
-                    let x = Triplet {
-                        start: b.frames[0].clone(),
-                        end: b.frames[2].clone(),
-                        disp_fwd: df,
-                        disp_bwd: db,
-                        index: b.index.clone(),
-                    };
-                    (net.forward_train(&x)?.image, b.frames[1].clone())
+                    (net.forward_train(&triplet(b)?)?.image, b.frames[1].clone())
                 }
             };
             sum += scalar(&l1(pred.clone(), target.clone())) as f64;
