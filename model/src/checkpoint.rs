@@ -236,9 +236,10 @@ impl Checkpoint {
             .unwrap_or_default()
     }
 
-    /// Whether this is a [`Checkpoint::fresh`] initialisation.
-    pub fn is_fresh(&self) -> bool {
-        self.fresh.is_some() && self.tensors.is_empty()
+    /// Whether [`Checkpoint::get`] can give `key`: it is stored, or the checkpoint creates
+    /// missing keys ([`Checkpoint::fresh`], [`Checkpoint::or_fresh`]).
+    pub fn provides(&self, key: &str) -> bool {
+        self.tensors.contains_key(key) || self.fresh.is_some()
     }
 
     /// The file it came from.

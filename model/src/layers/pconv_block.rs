@@ -49,7 +49,7 @@ impl PConvBlock {
         let conv = || Conv2d::load(ckpt, &skip_key, [c_in, c_out, 1], false, 0, device);
         let (skip, idle_skip) = if resample != Resample::None || c_in != c_out {
             (Some(conv()?), None)
-        } else if ckpt.contains(&format!("{skip_key}.weight_orig")) || ckpt.is_fresh() {
+        } else if ckpt.provides(&format!("{skip_key}.weight_orig")) {
             (None, Some(conv()?))
         } else {
             (None, None)
