@@ -2,52 +2,11 @@
 //! the CLI, loop closure, output sizes, layers, formats and bad inputs.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
+mod common;
+
+use common::{err, example, ok, s};
 use sim::npy::{read_npy, write_npy};
-
-fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("examples")
-        .join(name)
-}
-
-fn slr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slr"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("slr runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn ok(args: &[&str], dir: &Path) -> String {
-    let out = slr(args, dir);
-    assert!(
-        out.status.success(),
-        "slr {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn err(args: &[&str], dir: &Path, needles: &[&str]) {
-    let out = slr(args, dir);
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "expected exit 1: {e}");
-    let lines: Vec<&str> = e.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "expected one line: {e}");
-    for n in needles {
-        assert!(
-            lines[0].contains(n),
-            "'{}' does not mention '{n}'",
-            lines[0]
-        );
-    }
-}
 
 /// The fixture's I0 (in [-1, 1]) as a [3, W, W] image in [0, 1].
 fn fixture_image(official: &Path, w: usize, dir: &Path) -> PathBuf {

@@ -1,26 +1,9 @@
 //! End-to-end tests of `slr info` and `slr export`: exported checkpoints load in `slr animate`
 //! and give identical frames; the stored options travel; bad files are clear errors.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn slr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slr"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("slr runs")
-}
-
-fn ok(args: &[&str], dir: &Path) -> String {
-    let out = slr(args, dir);
-    assert!(
-        out.status.success(),
-        "slr {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use common::{ok, slr};
 
 #[test]
 fn exported_checkpoints_animate_identically() {

@@ -2,25 +2,10 @@
 //! fluid region, shards merged), one sequence against its video, and errors.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn slr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slr"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("slr runs")
-}
+mod common;
 
-fn ok(args: &[&str], dir: &Path) -> String {
-    let out = slr(args, dir);
-    assert!(
-        out.status.success(),
-        "slr {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use common::{ok, slr};
 
 fn json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()

@@ -1,15 +1,8 @@
 //! End-to-end tests of `slr metrics` on the reference pairs of `../shared/fixtures/metrics`.
 
-use std::path::Path;
-use std::process::Command;
+mod common;
 
-fn slr(args: &[&str], dir: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_slr"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("slr runs")
-}
+use common::slr;
 
 #[test]
 fn json_output_has_the_four_metrics_and_matches_the_reference() {

@@ -1,28 +1,12 @@
 //! End-to-end tests of `slr motion`: the built binary on the bundled example and on broken
 //! inputs, in a temporary folder.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
+mod common;
+
+use common::{example, s, slr};
 use sim::{Mask, MotionField, read_flow};
-
-fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("examples")
-        .join(name)
-}
-
-fn slr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slr"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("slr runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// The example's inputs as arguments, with `out` as output.
 fn example_args(out: &Path) -> Vec<String> {
@@ -42,32 +26,16 @@ fn example_args(out: &Path) -> Vec<String> {
 }
 
 fn run_ok(args: &[String], dir: &Path) -> String {
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let out = slr(&refs, dir);
-    assert!(
-        out.status.success(),
-        "slr failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    common::ok(&args.iter().map(String::as_str).collect::<Vec<_>>(), dir)
 }
 
 /// Runs and expects exit code 1 with a one-line error mentioning every string of `needles`.
 fn run_err(args: &[String], dir: &Path, needles: &[&str]) {
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let out = slr(&refs, dir);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "expected exit 1, stderr: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "expected one line, got: {err}");
-    for n in needles {
-        assert!(
-            lines[0].contains(n),
-            "'{}' does not mention '{n}'",
-            lines[0]
-        );
-    }
-    assert!(!err.contains("panicked"), "{err}");
+    common::err(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        dir,
+        needles,
+    )
 }
 
 fn check_zero_outside(flow: &MotionField, mask: &Mask, obstacles: &Mask) {

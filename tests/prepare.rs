@@ -1,15 +1,10 @@
 //! End-to-end tests of `slr prepare` and `slr synth`.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn slr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_slr"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("slr runs")
-}
+mod common;
+
+use common::slr;
 
 fn link(from: &Path, to: &Path) {
     std::fs::copy(from, to).unwrap();

@@ -1,28 +1,11 @@
 //! End-to-end smoke run of `slr train --stage fluid` on the Holynski sample: a few iterations,
 //! then `slr animate` loads the checkpoint it wrote.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
-fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("examples")
-        .join(name)
-}
+mod common;
 
-fn ok(args: &[&str], dir: &Path) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_slr"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("slr runs");
-    assert!(
-        out.status.success(),
-        "slr {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use common::{example, ok};
 
 #[test]
 fn a_fluid_run_on_the_holynski_sample_writes_a_checkpoint_slr_animate_loads() {

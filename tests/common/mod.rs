@@ -1,0 +1,55 @@
+//! Helpers shared by the end-to-end tests of the `slr` binary.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// A file of the bundled example (`examples/`).
+pub fn example(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples")
+        .join(name)
+}
+
+/// Runs the built `slr` with `args` in `dir`.
+pub fn slr(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_slr"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("slr runs")
+}
+
+/// A path as `&str`.
+pub fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Runs, expects success, returns stdout.
+pub fn ok(args: &[&str], dir: &Path) -> String {
+    let out = slr(args, dir);
+    assert!(
+        out.status.success(),
+        "slr {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Runs and expects exit code 1 with a one-line error (no panic) mentioning every string of
+/// `needles`.
+pub fn err(args: &[&str], dir: &Path, needles: &[&str]) {
+    let out = slr(args, dir);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "expected exit 1: {e}");
+    let lines: Vec<&str> = e.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected one line: {e}");
+    for n in needles {
+        assert!(
+            lines[0].contains(n),
+            "'{}' does not mention '{n}'",
+            lines[0]
+        );
+    }
+    assert!(!e.contains("panicked"), "{e}");
+}
