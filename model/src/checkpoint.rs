@@ -75,16 +75,8 @@ impl Checkpoint {
                 .read()
                 .map_err(|e| bad(format!("reading '{name}': {e}")))?;
             let data: Vec<f32> = match t.dtype() {
-                DType::F32 => bytes
-                    .chunks_exact(4)
-                    .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]))
-                    .collect(),
-                DType::F64 => bytes
-                    .chunks_exact(8)
-                    .map(|c| {
-                        f64::from_ne_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32
-                    })
-                    .collect(),
+                DType::F32 => f32s(&bytes),
+                DType::F64 => f64s(&bytes),
                 other => {
                     return Err(bad(format!(
                         "tensor '{name}' has unsupported type {other:?}"
@@ -127,10 +119,7 @@ impl Checkpoint {
                 )));
             }
             let bytes = t.into_bytes().map_err(|e| bad(e.to_string()))?;
-            let data = bytes
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
+            let data = f32s(&bytes);
             tensors.insert(name, RawTensor { shape, data });
         }
         if tensors.is_empty() {
@@ -151,16 +140,8 @@ impl Checkpoint {
         for (name, view) in st.tensors() {
             let raw = view.data();
             let data: Vec<f32> = match view.dtype() {
-                safetensors::Dtype::F32 => raw
-                    .chunks_exact(4)
-                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                    .collect(),
-                safetensors::Dtype::F64 => raw
-                    .chunks_exact(8)
-                    .map(|c| {
-                        f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32
-                    })
-                    .collect(),
+                safetensors::Dtype::F32 => f32s(raw),
+                safetensors::Dtype::F64 => f64s(raw),
                 other => {
                     return Err(bad(format!(
                         "tensor '{name}' has unsupported type {other:?}"
@@ -621,6 +602,22 @@ pub fn state_dict<M: Module>(module: &M, keys: &[String]) -> BTreeMap<String, Ra
     };
     module.valid().visit(&mut c);
     c.out
+}
+
+/// Little-endian f32 values (the byte order of every format read here).
+fn f32s(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
+}
+
+/// Little-endian f64 values, as f32.
+fn f64s(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+        .collect()
 }
 
 /// The metadata of a safetensors file.
