@@ -31,6 +31,7 @@ fn bench(c: &mut Criterion) {
             sample: SampleOptions {
                 size: 256,
                 augment: true,
+                hints: false,
             },
             cache_bytes: 1 << 30,
         },

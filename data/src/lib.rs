@@ -8,7 +8,7 @@
 //! - layouts ([`Dataset`]: Holynski train/validation, CLAW test, plain folders), rock polygons
 //!   ([`RockLabels`]) and the official alpha labels ([`alpha_labels`]);
 //! - training items ([`make_sample`]: `(s, t, e)` triplets from per-item RNGs, the official
-//!   crop/resize/flip) and batches of Burn tensors from worker threads ([`Loader`]);
+//!   crop/resize/flip, the motion translator's [`online_hints`]) and batches of Burn tensors from worker threads ([`Loader`]);
 //! - [`prepare`] (validation, backgrounds, index) and [`synthesize`] (clips with ground truth);
 //! - the shared reference folder (`../shared`) of fixtures, weights and sample datasets.
 #![warn(missing_docs)]
@@ -19,6 +19,7 @@ mod frames;
 mod labels;
 mod loader;
 mod motion;
+mod online_hints;
 mod prepare;
 mod sampling;
 mod shared;
@@ -31,6 +32,7 @@ pub use frames::{FrameSource, mean_image, read_image};
 pub use labels::{ALPHA_IGNORED, RockLabels, alpha_labels, moving_mask};
 pub use loader::{Batch, ClipCache, Loader, LoaderOptions, collate, make_item};
 pub use motion::{parse_motion_pth, read_motion, read_motion_pth};
+pub use online_hints::{MAX_HINTS, MOVING_SPEED, online_hints};
 pub use prepare::{
     ClipOutcome, Index, IndexEntry, PrepareOptions, PrepareSummary, all_clips, index_path, prepare,
 };

@@ -26,6 +26,9 @@ pub struct Batch {
     pub background: Tensor<4>,
     /// Alpha labels `[B, 1, W, W]`.
     pub alpha_label: Tensor<4>,
+    /// The motion translator's dense hints `[B, 2, W, W]`, pixels per frame (zeros for items
+    /// made without [`SampleOptions::hints`]).
+    pub hint: Tensor<4>,
     /// `(s, t, e)` per item.
     pub index: Vec<[usize; 3]>,
     /// Clip id per item.
@@ -211,6 +214,14 @@ pub fn collate(samples: &[Sample], size: usize, device: &Device) -> Batch {
             3,
         ),
         alpha_label: stack(&|s: &Sample| s.alpha_label.clone(), 1),
+        hint: stack(
+            &|s: &Sample| {
+                s.hint
+                    .as_ref()
+                    .map_or_else(|| vec![0.0; 2 * size * size], |h| h.as_planar().to_vec())
+            },
+            2,
+        ),
         index: samples.iter().map(|s| s.index).collect(),
         clips: samples.iter().map(|s| s.clip.clone()).collect(),
     }

@@ -13,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use sim::{Mask, MotionField};
 
 use crate::labels::alpha_labels;
+use crate::online_hints::online_hints;
 use crate::{Clip, FrameSource, Result, RockLabels};
 
 /// The RNG of item `index` of `epoch`.
@@ -130,6 +131,9 @@ pub struct Sample {
     pub background: Option<Vec<f32>>,
     /// Alpha labels `[W, W]` (0.25 rock & moving, 1 moving, 0.5 ignored).
     pub alpha_label: Vec<f32>,
+    /// The motion translator's dense hint at `W`, pixels per frame ([`online_hints`], when
+    /// [`SampleOptions::hints`] asks for it).
+    pub hint: Option<MotionField>,
     /// Whether the clip is in the shallow list.
     pub shallow: bool,
 }
@@ -141,6 +145,9 @@ pub struct SampleOptions {
     pub size: usize,
     /// Training augmentation (crop + flip) instead of the validation resize.
     pub augment: bool,
+    /// Also draw the motion translator's [`online_hints`] (at the raw resolution, then cropped,
+    /// scaled, resized and flipped with the motion).
+    pub hints: bool,
 }
 
 fn planar(img: &RgbImage) -> Vec<f32> {
@@ -244,7 +251,8 @@ pub fn make_sample_with(
     let frames = read(&index)?;
     let size = opts.size;
     let labels_full = alpha_labels(flow, rocks);
-    let (imgs, flow, background, alpha_label) = if opts.augment {
+    let raw_flow = flow;
+    let (imgs, flow, background, alpha_label, aug) = if opts.augment {
         let aug = Augment::draw(rng, w, h);
         let imgs: Vec<RgbImage> = frames.iter().map(|f| aug.image(f, size)).collect();
         let bg = background.map(|b| aug.image(&resize_to(b, w, h), size));
@@ -256,7 +264,7 @@ pub fn make_sample_with(
             size,
             aug.flip,
         );
-        (imgs, aug.flow(flow, size), bg, labels)
+        (imgs, aug.flow(flow, size), bg, labels, Some(aug))
     } else {
         let imgs: Vec<RgbImage> = frames
             .iter()
@@ -272,8 +280,16 @@ pub fn make_sample_with(
             size,
             false,
         );
-        (imgs, flow.resize_bilinear(size, size), bg, labels)
+        (imgs, flow.resize_bilinear(size, size), bg, labels, None)
     };
+    // Drawn last, so the other draws of an item do not depend on whether hints are made.
+    let hint = opts.hints.then(|| {
+        let raw = online_hints(raw_flow, rng);
+        match aug {
+            Some(aug) => aug.flow(&raw, size),
+            None => raw.resize_bilinear(size, size),
+        }
+    });
     Ok(Sample {
         clip: clip.id.clone(),
         index,
@@ -281,6 +297,7 @@ pub fn make_sample_with(
         flow,
         background: background.map(|b| planar(&b)),
         alpha_label,
+        hint,
         shallow: clip.shallow,
     })
 }

@@ -109,6 +109,7 @@ fn batches_are_the_same_whatever_the_number_of_workers() {
         sample: SampleOptions {
             size: 64,
             augment: true,
+            hints: false,
         },
         cache_bytes: 1 << 30,
     };
@@ -166,6 +167,7 @@ fn balanced_sampling_draws_nine_in_ten_from_the_shallow_list() {
         sample: SampleOptions {
             size: 32,
             augment: false,
+            hints: false,
         },
         cache_bytes: 1 << 30,
     };
