@@ -14,7 +14,8 @@ use crate::{Checkpoint, Result};
 pub const DISCRIMINATOR_PREFIX: &str = "netD.netD.netD";
 
 /// One patch discriminator (`n_layers_D = 4`, `ndf = 64`, `norm_D = spectralinstance`):
-/// `Conv4x4/2(3 -> 64)` + LReLU(0.2); three spectral-normed `Conv4x4` (no bias) + instance norm
+/// `Conv4x4/2(C -> 64)` + LReLU(0.2) (C = `output_nc`: 3 for images, 2 for the motion
+/// translator's flows); three spectral-normed `Conv4x4` (no bias) + instance norm
 /// + LReLU: `64 -> 128 /2`, `128 -> 256 /2`, `256 -> 512 /1`; `Conv4x4(512 -> 1)`. Padding 2.
 ///
 /// Keys `model0.0`, `model{1,2,3}.0.0`, `model4.0`.
@@ -25,11 +26,18 @@ pub struct PatchDiscriminator {
 }
 
 impl PatchDiscriminator {
-    /// Loads the discriminator at `prefix` (e.g. `netD.netD.netD.discriminator_0`).
-    pub fn load(ckpt: &Checkpoint, prefix: &str, device: &Device) -> Result<Self> {
+    /// Loads the discriminator of `channels`-channel inputs at `prefix` (e.g.
+    /// `netD.netD.netD.discriminator_0`).
+    pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
         let mut convs = vec![
-            Conv2d::load_plain(ckpt, &format!("{prefix}.model0.0"), [3, 64, 4], 2, device)?
-                .with_stride(2),
+            Conv2d::load_plain(
+                ckpt,
+                &format!("{prefix}.model0.0"),
+                [channels, 64, 4],
+                2,
+                device,
+            )?
+            .with_stride(2),
         ];
         for (n, (c_in, c_out, stride)) in [(64, 128, 2), (128, 256, 2), (256, 512, 1)]
             .into_iter()
@@ -60,7 +68,7 @@ impl PatchDiscriminator {
     /// The output of every layer; the last is the patch logit map.
     ///
     /// # Shapes
-    /// `[B, 3, H, W]` (images in [-1, 1]) `-> 5 x [B, C_i, H_i, W_i]`
+    /// `[B, C, H, W]` (images in [-1, 1] or flows) `-> 5 x [B, C_i, H_i, W_i]`
     pub fn forward(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
         let last = self.convs.len() - 1;
         let mut outs = Vec::with_capacity(self.convs.len());
@@ -88,14 +96,20 @@ pub struct Discriminator {
 }
 
 impl Discriminator {
-    /// Loads `netD.netD.netD.discriminator_{0,1}.*` (or creates them with
-    /// [`Checkpoint::fresh`]).
+    /// Loads the image discriminator `netD.netD.netD.discriminator_{0,1}.*` (or creates it
+    /// with [`Checkpoint::fresh`]).
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
+        Self::load_channels(ckpt, 3, device)
+    }
+
+    /// [`Discriminator::load`] for `channels`-channel inputs (2: the motion translator's).
+    pub fn load_channels(ckpt: &Checkpoint, channels: usize, device: &Device) -> Result<Self> {
         let scales = (0..2)
             .map(|i| {
                 PatchDiscriminator::load(
                     ckpt,
                     &format!("{DISCRIMINATOR_PREFIX}.discriminator_{i}"),
+                    channels,
                     device,
                 )
             })
