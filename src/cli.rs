@@ -51,7 +51,8 @@ pub enum Command {
     Export(ExportArgs),
     /// Print what a checkpoint holds: architecture, working size, parts, parameter counts.
     Info(InfoArgs),
-    /// Train the SLR networks: stage fluid (1), background (2) or joint (3), from a TOML config
+    /// Train the SLR networks: stage fluid (1), background (2) or joint (3), the motion
+    /// translator (motion) and the fluid fine-tune on predicted motion (finetune), from a TOML config
     /// (configs/), on a Holynski, CLAW or folder dataset; checkpoints, --resume, validation,
     /// JSONL logs and PNG plots go to the run directory.
     Train(TrainArgs),
@@ -279,6 +280,9 @@ pub struct AnimateArgs {
     /// Output file (or folder for png).
     #[arg(long)]
     pub out: PathBuf,
+    /// The backend: cpu (Burn's flex), or wgpu in a build with the `wgpu` feature.
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
 }
 
 /// Options of `slr demo`.
@@ -385,6 +389,10 @@ pub enum EvalDatasetArg {
 pub struct EvalArgs {
     #[command(subcommand)]
     pub merge: Option<EvalCommand>,
+    /// The backend: cpu (Burn's flex), or wgpu in a build with the `wgpu` feature.
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+
     /// Predicted frames: a folder of PNGs (000000.png, ...).
     #[arg(long, conflicts_with_all = ["checkpoint", "dataset"], requires_all = ["gt", "flow"])]
     pub pred: Option<PathBuf>,
@@ -514,6 +522,11 @@ pub enum StageArg {
     Background,
     /// Stage 3: everything jointly with the alpha encoder and refiner.
     Joint,
+    /// The SPADE U-Net motion translator (EPE + GAN on flows, online hints).
+    Motion,
+    /// The fluid branch fine-tuned on a frozen motion translator's predicted motion (--init
+    /// takes the stage-1 and the motion checkpoints).
+    Finetune,
 }
 
 /// Options of `slr train`.
@@ -549,7 +562,7 @@ pub struct TrainArgs {
     /// safetensors when perceptual_net = "alex").
     #[arg(long)]
     pub perceptual: Option<PathBuf>,
-    /// The device: cpu (Burn's flex backend).
+    /// The device: cpu (Burn's flex backend), or wgpu in a build with the `wgpu` feature.
     #[arg(long, default_value = "cpu")]
     pub device: String,
     /// Number of devices for data-parallel training.

@@ -43,6 +43,14 @@ pub enum Error {
         /// What was expected, in words.
         expected: String,
     },
+    /// The device cannot be used.
+    #[error("device '{name}': {reason}")]
+    Device {
+        /// The name asked for.
+        name: String,
+        /// Why not.
+        reason: String,
+    },
 }
 
 /// `Result` with the crate's [`Error`].

@@ -13,6 +13,7 @@
 #![warn(missing_docs)]
 
 mod checkpoint;
+mod device;
 mod discriminator;
 mod encoder;
 mod error;
@@ -30,6 +31,7 @@ mod training;
 mod vgg;
 
 pub use checkpoint::{Checkpoint, RawTensor, param_id, state_dict};
+pub use device::{device_named, device_names};
 pub use discriminator::{
     DISCRIMINATOR_PREFIX, Discriminator, PatchDiscriminator, feature_matching_loss,
     hinge_discriminator_loss, hinge_generator_loss,

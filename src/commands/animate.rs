@@ -28,7 +28,7 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
     if !(args.fps.is_finite() && args.fps > 0.0) {
         anyhow::bail!("--fps must be positive, got {}", args.fps);
     }
-    let device = Device::flex();
+    let device = model::device_named(&args.device)?;
     let still = Still::load(&args.image)?;
     let mut size = args.size;
     let renderer = match (args.renderer, &args.checkpoint) {

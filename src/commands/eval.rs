@@ -46,7 +46,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     if args.frames == 0 {
         anyhow::bail!("--frames must be at least 1");
     }
-    let device = Device::flex();
+    let device = model::device_named(&args.device)?;
     let net = metric_net(&args.lpips, &device)?;
     if let Some(pred) = &args.pred {
         return sequence(args, pred, &net, &device);

@@ -1,0 +1,40 @@
+//! Choosing the backend by name, as the command line's `--device` does.
+
+use burn::prelude::*;
+
+use crate::{Error, Result};
+
+/// The names [`device_named`] accepts in this build.
+pub fn device_names() -> &'static [&'static str] {
+    if cfg!(feature = "wgpu") {
+        &["cpu", "wgpu"]
+    } else {
+        &["cpu"]
+    }
+}
+
+/// The device called `name`: `cpu` (Burn's flex backend) or, in a build with the `wgpu`
+/// feature, `wgpu` (the default adapter: a GPU through Vulkan, Metal or DX12, or Mesa's
+/// software Vulkan). The wgpu runtime is initialised here, so a machine without an adapter
+/// gives an error instead of a panic at the first tensor.
+pub fn device_named(name: &str) -> Result<Device> {
+    match name {
+        "cpu" | "flex" => Ok(Device::flex()),
+        #[cfg(feature = "wgpu")]
+        "wgpu" => Device::wgpu_options().init().map_err(|e| Error::Device {
+            name: name.into(),
+            reason: format!("no usable wgpu adapter: {e}"),
+        }),
+        _ => Err(Error::Device {
+            name: name.into(),
+            reason: if name == "wgpu" {
+                "this build has no wgpu backend (build with `--features wgpu`)".into()
+            } else {
+                format!(
+                    "unknown device (this build knows {})",
+                    device_names().join(", ")
+                )
+            },
+        }),
+    }
+}
