@@ -2,19 +2,13 @@
 
 use std::process::ExitCode;
 
-use burn::prelude::*;
 use train::{Stage, TrainConfig, TrainOptions};
 
 use crate::cli::{StageArg, TrainArgs};
 
 /// Runs `slr train`.
 pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
-    if args.device != "cpu" {
-        anyhow::bail!(
-            "--device {}: this build trains on the CPU backend only (--device cpu)",
-            args.device
-        );
-    }
+    let device = model::device_named(&args.device)?.autodiff();
     if args.devices != 1 {
         anyhow::bail!(
             "--devices {}: data-parallel training is not available in this build; use --devices 1",
@@ -26,6 +20,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         StageArg::Fluid => Stage::Fluid,
         StageArg::Background => Stage::Background,
         StageArg::Joint => Stage::Joint,
+        StageArg::Motion => Stage::Motion,
+        StageArg::Finetune => Stage::Finetune,
     };
     let opts = TrainOptions {
         config,
@@ -36,13 +32,18 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         max_iters: args.max_iters,
         out: args.out.clone(),
         perceptual_weights: args.perceptual.clone(),
-        device: Device::flex().autodiff(),
+        device,
         progress: true,
     };
     let summary = train::train(&opts)?;
     println!(
-        "{} iterations; validation L1 {:.4} -> {:.4}; checkpoint: {}",
+        "{} iterations; validation {} {:.4} -> {:.4}; checkpoint: {}",
         summary.iterations,
+        if opts.config.stage == Stage::Motion {
+            "EPE"
+        } else {
+            "L1"
+        },
         summary.validation.0,
         summary.validation.1,
         summary.checkpoint.join("generator.safetensors").display()

@@ -18,6 +18,12 @@ pub enum Stage {
     Background,
     /// Stage 3: everything jointly, with the alpha encoder and refiner and the alpha losses.
     Joint,
+    /// The SPADE U-Net motion translator: `[I_0, moving mask, online hints] -> M`, with
+    /// `epe` x end-point error + hinge GAN (a 2-channel discriminator) + feature matching.
+    Motion,
+    /// The fluid branch fine-tuned on the motion a trained, frozen motion translator predicts
+    /// from online hints (instead of the ground-truth motion).
+    Finetune,
 }
 
 impl Stage {
@@ -27,7 +33,14 @@ impl Stage {
             Self::Fluid => "fluid",
             Self::Background => "background",
             Self::Joint => "joint",
+            Self::Motion => "motion",
+            Self::Finetune => "finetune",
         }
+    }
+
+    /// Whether the stage's inputs include the motion translator's online hints.
+    pub fn needs_hints(self) -> bool {
+        matches!(self, Self::Motion | Self::Finetune)
     }
 }
 
@@ -84,6 +97,8 @@ pub struct TrainConfig {
     pub gan: bool,
     /// Weight of the feature-matching term (official `lambda_feat` 10).
     pub lambda_feat: f32,
+    /// Motion stage: weight of the end-point error (official `10.0_EndPointError`).
+    pub epe: f32,
     /// Joint stage: weight of the background term against the averaged frame (`MVloss`).
     pub mv: f32,
     /// Joint stage: alpha total variation (`ATVloss`).
@@ -137,6 +152,7 @@ impl Default for TrainConfig {
             perceptual_net: PerceptualNet::Alex,
             gan: true,
             lambda_feat: 10.0,
+            epe: 10.0,
             mv: 1.0,
             atv: 0.3,
             adc: 1.0,
@@ -177,6 +193,13 @@ impl TrainConfig {
             return Err(format!(
                 "size {} must be a positive multiple of 4",
                 self.size
+            ));
+        }
+        if self.stage.needs_hints() && !self.size.is_multiple_of(256) {
+            return Err(format!(
+                "size {}: the motion translator's U-Net halves the input 8 times, so the {} stage needs a multiple of 256",
+                self.size,
+                self.stage.name()
             ));
         }
         if self.batch == 0 || self.epoch_iters == 0 || self.checkpoint_every == 0 {

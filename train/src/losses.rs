@@ -9,6 +9,13 @@ pub fn l1(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
     (a - b).abs().mean()
 }
 
+/// The end-point error of two flows `[B, 2, H, W]`: the mean over pixels of `|a - b|_2`
+/// (`torch.norm(a - b, 2, 1).mean()`). A `1e-12` under the root keeps the gradient finite (0)
+/// where the flows agree exactly, as PyTorch's norm backward does.
+pub fn end_point_error(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
+    ((a - b).powi_scalar(2).sum_dim(1) + 1e-12).sqrt().mean()
+}
+
 /// The official "smooth L1", elementwise: `|d| + gamma (2 sigmoid(5 |d|) - 1)`.
 pub fn smooth_l1(a: Tensor<4>, b: Tensor<4>, gamma: f32) -> Tensor<4> {
     let t = (a - b).abs();

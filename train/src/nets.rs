@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use burn::module::Module;
 use burn::prelude::*;
-use model::{BackgroundNet, Checkpoint, RawTensor, SingleLayer, Slr, state_dict};
+use model::{BackgroundNet, Checkpoint, MotionTranslator, RawTensor, SingleLayer, Slr, state_dict};
 
 use crate::{Adam, Result, Stage};
 use burn::tensor::Gradients;
@@ -19,6 +19,8 @@ pub enum Generator {
     Background(BackgroundNet),
     /// Stage 3: SLR.
     Joint(Slr),
+    /// The motion translator.
+    Motion(MotionTranslator),
 }
 
 impl Generator {
@@ -26,7 +28,7 @@ impl Generator {
     /// creates them, see [`Checkpoint::or_fresh`]).
     pub fn load(stage: Stage, ckpt: &Checkpoint, device: &Device) -> model::Result<Self> {
         Ok(match stage {
-            Stage::Fluid => {
+            Stage::Fluid | Stage::Finetune => {
                 // Training always clamps Z' to [-20, 20] (the official default).
                 let mut s = SingleLayer::load(ckpt, device)?;
                 s.clamp_z = true;
@@ -34,6 +36,7 @@ impl Generator {
             }
             Stage::Background => Self::Background(BackgroundNet::load(ckpt, device)?),
             Stage::Joint => Self::Joint(Slr::load(ckpt, device)?),
+            Stage::Motion => Self::Motion(MotionTranslator::load(ckpt, device)?),
         })
     }
 
@@ -43,6 +46,7 @@ impl Generator {
             Self::Fluid(m) => state_dict(m, keys),
             Self::Background(m) => state_dict(m, keys),
             Self::Joint(m) => state_dict(m, keys),
+            Self::Motion(m) => state_dict(m, keys),
         }
     }
 
@@ -52,6 +56,7 @@ impl Generator {
             Self::Fluid(m) => Self::Fluid(adam.step(m, grads, lr)),
             Self::Background(m) => Self::Background(adam.step(m, grads, lr)),
             Self::Joint(m) => Self::Joint(adam.step(m, grads, lr)),
+            Self::Motion(m) => Self::Motion(adam.step(m, grads, lr)),
         }
     }
 
@@ -61,6 +66,7 @@ impl Generator {
             Self::Fluid(m) => Self::Fluid(m.valid()),
             Self::Background(m) => Self::Background(m.valid()),
             Self::Joint(m) => Self::Joint(m.valid()),
+            Self::Motion(m) => Self::Motion(m.valid()),
         }
     }
 }
@@ -71,7 +77,7 @@ pub fn merge_checkpoints(paths: &[PathBuf]) -> Result<Checkpoint> {
     let mut tensors = BTreeMap::new();
     let mut options = None;
     for p in paths {
-        let c = Checkpoint::open(p)?;
+        let c = Checkpoint::open(&crate::run_dir::init_file(p)?)?;
         if options.is_none() {
             options = c.options().cloned();
         }

@@ -153,3 +153,33 @@ pub fn sample_grid(path: &Path, pred: Tensor<4>, target: Tensor<4>) -> Result<()
     }
     save(&img, path)
 }
+
+/// Rows of `prediction | target` flows `[B, 2, H, W]` as colours (one scale: the largest speed
+/// of the targets).
+pub fn flow_grid(path: &Path, pred: Tensor<4>, target: Tensor<4>) -> Result<()> {
+    let [b, _, h, w] = pred.dims();
+    let device = pred.device();
+    let (p, t) = (model::tensor_to_vec(pred), model::tensor_to_vec(target));
+    let field = |v: &[f32], i: usize| {
+        sim::MotionField::from_planar(w, h, v[i * 2 * h * w..(i + 1) * 2 * h * w].to_vec())
+            .expect("planar [2, H, W]")
+    };
+    let max = (0..b)
+        .map(|i| field(&t, i).max_speed())
+        .fold(1e-6f32, f32::max);
+    let opts = sim::VizOptions {
+        max_speed: Some(max),
+        ..Default::default()
+    };
+    let images = |v: &[f32]| {
+        let mut out = Vec::with_capacity(b * 3 * h * w);
+        for i in 0..b {
+            let img = sim::render_flow(&field(v, i), None, None, &opts);
+            for c in 0..3 {
+                out.extend(img.pixels().map(|px| px.0[c] as f32 / 127.5 - 1.0));
+            }
+        }
+        model::tensor_from_vec(out, [b, 3, h, w], &device)
+    };
+    sample_grid(path, images(&p), images(&t))
+}

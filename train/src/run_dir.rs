@@ -165,6 +165,28 @@ pub fn latest(run: &Path) -> Result<PathBuf> {
     Ok(run.join("checkpoints").join(name.trim()))
 }
 
+/// The generator file an `--init` path names: the file itself, a checkpoint folder's
+/// `generator.safetensors`, or a run directory's latest one (`RUN/checkpoints/latest` is a
+/// pointer file, so `RUN/checkpoints/latest/generator.safetensors` is resolved too).
+pub fn init_file(path: &Path) -> Result<PathBuf> {
+    if path.is_dir() {
+        if path.join("checkpoints").is_dir() {
+            return Ok(latest(path)?.join("generator.safetensors"));
+        }
+        return Ok(path.join("generator.safetensors"));
+    }
+    if !path.exists()
+        && let (Some(file), Some(parent)) = (path.file_name(), path.parent())
+        && parent.file_name().is_some_and(|n| n == "latest")
+        && let Some(checkpoints) = parent.parent()
+        && checkpoints.join("latest").is_file()
+        && let Some(run) = checkpoints.parent()
+    {
+        return Ok(latest(run)?.join(file));
+    }
+    Ok(path.to_path_buf())
+}
+
 /// Reads checkpoint folder `dir` (or a run directory, meaning its latest checkpoint).
 pub fn load(dir: &Path) -> Result<Loaded> {
     let dir = if dir.join("checkpoints").is_dir() {

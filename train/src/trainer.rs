@@ -13,12 +13,12 @@ use data::{
     make_item,
 };
 use model::{
-    Checkpoint, Discriminator, LpipsAlex, Triplet, Vgg19, feature_matching_loss,
+    Checkpoint, Discriminator, LpipsAlex, MotionTranslator, Triplet, Vgg19, feature_matching_loss,
     hinge_discriminator_loss, hinge_generator_loss, noise, tensor_from_vec, tensor_to_vec,
 };
 use sim::MotionField;
 
-use crate::losses::{Perceptual, l1, smooth_l1, total_variation};
+use crate::losses::{Perceptual, end_point_error, l1, smooth_l1, total_variation};
 use crate::nets::{Generator, merge_checkpoints};
 use crate::run_dir::{self, TrainState};
 use crate::{Adam, Error, PerceptualNet, Result, Stage, TrainConfig};
@@ -57,7 +57,8 @@ pub struct Summary {
     pub iterations: usize,
     /// The last checkpoint folder.
     pub checkpoint: PathBuf,
-    /// Validation L1 before the first iteration of this invocation and at the end.
+    /// The validation loss (eval-mode L1 of the prediction; end-point error for the motion
+    /// stage) before the first iteration of this invocation and at the end.
     pub validation: (f64, f64),
 }
 
@@ -77,7 +78,12 @@ struct Run {
     adam_d: Adam,
     state: TrainState,
     perceptual: Option<Perceptual>,
+    /// Finetune stage: the frozen motion translator (eval mode, plain device).
+    motion: Option<MotionTranslator>,
 }
+
+/// Where a finetune run keeps its frozen motion translator.
+const MOTION_FILE: &str = "motion.safetensors";
 
 /// Trains as `opts` says.
 pub fn train(opts: &TrainOptions) -> Result<Summary> {
@@ -116,6 +122,7 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
             sample: SampleOptions {
                 size: cfg.size,
                 augment: true,
+                hints: cfg.stage.needs_hints(),
             },
             cache_bytes: 1 << 30,
         },
@@ -270,13 +277,54 @@ fn perceptual(opts: &TrainOptions, init: Option<&Checkpoint>) -> Result<Option<P
     })
 }
 
+/// The motion translator's keys.
+const MOTION_PREFIX: &str = "motion_predictor.";
+
+/// Loads the frozen motion translator of a finetune run from the `--init` file that has one,
+/// writes it into the run directory, and returns it with the other `--init` files.
+fn finetune_motion(opts: &TrainOptions) -> Result<(MotionTranslator, Vec<PathBuf>)> {
+    let mut motion = None;
+    let mut rest = Vec::new();
+    for p in &opts.init {
+        let p = &run_dir::init_file(p)?;
+        let c = Checkpoint::open(p)?;
+        if motion.is_none() && c.keys().any(|k| k.starts_with(MOTION_PREFIX)) {
+            motion = Some(c);
+        } else {
+            rest.push(p.clone());
+        }
+    }
+    let Some(c) = motion else {
+        return Err(Error::Usage(
+            "the finetune stage needs a trained motion translator: pass its checkpoint (official motion .pth or an `slr train --stage motion` generator.safetensors) in --init, beside the stage-1 checkpoint".into(),
+        ));
+    };
+    let plain = opts.device.clone().inner();
+    let net = MotionTranslator::load(&c, &plain)?;
+    let keys: Vec<String> = c
+        .used_keys()
+        .into_iter()
+        .filter(|k| k.starts_with(MOTION_PREFIX))
+        .collect();
+    let out = opts.out.join(MOTION_FILE);
+    Checkpoint::from_tensors(&out, model::state_dict(&net, &keys), c.options().cloned())
+        .save_safetensors(&out, |_| true, &[])?;
+    Ok((net, rest))
+}
+
 fn start(opts: &TrainOptions) -> Result<Run> {
     let cfg = &opts.config;
     let device = &opts.device;
-    let init = if opts.init.is_empty() {
+    let (motion, init_files) = if cfg.stage == Stage::Finetune {
+        let (m, rest) = finetune_motion(opts)?;
+        (Some(m), rest)
+    } else {
+        (None, opts.init.clone())
+    };
+    let init = if init_files.is_empty() {
         None
     } else {
-        Some(merge_checkpoints(&opts.init)?)
+        Some(merge_checkpoints(&init_files)?)
     };
     let perceptual = perceptual(opts, init.as_ref())?;
     let ckpt = match init {
@@ -285,7 +333,7 @@ fn start(opts: &TrainOptions) -> Result<Run> {
     };
     let generator = Generator::load(cfg.stage, &ckpt, device)?;
     let fresh: Vec<String> = ckpt.generated_keys();
-    if !opts.init.is_empty() && !fresh.is_empty() {
+    if !init_files.is_empty() && !fresh.is_empty() {
         let mut nets: Vec<&str> = fresh
             .iter()
             .map(|k| k.split('.').next().unwrap_or(""))
@@ -303,7 +351,7 @@ fn start(opts: &TrainOptions) -> Result<Run> {
         } else {
             Checkpoint::fresh(cfg.seed ^ 0xd15c, None)
         };
-        let d = Discriminator::load(&dc, device)?;
+        let d = Discriminator::load_channels(&dc, disc_channels(cfg.stage), device)?;
         let keys: Vec<String> = dc
             .used_keys()
             .into_iter()
@@ -321,6 +369,7 @@ fn start(opts: &TrainOptions) -> Result<Run> {
         keys_d,
         adam_g: Adam::new((cfg.beta1, cfg.beta2), cfg.epsilon),
         adam_d: Adam::new((cfg.beta1, cfg.beta2), cfg.epsilon),
+        motion,
         state: TrainState {
             iteration: 0,
             lr_g: cfg.lr_g,
@@ -354,7 +403,14 @@ fn resume(opts: &TrainOptions) -> Result<Run> {
         &loaded.discriminator,
         cfg.gan && cfg.stage != Stage::Background,
     ) {
-        (Some(dc), true) => (Some(Discriminator::load(dc, device)?), dc.used_keys()),
+        (Some(dc), true) => (
+            Some(Discriminator::load_channels(
+                dc,
+                disc_channels(cfg.stage),
+                device,
+            )?),
+            dc.used_keys(),
+        ),
         (None, true) => {
             return Err(Error::Usage(format!(
                 "{}: the checkpoint has no discriminator but the config trains with the GAN",
@@ -375,6 +431,12 @@ fn resume(opts: &TrainOptions) -> Result<Run> {
     adam_g.restore(&split("g."), loaded.state.adam_g_step, &plain);
     let mut adam_d = Adam::new((cfg.beta1, cfg.beta2), cfg.epsilon);
     adam_d.restore(&split("d."), loaded.state.adam_d_step, &plain);
+    let motion = if cfg.stage == Stage::Finetune {
+        let path = opts.out.join(MOTION_FILE);
+        Some(MotionTranslator::load(&Checkpoint::open(&path)?, &plain)?)
+    } else {
+        None
+    };
     Ok(Run {
         cfg: cfg.clone(),
         generator,
@@ -385,6 +447,7 @@ fn resume(opts: &TrainOptions) -> Result<Run> {
         adam_d,
         state: loaded.state,
         perceptual,
+        motion,
     })
 }
 
@@ -395,12 +458,46 @@ fn noise_seed(seed: u64, it: usize) -> u64 {
         .wrapping_add(it as u64)
 }
 
+/// The discriminator's input channels: flows for the motion stage, images otherwise.
+fn disc_channels(stage: Stage) -> usize {
+    if stage == Stage::Motion { 2 } else { 3 }
+}
+
+/// Where the fluid moves: `|M| >= 0.1 mean |M|` per item, as the official motion model derives
+/// its mask input from the ground-truth motion. `[B, 2, W, W] -> [B, 1, W, W]` in {0, 1}.
+fn moving_mask(flow: Tensor<4>) -> Tensor<4> {
+    let [b, _, h, w] = flow.dims();
+    let speed = flow.powi_scalar(2).sum_dim(1).sqrt();
+    let mean = speed
+        .clone()
+        .reshape([b, h * w])
+        .mean_dim(1)
+        .reshape([b, 1, 1, 1]);
+    speed.greater_equal(mean * 0.1).float()
+}
+
+/// The motion translator's input `[I_s in [-1, 1], moving mask, hint]`, `[B, 6, W, W]`.
+fn motion_input(batch: &Batch) -> Tensor<4> {
+    Tensor::cat(
+        vec![
+            batch.frames[0].clone(),
+            moving_mask(batch.flow.clone()),
+            batch.hint.clone(),
+        ],
+        1,
+    )
+}
+
 /// The batch as a training triplet, with `D_f = Euler(M, t - s)` and `D_b = Euler(-M, e + 1 - t)`
 /// per item (`[B, 2, W, W]`, on the batch's device).
 fn triplet(batch: &Batch) -> Result<Triplet> {
+    triplet_with(batch, tensor_to_vec(batch.flow.clone()))
+}
+
+/// [`triplet`] with the motion `flow` (planar `[B, 2, W, W]`) instead of the batch's.
+fn triplet_with(batch: &Batch, flow: Vec<f32>) -> Result<Triplet> {
     let device = &batch.flow.device();
     let [b, _, h, w] = batch.flow.dims();
-    let flow = tensor_to_vec(batch.flow.clone());
     let (mut fwd, mut bwd) = (
         Vec::with_capacity(flow.len()),
         Vec::with_capacity(flow.len()),
@@ -468,7 +565,7 @@ impl Run {
         let mut terms = Vec::new();
         let (pred, target) = match &self.generator {
             Generator::Fluid(net) => {
-                let x = triplet(batch)?;
+                let x = self.fluid_triplet(batch)?;
                 let pred = net.forward_train(&x)?;
                 self.image_terms(
                     pred.clone(),
@@ -548,12 +645,32 @@ impl Run {
                 }
                 (out.image, middle)
             }
+            Generator::Motion(net) => {
+                let pred = net.forward(motion_input(batch))?;
+                terms.push((
+                    "epe",
+                    end_point_error(pred.clone(), batch.flow.clone()) * self.cfg.epe,
+                ));
+                (pred, batch.flow.clone())
+            }
         };
         Ok(Forward {
             pred,
             target,
             terms,
         })
+    }
+
+    /// The fluid branch's triplet: the ground-truth motion, or for the finetune stage the
+    /// frozen motion translator's prediction from the item's online hints.
+    fn fluid_triplet(&self, batch: &Batch) -> Result<Triplet> {
+        match &self.motion {
+            None => triplet(batch),
+            Some(m) => {
+                let flow = m.forward(motion_input(batch).inner())?;
+                triplet_with(batch, tensor_to_vec(flow))
+            }
+        }
     }
 
     /// One iteration; returns the loss values by name.
@@ -638,24 +755,35 @@ impl Run {
         let g = self.generator.valid();
         let mut sum = 0.0;
         let mut first: Option<(Tensor<4>, Tensor<4>)> = None;
+        let motion_stage = matches!(g, Generator::Motion(_));
         for b in &v.batches {
             let (pred, target) = match &g {
-                Generator::Fluid(net) => (net.forward_train(&triplet(b)?)?, b.frames[1].clone()),
+                Generator::Fluid(net) => (
+                    net.forward_train(&self.fluid_triplet(b)?)?,
+                    b.frames[1].clone(),
+                ),
                 Generator::Background(net) => {
                     (net.background(b.frames[0].clone()), b.background.clone())
                 }
                 Generator::Joint(net) => {
                     (net.forward_train(&triplet(b)?)?.image, b.frames[1].clone())
                 }
+                Generator::Motion(net) => (net.forward(motion_input(b))?, b.flow.clone()),
             };
-            sum += scalar(&l1(pred.clone(), target.clone())) as f64;
+            let err = if motion_stage {
+                end_point_error(pred.clone(), target.clone())
+            } else {
+                l1(pred.clone(), target.clone())
+            };
+            sum += scalar(&err) as f64;
             if first.is_none() {
                 first = Some((pred, target));
             }
         }
         let l1v = sum / v.batches.len().max(1) as f64;
         if let Some((dir, iteration)) = out {
-            let line = serde_json::json!({ "iteration": iteration, "l1": l1v });
+            let metric = if motion_stage { "epe" } else { "l1" };
+            let line = serde_json::json!({ "iteration": iteration, metric: l1v });
             let mut f = std::fs::OpenOptions::new()
                 .create(true)
                 .append(true)
@@ -663,11 +791,12 @@ impl Run {
                 .map_err(|e| Error::file(dir, e))?;
             writeln!(f, "{line}").map_err(|e| Error::file(dir, e))?;
             if let Some((p, t)) = first {
-                crate::plot::sample_grid(
-                    &dir.join("samples").join(format!("iter-{iteration:07}.png")),
-                    p,
-                    t,
-                )?;
+                let path = dir.join("samples").join(format!("iter-{iteration:07}.png"));
+                if motion_stage {
+                    crate::plot::flow_grid(&path, p, t)?;
+                } else {
+                    crate::plot::sample_grid(&path, p, t)?;
+                }
             }
         }
         Ok(l1v)
@@ -711,6 +840,7 @@ impl Validation {
             sample: SampleOptions {
                 size: cfg.size,
                 augment: false,
+                hints: cfg.stage.needs_hints(),
             },
             cache_bytes: 1 << 30,
         };

@@ -242,3 +242,118 @@ fn corrupt_checkpoints_are_clear_errors() {
         "{msg}"
     );
 }
+
+/// Two synthetic clips at 256 x 256 (the motion translator's smallest size).
+fn clips_256(dir: &Path) -> PathBuf {
+    let root = dir.join("clips256");
+    let photo = image::RgbImage::from_fn(384, 256, |x, y| {
+        image::Rgb([(x / 2) as u8, (y * 3 / 4) as u8, ((x + y) % 256) as u8])
+    });
+    data::synthesize(
+        &photo,
+        &root,
+        &SynthOptions {
+            clips: 2,
+            size: 256,
+            frames: 9,
+            seed: 3,
+            shallow_alpha: 0.3,
+        },
+    )
+    .unwrap();
+    root
+}
+
+#[test]
+fn the_motion_stage_trains_the_translator_and_the_finetune_stage_uses_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = clips_256(dir.path());
+    let motion_cfg = TrainConfig {
+        stage: Stage::Motion,
+        size: 256,
+        batch: 1,
+        epoch_iters: 2,
+        max_epochs: 1,
+        perceptual: 0.0,
+        perceptual_net: PerceptualNet::None,
+        checkpoint_every: 2,
+        validation_batches: 1,
+        workers: 1,
+        ..TrainConfig::default()
+    };
+    let motion_run = dir.path().join("motion");
+    let summary = train::train(&options(motion_cfg, &root, &motion_run)).unwrap();
+    assert_eq!(summary.iterations, 2);
+    assert!(summary.validation.0.is_finite() && summary.validation.1.is_finite());
+    let log = std::fs::read_to_string(motion_run.join("log.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    for term in ["epe", "gan", "gan_feat", "discriminator"] {
+        assert!(
+            first[term].as_f64().is_some_and(f64::is_finite),
+            "{term} in {first}"
+        );
+    }
+    let val = std::fs::read_to_string(motion_run.join("validation.jsonl")).unwrap();
+    assert!(val.contains("\"epe\""), "{val}");
+    let motion_ckpt = summary.checkpoint.join("generator.safetensors");
+    let ckpt = Checkpoint::open(&motion_ckpt).unwrap();
+    let net = model::MotionTranslator::load(&ckpt, &Device::flex()).unwrap();
+    // The discriminator judges flows: 2 input channels.
+    let disc = Checkpoint::open(&summary.checkpoint.join("discriminator.safetensors")).unwrap();
+    let w = disc
+        .tensors()
+        .iter()
+        .find(|(k, _)| k.ends_with("discriminator_0.model0.0.weight"))
+        .map(|(_, t)| t.shape.clone())
+        .unwrap();
+    assert_eq!(w[1], 2);
+    let flow = net
+        .forward(Tensor::zeros([1, 6, 256, 256], &Device::flex()))
+        .unwrap();
+    assert_eq!(flow.dims(), [1, 2, 256, 256]);
+
+    // Stage 1 briefly (at W = 32: the network is size-agnostic), then the fine-tune on the
+    // translator's motion at 256.
+    let fluid_run = dir.path().join("fluid");
+    let mut fluid = options(
+        TrainConfig {
+            batch: 1,
+            gan: false,
+            perceptual_net: PerceptualNet::None,
+            ..config(Stage::Fluid)
+        },
+        &root,
+        &fluid_run,
+    );
+    fluid.max_iters = Some(1);
+    let stage1 = train::train(&fluid).unwrap().checkpoint;
+    let finetune_cfg = TrainConfig {
+        stage: Stage::Finetune,
+        size: 256,
+        batch: 1,
+        epoch_iters: 2,
+        max_epochs: 1,
+        gan: false,
+        perceptual_net: PerceptualNet::None,
+        checkpoint_every: 1,
+        validation_batches: 1,
+        workers: 1,
+        ..TrainConfig::default()
+    };
+    let ft_run = dir.path().join("finetune");
+    let mut ft = options(finetune_cfg.clone(), &root, &ft_run);
+    ft.init = vec![stage1.join("generator.safetensors")];
+    let msg = train::train(&ft).unwrap_err().to_string();
+    assert!(msg.contains("motion translator"), "{msg}");
+    // A run directory names its latest checkpoint.
+    ft.init = vec![fluid_run.clone(), motion_ckpt];
+    ft.max_iters = Some(1);
+    assert_eq!(train::train(&ft).unwrap().iterations, 1);
+    assert!(ft_run.join("motion.safetensors").exists());
+    let mut rest = options(finetune_cfg, &root, &ft_run);
+    rest.resume = true;
+    let s = train::train(&rest).unwrap();
+    assert_eq!(s.iterations, 2);
+    let g = Checkpoint::open(&s.checkpoint.join("generator.safetensors")).unwrap();
+    assert_eq!(GeneratorKind::of(&g).unwrap(), GeneratorKind::SingleLayer);
+}
