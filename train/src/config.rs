@@ -126,6 +126,13 @@ pub struct TrainConfig {
     pub holdout: usize,
     /// Validation batches (fixed items of the held-out clips).
     pub validation_batches: usize,
+    /// Before every validation and checkpoint, run this many batches of fixed training items
+    /// through the generator in training mode without gradients, so the stored batch-norm
+    /// statistics (momentum 0.1) and spectral-norm vectors follow the current weights: BigGAN's
+    /// "standing statistics", for which the official layers keep `accumulation_counter` but the
+    /// official training does not use. 0 (the default) is the official behaviour; short CPU runs
+    /// need it, their weights move faster than the running statistics follow.
+    pub standing_stats: usize,
     /// Seed of the initialisation, the items and the noise.
     pub seed: u64,
     /// Loader threads.
@@ -166,6 +173,7 @@ impl Default for TrainConfig {
             checkpoint_every: 500,
             holdout: 1,
             validation_batches: 2,
+            standing_stats: 0,
             seed: 0,
             workers: 2,
         }

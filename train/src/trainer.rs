@@ -60,6 +60,8 @@ pub struct Summary {
     /// The validation loss (eval-mode L1 of the prediction; end-point error for the motion
     /// stage) before the first iteration of this invocation and at the end.
     pub validation: (f64, f64),
+    /// The best validation loss of the run (that of `checkpoints/best`).
+    pub best_validation: f64,
 }
 
 /// Validation items: fixed, unaugmented, from the held-out clips.
@@ -104,6 +106,17 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
     run_dir::write_atomic(&opts.out.join("config.toml"), cfg.to_toml().as_bytes())?;
     let eval_device = opts.device.clone().inner();
     let validation = Validation::new(&val_set, cfg, &eval_device)?;
+    let standing = if cfg.standing_stats > 0 {
+        Validation::standing(&train_set, cfg, &opts.device)?
+    } else {
+        Validation {
+            batches: Vec::new(),
+        }
+    };
+    if !opts.resume {
+        // (A resumed run's checkpoint was saved right after its standing pass.)
+        run.standing(&standing)?;
+    }
     let first_val = run.validate(&validation, None)?;
     let total = cfg.max_epochs * cfg.epoch_iters;
     let end = opts.max_iters.map_or(total, |m| m.min(total));
@@ -166,6 +179,7 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
             run.end_of_epoch(iteration / cfg.epoch_iters);
         }
         if epoch_end || iteration.is_multiple_of(cfg.checkpoint_every) || iteration == end {
+            run.standing(&standing)?;
             last_val = run.validate(&validation, Some((&opts.out, iteration)))?;
             let better = run.state.best_validation.is_none_or(|b| last_val < b);
             if better {
@@ -193,6 +207,7 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
         iterations: run.state.iteration,
         checkpoint: last_checkpoint,
         validation: (first_val, last_val),
+        best_validation: run.state.best_validation.unwrap_or(last_val),
     })
 }
 
@@ -673,6 +688,25 @@ impl Run {
         }
     }
 
+    /// The standing pass: training-mode forwards without gradients over fixed training items,
+    /// so the stored batch-norm statistics and spectral-norm vectors follow the current weights
+    /// (see [`TrainConfig::standing_stats`]). Deterministic: fixed items, reseeded noise.
+    fn standing(&self, items: &Validation) -> Result<()> {
+        if items.batches.is_empty() {
+            return Ok(());
+        }
+        noise::reseed(self.cfg.seed ^ 0x57a7_d1e6, self.cfg.noise);
+        for b in &items.batches {
+            let _ = match &self.generator {
+                Generator::Fluid(net) => net.forward_train(&self.fluid_triplet(b)?)?,
+                Generator::Background(net) => net.background(b.frames[0].clone()),
+                Generator::Joint(net) => net.forward_train(&triplet(b)?)?.image,
+                Generator::Motion(net) => net.forward(motion_input(b))?,
+            };
+        }
+        Ok(())
+    }
+
     /// One iteration; returns the loss values by name.
     fn step(&mut self, batch: &Batch, iteration: usize) -> Result<BTreeMap<String, f32>> {
         noise::reseed(noise_seed(self.cfg.seed, iteration), self.cfg.noise);
@@ -828,25 +862,48 @@ impl Run {
 
 impl Validation {
     fn new(set: &Dataset, cfg: &TrainConfig, device: &Device) -> Result<Self> {
+        Self::items(
+            set,
+            cfg,
+            cfg.validation_batches.max(1),
+            false,
+            0x5eed,
+            device,
+        )
+    }
+
+    /// The standing pass's training items (augmented as in training, fixed).
+    fn standing(set: &Dataset, cfg: &TrainConfig, device: &Device) -> Result<Self> {
+        Self::items(set, cfg, cfg.standing_stats, true, 0x57a7, device)
+    }
+
+    fn items(
+        set: &Dataset,
+        cfg: &TrainConfig,
+        count: usize,
+        augment: bool,
+        salt: u64,
+        device: &Device,
+    ) -> Result<Self> {
         let opts = LoaderOptions {
             batch: cfg.batch,
             workers: 1,
             prefetch: 1,
-            seed: cfg.seed ^ 0x5eed,
+            seed: cfg.seed ^ salt,
             epoch: 0,
-            batches: Some(cfg.validation_batches),
+            batches: Some(count),
             first_batch: 0,
             balanced: false,
             sample: SampleOptions {
                 size: cfg.size,
-                augment: false,
+                augment,
                 hints: cfg.stage.needs_hints(),
             },
             cache_bytes: 1 << 30,
         };
         let mut cache = ClipCache::new(opts.cache_bytes);
         let mut batches = Vec::new();
-        for b in 0..cfg.validation_batches.max(1) {
+        for b in 0..count {
             let items = (0..cfg.batch)
                 .map(|i| make_item(set, &mut cache, &opts, (b * cfg.batch + i) as u64))
                 .collect::<data::Result<Vec<_>>>()?;
