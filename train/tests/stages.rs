@@ -152,9 +152,11 @@ fn tensors(run: &Path) -> std::collections::BTreeMap<String, model::RawTensor> {
 fn an_interrupted_run_resumes_to_the_same_weights() {
     let dir = tempfile::tempdir().unwrap();
     let root = clips(dir.path());
+    // With a standing pass before each checkpoint, which a resumed run must not repeat.
     let cfg = TrainConfig {
         epoch_iters: 4,
         max_epochs: 1,
+        standing_stats: 2,
         ..config(Stage::Fluid)
     };
     let straight = dir.path().join("straight");
