@@ -19,6 +19,9 @@ use std::path::{Path, PathBuf};
 use burn::prelude::*;
 use model::{Checkpoint, FluidEncoder, tensor_from_vec, tensor_to_vec};
 
+mod common;
+use common::{field_tensor, fixture_tensor as load};
+
 struct Fixture {
     dir: PathBuf,
     ckpt: Checkpoint,
@@ -32,16 +35,6 @@ fn fixture() -> Option<Fixture> {
         dir: official.join("parity"),
         ckpt,
     })
-}
-
-fn load(dir: &Path, name: &str, device: &Device) -> Tensor<4> {
-    let arr = sim::npy::read_npy(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"));
-    let shape: [usize; 4] = arr
-        .shape
-        .clone()
-        .try_into()
-        .unwrap_or_else(|_| panic!("{name}: shape {:?}", arr.shape));
-    tensor_from_vec(arr.data, shape, device)
 }
 
 /// Asserts parity and returns (max, mean) absolute difference.
@@ -115,14 +108,6 @@ fn splat_matches_the_official_softsplat() {
 
 fn motion(dir: &Path, name: &str) -> sim::MotionField {
     sim::read_flow_npy(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn field_tensor(m: &sim::MotionField, device: &Device) -> Tensor<4> {
-    tensor_from_vec(
-        m.as_planar().to_vec(),
-        [1, 2, m.height(), m.width()],
-        device,
-    )
 }
 
 /// Encodes the fixture's I0 and renders the fixture frames, checking `names` at each frame.

@@ -3,16 +3,11 @@
 //! Built only with `--features wgpu`.
 #![cfg(feature = "wgpu")]
 
-use std::path::Path;
-
 use burn::prelude::*;
-use model::{Checkpoint, tensor_from_vec, tensor_to_vec};
+use model::{Checkpoint, tensor_to_vec};
 
-fn load(dir: &Path, name: &str, device: &Device) -> Tensor<4> {
-    let arr = sim::npy::read_npy(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"));
-    let shape: [usize; 4] = arr.shape.clone().try_into().expect("a 4-d fixture");
-    tensor_from_vec(arr.data, shape, device)
-}
+mod common;
+use common::{field_tensor, fixture_tensor as load};
 
 fn max_diff(name: &str, got: Tensor<4>, want: Tensor<4>) -> f32 {
     assert_eq!(got.dims(), want.dims(), "{name}: shape");
@@ -25,14 +20,6 @@ fn max_diff(name: &str, got: Tensor<4>, want: Tensor<4>) -> f32 {
     println!("wgpu {name}: max |diff| {max:.2e}");
     assert!(max <= 1e-3, "{name}: max |diff| {max:.3e} > 1e-3");
     max
-}
-
-fn field(m: &sim::MotionField, device: &Device) -> Tensor<4> {
-    tensor_from_vec(
-        m.as_planar().to_vec(),
-        [1, 2, m.height(), m.width()],
-        device,
-    )
 }
 
 #[test]
@@ -61,8 +48,8 @@ fn slr_forward_on_wgpu_matches_the_official_frames_w64() {
     back.scale(-1.0, -1.0);
     let n = 60;
     for t in [0usize, 1, 17, 59] {
-        let fwd = field(&sim::euler_displacement(&m, t), &device);
-        let bwd = field(&sim::euler_displacement(&back, n - t), &device);
+        let fwd = field_tensor(&sim::euler_displacement(&m, t), &device);
+        let bwd = field_tensor(&sim::euler_displacement(&back, n - t), &device);
         let frame = slr.render(&state, fwd, bwd, t, n);
         max_diff(
             &format!("t={t} frame"),

@@ -8,7 +8,9 @@
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use data::{DatasetKind, PrepareOptions, SynthOptions};
+use data::{DatasetKind, SynthOptions};
+
+mod common;
 use model::{Checkpoint, Slr, tensor_from_vec, tensor_to_vec};
 use train::{PerceptualNet, Stage, TrainConfig, TrainOptions};
 
@@ -36,7 +38,7 @@ fn clips(dir: &Path, size: usize, clips: usize) -> PathBuf {
             (((x / 8 + y / 8) % 2) * 120 + 60) as u8,
         ])
     });
-    data::synthesize(
+    common::synth_clips(
         &photo,
         &root,
         &SynthOptions {
@@ -47,15 +49,6 @@ fn clips(dir: &Path, size: usize, clips: usize) -> PathBuf {
             shallow_alpha: 0.3,
         },
     )
-    .unwrap();
-    data::prepare(
-        DatasetKind::Folder,
-        &root,
-        &PrepareOptions::default(),
-        |_, _, _, _| {},
-    )
-    .unwrap();
-    root
 }
 
 /// Trains `cfg` and returns the summary; with `margin`, asserts best <= margin x initial.

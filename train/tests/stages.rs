@@ -4,7 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use data::{DatasetKind, PrepareOptions, SynthOptions};
+use data::{DatasetKind, SynthOptions};
+
+mod common;
 use model::{Checkpoint, Generator, GeneratorKind};
 use train::{Error, PerceptualNet, Stage, TrainConfig, TrainOptions};
 
@@ -14,7 +16,7 @@ fn clips(dir: &Path) -> PathBuf {
     let photo = image::RgbImage::from_fn(96, 64, |x, y| {
         image::Rgb([(x * 2) as u8, (y * 3) as u8, ((x + y) % 256) as u8])
     });
-    data::synthesize(
+    common::synth_clips(
         &photo,
         &root,
         &SynthOptions {
@@ -25,15 +27,6 @@ fn clips(dir: &Path) -> PathBuf {
             shallow_alpha: 0.3,
         },
     )
-    .unwrap();
-    data::prepare(
-        DatasetKind::Folder,
-        &root,
-        &PrepareOptions::default(),
-        |_, _, _, _| {},
-    )
-    .unwrap();
-    root
 }
 
 fn config(stage: Stage) -> TrainConfig {
