@@ -1,8 +1,8 @@
 //! A 2D convolution, optionally spectral-normalised as `torch.nn.utils.spectral_norm` does.
 
+use crate::cpu::conv2d;
 use burn::module::{Param, RunningState};
 use burn::prelude::*;
-use burn::tensor::module::conv2d;
 use burn::tensor::ops::ConvOptions;
 
 use crate::{Checkpoint, Result};

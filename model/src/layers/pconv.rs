@@ -86,7 +86,7 @@ impl PartialConv {
         ) * 9.0;
         let update = s.clone().clamp(0.0, 1.0);
         let ratio = (s + 1e-8).recip() * (9.0 * c_in) * update.clone();
-        let raw = burn::tensor::module::conv2d(
+        let raw = crate::cpu::conv2d(
             x * mask.mask.clone(),
             self.conv.effective_weight(),
             None,

@@ -1,0 +1,282 @@
+//! A direct CPU 2D convolution for inference: tiled im2col from the zero-padded NCHW input
+//! (whole rows copied at once when the stride is 1) and one `gemm` per tile that writes straight
+//! into the output.
+//!
+//! Same numbers as any other convolution up to float summation order; used by
+//! [`crate::ops::conv2d`] on the flex device without autodiff.
+
+use rayon::prelude::*;
+
+/// The geometry of a convolution (square or not; symmetric padding, groups = 1).
+#[derive(Clone, Copy, Debug)]
+pub struct ConvShape {
+    /// Input `[B, C_in, H, W]`.
+    pub input: [usize; 4],
+    /// Output channels.
+    pub c_out: usize,
+    /// Kernel `[kh, kw]`.
+    pub kernel: [usize; 2],
+    /// Stride `[sh, sw]`.
+    pub stride: [usize; 2],
+    /// Zero padding on each side `[ph, pw]`.
+    pub padding: [usize; 2],
+    /// Dilation `[dh, dw]`.
+    pub dilation: [usize; 2],
+}
+
+impl ConvShape {
+    /// The output `[B, C_out, OH, OW]`, or `None` when the kernel does not fit.
+    pub fn output(&self) -> Option<[usize; 4]> {
+        let [b, _, h, w] = self.input;
+        let size = |n: usize, k: usize, s: usize, p: usize, d: usize| {
+            let span = d * (k - 1) + 1;
+            (n + 2 * p >= span && s > 0).then(|| (n + 2 * p - span) / s + 1)
+        };
+        let oh = size(
+            h,
+            self.kernel[0],
+            self.stride[0],
+            self.padding[0],
+            self.dilation[0],
+        )?;
+        let ow = size(
+            w,
+            self.kernel[1],
+            self.stride[1],
+            self.padding[1],
+            self.dilation[1],
+        )?;
+        Some([b, self.c_out, oh, ow])
+    }
+}
+
+/// Floats of im2col buffer per tile (about 2 MiB: stays in a core's L2 with the gemm panels).
+const TILE_FLOATS: usize = 1 << 19;
+
+/// A raw pointer that rayon tasks may share; every task writes a disjoint set of elements.
+#[derive(Clone, Copy)]
+struct SharedMut(*mut f32);
+unsafe impl Send for SharedMut {}
+unsafe impl Sync for SharedMut {}
+
+impl SharedMut {
+    /// The pointer (a method, so closures capture the `Sync` wrapper, not the raw field).
+    fn get(&self) -> *mut f32 {
+        self.0
+    }
+}
+
+/// `out = conv(x, weight) + bias`.
+///
+/// # Shapes
+/// `x [B, C_in, H, W]`, `weight [C_out, C_in, kh, kw]`, `bias [C_out]`, all row-major;
+/// returns `[B, C_out, OH, OW]` row-major. The caller checks that `shape.output()` is `Some`.
+pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
+    let [batch, c_in, h, w] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let [kh, kw] = shape.kernel;
+    let [sh, sw] = shape.stride;
+    let [ph, pw] = shape.padding;
+    let [dh, dw] = shape.dilation;
+    let k = c_in * kh * kw;
+    let spatial = oh * ow;
+    // Without a bias gemm overwrites the output instead of reading it: reading freshly mapped
+    // zero pages and then writing them costs a copy-on-write fault per page.
+    let mut out = vec![0.0f32; batch * c_out * spatial];
+    if let Some(bias) = bias {
+        out.par_chunks_mut(spatial)
+            .enumerate()
+            .for_each(|(i, plane)| plane.fill(bias[i % c_out]));
+    }
+    let read_dst = bias.is_some();
+    let pointwise = kh == 1 && kw == 1 && sh == 1 && sw == 1 && ph == 0 && pw == 0;
+    let (hp, wp) = (h + 2 * ph, w + 2 * pw);
+    let rows_per_tile = (TILE_FLOATS / (k * ow).max(1)).clamp(1, oh);
+    let tiles = oh.div_ceil(rows_per_tile);
+    let dst = SharedMut(out.as_mut_ptr());
+    for b in 0..batch {
+        let image = &x[b * c_in * h * w..(b + 1) * c_in * h * w];
+        let padded = if ph == 0 && pw == 0 {
+            None
+        } else {
+            let mut p = vec![0.0f32; c_in * hp * wp];
+            p.par_chunks_mut(hp * wp)
+                .enumerate()
+                .for_each(|(c, plane)| {
+                    for y in 0..h {
+                        let src = &image[(c * h + y) * w..(c * h + y + 1) * w];
+                        plane[(y + ph) * wp + pw..(y + ph) * wp + pw + w].copy_from_slice(src);
+                    }
+                });
+            Some(p)
+        };
+        let input: &[f32] = padded.as_deref().unwrap_or(image);
+        let out_base = b * c_out * spatial;
+        (0..tiles)
+            .into_par_iter()
+            .for_each_init(Vec::new, |col, tile| {
+                let y0 = tile * rows_per_tile;
+                let y1 = (y0 + rows_per_tile).min(oh);
+                let n = (y1 - y0) * ow;
+                let rhs: &[f32] = if pointwise {
+                    &input[y0 * ow..]
+                } else {
+                    col.resize(k * n, 0.0);
+                    for c in 0..c_in {
+                        for ky in 0..kh {
+                            for kx in 0..kw {
+                                let row = (c * kh + ky) * kw + kx;
+                                let dst_row = &mut col[row * n..(row + 1) * n];
+                                for (i, oy) in (y0..y1).enumerate() {
+                                    let iy = oy * sh + ky * dh;
+                                    let start = (c * hp + iy) * wp + kx * dw;
+                                    let out_row = &mut dst_row[i * ow..(i + 1) * ow];
+                                    if sw == 1 {
+                                        out_row.copy_from_slice(&input[start..start + ow]);
+                                    } else {
+                                        for (ox, v) in out_row.iter_mut().enumerate() {
+                                            *v = input[start + ox * sw];
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    &col[..]
+                };
+                // Row stride of the right-hand side: a pointwise input is the image itself.
+                let rhs_rs = if pointwise { spatial } else { n };
+                // SAFETY: `dst` points to `out`, alive for the whole loop; this tile writes the
+                // columns `y0 * ow .. y1 * ow` of every output channel of batch `b` and no other
+                // task writes those. `weight` is `[c_out, k]` row-major, `rhs` is `[k, n]` with
+                // row stride `rhs_rs`, both long enough for the strides given.
+                unsafe {
+                    gemm::gemm(
+                        c_out,
+                        n,
+                        k,
+                        dst.get().add(out_base + y0 * ow),
+                        1,
+                        spatial as isize,
+                        read_dst,
+                        weight.as_ptr(),
+                        1,
+                        k as isize,
+                        rhs.as_ptr(),
+                        1,
+                        rhs_rs as isize,
+                        1.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+            });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The definition, one output at a time.
+    fn reference(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
+        let [batch, c_in, h, w] = s.input;
+        let [_, c_out, oh, ow] = s.output().unwrap();
+        let [kh, kw] = s.kernel;
+        let mut out = vec![0.0f32; batch * c_out * oh * ow];
+        for b in 0..batch {
+            for co in 0..c_out {
+                for oy in 0..oh {
+                    for ox in 0..ow {
+                        let mut acc = bias.map_or(0.0, |b| b[co]) as f64;
+                        for ci in 0..c_in {
+                            for ky in 0..kh {
+                                for kx in 0..kw {
+                                    let iy = (oy * s.stride[0] + ky * s.dilation[0]) as isize
+                                        - s.padding[0] as isize;
+                                    let ix = (ox * s.stride[1] + kx * s.dilation[1]) as isize
+                                        - s.padding[1] as isize;
+                                    if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
+                                        continue;
+                                    }
+                                    let xv =
+                                        x[((b * c_in + ci) * h + iy as usize) * w + ix as usize];
+                                    let wv = weight[((co * c_in + ci) * kh + ky) * kw + kx];
+                                    acc += (xv * wv) as f64;
+                                }
+                            }
+                        }
+                        out[((b * c_out + co) * oh + oy) * ow + ox] = acc as f32;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    fn values(n: usize, seed: usize) -> Vec<f32> {
+        (0..n)
+            .map(|i| (((i * 7919 + seed * 104729) % 2003) as f32 / 1001.5) - 1.0)
+            .collect()
+    }
+
+    #[test]
+    fn matches_the_definition_for_every_geometry_the_networks_use() {
+        let cases = [
+            // (input, c_out, kernel, stride, padding, dilation)
+            ([2, 5, 9, 11], 7, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 3, 23, 19], 4, [11, 11], [4, 4], [2, 2], [1, 1]),
+            ([1, 4, 12, 12], 6, [5, 5], [1, 1], [2, 2], [1, 1]),
+            ([2, 6, 8, 10], 3, [1, 1], [1, 1], [0, 0], [1, 1]),
+            ([1, 3, 16, 16], 5, [4, 4], [2, 2], [1, 1], [1, 1]),
+            ([1, 2, 10, 9], 3, [3, 2], [2, 1], [0, 1], [2, 1]),
+            ([1, 8, 300, 7], 2, [3, 3], [1, 1], [1, 1], [1, 1]),
+            // Odd and even sizes, paddings 0..2, more channels than the tile holds rows.
+            ([2, 8, 9, 11], 9, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 16, 12, 7], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
+            ([1, 8, 5, 6], 12, [3, 3], [1, 1], [2, 2], [1, 1]),
+            ([1, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ];
+        for (input, c_out, kernel, stride, padding, dilation) in cases {
+            let shape = ConvShape {
+                input,
+                c_out,
+                kernel,
+                stride,
+                padding,
+                dilation,
+            };
+            let x = values(input.iter().product(), 1);
+            let wt = values(c_out * input[1] * kernel[0] * kernel[1], 2);
+            let bias = values(c_out, 3);
+            for bias in [None, Some(&bias[..])] {
+                let got = conv2d(&x, &wt, bias, &shape);
+                let want = reference(&x, &wt, bias, &shape);
+                assert_eq!(got.len(), want.len());
+                let err = got
+                    .iter()
+                    .zip(&want)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(err < 1e-4, "{shape:?}: max |diff| {err}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_kernel_larger_than_the_padded_input_has_no_output() {
+        let shape = ConvShape {
+            input: [1, 1, 2, 2],
+            c_out: 1,
+            kernel: [5, 5],
+            stride: [1, 1],
+            padding: [1, 1],
+            dilation: [1, 1],
+        };
+        assert!(shape.output().is_none());
+    }
+}
