@@ -94,87 +94,88 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
     let rows_per_tile = (TILE_FLOATS / (k * ow).max(1)).clamp(1, oh);
     let tiles = oh.div_ceil(rows_per_tile);
     let dst = SharedMut(out.as_mut_ptr());
-    for b in 0..batch {
-        let image = &x[b * c_in * h * w..(b + 1) * c_in * h * w];
-        let padded = if ph == 0 && pw == 0 {
-            None
-        } else {
-            let mut p = vec![0.0f32; c_in * hp * wp];
-            p.par_chunks_mut(hp * wp)
-                .enumerate()
-                .for_each(|(c, plane)| {
-                    for y in 0..h {
-                        let src = &image[(c * h + y) * w..(c * h + y + 1) * w];
-                        plane[(y + ph) * wp + pw..(y + ph) * wp + pw + w].copy_from_slice(src);
-                    }
-                });
-            Some(p)
-        };
-        let input: &[f32] = padded.as_deref().unwrap_or(image);
-        let out_base = b * c_out * spatial;
-        (0..tiles)
-            .into_par_iter()
-            .for_each_init(Vec::new, |col, tile| {
-                let y0 = tile * rows_per_tile;
-                let y1 = (y0 + rows_per_tile).min(oh);
-                let n = (y1 - y0) * ow;
-                let rhs: &[f32] = if pointwise {
-                    &input[y0 * ow..]
-                } else {
-                    col.resize(k * n, 0.0);
-                    for c in 0..c_in {
-                        for ky in 0..kh {
-                            for kx in 0..kw {
-                                let row = (c * kh + ky) * kw + kx;
-                                let dst_row = &mut col[row * n..(row + 1) * n];
-                                for (i, oy) in (y0..y1).enumerate() {
-                                    let iy = oy * sh + ky * dh;
-                                    let start = (c * hp + iy) * wp + kx * dw;
-                                    let out_row = &mut dst_row[i * ow..(i + 1) * ow];
-                                    if sw == 1 {
-                                        out_row.copy_from_slice(&input[start..start + ow]);
-                                    } else {
-                                        for (ox, v) in out_row.iter_mut().enumerate() {
-                                            *v = input[start + ox * sw];
-                                        }
+    // The zero-padded images, `[B, C_in, H + 2 ph, W + 2 pw]` (the input itself without padding).
+    let padded = if ph == 0 && pw == 0 {
+        None
+    } else {
+        let mut p = vec![0.0f32; batch * c_in * hp * wp];
+        p.par_chunks_mut(hp * wp)
+            .enumerate()
+            .for_each(|(bc, plane)| {
+                for y in 0..h {
+                    let src = &x[(bc * h + y) * w..(bc * h + y + 1) * w];
+                    plane[(y + ph) * wp + pw..(y + ph) * wp + pw + w].copy_from_slice(src);
+                }
+            });
+        Some(p)
+    };
+    let padded: &[f32] = padded.as_deref().unwrap_or(x);
+    // One task per (image, band of output rows): small late layers still fill every core.
+    (0..batch * tiles)
+        .into_par_iter()
+        .for_each_init(Vec::new, |col, task| {
+            let (b, tile) = (task / tiles, task % tiles);
+            let input = &padded[b * c_in * hp * wp..(b + 1) * c_in * hp * wp];
+            let out_base = b * c_out * spatial;
+            let y0 = tile * rows_per_tile;
+            let y1 = (y0 + rows_per_tile).min(oh);
+            let n = (y1 - y0) * ow;
+            let rhs: &[f32] = if pointwise {
+                &input[y0 * ow..]
+            } else {
+                col.resize(k * n, 0.0);
+                for c in 0..c_in {
+                    for ky in 0..kh {
+                        for kx in 0..kw {
+                            let row = (c * kh + ky) * kw + kx;
+                            let dst_row = &mut col[row * n..(row + 1) * n];
+                            for (i, oy) in (y0..y1).enumerate() {
+                                let iy = oy * sh + ky * dh;
+                                let start = (c * hp + iy) * wp + kx * dw;
+                                let out_row = &mut dst_row[i * ow..(i + 1) * ow];
+                                if sw == 1 {
+                                    out_row.copy_from_slice(&input[start..start + ow]);
+                                } else {
+                                    for (ox, v) in out_row.iter_mut().enumerate() {
+                                        *v = input[start + ox * sw];
                                     }
                                 }
                             }
                         }
                     }
-                    &col[..]
-                };
-                // Row stride of the right-hand side: a pointwise input is the image itself.
-                let rhs_rs = if pointwise { spatial } else { n };
-                // SAFETY: `dst` points to `out`, alive for the whole loop; this tile writes the
-                // columns `y0 * ow .. y1 * ow` of every output channel of batch `b` and no other
-                // task writes those. `weight` is `[c_out, k]` row-major, `rhs` is `[k, n]` with
-                // row stride `rhs_rs`, both long enough for the strides given.
-                unsafe {
-                    gemm::gemm(
-                        c_out,
-                        n,
-                        k,
-                        dst.get().add(out_base + y0 * ow),
-                        1,
-                        spatial as isize,
-                        read_dst,
-                        weight.as_ptr(),
-                        1,
-                        k as isize,
-                        rhs.as_ptr(),
-                        1,
-                        rhs_rs as isize,
-                        1.0,
-                        1.0,
-                        false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
-                    );
                 }
-            });
-    }
+                &col[..]
+            };
+            // Row stride of the right-hand side: a pointwise input is the image itself.
+            let rhs_rs = if pointwise { spatial } else { n };
+            // SAFETY: `dst` points to `out`, alive for the whole loop; this tile writes the
+            // columns `y0 * ow .. y1 * ow` of every output channel of batch `b` and no other
+            // task writes those. `weight` is `[c_out, k]` row-major, `rhs` is `[k, n]` with
+            // row stride `rhs_rs`, both long enough for the strides given.
+            unsafe {
+                gemm::gemm(
+                    c_out,
+                    n,
+                    k,
+                    dst.get().add(out_base + y0 * ow),
+                    1,
+                    spatial as isize,
+                    read_dst,
+                    weight.as_ptr(),
+                    1,
+                    k as isize,
+                    rhs.as_ptr(),
+                    1,
+                    rhs_rs as isize,
+                    1.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    gemm::Parallelism::None,
+                );
+            }
+        });
     out
 }
 
