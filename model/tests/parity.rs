@@ -20,7 +20,7 @@ use burn::prelude::*;
 use model::{Checkpoint, FluidEncoder, tensor_from_vec, tensor_to_vec};
 
 mod common;
-use common::{field_tensor, fixture_tensor as load};
+use common::{field_tensor, fixture_tensor as load, max_abs_diff};
 
 struct Fixture {
     dir: PathBuf,
@@ -41,11 +41,7 @@ fn fixture() -> Option<Fixture> {
 fn check(name: &str, got: Tensor<4>, want: Tensor<4>) -> (f32, f32) {
     assert_eq!(got.dims(), want.dims(), "{name}: shape");
     let (g, w) = (tensor_to_vec(got), tensor_to_vec(want));
-    let max = g
-        .iter()
-        .zip(&w)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let max = max_abs_diff(&g, &w);
     let mean = g
         .iter()
         .zip(&w)

@@ -7,16 +7,12 @@ use burn::prelude::*;
 use model::{Checkpoint, tensor_to_vec};
 
 mod common;
-use common::{field_tensor, fixture_tensor as load};
+use common::{field_tensor, fixture_tensor as load, max_abs_diff};
 
 fn max_diff(name: &str, got: Tensor<4>, want: Tensor<4>) -> f32 {
     assert_eq!(got.dims(), want.dims(), "{name}: shape");
     let (g, w) = (tensor_to_vec(got), tensor_to_vec(want));
-    let max = g
-        .iter()
-        .zip(&w)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let max = max_abs_diff(&g, &w);
     println!("wgpu {name}: max |diff| {max:.2e}");
     assert!(max <= 1e-3, "{name}: max |diff| {max:.3e} > 1e-3");
     max

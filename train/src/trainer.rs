@@ -106,13 +106,8 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
     run_dir::write_atomic(&opts.out.join("config.toml"), cfg.to_toml().as_bytes())?;
     let eval_device = opts.device.clone().inner();
     let validation = Validation::new(&val_set, cfg, &eval_device)?;
-    let standing = if cfg.standing_stats > 0 {
-        Validation::standing(&train_set, cfg, &opts.device)?
-    } else {
-        Validation {
-            batches: Vec::new(),
-        }
-    };
+    // No items (and no pass) when `standing_stats` is 0.
+    let standing = Validation::standing(&train_set, cfg, &opts.device)?;
     if !opts.resume {
         // (A resumed run's checkpoint was saved right after its standing pass.)
         run.standing(&standing)?;

@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use data::{DatasetKind, SynthOptions};
+use data::SynthOptions;
 
 mod common;
 use model::{Checkpoint, Slr, tensor_from_vec, tensor_to_vec};
@@ -60,16 +60,8 @@ fn run(
     margin: Option<f64>,
 ) -> train::Summary {
     let summary = train::train(&TrainOptions {
-        config: cfg,
-        dataset: DatasetKind::Folder,
-        root: root.to_path_buf(),
         init,
-        resume: false,
-        max_iters: None,
-        out: out.to_path_buf(),
-        perceptual_weights: None,
-        device: Device::flex().autodiff(),
-        progress: false,
+        ..common::options(cfg, root, out)
     })
     .unwrap_or_else(|e| panic!("{e}"));
     // The run's best checkpoint (`checkpoints/best`, what a user keeps) against the

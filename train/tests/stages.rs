@@ -4,11 +4,12 @@
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use data::{DatasetKind, SynthOptions};
+use data::SynthOptions;
 
 mod common;
+use common::options;
 use model::{Checkpoint, Generator, GeneratorKind};
-use train::{Error, PerceptualNet, Stage, TrainConfig, TrainOptions};
+use train::{Error, PerceptualNet, Stage, TrainConfig};
 
 /// Three synthetic clips at 32 x 32 with their averaged backgrounds.
 fn clips(dir: &Path) -> PathBuf {
@@ -47,21 +48,6 @@ fn config(stage: Stage) -> TrainConfig {
         validation_batches: 1,
         workers: 1,
         ..TrainConfig::default()
-    }
-}
-
-fn options(cfg: TrainConfig, root: &Path, out: &Path) -> TrainOptions {
-    TrainOptions {
-        config: cfg,
-        dataset: DatasetKind::Folder,
-        root: root.to_path_buf(),
-        init: Vec::new(),
-        resume: false,
-        max_iters: None,
-        out: out.to_path_buf(),
-        perceptual_weights: None,
-        device: Device::flex().autodiff(),
-        progress: false,
     }
 }
 

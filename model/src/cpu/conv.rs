@@ -257,12 +257,7 @@ mod tests {
             for bias in [None, Some(&bias[..])] {
                 let got = conv2d(&x, &wt, bias, &shape);
                 let want = reference(&x, &wt, bias, &shape);
-                assert_eq!(got.len(), want.len());
-                let err = got
-                    .iter()
-                    .zip(&want)
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0f32, f32::max);
+                let err = crate::cpu::tests::max_abs_diff(&got, &want);
                 assert!(err < 1e-4, "{shape:?}: max |diff| {err}");
             }
         }

@@ -79,19 +79,24 @@ pub(crate) fn splat_sum(values: Tensor<4>, flow: Tensor<4>) -> Tensor<4> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use burn::tensor::Distribution;
 
     use super::*;
 
+    /// `max |a - b|` over two value lists of the same length.
+    pub(super) fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
+    }
+
     fn max_diff(a: Tensor<4>, b: Tensor<4>) -> f32 {
         let a = a.into_data().try_to_vec::<f32>().unwrap();
         let b = b.into_data().try_to_vec::<f32>().unwrap();
-        assert_eq!(a.len(), b.len());
-        a.iter()
-            .zip(&b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f32::max)
+        max_abs_diff(&a, &b)
     }
 
     #[test]

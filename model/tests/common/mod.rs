@@ -24,3 +24,12 @@ pub fn field_tensor(m: &sim::MotionField, device: &Device) -> Tensor<4> {
         device,
     )
 }
+
+/// `max |a - b|` over two value lists of the same length.
+pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max)
+}
