@@ -1,9 +1,9 @@
-//! A direct CPU 2D convolution for inference: tiled im2col from the zero-padded NCHW input
+//! A direct CPU 2D convolution: tiled im2col from the zero-padded NCHW input
 //! (whole rows copied at once when the stride is 1) and one `gemm` per tile that writes straight
 //! into the output.
 //!
 //! Same numbers as any other convolution up to float summation order; used by
-//! [`crate::ops::conv2d`] on the flex device without autodiff.
+//! [`crate::cpu::conv2d`] on the flex device (and by its backward, [`super::conv_grad`]).
 
 use rayon::prelude::*;
 
@@ -48,10 +48,34 @@ impl ConvShape {
         )?;
         Some([b, self.c_out, oh, ow])
     }
+
+    /// The zero-padded input size `[H + 2 ph, W + 2 pw]`.
+    pub(super) fn padded(&self) -> [usize; 2] {
+        [
+            self.input[2] + 2 * self.padding[0],
+            self.input[3] + 2 * self.padding[1],
+        ]
+    }
+
+    /// Rows of the im2col matrix, `C_in kh kw`.
+    pub(super) fn patch(&self) -> usize {
+        self.input[1] * self.kernel[0] * self.kernel[1]
+    }
+
+    /// Output rows per im2col band of at most `floats` values (at least one row).
+    pub(super) fn band_rows(&self, floats: usize) -> usize {
+        let [_, _, oh, ow] = self.output().expect("checked by the caller");
+        (floats / (self.patch() * ow).max(1)).clamp(1, oh)
+    }
+
+    /// A 1x1 convolution without stride or padding: the im2col matrix is the image itself.
+    pub(super) fn pointwise(&self) -> bool {
+        self.kernel == [1, 1] && self.stride == [1, 1] && self.padding == [0, 0]
+    }
 }
 
 /// Floats of im2col buffer per tile (about 2 MiB: stays in a core's L2 with the gemm panels).
-const TILE_FLOATS: usize = 1 << 19;
+pub(super) const TILE_FLOATS: usize = 1 << 19;
 
 /// A raw pointer that rayon tasks may share; every task writes a disjoint set of elements.
 #[derive(Clone, Copy)]
@@ -66,19 +90,69 @@ impl SharedMut {
     }
 }
 
+/// The zero-padded images `[B, C_in, H + 2 ph, W + 2 pw]`, or `None` without padding (the input
+/// is then its own padded form).
+pub(super) fn pad(x: &[f32], shape: &ConvShape) -> Option<Vec<f32>> {
+    let [batch, c_in, h, w] = shape.input;
+    let [ph, pw] = shape.padding;
+    if ph == 0 && pw == 0 {
+        return None;
+    }
+    let [hp, wp] = shape.padded();
+    let mut p = vec![0.0f32; batch * c_in * hp * wp];
+    p.par_chunks_mut(hp * wp)
+        .enumerate()
+        .for_each(|(bc, plane)| {
+            for y in 0..h {
+                let src = &x[(bc * h + y) * w..(bc * h + y + 1) * w];
+                plane[(y + ph) * wp + pw..(y + ph) * wp + pw + w].copy_from_slice(src);
+            }
+        });
+    Some(p)
+}
+
+/// The im2col band of output rows `y0..y1` of one padded image `[C_in, Hp, Wp]`: `col` becomes
+/// `[C_in kh kw, (y1 - y0) OW]` row-major (whole rows copied when the stride is 1).
+pub(super) fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col: &mut Vec<f32>) {
+    let c_in = shape.input[1];
+    let [_, _, _, ow] = shape.output().expect("checked by the caller");
+    let [kh, kw] = shape.kernel;
+    let [sh, sw] = shape.stride;
+    let [dh, dw] = shape.dilation;
+    let [hp, wp] = shape.padded();
+    let n = (y1 - y0) * ow;
+    col.resize(shape.patch() * n, 0.0);
+    for c in 0..c_in {
+        for ky in 0..kh {
+            for kx in 0..kw {
+                let row = (c * kh + ky) * kw + kx;
+                let dst_row = &mut col[row * n..(row + 1) * n];
+                for (i, oy) in (y0..y1).enumerate() {
+                    let iy = oy * sh + ky * dh;
+                    let start = (c * hp + iy) * wp + kx * dw;
+                    let out_row = &mut dst_row[i * ow..(i + 1) * ow];
+                    if sw == 1 {
+                        out_row.copy_from_slice(&image[start..start + ow]);
+                    } else {
+                        for (ox, v) in out_row.iter_mut().enumerate() {
+                            *v = image[start + ox * sw];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// `out = conv(x, weight) + bias`.
 ///
 /// # Shapes
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in, kh, kw]`, `bias [C_out]`, all row-major;
 /// returns `[B, C_out, OH, OW]` row-major. The caller checks that `shape.output()` is `Some`.
 pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
-    let [batch, c_in, h, w] = shape.input;
+    let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
-    let [kh, kw] = shape.kernel;
-    let [sh, sw] = shape.stride;
-    let [ph, pw] = shape.padding;
-    let [dh, dw] = shape.dilation;
-    let k = c_in * kh * kw;
+    let k = shape.patch();
     let spatial = oh * ow;
     // Without a bias gemm overwrites the output instead of reading it: reading freshly mapped
     // zero pages and then writing them costs a copy-on-write fault per page.
@@ -89,26 +163,12 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
             .for_each(|(i, plane)| plane.fill(bias[i % c_out]));
     }
     let read_dst = bias.is_some();
-    let pointwise = kh == 1 && kw == 1 && sh == 1 && sw == 1 && ph == 0 && pw == 0;
-    let (hp, wp) = (h + 2 * ph, w + 2 * pw);
-    let rows_per_tile = (TILE_FLOATS / (k * ow).max(1)).clamp(1, oh);
+    let pointwise = shape.pointwise();
+    let [hp, wp] = shape.padded();
+    let rows_per_tile = shape.band_rows(TILE_FLOATS);
     let tiles = oh.div_ceil(rows_per_tile);
     let dst = SharedMut(out.as_mut_ptr());
-    // The zero-padded images, `[B, C_in, H + 2 ph, W + 2 pw]` (the input itself without padding).
-    let padded = if ph == 0 && pw == 0 {
-        None
-    } else {
-        let mut p = vec![0.0f32; batch * c_in * hp * wp];
-        p.par_chunks_mut(hp * wp)
-            .enumerate()
-            .for_each(|(bc, plane)| {
-                for y in 0..h {
-                    let src = &x[(bc * h + y) * w..(bc * h + y + 1) * w];
-                    plane[(y + ph) * wp + pw..(y + ph) * wp + pw + w].copy_from_slice(src);
-                }
-            });
-        Some(p)
-    };
+    let padded = pad(x, shape);
     let padded: &[f32] = padded.as_deref().unwrap_or(x);
     // One task per (image, band of output rows): small late layers still fill every core.
     (0..batch * tiles)
@@ -123,27 +183,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
             let rhs: &[f32] = if pointwise {
                 &input[y0 * ow..]
             } else {
-                col.resize(k * n, 0.0);
-                for c in 0..c_in {
-                    for ky in 0..kh {
-                        for kx in 0..kw {
-                            let row = (c * kh + ky) * kw + kx;
-                            let dst_row = &mut col[row * n..(row + 1) * n];
-                            for (i, oy) in (y0..y1).enumerate() {
-                                let iy = oy * sh + ky * dh;
-                                let start = (c * hp + iy) * wp + kx * dw;
-                                let out_row = &mut dst_row[i * ow..(i + 1) * ow];
-                                if sw == 1 {
-                                    out_row.copy_from_slice(&input[start..start + ow]);
-                                } else {
-                                    for (ox, v) in out_row.iter_mut().enumerate() {
-                                        *v = input[start + ox * sw];
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
+                im2col(input, shape, y0, y1, col);
                 &col[..]
             };
             // Row stride of the right-hand side: a pointwise input is the image itself.

@@ -1,36 +1,53 @@
-//! Native CPU kernels for inference on the flex device, where the networks spend their time:
-//! the convolution and the softmax splat. Each public function here takes and returns Burn
-//! tensors and runs the native kernel only on a flex device without autodiff (f32); anywhere
-//! else (autodiff for training, wgpu) it is Burn's own operator, so results and gradients are
-//! the same on every backend. `SLR_CPU_KERNELS=burn` in the environment turns the native
-//! kernels off (to compare, or to rule them out).
+//! Native CPU kernels on the flex device, where the networks spend their time: the
+//! convolution (forward, and both gradients as an autodiff operation for training) and the
+//! softmax splat (inference). Each public function here takes and returns Burn tensors and runs
+//! the native kernel only on flex f32 tensors; anywhere else (wgpu, other dtypes) it is Burn's
+//! own operator, so results and gradients are the same on every backend.
+//! `SLR_CPU_KERNELS=burn` in the environment turns the native kernels off (to compare, or to
+//! rule them out).
 
 mod conv;
+mod conv_grad;
 mod splat;
+mod tracked;
 
+use burn::backend::Flex;
+use burn::backend::flex::FlexTensor;
 use burn::prelude::*;
 use burn::tensor::ops::ConvOptions;
 use burn::tensor::{DType, TensorData};
 
-pub use conv::ConvShape;
+use tracked::values;
 
-/// Whether `t` lives on the plain flex device as f32 (the native kernels' domain) and the
+pub use conv::ConvShape;
+pub use conv_grad::{conv2d_input_grad, conv2d_weight_grad};
+
+/// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).
+fn enabled() -> bool {
+    static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("burn"))
+}
+
+/// Whether `t` lives on the plain flex device as f32 (the inference kernels' domain) and the
 /// native kernels are on.
 pub fn native<const D: usize>(t: &Tensor<D>) -> bool {
-    static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let enabled =
-        *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("burn"));
-    enabled && t.dtype() == DType::F32 && !t.device().is_autodiff() && t.device() == Device::flex()
+    enabled()
+        && t.dtype() == DType::F32
+        && !t.device().is_autodiff()
+        && t.device() == Device::flex()
 }
 
-/// The tensor's values as a row-major `Vec<f32>`.
-fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .expect("checked to be f32 by `native`")
+/// The values of a plain flex f32 tensor (checked by [`native`]), shared, not copied, when
+/// they are contiguous.
+fn flex_values<const D: usize>(t: Tensor<D>) -> FlexTensor {
+    t.try_into_primitive::<Flex>()
+        .ok()
+        .and_then(tracked::contiguous)
+        .expect("checked to be a flex f32 tensor by `native`")
 }
 
-/// `burn::tensor::module::conv2d` with the same arguments, natively on the flex CPU device.
+/// `burn::tensor::module::conv2d` with the same arguments, natively on the flex CPU device
+/// (with autodiff too: then the native backward computes the gradients).
 ///
 /// # Shapes
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in / groups, kh, kw]`, `bias [C_out]`
@@ -52,19 +69,30 @@ pub fn conv2d(
         padding: options.padding.map(|(begin, _)| begin),
         dilation: options.dilation,
     };
-    let fits = options.groups == 1 && c_w == c_in && symmetric && shape.output().is_some();
-    if !(fits && native(&x) && native(&weight) && bias.as_ref().is_none_or(native)) {
-        return burn::tensor::module::conv2d(x, weight, bias, options);
+    let fits =
+        enabled() && options.groups == 1 && c_w == c_in && symmetric && shape.output().is_some();
+    if fits && native(&x) && native(&weight) && bias.as_ref().is_none_or(native) {
+        let device = x.device();
+        let bias = bias.map(flex_values);
+        let out = conv::conv2d(
+            values(&flex_values(x)),
+            values(&flex_values(weight)),
+            bias.as_ref().map(values),
+            &shape,
+        );
+        let dims = shape.output().expect("checked above");
+        return Tensor::from_data(TensorData::new(out, dims), &device);
     }
-    let device = x.device();
-    let out = conv::conv2d(
-        &to_vec(x),
-        &to_vec(weight),
-        bias.map(to_vec).as_deref(),
-        &shape,
-    );
-    let dims = shape.output().expect("checked above");
-    Tensor::from_data(TensorData::new(out, dims), &device)
+    if fits
+        && x.device().is_autodiff()
+        && let Some(out) = tracked::conv2d(&x, &weight, &shape)
+    {
+        return match bias {
+            Some(bias) => out + bias.reshape([1, c_out, 1, 1]),
+            None => out,
+        };
+    }
+    burn::tensor::module::conv2d(x, weight, bias, options)
 }
 
 /// [`crate::splat_sum`] natively; the caller checks [`native`] for both tensors.
@@ -74,7 +102,11 @@ pub fn conv2d(
 pub(crate) fn splat_sum(values: Tensor<4>, flow: Tensor<4>) -> Tensor<4> {
     let dims = values.dims();
     let device = values.device();
-    let out = splat::splat_sum(&to_vec(values), &to_vec(flow), dims);
+    let out = splat::splat_sum(
+        tracked::values(&flex_values(values)),
+        tracked::values(&flex_values(flow)),
+        dims,
+    );
     Tensor::from_data(TensorData::new(out, dims), &device)
 }
 
@@ -116,6 +148,78 @@ pub(crate) mod tests {
             assert_eq!(ours.dims(), burns.dims());
             let err = max_diff(ours, burns);
             assert!(err < 1e-4, "{input:?} * {weight:?}: {err}");
+        }
+    }
+
+    #[test]
+    fn the_tracked_convolution_has_burns_values_and_gradients() {
+        let plain = Device::flex();
+        let tracked = Device::flex().autodiff();
+        for (input, weight, stride, padding, x_grad) in [
+            ([2, 6, 11, 9], [5, 6, 3, 3], 1, 1, true),
+            ([1, 3, 16, 16], [4, 3, 4, 4], 2, 1, true),
+            ([1, 3, 30, 26], [4, 3, 11, 11], 4, 2, false),
+            ([2, 4, 7, 8], [3, 4, 1, 1], 1, 0, true),
+        ] {
+            let x = Tensor::<4>::random(input, Distribution::Default, &plain);
+            let w = Tensor::<4>::random(weight, Distribution::Default, &plain);
+            let b = Tensor::<1>::random([weight[0]], Distribution::Default, &plain);
+            let options = ConvOptions::new([stride; 2], [padding; 2], [1, 1], 1);
+            let [_, _, kh, kw] = weight;
+            let shape = ConvShape {
+                input,
+                c_out: weight[0],
+                kernel: [kh, kw],
+                stride: [stride; 2],
+                padding: [padding; 2],
+                dilation: [1, 1],
+            };
+            let out_dims = shape.output().unwrap();
+            let r = Tensor::<4>::random(out_dims, Distribution::Default, &plain);
+            let run = |native: bool| {
+                let lift = |t: &Tensor<4>| Tensor::<4>::from_data(t.to_data(), &tracked);
+                let xt = if x_grad {
+                    lift(&x).require_grad()
+                } else {
+                    lift(&x)
+                };
+                let wt = lift(&w).require_grad();
+                let bt = Tensor::<1>::from_data(b.to_data(), &tracked).require_grad();
+                if native {
+                    assert!(tracked::conv2d(&xt, &wt, &shape).is_some());
+                }
+                let out = if native {
+                    conv2d(xt.clone(), wt.clone(), Some(bt.clone()), options.clone())
+                } else {
+                    burn::tensor::module::conv2d(
+                        xt.clone(),
+                        wt.clone(),
+                        Some(bt.clone()),
+                        options.clone(),
+                    )
+                };
+                let grads = (out.clone() * lift(&r)).sum().backward();
+                let inner = |t: Tensor<4>| Tensor::<4>::from_data(t.to_data(), &plain);
+                (
+                    inner(out),
+                    xt.grad(&grads).map(inner),
+                    inner(wt.grad(&grads).unwrap()),
+                    bt.grad(&grads)
+                        .unwrap()
+                        .into_data()
+                        .try_to_vec::<f32>()
+                        .unwrap(),
+                )
+            };
+            let (out, gx, gw, gb) = run(true);
+            let (out_b, gx_b, gw_b, gb_b) = run(false);
+            assert!(max_diff(out, out_b) < 1e-4, "{input:?}: forward");
+            assert_eq!(gx.is_some(), x_grad);
+            if let (Some(gx), Some(gx_b)) = (gx, gx_b) {
+                assert!(max_diff(gx, gx_b) < 1e-4, "{input:?}: input gradient");
+            }
+            assert!(max_diff(gw, gw_b) < 1e-3, "{input:?}: weight gradient");
+            assert!(max_abs_diff(&gb, &gb_b) < 1e-3, "{input:?}: bias gradient");
         }
     }
 

@@ -1,0 +1,334 @@
+//! The two gradients of the CPU convolution ([`super::conv::conv2d`]), for training on flex:
+//! with respect to the input (stride 1: a convolution of the output gradient with the rotated,
+//! transposed kernel; otherwise a gemm into im2col form scattered back, col2im) and with
+//! respect to the weight (one gemm per band of output rows against the band's im2col matrix,
+//! summed in a fixed order so that runs repeat exactly).
+
+use rayon::prelude::*;
+
+use super::conv::{ConvShape, TILE_FLOATS, conv2d, im2col, pad};
+
+/// `d loss / d x` from `d loss / d out`.
+///
+/// # Shapes
+/// `grad [B, C_out, OH, OW]`, `weight [C_out, C_in, kh, kw]` -> `[B, C_in, H, W]`, row-major.
+pub fn conv2d_input_grad(grad: &[f32], weight: &[f32], shape: &ConvShape) -> Vec<f32> {
+    let [kh, kw] = shape.kernel;
+    let [dh, dw] = shape.dilation;
+    let [ph, pw] = shape.padding;
+    let reach = [dh * (kh - 1), dw * (kw - 1)];
+    if shape.stride == [1, 1] && ph <= reach[0] && pw <= reach[1] {
+        transposed_convolution(grad, weight, shape, [reach[0] - ph, reach[1] - pw])
+    } else {
+        col2im_grad(grad, weight, shape)
+    }
+}
+
+/// Stride 1: `grad_x = conv(grad, W')` with `W'[ci, co, ky, kx] = W[co, ci, kh-1-ky, kw-1-kx]`
+/// and padding `d (k - 1) - p`, which gives back exactly `[H, W]`.
+fn transposed_convolution(
+    grad: &[f32],
+    weight: &[f32],
+    shape: &ConvShape,
+    padding: [usize; 2],
+) -> Vec<f32> {
+    let [batch, c_in, _, _] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let [kh, kw] = shape.kernel;
+    let mut rotated = vec![0.0f32; weight.len()];
+    for co in 0..c_out {
+        for ci in 0..c_in {
+            for ky in 0..kh {
+                for kx in 0..kw {
+                    rotated[((ci * c_out + co) * kh + ky) * kw + kx] =
+                        weight[((co * c_in + ci) * kh + (kh - 1 - ky)) * kw + (kw - 1 - kx)];
+                }
+            }
+        }
+    }
+    let transposed = ConvShape {
+        input: [batch, c_out, oh, ow],
+        c_out: c_in,
+        kernel: shape.kernel,
+        stride: [1, 1],
+        padding,
+        dilation: shape.dilation,
+    };
+    conv2d(grad, &rotated, None, &transposed)
+}
+
+/// Any stride: for each band of output rows, `cols = W^T grad_band` (`[C_in kh kw, n]`), then
+/// each column added back at the input position it was read from (one task per input channel:
+/// the channels' planes are disjoint).
+fn col2im_grad(grad: &[f32], weight: &[f32], shape: &ConvShape) -> Vec<f32> {
+    let [batch, c_in, h, w] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let [kh, kw] = shape.kernel;
+    let [sh, sw] = shape.stride;
+    let [dh, dw] = shape.dilation;
+    let [ph, pw] = shape.padding;
+    let [hp, wp] = shape.padded();
+    let k = shape.patch();
+    let spatial = oh * ow;
+    let rows_per_band = shape.band_rows(4 * TILE_FLOATS);
+    let mut padded = vec![0.0f32; batch * c_in * hp * wp];
+    let mut col = vec![0.0f32; k * rows_per_band * ow];
+    for b in 0..batch {
+        let image = &mut padded[b * c_in * hp * wp..(b + 1) * c_in * hp * wp];
+        for y0 in (0..oh).step_by(rows_per_band) {
+            let y1 = (y0 + rows_per_band).min(oh);
+            let n = (y1 - y0) * ow;
+            // SAFETY: `col` holds at least `k * n` values, row stride `n`; the left-hand side
+            // is `weight` (`[c_out, k]` row-major) read transposed, `[k, c_out]`; the right-hand
+            // side is the band's columns of `grad` for image `b`, `[c_out, n]` with row stride
+            // `spatial`.
+            unsafe {
+                gemm::gemm(
+                    k,
+                    n,
+                    c_out,
+                    col.as_mut_ptr(),
+                    1,
+                    n as isize,
+                    false,
+                    weight.as_ptr(),
+                    k as isize,
+                    1,
+                    grad.as_ptr().add(b * c_out * spatial + y0 * ow),
+                    1,
+                    spatial as isize,
+                    1.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    gemm::Parallelism::Rayon(0),
+                );
+            }
+            let col = &col[..k * n];
+            image
+                .par_chunks_mut(hp * wp)
+                .enumerate()
+                .for_each(|(c, plane)| {
+                    for ky in 0..kh {
+                        for kx in 0..kw {
+                            let row = (c * kh + ky) * kw + kx;
+                            let src_row = &col[row * n..(row + 1) * n];
+                            for (i, oy) in (y0..y1).enumerate() {
+                                let start = (oy * sh + ky * dh) * wp + kx * dw;
+                                let src = &src_row[i * ow..(i + 1) * ow];
+                                if sw == 1 {
+                                    for (d, s) in plane[start..start + ow].iter_mut().zip(src) {
+                                        *d += s;
+                                    }
+                                } else {
+                                    for (ox, s) in src.iter().enumerate() {
+                                        plane[start + ox * sw] += s;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                });
+        }
+    }
+    if ph == 0 && pw == 0 {
+        return padded;
+    }
+    let mut out = vec![0.0f32; batch * c_in * h * w];
+    out.par_chunks_mut(h * w)
+        .zip(padded.par_chunks(hp * wp))
+        .for_each(|(dst, src)| {
+            for y in 0..h {
+                let from = (y + ph) * wp + pw;
+                dst[y * w..(y + 1) * w].copy_from_slice(&src[from..from + w]);
+            }
+        });
+    out
+}
+
+/// `d loss / d weight` from `d loss / d out`: `sum over images and bands of grad_band cols^T`.
+///
+/// The bands are dealt to a fixed number of workers round-robin and the workers' sums added in
+/// worker order, so the result does not depend on scheduling.
+///
+/// # Shapes
+/// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, kh, kw]`, row-major.
+pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
+    let [batch, c_in, _, _] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let [hp, wp] = shape.padded();
+    let k = shape.patch();
+    let spatial = oh * ow;
+    let pointwise = shape.pointwise();
+    let rows_per_band = shape.band_rows(TILE_FLOATS);
+    let bands = oh.div_ceil(rows_per_band);
+    let tasks = batch * bands;
+    let padded = pad(x, shape);
+    let padded: &[f32] = padded.as_deref().unwrap_or(x);
+    let workers = rayon::current_num_threads().clamp(1, tasks.max(1));
+    let partial: Vec<Vec<f32>> = (0..workers)
+        .into_par_iter()
+        .map(|worker| {
+            let mut acc = vec![0.0f32; c_out * k];
+            let mut col = Vec::new();
+            for task in (worker..tasks).step_by(workers) {
+                let (b, band) = (task / bands, task % bands);
+                let image = &padded[b * c_in * hp * wp..(b + 1) * c_in * hp * wp];
+                let y0 = band * rows_per_band;
+                let y1 = (y0 + rows_per_band).min(oh);
+                let n = (y1 - y0) * ow;
+                let (cols, cols_rs): (&[f32], usize) = if pointwise {
+                    (&image[y0 * ow..], spatial)
+                } else {
+                    im2col(image, shape, y0, y1, &mut col);
+                    (&col[..], n)
+                };
+                // SAFETY: `acc` is `[c_out, k]` row-major; the left-hand side is the band of
+                // `grad` for image `b`, `[c_out, n]` with row stride `spatial`; the right-hand
+                // side is `cols` (`[k, n]`, row stride `cols_rs`) read transposed, `[n, k]`.
+                unsafe {
+                    gemm::gemm(
+                        c_out,
+                        k,
+                        n,
+                        acc.as_mut_ptr(),
+                        1,
+                        k as isize,
+                        true,
+                        grad.as_ptr().add(b * c_out * spatial + y0 * ow),
+                        1,
+                        spatial as isize,
+                        cols.as_ptr(),
+                        cols_rs as isize,
+                        1,
+                        1.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+            }
+            acc
+        })
+        .collect();
+    let mut partial = partial.into_iter();
+    let mut sum = partial.next().unwrap_or_else(|| vec![0.0; c_out * k]);
+    for p in partial {
+        for (s, v) in sum.iter_mut().zip(p) {
+            *s += v;
+        }
+    }
+    sum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn values(n: usize, seed: usize) -> Vec<f32> {
+        (0..n)
+            .map(|i| (((i * 7919 + seed * 104729) % 2003) as f32 / 1001.5) - 1.0)
+            .collect()
+    }
+
+    /// Both gradients from the definition: `out[b, co, oy, ox] += x[b, ci, iy, ix] w[co, ci, ky, kx]`.
+    fn reference(x: &[f32], w: &[f32], g: &[f32], s: &ConvShape) -> (Vec<f32>, Vec<f32>) {
+        let [batch, c_in, h, wd] = s.input;
+        let [_, c_out, oh, ow] = s.output().unwrap();
+        let [kh, kw] = s.kernel;
+        let mut gx = vec![0.0f64; x.len()];
+        let mut gw = vec![0.0f64; w.len()];
+        for b in 0..batch {
+            for co in 0..c_out {
+                for oy in 0..oh {
+                    for ox in 0..ow {
+                        let gv = g[((b * c_out + co) * oh + oy) * ow + ox] as f64;
+                        for ci in 0..c_in {
+                            for ky in 0..kh {
+                                for kx in 0..kw {
+                                    let iy = (oy * s.stride[0] + ky * s.dilation[0]) as isize
+                                        - s.padding[0] as isize;
+                                    let ix = (ox * s.stride[1] + kx * s.dilation[1]) as isize
+                                        - s.padding[1] as isize;
+                                    if iy < 0 || ix < 0 || iy >= h as isize || ix >= wd as isize {
+                                        continue;
+                                    }
+                                    let xi = ((b * c_in + ci) * h + iy as usize) * wd + ix as usize;
+                                    let wi = ((co * c_in + ci) * kh + ky) * kw + kx;
+                                    gx[xi] += gv * w[wi] as f64;
+                                    gw[wi] += gv * x[xi] as f64;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let f = |v: Vec<f64>| v.into_iter().map(|v| v as f32).collect();
+        (f(gx), f(gw))
+    }
+
+    #[test]
+    fn both_gradients_match_the_definition_for_every_geometry_the_networks_use() {
+        let cases = [
+            // (input, c_out, kernel, stride, padding, dilation)
+            ([2, 5, 9, 11], 7, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 3, 23, 19], 4, [11, 11], [4, 4], [2, 2], [1, 1]),
+            ([1, 4, 12, 12], 6, [5, 5], [1, 1], [2, 2], [1, 1]),
+            ([2, 6, 8, 10], 3, [1, 1], [1, 1], [0, 0], [1, 1]),
+            ([1, 3, 16, 16], 5, [4, 4], [2, 2], [1, 1], [1, 1]),
+            ([1, 2, 10, 9], 3, [3, 2], [2, 1], [0, 1], [2, 1]),
+            ([1, 4, 12, 10], 3, [3, 3], [1, 1], [2, 2], [2, 2]),
+            ([1, 8, 300, 7], 2, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 16, 12, 7], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
+            ([1, 4, 7, 7], 3, [3, 3], [1, 1], [3, 3], [1, 1]),
+            ([2, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ];
+        for (input, c_out, kernel, stride, padding, dilation) in cases {
+            let shape = ConvShape {
+                input,
+                c_out,
+                kernel,
+                stride,
+                padding,
+                dilation,
+            };
+            let out = shape.output().unwrap();
+            let x = values(input.iter().product(), 1);
+            let w = values(c_out * input[1] * kernel[0] * kernel[1], 2);
+            let g = values(out.iter().product(), 3);
+            let (want_x, want_w) = reference(&x, &w, &g, &shape);
+            let got_x = conv2d_input_grad(&g, &w, &shape);
+            let got_w = conv2d_weight_grad(&x, &g, &shape);
+            let err_x = crate::cpu::tests::max_abs_diff(&got_x, &want_x);
+            let err_w = crate::cpu::tests::max_abs_diff(&got_w, &want_w);
+            let scale = want_w.iter().fold(1.0f32, |m, v| m.max(v.abs()));
+            assert!(err_x < 1e-4, "{shape:?}: input grad max |diff| {err_x}");
+            assert!(
+                err_w < 1e-5 * scale,
+                "{shape:?}: weight grad max |diff| {err_w}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_weight_gradient_repeats_exactly() {
+        let shape = ConvShape {
+            input: [2, 16, 40, 33],
+            c_out: 8,
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [1, 1],
+            dilation: [1, 1],
+        };
+        let x = values(2 * 16 * 40 * 33, 4);
+        let g = values(2 * 8 * 40 * 33, 5);
+        let first = conv2d_weight_grad(&x, &g, &shape);
+        for _ in 0..3 {
+            assert_eq!(conv2d_weight_grad(&x, &g, &shape), first);
+        }
+    }
+}
