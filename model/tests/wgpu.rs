@@ -54,3 +54,86 @@ fn slr_forward_on_wgpu_matches_the_official_frames_w64() {
         );
     }
 }
+
+/// The stage-3 training forward (all five networks, splats, NoiseBN batch statistics,
+/// spectral-norm power iteration) and the 2-scale discriminator with its hinge loss,
+/// backpropagated on wgpu: every backward operator exists there and the gradients equal the
+/// CPU's (flex under autodiff, the native convolution backward).
+#[test]
+fn training_gradients_on_wgpu_equal_the_cpus() {
+    let w = 16;
+    let run = |device: &Device| {
+        model::noise::reseed(1, false);
+        let slr = model::Slr::load(&Checkpoint::fresh(17, None), device).unwrap();
+        let d = model::Discriminator::load(&Checkpoint::fresh(19, None), device).unwrap();
+        let img = |seed: usize| {
+            model::tensor_from_vec(
+                (0..2 * 3 * w * w)
+                    .map(|i| (((i + seed) * 7919 % 997) as f32 / 498.5) - 1.0)
+                    .collect(),
+                [2, 3, w, w],
+                device,
+            )
+        };
+        let disp = |s: f32| {
+            model::tensor_from_vec(
+                (0..2 * 2 * w * w)
+                    .map(|i| s * ((i % 7) as f32 - 3.0) / 3.0)
+                    .collect(),
+                [2, 2, w, w],
+                device,
+            )
+        };
+        let x = model::Triplet {
+            start: img(1),
+            end: img(2),
+            disp_fwd: disp(1.3),
+            disp_bwd: disp(-0.7),
+            index: vec![[0, 3, 9], [2, 5, 6]],
+        };
+        let out = slr.forward_train(&x).unwrap();
+        let loss = (out.image.clone() - x.end.clone()).abs().mean()
+            + out.composite_alpha0.clone().mean()
+            + out.refined_alpha_logit.clone().mean()
+            + model::hinge_generator_loss(&d.forward(out.image.clone()));
+        let grads = loss.clone().backward();
+        let mut values = vec![tensor_to_vec(loss)];
+        for weight in [
+            slr.encoder.gblocks[0].conv_a.weight.val(),
+            slr.net_bg.eblocks[0].conv_a.weight.val(),
+            slr.net_alpha_encoder.gblocks[0].conv_a.weight.val(),
+            slr.projector.eblocks[0].conv_a.conv.weight.val(),
+            slr.net_alpha_decoder.eblocks[0].conv_a.conv.weight.val(),
+            d.scales[0].convs[1].weight.val(),
+        ] {
+            values.push(tensor_to_vec(weight.grad(&grads).expect("a gradient")));
+        }
+        values
+    };
+    let cpu = run(&Device::flex().autodiff());
+    let gpu = run(&model::device_named("wgpu")
+        .unwrap_or_else(|e| panic!("{e}"))
+        .autodiff());
+    let names = [
+        "loss",
+        "encoder",
+        "net_bg",
+        "alpha encoder",
+        "projector",
+        "alpha refiner",
+        "netD",
+    ];
+    for ((name, c), g) in names.iter().zip(&cpu).zip(&gpu) {
+        let norm = |v: &mut dyn Iterator<Item = f32>| v.map(|x| x * x).sum::<f32>().sqrt();
+        let rel = norm(&mut c.iter().zip(g).map(|(a, b)| a - b)) / norm(&mut c.iter().copied());
+        println!(
+            "wgpu training {name}: max |diff| {:.2e}, relative L2 {rel:.2e}",
+            max_abs_diff(c, g)
+        );
+        // The encoder's gradient includes Z's, through `Z - max Z` and the weight sums, which
+        // is ill-conditioned where only a few small taps land (measured 3.2e-3 here, the same
+        // with Burn's CPU convolutions); every other tensor agrees to ~1e-5.
+        let tolerance = if *name == "encoder" { 2e-2 } else { 1e-3 };
+        assert!(rel <= tolerance, "{name}: relative L2 difference {rel:.3e}");
+    }
+}
