@@ -565,7 +565,9 @@ pub struct TrainArgs {
     /// The device: cpu (Burn's flex backend), or wgpu in a build with the `wgpu` feature.
     #[arg(long, default_value = "cpu")]
     pub device: String,
-    /// Number of devices for data-parallel training.
+    /// Number of devices for data-parallel training: every batch is split into equal shards,
+    /// one per device (the batch must divide evenly), and the gradients are summed on the
+    /// first. With `--device wgpu` the first N discrete GPUs; with `cpu` N shards on the CPU.
     #[arg(long, default_value_t = 1)]
     pub devices: usize,
 }

@@ -35,6 +35,46 @@ pub struct Batch {
     pub clips: Vec<String>,
 }
 
+impl Batch {
+    /// Items in the batch.
+    pub fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    /// Whether the batch has no item.
+    pub fn is_empty(&self) -> bool {
+        self.index.is_empty()
+    }
+
+    /// The batch split into `devices.len()` consecutive shards of equal size, shard `i` moved to
+    /// `devices[i]` (data-parallel training). `None` when the batch does not split evenly.
+    pub fn shards(&self, devices: &[Device]) -> Option<Vec<Batch>> {
+        let n = devices.len();
+        if n == 0 || !self.len().is_multiple_of(n) {
+            return None;
+        }
+        let size = self.len() / n;
+        let part = |t: &Tensor<4>, i: usize, device: &Device| {
+            t.clone().narrow(0, i * size, size).to_device(device)
+        };
+        Some(
+            devices
+                .iter()
+                .enumerate()
+                .map(|(i, d)| Batch {
+                    frames: self.frames.each_ref().map(|f| part(f, i, d)),
+                    flow: part(&self.flow, i, d),
+                    background: part(&self.background, i, d),
+                    alpha_label: part(&self.alpha_label, i, d),
+                    hint: part(&self.hint, i, d),
+                    index: self.index[i * size..(i + 1) * size].to_vec(),
+                    clips: self.clips[i * size..(i + 1) * size].to_vec(),
+                })
+                .collect(),
+        )
+    }
+}
+
 /// How the loader draws items.
 #[derive(Clone, Debug)]
 pub struct LoaderOptions {

@@ -38,3 +38,34 @@ pub fn device_named(name: &str) -> Result<Device> {
         }),
     }
 }
+
+/// `count` devices called `name`, for data-parallel training: `cpu` gives the flex device
+/// `count` times (the shards run side by side on the same cores), `wgpu` the first `count`
+/// discrete GPUs (one GPU: the default adapter, as [`device_named`]).
+pub fn devices_named(name: &str, count: usize) -> Result<Vec<Device>> {
+    if count == 0 {
+        return Err(Error::Device {
+            name: name.into(),
+            reason: "at least one device is needed".into(),
+        });
+    }
+    if count == 1 || matches!(name, "cpu" | "flex") {
+        let device = device_named(name)?;
+        return Ok(vec![device; count]);
+    }
+    #[cfg(feature = "wgpu")]
+    if name == "wgpu" {
+        return (0..count)
+            .map(|i| {
+                Device::wgpu_options()
+                    .device_kind(burn::tensor::DeviceKind::DiscreteGpu(i))
+                    .init()
+                    .map_err(|e| Error::Device {
+                        name: format!("wgpu (discrete GPU {i} of {count})"),
+                        reason: format!("no usable adapter: {e}"),
+                    })
+            })
+            .collect();
+    }
+    device_named(name).map(|d| vec![d; count])
+}

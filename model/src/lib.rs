@@ -33,7 +33,7 @@ mod training;
 mod vgg;
 
 pub use checkpoint::{Checkpoint, RawTensor, param_id, state_dict};
-pub use device::{device_named, device_names};
+pub use device::{device_named, device_names, devices_named};
 pub use discriminator::{
     DISCRIMINATOR_PREFIX, Discriminator, PatchDiscriminator, feature_matching_loss,
     hinge_discriminator_loss, hinge_generator_loss,

@@ -8,13 +8,12 @@ use crate::cli::{StageArg, TrainArgs};
 
 /// Runs `slr train`.
 pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
-    let device = model::device_named(&args.device)?.autodiff();
-    if args.devices != 1 {
-        anyhow::bail!(
-            "--devices {}: data-parallel training is not available in this build; use --devices 1",
-            args.devices
-        );
-    }
+    // `--devices N`: data parallel over N devices (the first is the main one).
+    let mut devices = model::devices_named(&args.device, args.devices)?
+        .into_iter()
+        .map(|d| d.autodiff());
+    let device = devices.next().expect("at least one device");
+    let replicas: Vec<_> = devices.collect();
     let mut config = TrainConfig::load(&args.config)?;
     config.stage = match args.stage {
         StageArg::Fluid => Stage::Fluid,
@@ -33,6 +32,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         out: args.out.clone(),
         perceptual_weights: args.perceptual.clone(),
         device,
+        replicas,
         progress: true,
     };
     let summary = train::train(&opts)?;

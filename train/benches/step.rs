@@ -64,6 +64,7 @@ fn main() {
         out: out.clone(),
         perceptual_weights: None,
         device: Device::flex().autodiff(),
+        replicas: Vec::new(),
         progress: false,
     };
     train::train(&opts).expect("the run");

@@ -5,8 +5,8 @@
 use std::collections::{BTreeMap, HashMap};
 
 use burn::module::{Module, ModuleMapper, Param, ParamId};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
-use burn::tensor::Gradients;
 use model::{RawTensor, param_id, tensor_from_vec, tensor_to_vec};
 
 /// Adam's moments for every parameter it has updated, and its step count.
@@ -33,8 +33,10 @@ impl Adam {
     }
 
     /// One step with learning rate `lr` on every parameter of `module` that has a gradient in
-    /// `grads` (parameters without one are left as they are).
-    pub fn step<M: Module>(&mut self, module: M, grads: &Gradients, lr: f64) -> M {
+    /// `grads` (parameters without one are left as they are). The gradients are those of
+    /// `GradientsParams::from_grads(loss.backward(), &module)`, or their all-reduced sum over
+    /// the devices of a data-parallel step.
+    pub fn step<M: Module>(&mut self, module: M, grads: &GradientsParams, lr: f64) -> M {
         self.step += 1;
         let mut m = Mapper {
             adam: self,
@@ -94,14 +96,14 @@ impl Adam {
 
 struct Mapper<'a> {
     adam: &'a mut Adam,
-    grads: &'a Gradients,
+    grads: &'a GradientsParams,
     lr: f64,
 }
 
 impl ModuleMapper for Mapper<'_> {
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
         let (id, tensor, mapper) = param.consume();
-        let Some(grad) = tensor.grad(self.grads) else {
+        let Some(grad) = self.grads.get::<D>(id) else {
             return Param::from_mapped_value(id, tensor, mapper);
         };
         let shape = tensor.dims();

@@ -18,4 +18,4 @@ pub use adam::Adam;
 pub use config::{PerceptualNet, Stage, TrainConfig};
 pub use error::{Error, Result};
 pub use nets::{Generator, merge_checkpoints};
-pub use trainer::{Summary, TrainOptions, train};
+pub use trainer::{Summary, TrainOptions, all_reduce, train};

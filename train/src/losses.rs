@@ -35,7 +35,7 @@ pub fn total_variation(x: Tensor<4>) -> Tensor<1> {
 }
 
 /// The frozen feature network of the perceptual term.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub enum Perceptual {
     /// The official VGG19 slices.
     Vgg(Box<Vgg19>),
@@ -44,6 +44,14 @@ pub enum Perceptual {
 }
 
 impl Perceptual {
+    /// The network on `device` (a data-parallel replica's copy).
+    pub fn fork(self, device: &Device) -> Self {
+        match self {
+            Self::Vgg(v) => Self::Vgg(Box::new(v.fork(device))),
+            Self::Alex(a) => Self::Alex(Box::new(a.fork(device))),
+        }
+    }
+
     /// `sum_i w_i L1(f_i(pred), f_i(target))` with the official weights (1/32 .. 1) on images
     /// in [-1, 1].
     pub fn distance(&self, pred: Tensor<4>, target: Tensor<4>) -> Tensor<1> {

@@ -8,7 +8,7 @@ use burn::prelude::*;
 use model::{BackgroundNet, Checkpoint, MotionTranslator, RawTensor, SingleLayer, Slr, state_dict};
 
 use crate::{Adam, Result, Stage};
-use burn::tensor::Gradients;
+use burn::optim::GradientsParams;
 
 /// The generator of a stage.
 #[derive(Debug, Clone)]
@@ -51,7 +51,7 @@ impl Generator {
     }
 
     /// One optimiser step on the generator's parameters.
-    pub fn step(self, adam: &mut Adam, grads: &Gradients, lr: f64) -> Self {
+    pub fn step(self, adam: &mut Adam, grads: &GradientsParams, lr: f64) -> Self {
         match self {
             Self::Fluid(m) => Self::Fluid(adam.step(m, grads, lr)),
             Self::Background(m) => Self::Background(adam.step(m, grads, lr)),
@@ -69,6 +69,47 @@ impl Generator {
             Self::Motion(m) => Self::Motion(m.valid()),
         }
     }
+
+    /// The gradients of this generator's parameters in `grads`.
+    pub fn gradients(&self, grads: burn::tensor::Gradients) -> GradientsParams {
+        match self {
+            Self::Fluid(m) => GradientsParams::from_grads(grads, m),
+            Self::Background(m) => GradientsParams::from_grads(grads, m),
+            Self::Joint(m) => GradientsParams::from_grads(grads, m),
+            Self::Motion(m) => GradientsParams::from_grads(grads, m),
+        }
+    }
+
+    /// A data-parallel replica on `device`: the same parameters (same ids) and buffers,
+    /// sharing no state with `self` (see [`replica`]).
+    pub fn replica(&self, device: &Device) -> Self {
+        match self {
+            Self::Fluid(m) => Self::Fluid(replica(m, device)),
+            Self::Background(m) => Self::Background(replica(m, device)),
+            Self::Joint(m) => Self::Joint(replica(m, device)),
+            Self::Motion(m) => Self::Motion(replica(m, device)),
+        }
+    }
+
+    /// The shards' gradients summed on `device` ([`crate::trainer::all_reduce`]).
+    pub fn all_reduce(&self, grads: Vec<GradientsParams>, device: &Device) -> GradientsParams {
+        use crate::trainer::all_reduce;
+        match self {
+            Self::Fluid(m) => all_reduce(m, grads, device),
+            Self::Background(m) => all_reduce(m, grads, device),
+            Self::Joint(m) => all_reduce(m, grads, device),
+            Self::Motion(m) => all_reduce(m, grads, device),
+        }
+    }
+}
+
+/// A copy of a training module on the autodiff `device` whose buffers (running statistics,
+/// spectral-norm vectors) are fresh cells: Burn's `RunningState` clones share one cell (and
+/// average the updates of every thread that writes it), so a replica updated on another thread
+/// must not be a plain clone. Parameters keep their ids, so the replica's gradients line up
+/// with the original's.
+pub fn replica<M: Module>(module: &M, device: &Device) -> M {
+    module.valid().train().fork(device)
 }
 
 /// The tensors of several checkpoints merged (later files override earlier ones), options from

@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+use burn::module::Module;
+use burn::optim::{GradientsAccumulator, GradientsParams};
 use burn::prelude::*;
 use data::{
     Batch, ClipCache, Dataset, DatasetKind, Loader, LoaderOptions, SampleOptions, Split, collate,
@@ -19,7 +21,7 @@ use model::{
 use sim::MotionField;
 
 use crate::losses::{Perceptual, end_point_error, l1, smooth_l1, total_variation};
-use crate::nets::{Generator, merge_checkpoints};
+use crate::nets::{Generator, merge_checkpoints, replica};
 use crate::run_dir::{self, TrainState};
 use crate::{Adam, Error, PerceptualNet, Result, Stage, TrainConfig};
 
@@ -46,6 +48,12 @@ pub struct TrainOptions {
     pub perceptual_weights: Option<PathBuf>,
     /// The training device (autodiff).
     pub device: Device,
+    /// Data-parallel training: further autodiff devices (they may repeat `device`). Every batch
+    /// is split into `1 + replicas.len()` equal shards, one per device; the gradients are summed
+    /// on `device` (each shard's loss divided by the number of shards) and one optimiser step
+    /// is taken there; the replicas then get its weights and buffers, as PyTorch's DDP
+    /// broadcasts them. Empty: one device.
+    pub replicas: Vec<Device>,
     /// Show a progress bar.
     pub progress: bool,
 }
@@ -82,6 +90,34 @@ struct Run {
     perceptual: Option<Perceptual>,
     /// Finetune stage: the frozen motion translator (eval mode, plain device).
     motion: Option<MotionTranslator>,
+    /// The main (autodiff) device.
+    device: Device,
+    /// The other devices of a data-parallel run.
+    replicas: Vec<Replica>,
+}
+
+/// A device of a data-parallel run besides the main one, with its copy of the frozen
+/// perceptual network.
+struct Replica {
+    device: Device,
+    perceptual: Option<Perceptual>,
+}
+
+/// The networks and settings one device's forward uses: the main ones or a replica's.
+struct Nets<'a> {
+    cfg: &'a TrainConfig,
+    region_weights: (f32, f32),
+    generator: &'a Generator,
+    perceptual: Option<&'a Perceptual>,
+    motion: Option<&'a MotionTranslator>,
+}
+
+/// What one shard of a step gives: the loss values and the gradients of the generator and of
+/// the discriminator (of the losses divided by the number of shards).
+struct ShardGrads {
+    values: BTreeMap<String, f32>,
+    generator: GradientsParams,
+    discriminator: Option<GradientsParams>,
 }
 
 /// Where a finetune run keeps its frozen motion translator.
@@ -96,6 +132,18 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
             "training needs an autodiff device (e.g. Device::flex().autodiff())".into(),
         ));
     }
+    let parts = 1 + opts.replicas.len();
+    if opts.replicas.iter().any(|d| !d.is_autodiff()) {
+        return Err(Error::Usage(
+            "data-parallel training needs autodiff devices".into(),
+        ));
+    }
+    if !cfg.batch.is_multiple_of(parts) {
+        return Err(Error::Usage(format!(
+            "batch {} does not split evenly over {parts} devices",
+            cfg.batch
+        )));
+    }
     std::fs::create_dir_all(&opts.out).map_err(|e| Error::file(&opts.out, e))?;
     let (train_set, val_set) = datasets(opts)?;
     let mut run = if opts.resume {
@@ -103,6 +151,14 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
     } else {
         start(opts)?
     };
+    run.replicas = opts
+        .replicas
+        .iter()
+        .map(|d| Replica {
+            device: d.clone(),
+            perceptual: run.perceptual.clone().map(|p| p.fork(d)),
+        })
+        .collect();
     run_dir::write_atomic(&opts.out.join("config.toml"), cfg.to_toml().as_bytes())?;
     let eval_device = opts.device.clone().inner();
     let validation = Validation::new(&val_set, cfg, &eval_device)?;
@@ -391,6 +447,8 @@ fn start(opts: &TrainOptions) -> Result<Run> {
             stage: cfg.stage.name().into(),
         },
         perceptual,
+        device: device.clone(),
+        replicas: Vec::new(),
     })
 }
 
@@ -458,6 +516,8 @@ fn resume(opts: &TrainOptions) -> Result<Run> {
         state: loaded.state,
         perceptual,
         motion,
+        device: device.clone(),
+        replicas: Vec::new(),
     })
 }
 
@@ -538,6 +598,99 @@ fn label_masks(label: Tensor<4>) -> (Tensor<4>, Tensor<4>) {
     (moving, rock)
 }
 
+/// The noise seed of shard `i` of a data-parallel step (shard 0 draws what a one-device run
+/// draws).
+fn replica_seed(seed: u64, i: usize) -> u64 {
+    if i == 0 {
+        seed
+    } else {
+        seed ^ (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+    }
+}
+
+/// One shard of a step: the forward and loss terms (stopping at a non-finite one), the
+/// generator's gradients, and the discriminator's from the same (pre-update) discriminator on
+/// the detached prediction. Each loss is divided by `parts` before backpropagation, so the
+/// shards' gradients sum to those of the whole batch's mean loss.
+fn shard_step(
+    nets: &Nets,
+    discriminator: Option<&Discriminator>,
+    batch: &Batch,
+    iteration: usize,
+    parts: usize,
+    seed: u64,
+) -> Result<ShardGrads> {
+    noise::reseed(seed, nets.cfg.noise);
+    let f = nets.forward(batch)?;
+    let mut terms = f.terms;
+    if let Some(d) = discriminator {
+        let fake = d.forward(f.pred.clone());
+        let real = d.forward(f.target.clone());
+        terms.push(("gan", hinge_generator_loss(&fake)));
+        terms.push((
+            "gan_feat",
+            feature_matching_loss(&fake, &real, nets.cfg.lambda_feat),
+        ));
+    }
+    let mut values = BTreeMap::new();
+    let finite = |term: &str, v: f32| {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(Error::NonFinite {
+                iteration,
+                term: term.into(),
+                value: v,
+            })
+        }
+    };
+    for (name, t) in &terms {
+        values.insert((*name).to_string(), finite(name, scalar(t))?);
+    }
+    let total = terms
+        .into_iter()
+        .map(|(_, t)| t)
+        .reduce(|a, b| a + b)
+        .expect("at least one loss term");
+    values.insert("total".into(), scalar(&total));
+    let share = |loss: Tensor<1>| {
+        if parts > 1 { loss / parts as f32 } else { loss }
+    };
+    let generator = nets.generator.gradients(share(total).backward());
+    let discriminator = match discriminator {
+        Some(d) => {
+            let fake = d.forward(f.pred.detach());
+            let real = d.forward(f.target);
+            let loss_d = hinge_discriminator_loss(&fake, &real);
+            values.insert(
+                "discriminator".into(),
+                finite("discriminator", scalar(&loss_d))?,
+            );
+            Some(GradientsParams::from_grads(share(loss_d).backward(), d))
+        }
+        None => None,
+    };
+    Ok(ShardGrads {
+        values,
+        generator,
+        discriminator,
+    })
+}
+
+/// The all-reduce of a data-parallel step: the shards' gradients of `module`'s parameters
+/// moved to `device` and summed in shard order (Burn's [`GradientsAccumulator`]).
+pub fn all_reduce<M: Module>(
+    module: &M,
+    grads: Vec<GradientsParams>,
+    device: &Device,
+) -> GradientsParams {
+    let mut acc = GradientsAccumulator::<M>::new();
+    for g in grads {
+        acc.accumulate(module, g.to_device(device, module));
+    }
+    acc.grads()
+}
+
 fn scalar(t: &Tensor<1>) -> f32 {
     tensor_to_vec(t.clone())[0]
 }
@@ -549,7 +702,7 @@ struct Forward {
     terms: Vec<(&'static str, Tensor<1>)>,
 }
 
-impl Run {
+impl Nets<'_> {
     fn image_terms(
         &self,
         pred: Tensor<4>,
@@ -635,7 +788,7 @@ impl Run {
                     terms.push(("alpha_consistency", e.mean() * c.adc));
                 }
                 let (moving, rock) = label_masks(batch.alpha_label.clone());
-                let (fluid_w, rock_w) = self.state.region_weights;
+                let (fluid_w, rock_w) = self.region_weights;
                 if fluid_w > 0.0 {
                     let region = moving.clone() - rock.clone();
                     let e = smooth_l1(
@@ -677,9 +830,28 @@ impl Run {
         match &self.motion {
             None => triplet(batch),
             Some(m) => {
-                let flow = m.forward(motion_input(batch).inner())?;
+                // The translator stays on the main plain device (a shard may be elsewhere).
+                let input = motion_input(batch).inner();
+                let input = match m.devices().first() {
+                    Some(d) => input.to_device(d),
+                    None => input,
+                };
+                let flow = m.forward(input)?;
                 triplet_with(batch, tensor_to_vec(flow))
             }
+        }
+    }
+}
+
+impl Run {
+    /// The main device's networks.
+    fn nets(&self) -> Nets<'_> {
+        Nets {
+            cfg: &self.cfg,
+            region_weights: self.state.region_weights,
+            generator: &self.generator,
+            perceptual: self.perceptual.as_ref(),
+            motion: self.motion.as_ref(),
         }
     }
 
@@ -693,7 +865,7 @@ impl Run {
         noise::reseed(self.cfg.seed ^ 0x57a7_d1e6, self.cfg.noise);
         for b in &items.batches {
             let _ = match &self.generator {
-                Generator::Fluid(net) => net.forward_train(&self.fluid_triplet(b)?)?,
+                Generator::Fluid(net) => net.forward_train(&self.nets().fluid_triplet(b)?)?,
                 Generator::Background(net) => net.background(b.frames[0].clone()),
                 Generator::Joint(net) => net.forward_train(&triplet(b)?)?.image,
                 Generator::Motion(net) => net.forward(motion_input(b))?,
@@ -702,62 +874,115 @@ impl Run {
         Ok(())
     }
 
-    /// One iteration; returns the loss values by name.
+    /// One iteration; returns the loss values by name (means over the shards of a
+    /// data-parallel step).
     fn step(&mut self, batch: &Batch, iteration: usize) -> Result<BTreeMap<String, f32>> {
-        noise::reseed(noise_seed(self.cfg.seed, iteration), self.cfg.noise);
-        let f = self.forward(batch)?;
-        let mut terms = f.terms;
-        if let Some(d) = &self.discriminator {
-            let fake = d.forward(f.pred.clone());
-            let real = d.forward(f.target.clone());
-            terms.push(("gan", hinge_generator_loss(&fake)));
-            terms.push((
-                "gan_feat",
-                feature_matching_loss(&fake, &real, self.cfg.lambda_feat),
-            ));
-        }
-        let mut values = BTreeMap::new();
-        for (name, t) in &terms {
-            let v = scalar(t);
-            if !v.is_finite() {
-                return Err(Error::NonFinite {
-                    iteration,
-                    term: (*name).into(),
-                    value: v,
-                });
-            }
-            values.insert((*name).to_string(), v);
-        }
-        let total = terms
-            .into_iter()
-            .map(|(_, t)| t)
-            .reduce(|a, b| a + b)
-            .expect("at least one loss term");
-        values.insert("total".into(), scalar(&total));
-        let grads = total.backward();
+        let seed = noise_seed(self.cfg.seed, iteration);
+        let ShardGrads {
+            values,
+            generator,
+            discriminator,
+        } = if self.replicas.is_empty() {
+            shard_step(
+                &self.nets(),
+                self.discriminator.as_ref(),
+                batch,
+                iteration,
+                1,
+                seed,
+            )?
+        } else {
+            self.parallel_step(batch, iteration, seed)?
+        };
         self.generator = self
             .generator
             .clone()
-            .step(&mut self.adam_g, &grads, self.state.lr_g);
+            .step(&mut self.adam_g, &generator, self.state.lr_g);
         self.state.adam_g_step = self.adam_g.step;
-        if let Some(d) = self.discriminator.take() {
-            let fake = d.forward(f.pred.detach());
-            let real = d.forward(f.target);
-            let loss_d = hinge_discriminator_loss(&fake, &real);
-            let v = scalar(&loss_d);
-            if !v.is_finite() {
-                return Err(Error::NonFinite {
-                    iteration,
-                    term: "discriminator".into(),
-                    value: v,
-                });
-            }
-            values.insert("discriminator".into(), v);
-            let grads = loss_d.backward();
+        if let (Some(d), Some(grads)) = (self.discriminator.take(), discriminator) {
             self.discriminator = Some(self.adam_d.step(d, &grads, self.state.lr_d));
             self.state.adam_d_step = self.adam_d.step;
         }
         Ok(values)
+    }
+
+    /// The shards of `batch` through the main device and every replica at once (one thread
+    /// each); the gradients all-reduced (summed in device order) on the main device.
+    fn parallel_step(&self, batch: &Batch, iteration: usize, seed: u64) -> Result<ShardGrads> {
+        let devices: Vec<Device> = std::iter::once(self.device.clone())
+            .chain(self.replicas.iter().map(|r| r.device.clone()))
+            .collect();
+        let parts = devices.len();
+        let shards = batch.shards(&devices).ok_or_else(|| {
+            Error::Usage(format!(
+                "a batch of {} does not split over {parts} devices",
+                batch.len()
+            ))
+        })?;
+        // This step's replicas: the current weights and buffers, in cells of their own.
+        let generators: Vec<Generator> = self
+            .replicas
+            .iter()
+            .map(|r| self.generator.replica(&r.device))
+            .collect();
+        let discriminators: Vec<Option<Discriminator>> = self
+            .replicas
+            .iter()
+            .map(|r| self.discriminator.as_ref().map(|d| replica(d, &r.device)))
+            .collect();
+        let main = self.nets();
+        let results: Vec<Result<ShardGrads>> = std::thread::scope(|scope| {
+            let workers: Vec<_> = (1..parts)
+                .map(|i| {
+                    let nets = Nets {
+                        generator: &generators[i - 1],
+                        perceptual: self.replicas[i - 1].perceptual.as_ref(),
+                        ..self.nets()
+                    };
+                    let d = discriminators[i - 1].as_ref();
+                    let shard = &shards[i];
+                    let seed = replica_seed(seed, i);
+                    scope.spawn(move || shard_step(&nets, d, shard, iteration, parts, seed))
+                })
+                .collect();
+            let first = shard_step(
+                &main,
+                self.discriminator.as_ref(),
+                &shards[0],
+                iteration,
+                parts,
+                seed,
+            );
+            std::iter::once(first)
+                .chain(workers.into_iter().map(|w| {
+                    w.join().unwrap_or_else(|_| {
+                        Err(Error::Usage(format!(
+                            "iteration {iteration}: a data-parallel worker panicked"
+                        )))
+                    })
+                }))
+                .collect()
+        });
+        let plain = self.device.clone().inner();
+        let mut values = BTreeMap::new();
+        let mut grads_g = Vec::with_capacity(parts);
+        let mut grads_d = Vec::with_capacity(parts);
+        for r in results {
+            let r = r?;
+            for (k, v) in r.values {
+                *values.entry(k).or_insert(0.0) += v / parts as f32;
+            }
+            grads_g.push(r.generator);
+            grads_d.extend(r.discriminator);
+        }
+        Ok(ShardGrads {
+            values,
+            generator: self.generator.all_reduce(grads_g, &plain),
+            discriminator: self
+                .discriminator
+                .as_ref()
+                .map(|d| all_reduce(d, grads_d, &plain)),
+        })
     }
 
     /// The official per-epoch schedules: learning rates decay every `niter` epochs by
@@ -788,7 +1013,7 @@ impl Run {
         for b in &v.batches {
             let (pred, target) = match &g {
                 Generator::Fluid(net) => (
-                    net.forward_train(&self.fluid_triplet(b)?)?,
+                    net.forward_train(&self.nets().fluid_triplet(b)?)?,
                     b.frames[1].clone(),
                 ),
                 Generator::Background(net) => {

@@ -1,5 +1,6 @@
 //! Adam against PyTorch's update rule, step by step.
 
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use model::layers::Conv2d;
 use model::{Checkpoint, tensor_from_vec, tensor_to_vec};
@@ -23,7 +24,7 @@ fn adam_follows_torch_optim_adam() {
     let xs = [[1.0, 0.5], [-2.0, 3.0]];
     for t in 1..=5 {
         let y = conv.forward(x.clone());
-        let grads = y.powi_scalar(2).sum().backward();
+        let grads = GradientsParams::from_grads(y.powi_scalar(2).sum().backward(), &conv);
         conv = adam.step(conv, &grads, lr);
         let mut g = [0.0f64; 3];
         for xp in &xs {

@@ -32,6 +32,7 @@ pub fn options(cfg: TrainConfig, root: &Path, out: &Path) -> TrainOptions {
         out: out.to_path_buf(),
         perceptual_weights: None,
         device: Device::flex().autodiff(),
+        replicas: Vec::new(),
         progress: false,
     }
 }
