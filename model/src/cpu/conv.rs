@@ -75,7 +75,7 @@ impl ConvShape {
 }
 
 /// Floats of im2col buffer per tile (about 2 MiB: stays in a core's L2 with the gemm panels).
-pub(super) const TILE_FLOATS: usize = 1 << 19;
+pub(super) const TILE_FLOATS: usize = 1 << 17;
 
 /// A raw pointer that rayon tasks may share; every task writes a disjoint set of elements.
 #[derive(Clone, Copy)]
@@ -150,6 +150,9 @@ pub(super) fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in, kh, kw]`, `bias [C_out]`, all row-major;
 /// returns `[B, C_out, OH, OW]` row-major. The caller checks that `shape.output()` is `Some`.
 pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
+    if super::winograd_enabled() && super::winograd::applies(shape) {
+        return super::winograd::conv2d(x, weight, bias, shape);
+    }
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     let k = shape.patch();
@@ -281,6 +284,13 @@ mod tests {
             ([1, 16, 12, 7], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 8, 5, 6], 12, [3, 3], [1, 1], [2, 2], [1, 1]),
             ([1, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
+            // Winograd's domain (3x3, stride 1, >= 96 channels): odd and even sizes, the
+            // smallest (2x2 outputs), paddings 0..2, batch 2, many bands.
+            ([2, 96, 9, 11], 16, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 128, 5, 6], 4, [3, 3], [1, 1], [2, 2], [1, 1]),
+            ([1, 96, 4, 4], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
+            ([1, 96, 60, 7], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([2, 128, 16, 16], 64, [3, 3], [1, 1], [1, 1], [1, 1]),
         ];
         for (input, c_out, kernel, stride, padding, dilation) in cases {
             let shape = ConvShape {
@@ -301,6 +311,30 @@ mod tests {
                 assert!(err < 1e-4, "{shape:?}: max |diff| {err}");
             }
         }
+    }
+
+    #[test]
+    fn the_cases_cover_winograd_and_im2col() {
+        let shape = |c_in, kernel, stride| ConvShape {
+            input: [1, c_in, 9, 9],
+            c_out: 4,
+            kernel,
+            stride,
+            padding: [1, 1],
+            dilation: [1, 1],
+        };
+        assert!(super::super::winograd::applies(&shape(96, [3, 3], [1, 1])));
+        assert!(!super::super::winograd::applies(&shape(64, [3, 3], [1, 1])));
+        assert!(!super::super::winograd::applies(&shape(
+            128,
+            [3, 3],
+            [2, 2]
+        )));
+        assert!(!super::super::winograd::applies(&shape(
+            128,
+            [5, 5],
+            [1, 1]
+        )));
     }
 
     #[test]

@@ -10,6 +10,7 @@ mod conv;
 mod conv_grad;
 mod splat;
 mod tracked;
+mod winograd;
 
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
@@ -26,6 +27,13 @@ pub use conv_grad::{conv2d_input_grad, conv2d_weight_grad};
 fn enabled() -> bool {
     static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("burn"))
+}
+
+/// Whether 3x3 stride-1 convolutions use Winograd's F(2x2, 3x3) (`SLR_CPU_KERNELS=im2col`
+/// keeps them on im2col + gemm).
+fn winograd_enabled() -> bool {
+    static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("im2col"))
 }
 
 /// Whether `t` lives on the plain flex device as f32 (the inference kernels' domain) and the
