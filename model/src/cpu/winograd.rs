@@ -79,8 +79,8 @@ pub(super) fn conv2d(
             }
         });
     let mut out = vec![0.0f32; batch * c_out * oh * ow];
-    // Tile rows per band: the band's transformed input, 16 C_in values per tile, near
-    // TILE_FLOATS.
+    // About 512 tiles per band (gemms wide enough for the widest microkernel), and at least
+    // four bands per image so that every core gets work.
     let rows_per_band = (512 / tw).clamp(1, th.div_ceil(4));
     let bands = th.div_ceil(rows_per_band);
     let band_out = rows_per_band * 2 * ow;
