@@ -21,7 +21,7 @@ pub fn device_named(name: &str) -> Result<Device> {
     match name {
         "cpu" | "flex" => Ok(Device::flex()),
         #[cfg(feature = "wgpu")]
-        "wgpu" => Device::wgpu_options().init().map_err(|e| Error::Device {
+        "wgpu" => wgpu_device(burn::tensor::DeviceKind::DefaultDevice).map_err(|e| Error::Device {
             name: name.into(),
             reason: format!("no usable wgpu adapter: {e}"),
         }),
@@ -57,15 +57,36 @@ pub fn devices_named(name: &str, count: usize) -> Result<Vec<Device>> {
     if name == "wgpu" {
         return (0..count)
             .map(|i| {
-                Device::wgpu_options()
-                    .device_kind(burn::tensor::DeviceKind::DiscreteGpu(i))
-                    .init()
-                    .map_err(|e| Error::Device {
-                        name: format!("wgpu (discrete GPU {i} of {count})"),
-                        reason: format!("no usable adapter: {e}"),
-                    })
+                wgpu_device(burn::tensor::DeviceKind::DiscreteGpu(i)).map_err(|e| Error::Device {
+                    name: format!("wgpu (discrete GPU {i} of {count})"),
+                    reason: format!("no usable adapter: {e}"),
+                })
             })
             .collect();
     }
     device_named(name).map(|d| vec![d; count])
+}
+
+/// The wgpu device of adapter `kind`, initialised on first use and shared afterwards: Burn's wgpu
+/// runtime for an adapter can be initialised once per process (a second `init` fails with
+/// "Service already initialized", also when two threads ask at once).
+#[cfg(feature = "wgpu")]
+fn wgpu_device(kind: burn::tensor::DeviceKind) -> std::result::Result<Device, String> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static DEVICES: OnceLock<Mutex<HashMap<String, std::result::Result<Device, String>>>> =
+        OnceLock::new();
+    let mut devices = DEVICES
+        .get_or_init(|| Mutex::new(HashMap::new()))
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    devices
+        .entry(format!("{kind:?}"))
+        .or_insert_with(|| {
+            Device::wgpu_options()
+                .device_kind(kind)
+                .init()
+                .map_err(|e| e.to_string())
+        })
+        .clone()
 }

@@ -111,9 +111,11 @@ fn training_gradients_on_wgpu_equal_the_cpus() {
         values
     };
     let cpu = run(&Device::flex().autodiff());
-    let gpu = run(&model::device_named("wgpu")
-        .unwrap_or_else(|e| panic!("{e}"))
-        .autodiff());
+    // The wgpu runtime initialises once per process; asking again (this test runs beside the
+    // parity test) gives the same device.
+    let wgpu = model::device_named("wgpu").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(model::device_named("wgpu").unwrap(), wgpu);
+    let gpu = run(&wgpu.autodiff());
     let names = [
         "loss",
         "encoder",
