@@ -90,25 +90,76 @@ impl SharedMut {
     }
 }
 
+/// A strided matrix operand of [`matmul`]: `(first element, row stride, column stride)`.
+pub(super) type Strided = (*const f32, usize, usize);
+
+/// `dst = lhs rhs`, or `dst += lhs rhs` when `accumulate`: `dst [m, n]` (row stride `dst_rs`,
+/// column stride 1), `lhs [m, k]`, `rhs [k, n]`; `parallel` lets gemm use the rayon pool.
+///
+/// # Safety
+/// Every operand holds all the elements its strides address, and `dst` overlaps neither input.
+#[allow(clippy::too_many_arguments)]
+pub(super) unsafe fn matmul(
+    [m, n, k]: [usize; 3],
+    dst: *mut f32,
+    dst_rs: usize,
+    accumulate: bool,
+    (lhs, lhs_rs, lhs_cs): Strided,
+    (rhs, rhs_rs, rhs_cs): Strided,
+    parallel: bool,
+) {
+    let parallelism = if parallel {
+        gemm::Parallelism::Rayon(0)
+    } else {
+        gemm::Parallelism::None
+    };
+    // SAFETY: forwarded from the caller.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst,
+            1,
+            dst_rs as isize,
+            accumulate,
+            lhs,
+            lhs_cs as isize,
+            lhs_rs as isize,
+            rhs,
+            rhs_cs as isize,
+            rhs_rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism,
+        );
+    }
+}
+
 /// The zero-padded images `[B, C_in, H + 2 ph, W + 2 pw]`, or `None` without padding (the input
 /// is then its own padded form).
 pub(super) fn pad(x: &[f32], shape: &ConvShape) -> Option<Vec<f32>> {
+    (shape.padding != [0, 0]).then(|| pad_to(x, shape, shape.padded()))
+}
+
+/// The images with `padding` zeros before each row and column, in planes of `[hq, wq]` (at
+/// least the padded size; zeros fill the rest).
+pub(super) fn pad_to(x: &[f32], shape: &ConvShape, [hq, wq]: [usize; 2]) -> Vec<f32> {
     let [batch, c_in, h, w] = shape.input;
     let [ph, pw] = shape.padding;
-    if ph == 0 && pw == 0 {
-        return None;
-    }
-    let [hp, wp] = shape.padded();
-    let mut p = vec![0.0f32; batch * c_in * hp * wp];
-    p.par_chunks_mut(hp * wp)
+    let mut p = vec![0.0f32; batch * c_in * hq * wq];
+    p.par_chunks_mut(hq * wq)
         .enumerate()
         .for_each(|(bc, plane)| {
             for y in 0..h {
                 let src = &x[(bc * h + y) * w..(bc * h + y + 1) * w];
-                plane[(y + ph) * wp + pw..(y + ph) * wp + pw + w].copy_from_slice(src);
+                plane[(y + ph) * wq + pw..(y + ph) * wq + pw + w].copy_from_slice(src);
             }
         });
-    Some(p)
+    p
 }
 
 /// The im2col band of output rows `y0..y1` of one padded image `[C_in, Hp, Wp]`: `col` becomes
@@ -196,26 +247,14 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
             // task writes those. `weight` is `[c_out, k]` row-major, `rhs` is `[k, n]` with
             // row stride `rhs_rs`, both long enough for the strides given.
             unsafe {
-                gemm::gemm(
-                    c_out,
-                    n,
-                    k,
+                matmul(
+                    [c_out, n, k],
                     dst.get().add(out_base + y0 * ow),
-                    1,
-                    spatial as isize,
+                    spatial,
                     read_dst,
-                    weight.as_ptr(),
-                    1,
-                    k as isize,
-                    rhs.as_ptr(),
-                    1,
-                    rhs_rs as isize,
-                    1.0,
-                    1.0,
+                    (weight.as_ptr(), k, 1),
+                    (rhs.as_ptr(), rhs_rs, 1),
                     false,
-                    false,
-                    false,
-                    gemm::Parallelism::None,
                 );
             }
         });

@@ -6,7 +6,7 @@
 
 use rayon::prelude::*;
 
-use super::conv::{ConvShape, TILE_FLOATS, conv2d, im2col, pad};
+use super::conv::{ConvShape, TILE_FLOATS, conv2d, im2col, matmul, pad};
 
 /// `d loss / d x` from `d loss / d out`.
 ///
@@ -83,26 +83,14 @@ fn col2im_grad(grad: &[f32], weight: &[f32], shape: &ConvShape) -> Vec<f32> {
             // side is the band's columns of `grad` for image `b`, `[c_out, n]` with row stride
             // `spatial`.
             unsafe {
-                gemm::gemm(
-                    k,
-                    n,
-                    c_out,
+                matmul(
+                    [k, n, c_out],
                     col.as_mut_ptr(),
-                    1,
-                    n as isize,
+                    n,
                     false,
-                    weight.as_ptr(),
-                    k as isize,
-                    1,
-                    grad.as_ptr().add(b * c_out * spatial + y0 * ow),
-                    1,
-                    spatial as isize,
-                    1.0,
-                    1.0,
-                    false,
-                    false,
-                    false,
-                    gemm::Parallelism::Rayon(0),
+                    (weight.as_ptr(), 1, k),
+                    (grad.as_ptr().add(b * c_out * spatial + y0 * ow), spatial, 1),
+                    true,
                 );
             }
             let col = &col[..k * n];
@@ -188,26 +176,14 @@ pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
                 // `grad` for image `b`, `[c_out, n]` with row stride `spatial`; the right-hand
                 // side is `cols` (`[k, n]`, row stride `cols_rs`) read transposed, `[n, k]`.
                 unsafe {
-                    gemm::gemm(
-                        c_out,
-                        k,
-                        n,
+                    matmul(
+                        [c_out, k, n],
                         acc.as_mut_ptr(),
-                        1,
-                        k as isize,
+                        k,
                         true,
-                        grad.as_ptr().add(b * c_out * spatial + y0 * ow),
-                        1,
-                        spatial as isize,
-                        cols.as_ptr(),
-                        cols_rs as isize,
-                        1,
-                        1.0,
-                        1.0,
+                        (grad.as_ptr().add(b * c_out * spatial + y0 * ow), spatial, 1),
+                        (cols.as_ptr(), 1, cols_rs),
                         false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
                     );
                 }
             }

@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-use super::conv::ConvShape;
+use super::conv::{ConvShape, matmul, pad_to};
 
 /// Whether [`conv2d`] takes this convolution: 3x3, stride 1, no dilation, enough input
 /// channels for the transforms to pay (measured here: at 64 channels im2col is as fast, from
@@ -61,23 +61,13 @@ pub(super) fn conv2d(
     bias: Option<&[f32]>,
     shape: &ConvShape,
 ) -> Vec<f32> {
-    let [batch, c_in, h, w] = shape.input;
+    let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
-    let [ph, pw] = shape.padding;
     // Tiles of 2x2 outputs; the padded image is extended with zeros to whole 4x4 patches.
     let (th, tw) = (oh.div_ceil(2), ow.div_ceil(2));
     let (hq, wq) = (2 * th + 2, 2 * tw + 2);
     let u = transform_kernels(weight, c_out, c_in);
-    let mut padded = vec![0.0f32; batch * c_in * hq * wq];
-    padded
-        .par_chunks_mut(hq * wq)
-        .enumerate()
-        .for_each(|(bc, plane)| {
-            for y in 0..h {
-                let src = &x[(bc * h + y) * w..(bc * h + y + 1) * w];
-                plane[(y + ph) * wq + pw..(y + ph) * wq + pw + w].copy_from_slice(src);
-            }
-        });
+    let padded = pad_to(x, shape, [hq, wq]);
     let mut out = vec![0.0f32; batch * c_out * oh * ow];
     // About 512 tiles per band (gemms wide enough for the widest microkernel), and at least
     // four bands per image so that every core gets work.
@@ -114,26 +104,14 @@ pub(super) fn conv2d(
                 // SAFETY: `m` is [16, c_out, tiles], `u` [16, c_out, c_in], `v` [16, c_in,
                 // tiles], all row-major and sized above; xi < 16.
                 unsafe {
-                    gemm::gemm(
-                        c_out,
-                        tiles,
-                        c_in,
+                    matmul(
+                        [c_out, tiles, c_in],
                         m.as_mut_ptr().add(xi * c_out * tiles),
-                        1,
-                        tiles as isize,
+                        tiles,
                         false,
-                        u.as_ptr().add(xi * c_out * c_in),
-                        1,
-                        c_in as isize,
-                        v.as_ptr().add(xi * c_in * tiles),
-                        1,
-                        tiles as isize,
-                        1.0,
-                        1.0,
+                        (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
+                        (v.as_ptr().add(xi * c_in * tiles), tiles, 1),
                         false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
                     );
                 }
             }
@@ -158,165 +136,41 @@ pub(super) fn conv2d(
     out
 }
 
-/// `V = B^T d B` for the tiles of tile rows `r0..r1` of one padded image `[C_in, hq, wq]`, into
-/// `v [16, C_in, (r1 - r0) tw]`; `rows` is scratch of `8 (tw + 1)` values.
-///
-/// Every loop runs along a row with unit stride (the even and odd columns are split apart
-/// first), so that the compiler vectorises all of it.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn transform_input_body(
-    image: &[f32],
-    c_in: usize,
-    hq: usize,
-    wq: usize,
-    tw: usize,
-    r0: usize,
-    r1: usize,
-    v: &mut [f32],
-    rows: &mut [f32],
-) {
-    let tiles = (r1 - r0) * tw;
-    let chunk = c_in * tiles;
-    let half = tw + 1;
-    for c in 0..c_in {
-        let plane = &image[c * hq * wq..(c + 1) * hq * wq];
-        for ty in r0..r1 {
-            let row = |k: usize| &plane[(2 * ty + k) * wq..(2 * ty + k + 1) * wq];
-            let (d0, d1, d2, d3) = (row(0), row(1), row(2), row(3));
-            // B^T along the columns of the patch: four combinations of the four input rows,
-            // each as its even and its odd columns.
-            let mut parts = rows[..8 * half].chunks_exact_mut(half);
-            let mut next = || parts.next().expect("eight parts");
-            let (e0, o0, e1, o1) = (next(), next(), next(), next());
-            let (e2, o2, e3, o3) = (next(), next(), next(), next());
-            for (k, (((a, b), c2), d)) in d0
-                .chunks_exact(2)
-                .zip(d1.chunks_exact(2))
-                .zip(d2.chunks_exact(2))
-                .zip(d3.chunks_exact(2))
-                .enumerate()
-            {
-                e0[k] = a[0] - c2[0];
-                o0[k] = a[1] - c2[1];
-                e1[k] = b[0] + c2[0];
-                o1[k] = b[1] + c2[1];
-                e2[k] = c2[0] - b[0];
-                o2[k] = c2[1] - b[1];
-                e3[k] = b[0] - d[0];
-                o3[k] = b[1] - d[1];
-            }
-            // B along each combination's row: columns (2tx, 2tx+1, 2tx+2, 2tx+3) are
-            // (even[tx], odd[tx], even[tx+1], odd[tx+1]).
-            let off = c * tiles + (ty - r0) * tw;
-            for (i, (e, o)) in [(&*e0, &*o0), (&*e1, &*o1), (&*e2, &*o2), (&*e3, &*o3)]
-                .into_iter()
-                .enumerate()
-            {
-                let group = &mut v[i * 4 * chunk..(i + 1) * 4 * chunk];
-                let (v0, rest) = group.split_at_mut(chunk);
-                let (v1, rest) = rest.split_at_mut(chunk);
-                let (v2, v3) = rest.split_at_mut(chunk);
-                let (v0, v1) = (&mut v0[off..off + tw], &mut v1[off..off + tw]);
-                let (v2, v3) = (&mut v2[off..off + tw], &mut v3[off..off + tw]);
-                let (ea, eb) = (&e[..tw], &e[1..=tw]);
-                let (oa, ob) = (&o[..tw], &o[1..=tw]);
-                for tx in 0..tw {
-                    v0[tx] = ea[tx] - eb[tx];
-                    v1[tx] = oa[tx] + eb[tx];
-                    v2[tx] = eb[tx] - oa[tx];
-                    v3[tx] = oa[tx] - ob[tx];
-                }
-            }
-        }
-    }
-}
-
-/// `Y = A^T M A` for output channel `co` of a band: `m [16, C_out, band_rows tw]` into `dst`,
-/// the band's output rows of that channel (`min(2 band_rows, rows_left)` rows of `ow`), plus
-/// `add`; `pair` is scratch of `8 tw` values.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn transform_output_body(
-    m: &[f32],
-    co: usize,
-    c_out: usize,
-    tiles: usize,
-    tw: usize,
-    band_rows: usize,
-    ow: usize,
-    rows_left: usize,
-    add: f32,
-    dst: &mut [f32],
-    pair: &mut [f32],
-) {
-    let rows = rows_left.min(2 * band_rows);
-    for r in 0..band_rows {
-        let base = r * tw;
-        let g = |xi: usize| {
-            let start = (xi * c_out + co) * tiles + base;
-            &m[start..start + tw]
-        };
-        // A^T over the rows: s_j = m_0j + m_1j + m_2j, d_j = m_1j - m_2j - m_3j.
-        let mut parts = pair[..8 * tw].chunks_exact_mut(tw);
-        let mut sd: [&mut [f32]; 8] = std::array::from_fn(|_| parts.next().expect("eight"));
-        for j in 0..4 {
-            let (m0, m1, m2, m3) = (g(j), g(4 + j), g(8 + j), g(12 + j));
-            let (s, d) = sd.split_at_mut(4);
-            let (s, d) = (&mut *s[j], &mut *d[j]);
-            for tx in 0..tw {
-                s[tx] = m0[tx] + m1[tx] + m2[tx];
-                d[tx] = m1[tx] - m2[tx] - m3[tx];
-            }
-        }
-        // A over the columns, written out interleaved (column 2tx, then 2tx + 1).
-        for (dy, t) in [&sd[..4], &sd[4..]].into_iter().enumerate() {
-            let y = 2 * r + dy;
-            if y >= rows {
-                break;
-            }
-            let (t0, t1, t2, t3) = (&t[0][..tw], &t[1][..tw], &t[2][..tw], &t[3][..tw]);
-            let out = &mut dst[y * ow..(y + 1) * ow];
-            let (pairs, last) = out.split_at_mut(ow / 2 * 2);
-            for (tx, p) in pairs.chunks_exact_mut(2).enumerate() {
-                p[0] = t0[tx] + t1[tx] + t2[tx] + add;
-                p[1] = t1[tx] - t2[tx] - t3[tx] + add;
-            }
-            if let Some(x) = last.first_mut() {
-                let tx = ow / 2;
-                *x = t0[tx] + t1[tx] + t2[tx] + add;
-            }
-        }
-    }
-}
-
-/// Runs `f` compiled for AVX-512 when the CPU has it (the transforms are plain loops that the
-/// compiler vectorises to the widest registers it may use), otherwise for the build's baseline.
+/// Defines `fn $name` twice over the same body: compiled for AVX-512 and picked at run time
+/// when the CPU has it (the transforms are plain loops that the compiler vectorises to the
+/// widest registers it may use), otherwise for the build's baseline.
 macro_rules! widest {
-    ($name:ident, $body:ident, ($($arg:ident: $ty:ty),*)) => {
+    ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
+        $(#[$doc])*
         #[allow(clippy::too_many_arguments)]
         fn $name($($arg: $ty),*) {
+            #[inline(always)]
+            #[allow(clippy::too_many_arguments)]
+            fn body($($arg: $ty),*) $body
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f,avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
                 fn wide($($arg: $ty),*) {
-                    $body($($arg),*)
+                    body($($arg),*)
                 }
                 if std::arch::is_x86_feature_detected!("avx512f") {
                     // SAFETY: the CPU has the features `wide` is compiled for.
                     return unsafe { wide($($arg),*) };
                 }
             }
-            $body($($arg),*)
+            body($($arg),*)
         }
     };
 }
 
-widest!(
-    transform_input,
-    transform_input_body,
-    (
+widest! {
+    /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one padded image `[C_in, hq, wq]`, into
+    /// `v [16, C_in, (r1 - r0) tw]`; `rows` is scratch of `8 (tw + 1)` values.
+    ///
+    /// Every loop runs along a row with unit stride (the even and odd columns are split apart
+    /// first), so that the compiler vectorises all of it.
+    fn transform_input(
         image: &[f32],
         c_in: usize,
         hq: usize,
@@ -325,14 +179,70 @@ widest!(
         r0: usize,
         r1: usize,
         v: &mut [f32],
-        rows: &mut [f32]
-    )
-);
+        rows: &mut [f32],
+    ) {
+        let tiles = (r1 - r0) * tw;
+        let chunk = c_in * tiles;
+        let half = tw + 1;
+        for c in 0..c_in {
+            let plane = &image[c * hq * wq..(c + 1) * hq * wq];
+            for ty in r0..r1 {
+                let row = |k: usize| &plane[(2 * ty + k) * wq..(2 * ty + k + 1) * wq];
+                let (d0, d1, d2, d3) = (row(0), row(1), row(2), row(3));
+                // B^T along the columns of the patch: four combinations of the four input rows,
+                // each as its even and its odd columns.
+                let mut parts = rows[..8 * half].chunks_exact_mut(half);
+                let mut next = || parts.next().expect("eight parts");
+                let (e0, o0, e1, o1) = (next(), next(), next(), next());
+                let (e2, o2, e3, o3) = (next(), next(), next(), next());
+                for (k, (((a, b), c2), d)) in d0
+                    .chunks_exact(2)
+                    .zip(d1.chunks_exact(2))
+                    .zip(d2.chunks_exact(2))
+                    .zip(d3.chunks_exact(2))
+                    .enumerate()
+                {
+                    e0[k] = a[0] - c2[0];
+                    o0[k] = a[1] - c2[1];
+                    e1[k] = b[0] + c2[0];
+                    o1[k] = b[1] + c2[1];
+                    e2[k] = c2[0] - b[0];
+                    o2[k] = c2[1] - b[1];
+                    e3[k] = b[0] - d[0];
+                    o3[k] = b[1] - d[1];
+                }
+                // B along each combination's row: columns (2tx, 2tx+1, 2tx+2, 2tx+3) are
+                // (even[tx], odd[tx], even[tx+1], odd[tx+1]).
+                let off = c * tiles + (ty - r0) * tw;
+                for (i, (e, o)) in [(&*e0, &*o0), (&*e1, &*o1), (&*e2, &*o2), (&*e3, &*o3)]
+                    .into_iter()
+                    .enumerate()
+                {
+                    let group = &mut v[i * 4 * chunk..(i + 1) * 4 * chunk];
+                    let (v0, rest) = group.split_at_mut(chunk);
+                    let (v1, rest) = rest.split_at_mut(chunk);
+                    let (v2, v3) = rest.split_at_mut(chunk);
+                    let (v0, v1) = (&mut v0[off..off + tw], &mut v1[off..off + tw]);
+                    let (v2, v3) = (&mut v2[off..off + tw], &mut v3[off..off + tw]);
+                    let (ea, eb) = (&e[..tw], &e[1..=tw]);
+                    let (oa, ob) = (&o[..tw], &o[1..=tw]);
+                    for tx in 0..tw {
+                        v0[tx] = ea[tx] - eb[tx];
+                        v1[tx] = oa[tx] + eb[tx];
+                        v2[tx] = eb[tx] - oa[tx];
+                        v3[tx] = oa[tx] - ob[tx];
+                    }
+                }
+            }
+        }
+    }
+}
 
-widest!(
-    transform_output,
-    transform_output_body,
-    (
+widest! {
+    /// `Y = A^T M A` for output channel `co` of a band: `m [16, C_out, band_rows tw]` into `dst`,
+    /// the band's output rows of that channel (`min(2 band_rows, rows_left)` rows of `ow`), plus
+    /// `add`; `pair` is scratch of `8 tw` values.
+    fn transform_output(
         m: &[f32],
         co: usize,
         c_out: usize,
@@ -343,6 +253,45 @@ widest!(
         rows_left: usize,
         add: f32,
         dst: &mut [f32],
-        pair: &mut [f32]
-    )
-);
+        pair: &mut [f32],
+    ) {
+        let rows = rows_left.min(2 * band_rows);
+        for r in 0..band_rows {
+            let base = r * tw;
+            let g = |xi: usize| {
+                let start = (xi * c_out + co) * tiles + base;
+                &m[start..start + tw]
+            };
+            // A^T over the rows: s_j = m_0j + m_1j + m_2j, d_j = m_1j - m_2j - m_3j.
+            let mut parts = pair[..8 * tw].chunks_exact_mut(tw);
+            let mut sd: [&mut [f32]; 8] = std::array::from_fn(|_| parts.next().expect("eight"));
+            for j in 0..4 {
+                let (m0, m1, m2, m3) = (g(j), g(4 + j), g(8 + j), g(12 + j));
+                let (s, d) = sd.split_at_mut(4);
+                let (s, d) = (&mut *s[j], &mut *d[j]);
+                for tx in 0..tw {
+                    s[tx] = m0[tx] + m1[tx] + m2[tx];
+                    d[tx] = m1[tx] - m2[tx] - m3[tx];
+                }
+            }
+            // A over the columns, written out interleaved (column 2tx, then 2tx + 1).
+            for (dy, t) in [&sd[..4], &sd[4..]].into_iter().enumerate() {
+                let y = 2 * r + dy;
+                if y >= rows {
+                    break;
+                }
+                let (t0, t1, t2, t3) = (&t[0][..tw], &t[1][..tw], &t[2][..tw], &t[3][..tw]);
+                let out = &mut dst[y * ow..(y + 1) * ow];
+                let (pairs, last) = out.split_at_mut(ow / 2 * 2);
+                for (tx, p) in pairs.chunks_exact_mut(2).enumerate() {
+                    p[0] = t0[tx] + t1[tx] + t2[tx] + add;
+                    p[1] = t1[tx] - t2[tx] - t3[tx] + add;
+                }
+                if let Some(x) = last.first_mut() {
+                    let tx = ow / 2;
+                    *x = t0[tx] + t1[tx] + t2[tx] + add;
+                }
+            }
+        }
+    }
+}
