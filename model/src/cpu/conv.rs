@@ -264,6 +264,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cpu::tests::{NETWORK_CASES, shape, values};
 
     /// The definition, one output at a time.
     fn reference(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
@@ -301,26 +302,11 @@ mod tests {
         out
     }
 
-    fn values(n: usize, seed: usize) -> Vec<f32> {
-        (0..n)
-            .map(|i| (((i * 7919 + seed * 104729) % 2003) as f32 / 1001.5) - 1.0)
-            .collect()
-    }
-
     #[test]
     fn matches_the_definition_for_every_geometry_the_networks_use() {
-        let cases = [
-            // (input, c_out, kernel, stride, padding, dilation)
-            ([2, 5, 9, 11], 7, [3, 3], [1, 1], [1, 1], [1, 1]),
-            ([1, 3, 23, 19], 4, [11, 11], [4, 4], [2, 2], [1, 1]),
-            ([1, 4, 12, 12], 6, [5, 5], [1, 1], [2, 2], [1, 1]),
-            ([2, 6, 8, 10], 3, [1, 1], [1, 1], [0, 0], [1, 1]),
-            ([1, 3, 16, 16], 5, [4, 4], [2, 2], [1, 1], [1, 1]),
-            ([1, 2, 10, 9], 3, [3, 2], [2, 1], [0, 1], [2, 1]),
-            ([1, 8, 300, 7], 2, [3, 3], [1, 1], [1, 1], [1, 1]),
+        let extra = [
             // Odd and even sizes, paddings 0..2, more channels than the tile holds rows.
             ([2, 8, 9, 11], 9, [3, 3], [1, 1], [1, 1], [1, 1]),
-            ([1, 16, 12, 7], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 8, 5, 6], 12, [3, 3], [1, 1], [2, 2], [1, 1]),
             ([1, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
             // Winograd's domain (3x3, stride 1, >= 96 channels): odd and even sizes, the
@@ -331,15 +317,9 @@ mod tests {
             ([1, 96, 60, 7], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([2, 128, 16, 16], 64, [3, 3], [1, 1], [1, 1], [1, 1]),
         ];
-        for (input, c_out, kernel, stride, padding, dilation) in cases {
-            let shape = ConvShape {
-                input,
-                c_out,
-                kernel,
-                stride,
-                padding,
-                dilation,
-            };
+        for case in NETWORK_CASES.into_iter().chain(extra) {
+            let shape = shape(case);
+            let (input, c_out, kernel, ..) = case;
             let x = values(input.iter().product(), 1);
             let wt = values(c_out * input[1] * kernel[0] * kernel[1], 2);
             let bias = values(c_out, 3);

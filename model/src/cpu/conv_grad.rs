@@ -203,12 +203,7 @@ pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn values(n: usize, seed: usize) -> Vec<f32> {
-        (0..n)
-            .map(|i| (((i * 7919 + seed * 104729) % 2003) as f32 / 1001.5) - 1.0)
-            .collect()
-    }
+    use crate::cpu::tests::{NETWORK_CASES, shape, values};
 
     /// Both gradients from the definition: `out[b, co, oy, ox] += x[b, ci, iy, ix] w[co, ci, ky, kx]`.
     fn reference(x: &[f32], w: &[f32], g: &[f32], s: &ConvShape) -> (Vec<f32>, Vec<f32>) {
@@ -249,29 +244,15 @@ mod tests {
 
     #[test]
     fn both_gradients_match_the_definition_for_every_geometry_the_networks_use() {
-        let cases = [
-            // (input, c_out, kernel, stride, padding, dilation)
-            ([2, 5, 9, 11], 7, [3, 3], [1, 1], [1, 1], [1, 1]),
-            ([1, 3, 23, 19], 4, [11, 11], [4, 4], [2, 2], [1, 1]),
-            ([1, 4, 12, 12], 6, [5, 5], [1, 1], [2, 2], [1, 1]),
-            ([2, 6, 8, 10], 3, [1, 1], [1, 1], [0, 0], [1, 1]),
-            ([1, 3, 16, 16], 5, [4, 4], [2, 2], [1, 1], [1, 1]),
-            ([1, 2, 10, 9], 3, [3, 2], [2, 1], [0, 1], [2, 1]),
+        let extra = [
+            // Dilation 2, padding beyond the kernel's reach, many channels.
             ([1, 4, 12, 10], 3, [3, 3], [1, 1], [2, 2], [2, 2]),
-            ([1, 8, 300, 7], 2, [3, 3], [1, 1], [1, 1], [1, 1]),
-            ([1, 16, 12, 7], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 4, 7, 7], 3, [3, 3], [1, 1], [3, 3], [1, 1]),
             ([2, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
         ];
-        for (input, c_out, kernel, stride, padding, dilation) in cases {
-            let shape = ConvShape {
-                input,
-                c_out,
-                kernel,
-                stride,
-                padding,
-                dilation,
-            };
+        for case in NETWORK_CASES.into_iter().chain(extra) {
+            let shape = shape(case);
+            let (input, c_out, kernel, ..) = case;
             let out = shape.output().unwrap();
             let x = values(input.iter().product(), 1);
             let w = values(c_out * input[1] * kernel[0] * kernel[1], 2);
