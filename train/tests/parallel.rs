@@ -6,13 +6,12 @@ use std::path::Path;
 
 use burn::optim::GradientsParams;
 use burn::prelude::*;
-use data::SynthOptions;
 use model::layers::Conv2d;
 use model::{Checkpoint, tensor_from_vec, tensor_to_vec};
 use train::{Error, Stage, TrainConfig};
 
 mod common;
-use common::options;
+use common::{assert_same_generator, latest_generator, options, small_clips, train_interrupted};
 
 #[test]
 fn the_all_reduced_shard_gradients_are_the_whole_batchs() {
@@ -73,35 +72,10 @@ fn config() -> TrainConfig {
     }
 }
 
-fn clips(dir: &Path) -> std::path::PathBuf {
-    let photo = image::RgbImage::from_fn(96, 64, |x, y| {
-        image::Rgb([(x * 2) as u8, (y * 3) as u8, ((x + y) % 256) as u8])
-    });
-    common::synth_clips(
-        &photo,
-        &dir.join("clips"),
-        &SynthOptions {
-            clips: 3,
-            size: 32,
-            frames: 12,
-            seed: 1,
-            shallow_alpha: 0.3,
-        },
-    )
-}
-
-fn generator(run: &Path) -> std::collections::BTreeMap<String, model::RawTensor> {
-    let dir = train::run_dir::latest(run).unwrap();
-    Checkpoint::open(&dir.join("generator.safetensors"))
-        .unwrap()
-        .tensors()
-        .clone()
-}
-
 #[test]
 fn a_run_over_two_devices_trains_repeats_and_resumes_exactly() {
     let dir = tempfile::tempdir().unwrap();
-    let root = clips(dir.path());
+    let root = small_clips(dir.path());
     let two = |out: &Path| {
         let mut o = options(config(), &root, out);
         o.replicas = vec![Device::flex().autodiff()];
@@ -123,25 +97,15 @@ fn a_run_over_two_devices_trains_repeats_and_resumes_exactly() {
     let again = dir.path().join("again");
     train::train(&two(&again)).unwrap();
     let split = dir.path().join("split");
-    let mut first = two(&split);
-    first.max_iters = Some(2);
-    assert_eq!(train::train(&first).unwrap().iterations, 2);
-    let mut rest = two(&split);
-    rest.resume = true;
-    assert_eq!(train::train(&rest).unwrap().iterations, 4);
-    let reference = generator(&straight);
+    train_interrupted(two, &split, 2, 4);
+    for other in [&again, &split] {
+        assert_same_generator(&straight, other);
+    }
     // The weights moved from the one-device run's (a different split of the batch).
     let one = dir.path().join("one");
     train::train(&options(config(), &root, &one)).unwrap();
-    let single = generator(&one);
+    let (reference, single) = (latest_generator(&straight), latest_generator(&one));
     assert!(reference.iter().any(|(k, t)| single[k].data != t.data));
-    for other in [&again, &split] {
-        let b = generator(other);
-        assert_eq!(reference.len(), b.len());
-        for (k, t) in &reference {
-            assert_eq!(&b[k].data, &t.data, "{k} differs in {}", other.display());
-        }
-    }
 }
 
 #[test]

@@ -7,28 +7,9 @@ use burn::prelude::*;
 use data::SynthOptions;
 
 mod common;
-use common::options;
+use common::{assert_same_generator, options, small_clips, train_interrupted};
 use model::{Checkpoint, Generator, GeneratorKind};
 use train::{Error, PerceptualNet, Stage, TrainConfig};
-
-/// Three synthetic clips at 32 x 32 with their averaged backgrounds.
-fn clips(dir: &Path) -> PathBuf {
-    let root = dir.join("clips");
-    let photo = image::RgbImage::from_fn(96, 64, |x, y| {
-        image::Rgb([(x * 2) as u8, (y * 3) as u8, ((x + y) % 256) as u8])
-    });
-    common::synth_clips(
-        &photo,
-        &root,
-        &SynthOptions {
-            clips: 3,
-            size: 32,
-            frames: 12,
-            seed: 1,
-            shallow_alpha: 0.3,
-        },
-    )
-}
 
 fn config(stage: Stage) -> TrainConfig {
     TrainConfig {
@@ -54,7 +35,7 @@ fn config(stage: Stage) -> TrainConfig {
 #[test]
 fn each_stage_trains_and_writes_loadable_checkpoints() {
     let dir = tempfile::tempdir().unwrap();
-    let root = clips(dir.path());
+    let root = small_clips(dir.path());
     let mut last = PathBuf::new();
     for (stage, kind) in [
         (Stage::Fluid, Some(GeneratorKind::SingleLayer)),
@@ -116,21 +97,10 @@ fn each_stage_trains_and_writes_loadable_checkpoints() {
     }
 }
 
-fn tensors(run: &Path) -> std::collections::BTreeMap<String, model::RawTensor> {
-    Checkpoint::open(
-        &train::run_dir::latest(run)
-            .unwrap()
-            .join("generator.safetensors"),
-    )
-    .unwrap()
-    .tensors()
-    .clone()
-}
-
 #[test]
 fn an_interrupted_run_resumes_to_the_same_weights() {
     let dir = tempfile::tempdir().unwrap();
-    let root = clips(dir.path());
+    let root = small_clips(dir.path());
     // With a standing pass before each checkpoint, which a resumed run must not repeat.
     let cfg = TrainConfig {
         epoch_iters: 4,
@@ -141,23 +111,14 @@ fn an_interrupted_run_resumes_to_the_same_weights() {
     let straight = dir.path().join("straight");
     train::train(&options(cfg.clone(), &root, &straight)).unwrap();
     let split = dir.path().join("split");
-    let mut first = options(cfg.clone(), &root, &split);
-    first.max_iters = Some(2);
-    assert_eq!(train::train(&first).unwrap().iterations, 2);
-    let mut rest = options(cfg, &root, &split);
-    rest.resume = true;
-    assert_eq!(train::train(&rest).unwrap().iterations, 4);
-    let (a, b) = (tensors(&straight), tensors(&split));
-    assert_eq!(a.len(), b.len());
-    for (k, t) in &a {
-        assert_eq!(&b[k].data, &t.data, "{k} differs after resume");
-    }
+    train_interrupted(|out| options(cfg.clone(), &root, out), &split, 2, 4);
+    assert_same_generator(&straight, &split);
 }
 
 #[test]
 fn a_non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
-    let root = clips(dir.path());
+    let root = small_clips(dir.path());
     // A learning rate that blows the weights up after the first steps.
     let cfg = TrainConfig {
         lr_g: 1e30,
@@ -194,7 +155,7 @@ fn a_non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
 #[test]
 fn corrupt_checkpoints_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
-    let root = clips(dir.path());
+    let root = small_clips(dir.path());
     let bad = dir.path().join("bad.safetensors");
     std::fs::write(&bad, b"not a checkpoint at all").unwrap();
     let mut opts = options(config(Stage::Fluid), &root, &dir.path().join("run"));
