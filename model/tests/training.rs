@@ -7,10 +7,13 @@ use std::collections::BTreeMap;
 use burn::prelude::*;
 use model::layers::{Conv2d, NoiseBn};
 use model::{
-    Checkpoint, Discriminator, MotionTranslator, SingleLayer, Slr, Triplet, Vgg19,
-    feature_matching_loss, hinge_discriminator_loss, hinge_generator_loss, noise, state_dict,
-    tensor_from_vec, tensor_to_vec,
+    Checkpoint, Discriminator, MotionTranslator, SingleLayer, Slr, Vgg19, feature_matching_loss,
+    hinge_discriminator_loss, hinge_generator_loss, noise, state_dict, tensor_from_vec,
+    tensor_to_vec,
 };
+
+mod common;
+use common::triplet;
 
 fn is_buffer(key: &str) -> bool {
     ["weight_u", "weight_v", "stored_mean", "stored_var"]
@@ -234,34 +237,6 @@ fn spectral_norm_power_iteration_converges_to_unit_spectral_norm() {
         (sigma - 1.0).abs() < 1e-3,
         "spectral norm after normalisation: {sigma}"
     );
-}
-
-fn triplet(device: &Device, w: usize) -> Triplet {
-    let img = |seed: usize| {
-        tensor_from_vec(
-            (0..2 * 3 * w * w)
-                .map(|i| (((i + seed) * 7919 % 997) as f32 / 498.5) - 1.0)
-                .collect(),
-            [2, 3, w, w],
-            device,
-        )
-    };
-    let disp = |s: f32| {
-        tensor_from_vec(
-            (0..2 * 2 * w * w)
-                .map(|i| s * ((i % 7) as f32 - 3.0) / 3.0)
-                .collect(),
-            [2, 2, w, w],
-            device,
-        )
-    };
-    Triplet {
-        start: img(1),
-        end: img(2),
-        disp_fwd: disp(1.3),
-        disp_bwd: disp(-0.7),
-        index: vec![[0, 3, 9], [2, 5, 6]],
-    }
 }
 
 #[test]

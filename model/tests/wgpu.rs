@@ -7,7 +7,7 @@ use burn::prelude::*;
 use model::{Checkpoint, tensor_to_vec};
 
 mod common;
-use common::{field_tensor, fixture_tensor as load, max_abs_diff};
+use common::{field_tensor, fixture_tensor as load, max_abs_diff, triplet};
 
 fn max_diff(name: &str, got: Tensor<4>, want: Tensor<4>) -> f32 {
     assert_eq!(got.dims(), want.dims(), "{name}: shape");
@@ -66,31 +66,7 @@ fn training_gradients_on_wgpu_equal_the_cpus() {
         model::noise::reseed(1, false);
         let slr = model::Slr::load(&Checkpoint::fresh(17, None), device).unwrap();
         let d = model::Discriminator::load(&Checkpoint::fresh(19, None), device).unwrap();
-        let img = |seed: usize| {
-            model::tensor_from_vec(
-                (0..2 * 3 * w * w)
-                    .map(|i| (((i + seed) * 7919 % 997) as f32 / 498.5) - 1.0)
-                    .collect(),
-                [2, 3, w, w],
-                device,
-            )
-        };
-        let disp = |s: f32| {
-            model::tensor_from_vec(
-                (0..2 * 2 * w * w)
-                    .map(|i| s * ((i % 7) as f32 - 3.0) / 3.0)
-                    .collect(),
-                [2, 2, w, w],
-                device,
-            )
-        };
-        let x = model::Triplet {
-            start: img(1),
-            end: img(2),
-            disp_fwd: disp(1.3),
-            disp_bwd: disp(-0.7),
-            index: vec![[0, 3, 9], [2, 5, 6]],
-        };
+        let x = triplet(device, w);
         let out = slr.forward_train(&x).unwrap();
         let loss = (out.image.clone() - x.end.clone()).abs().mean()
             + out.composite_alpha0.clone().mean()

@@ -1,9 +1,10 @@
-//! Helpers shared by the parity tests (CPU and wgpu).
+//! Helpers shared by the parity, training and wgpu tests (each test binary uses some of them).
+#![allow(dead_code)]
 
 use std::path::Path;
 
 use burn::prelude::*;
-use model::tensor_from_vec;
+use model::{Triplet, tensor_from_vec};
 
 /// A `[N, C, H, W]` float32 `.npy` fixture as a tensor on `device`.
 pub fn fixture_tensor(dir: &Path, name: &str, device: &Device) -> Tensor<4> {
@@ -32,4 +33,34 @@ pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
         .zip(b)
         .map(|(x, y)| (x - y).abs())
         .fold(0.0f32, f32::max)
+}
+
+/// A training triplet of two `[2, 3, w, w]` images in [-1, 1] and two displacement fields
+/// (pixels) with frame indices, the same on every device.
+pub fn triplet(device: &Device, w: usize) -> Triplet {
+    let img = |seed: usize| {
+        tensor_from_vec(
+            (0..2 * 3 * w * w)
+                .map(|i| (((i + seed) * 7919 % 997) as f32 / 498.5) - 1.0)
+                .collect(),
+            [2, 3, w, w],
+            device,
+        )
+    };
+    let disp = |s: f32| {
+        tensor_from_vec(
+            (0..2 * 2 * w * w)
+                .map(|i| s * ((i % 7) as f32 - 3.0) / 3.0)
+                .collect(),
+            [2, 2, w, w],
+            device,
+        )
+    };
+    Triplet {
+        start: img(1),
+        end: img(2),
+        disp_fwd: disp(1.3),
+        disp_bwd: disp(-0.7),
+        index: vec![[0, 3, 9], [2, 5, 6]],
+    }
 }
