@@ -3,8 +3,6 @@
 
 use burn::module::Param;
 use burn::prelude::*;
-use burn::tensor::activation::relu;
-use burn::tensor::s;
 
 use crate::layers::Conv2d;
 use crate::{Checkpoint, Result, tensor_from_vec};
@@ -72,14 +70,13 @@ impl LpipsAlex {
 
     /// The five ReLU outputs of AlexNet for scaled inputs.
     pub fn taps(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
-        let pool = max_pool_3x3_s2;
-        let mut x = (x - self.shift.val()) / self.scale.val();
+        let mut x = crate::cpu::normalize_channels(x, self.shift.val(), self.scale.val());
         let mut taps = Vec::with_capacity(5);
         for (i, conv) in self.features.iter().enumerate() {
             if i == 1 || i == 2 {
-                x = pool(x);
+                x = crate::cpu::max_pool2d(x, 3, 2, 0);
             }
-            x = relu(conv.forward(x));
+            x = conv.forward_relu(x);
             taps.push(x.clone());
         }
         taps
@@ -92,10 +89,6 @@ impl LpipsAlex {
     /// `a, b [batch, 3, H, W] -> [batch]`
     pub fn forward(&self, a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
         let batch = a.dims()[0];
-        let unit = |t: Tensor<4>| {
-            let norm = t.clone().powi_scalar(2).sum_dim(1).sqrt();
-            t / (norm + 1e-10)
-        };
         let mut total = Tensor::<1>::zeros([batch], &a.device());
         // Both images through the backbone as one batch: one convolution call per layer.
         for (f, lin) in self
@@ -103,59 +96,70 @@ impl LpipsAlex {
             .into_iter()
             .zip(&self.lin)
         {
-            let (fa, fb) = (f.clone().narrow(0, 0, batch), f.narrow(0, batch, batch));
-            let d = (unit(fa) - unit(fb)).powi_scalar(2) * lin.val();
-            let [_, _, h, w] = d.dims();
-            total = total
-                + d.sum_dim(1)
-                    .reshape([batch, h * w])
-                    .mean_dim(1)
-                    .reshape([batch]);
+            total = total + layer_distance(f, lin.val());
         }
         total
     }
 }
 
-/// `MaxPool2d(3, stride 2, no padding)` as the maximum of nine strided views (the same values
-/// as `max_pool2d`, a third of its time on flex).
-fn max_pool_3x3_s2(x: Tensor<4>) -> Tensor<4> {
-    let [_, _, h, w] = x.dims();
-    let (oh, ow) = ((h - 3) / 2 + 1, (w - 3) / 2 + 1);
-    let mut out: Option<Tensor<4>> = None;
-    for dy in 0..3 {
-        for dx in 0..3 {
-            let v = x
-                .clone()
-                .slice(s![.., .., dy..dy + 2 * oh - 1;2, dx..dx + 2 * ow - 1;2]);
-            out = Some(match out {
-                Some(m) => m.max_pair(v),
-                None => v,
-            });
-        }
+/// One layer's term for each pair: the spatial mean of the head-weighted squared difference of
+/// the channel-normalised features (`lpips.normalize_tensor`, eps 1e-10).
+///
+/// # Shapes
+/// `features [2B, C, H, W]` (first images, then second ones), `lin [1, C, 1, 1]` `-> [B]`
+fn layer_distance(features: Tensor<4>, lin: Tensor<4>) -> Tensor<1> {
+    if crate::cpu::native(&features) && crate::cpu::native(&lin) {
+        return crate::cpu::lpips_layer(features, lin);
     }
-    out.expect("nine views")
+    let [b2, _, h, w] = features.dims();
+    let batch = b2 / 2;
+    let unit = |t: Tensor<4>| {
+        let norm = t.clone().powi_scalar(2).sum_dim(1).sqrt();
+        t / (norm + 1e-10)
+    };
+    let (fa, fb) = (
+        features.clone().narrow(0, 0, batch),
+        features.narrow(0, batch, batch),
+    );
+    let d = (unit(fa) - unit(fb)).powi_scalar(2) * lin;
+    d.sum_dim(1)
+        .reshape([batch, h * w])
+        .mean_dim(1)
+        .reshape([batch])
 }
 
 #[cfg(test)]
 mod tests {
     use burn::prelude::*;
-    use burn::tensor::module::max_pool2d;
-    use burn::tensor::ops::MaxPoolOptions;
+    use burn::tensor::Distribution;
 
     #[test]
-    fn strided_max_pool_equals_burns() {
-        let device = Device::flex();
-        for (h, w) in [(95, 127), (47, 63), (8, 9)] {
-            let x = Tensor::<4>::random(
-                [2, 3, h, w],
-                burn::tensor::Distribution::Normal(0.0, 1.0),
-                &device,
+    fn the_native_layer_distance_equals_the_tensor_formula() {
+        let plain = Device::flex();
+        let tracked = Device::flex().autodiff();
+        // Two pairs; more pixels than one task's chunk; a zero feature vector (norm 0).
+        let mut f = Tensor::<4>::random([4, 7, 23, 31], Distribution::Normal(0.0, 1.0), &plain)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        for c in 0..7 {
+            f[c * 23 * 31 + 5] = 0.0;
+        }
+        let f = Tensor::<4>::from_data(TensorData::new(f, [4, 7, 23, 31]), &plain);
+        let lin = Tensor::<4>::random([1, 7, 1, 1], Distribution::Uniform(0.0, 1.0), &plain);
+        let native = super::layer_distance(f.clone(), lin.clone());
+        let generic = super::layer_distance(
+            Tensor::from_data(f.into_data(), &tracked),
+            Tensor::from_data(lin.into_data(), &tracked),
+        );
+        let native = native.into_data().try_to_vec::<f32>().unwrap();
+        let generic = generic.into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(native.len(), 2);
+        for (a, b) in native.iter().zip(&generic) {
+            assert!(
+                (a - b).abs() <= 1e-5 * b.abs().max(1.0),
+                "{native:?} vs {generic:?}"
             );
-            let a = super::max_pool_3x3_s2(x.clone());
-            let b = max_pool2d(x, MaxPoolOptions::new([3, 3]).with_stride([2, 2]));
-            assert_eq!(a.dims(), b.dims());
-            let d: f32 = (a - b).abs().max().into_scalar();
-            assert_eq!(d, 0.0);
         }
     }
 }

@@ -3,8 +3,6 @@
 
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use burn::tensor::module::max_pool2d;
-use burn::tensor::ops::MaxPoolOptions;
 
 use crate::layers::Conv2d;
 use crate::{Checkpoint, Error, Result};
@@ -81,7 +79,7 @@ impl Vgg19 {
                 slice = s;
             }
             if matches!(i, 5 | 10 | 19 | 28) {
-                x = max_pool2d(x, MaxPoolOptions::new([2, 2]).with_stride([2, 2]));
+                x = crate::cpu::max_pool2d(x, 2, 2, 0);
             }
             x = relu(conv.forward(x));
         }

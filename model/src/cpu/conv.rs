@@ -1,6 +1,6 @@
-//! A direct CPU 2D convolution: tiled im2col from the zero-padded NCHW input
-//! (whole rows copied at once when the stride is 1) and one `gemm` per tile that writes straight
-//! into the output.
+//! A direct CPU 2D convolution: tiled im2col from the NCHW input, its zero padding implied
+//! (whole rows copied at once when the stride is 1, strided rows split into phases first), and
+//! one `gemm` per tile that writes straight into the output.
 //!
 //! Same numbers as any other convolution up to float summation order; used by
 //! [`crate::cpu::conv2d`] on the flex device (and by its backward, [`super::conv_grad`]).
@@ -139,12 +139,6 @@ pub(super) unsafe fn matmul(
     }
 }
 
-/// The zero-padded images `[B, C_in, H + 2 ph, W + 2 pw]`, or `None` without padding (the input
-/// is then its own padded form).
-pub(super) fn pad(x: &[f32], shape: &ConvShape) -> Option<Vec<f32>> {
-    (shape.padding != [0, 0]).then(|| pad_to(x, shape, shape.padded()))
-}
-
 /// The images with `padding` zeros before each row and column, in planes of `[hq, wq]` (at
 /// least the padded size; zeros fill the rest).
 pub(super) fn pad_to(x: &[f32], shape: &ConvShape, [hq, wq]: [usize; 2]) -> Vec<f32> {
@@ -162,31 +156,82 @@ pub(super) fn pad_to(x: &[f32], shape: &ConvShape, [hq, wq]: [usize; 2]) -> Vec<
     p
 }
 
-/// The im2col band of output rows `y0..y1` of one padded image `[C_in, Hp, Wp]`: `col` becomes
-/// `[C_in kh kw, (y1 - y0) OW]` row-major (whole rows copied when the stride is 1).
-pub(super) fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col: &mut Vec<f32>) {
-    let c_in = shape.input[1];
+/// The im2col band of output rows `y0..y1` of one image `[C_in, H, W]` (its zero padding
+/// implied, never materialised): `col` becomes `[C_in kh kw, (y1 - y0) OW]` row-major (whole
+/// rows copied when the stride is 1); `col` holds exactly that many values.
+pub(super) fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col: &mut [f32]) {
+    let [_, c_in, h, w] = shape.input;
     let [_, _, _, ow] = shape.output().expect("checked by the caller");
     let [kh, kw] = shape.kernel;
     let [sh, sw] = shape.stride;
     let [dh, dw] = shape.dilation;
-    let [hp, wp] = shape.padded();
+    let [ph, pw] = shape.padding;
+    let [_, wp] = shape.padded();
     let n = (y1 - y0) * ow;
-    col.resize(shape.patch() * n, 0.0);
+    debug_assert_eq!(col.len(), shape.patch() * n);
+    // The input row of output row `oy` and kernel row `ky`, or `None` in the padding.
+    let source_row = |c: usize, oy: usize, ky: usize| {
+        let iy = (oy * sh + ky * dh).checked_sub(ph).filter(|&iy| iy < h)?;
+        Some(&image[(c * h + iy) * w..(c * h + iy + 1) * w])
+    };
+    if sw > 1 && dw == 1 {
+        // Strided: each padded input row is split once into its `sw` phases (columns
+        // `r, r + sw, ..`), then every kernel column is a contiguous copy from phase `kx % sw`
+        // at `kx / sw` (instead of `kw` strided gathers of the row).
+        let phase_len = wp.div_ceil(sw);
+        let mut phases = vec![0.0f32; sw * phase_len];
+        let mut row = vec![0.0f32; wp];
+        for c in 0..c_in {
+            for ky in 0..kh {
+                for (i, oy) in (y0..y1).enumerate() {
+                    let Some(src) = source_row(c, oy, ky) else {
+                        for kx in 0..kw {
+                            let r = (c * kh + ky) * kw + kx;
+                            col[r * n + i * ow..r * n + (i + 1) * ow].fill(0.0);
+                        }
+                        continue;
+                    };
+                    // The borders of `row` stay zero: only the middle is ever written.
+                    row[pw..pw + w].copy_from_slice(src);
+                    for (r, phase) in phases.chunks_mut(phase_len).enumerate() {
+                        for (p, &v) in phase.iter_mut().zip(row.iter().skip(r).step_by(sw)) {
+                            *p = v;
+                        }
+                    }
+                    for kx in 0..kw {
+                        let r = (c * kh + ky) * kw + kx;
+                        let start = (kx % sw) * phase_len + kx / sw;
+                        col[r * n + i * ow..r * n + (i + 1) * ow]
+                            .copy_from_slice(&phases[start..start + ow]);
+                    }
+                }
+            }
+        }
+        return;
+    }
     for c in 0..c_in {
         for ky in 0..kh {
             for kx in 0..kw {
-                let row = (c * kh + ky) * kw + kx;
-                let dst_row = &mut col[row * n..(row + 1) * n];
+                let r = (c * kh + ky) * kw + kx;
+                let dst_row = &mut col[r * n..(r + 1) * n];
+                // Output columns whose input column `ox sw + kx dw - pw` is inside the row.
+                let shift = kx * dw;
+                let lo = pw.saturating_sub(shift).div_ceil(sw).min(ow);
+                let hi = (w + pw).saturating_sub(shift).div_ceil(sw).clamp(lo, ow);
                 for (i, oy) in (y0..y1).enumerate() {
-                    let iy = oy * sh + ky * dh;
-                    let start = (c * hp + iy) * wp + kx * dw;
                     let out_row = &mut dst_row[i * ow..(i + 1) * ow];
+                    let Some(src) = source_row(c, oy, ky) else {
+                        out_row.fill(0.0);
+                        continue;
+                    };
+                    out_row[..lo].fill(0.0);
+                    out_row[hi..].fill(0.0);
+                    let first = lo * sw + shift - pw;
                     if sw == 1 {
-                        out_row.copy_from_slice(&image[start..start + ow]);
+                        out_row[lo..hi].copy_from_slice(&src[first..first + (hi - lo)]);
                     } else {
-                        for (ox, v) in out_row.iter_mut().enumerate() {
-                            *v = image[start + ox * sw];
+                        for (j, v) in out_row[lo..hi].iter_mut().enumerate() {
+                            *v = src[first + j * sw];
                         }
                     }
                 }
@@ -218,18 +263,16 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
     }
     let read_dst = bias.is_some();
     let pointwise = shape.pointwise();
-    let [hp, wp] = shape.padded();
+    let [_, _, h, w] = shape.input;
     let rows_per_tile = shape.band_rows(TILE_FLOATS);
     let tiles = oh.div_ceil(rows_per_tile);
     let dst = SharedMut(out.as_mut_ptr());
-    let padded = pad(x, shape);
-    let padded: &[f32] = padded.as_deref().unwrap_or(x);
     // One task per (image, band of output rows): small late layers still fill every core.
     (0..batch * tiles)
         .into_par_iter()
-        .for_each_init(Vec::new, |col, task| {
+        .for_each_init(super::scratch::scratch, |col, task| {
             let (b, tile) = (task / tiles, task % tiles);
-            let input = &padded[b * c_in * hp * wp..(b + 1) * c_in * hp * wp];
+            let input = &x[b * c_in * h * w..(b + 1) * c_in * h * w];
             let out_base = b * c_out * spatial;
             let y0 = tile * rows_per_tile;
             let y1 = (y0 + rows_per_tile).min(oh);
@@ -237,8 +280,9 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
             let rhs: &[f32] = if pointwise {
                 &input[y0 * ow..]
             } else {
+                let col = col.get(k * n);
                 im2col(input, shape, y0, y1, col);
-                &col[..]
+                col
             };
             // Row stride of the right-hand side: a pointwise input is the image itself.
             let rhs_rs = if pointwise { spatial } else { n };
@@ -316,6 +360,11 @@ mod tests {
             ([1, 96, 4, 4], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 96, 60, 7], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([2, 128, 16, 16], 64, [3, 3], [1, 1], [1, 1], [1, 1]),
+            // 32-64 channels (im2col): ragged edges, no padding, many bands.
+            ([1, 32, 10, 13], 5, [3, 3], [1, 1], [0, 0], [1, 1]),
+            ([1, 40, 70, 9], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([2, 32, 8, 8], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 33, 17, 15], 6, [3, 3], [1, 1], [2, 2], [1, 1]),
         ];
         for case in NETWORK_CASES.into_iter().chain(extra) {
             let shape = shape(case);
@@ -327,7 +376,11 @@ mod tests {
                 let got = conv2d(&x, &wt, bias, &shape);
                 let want = reference(&x, &wt, bias, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want);
-                assert!(err < 1e-4, "{shape:?}: max |diff| {err}");
+                let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                assert!(
+                    err < 1e-4,
+                    "{shape:?}: max |diff| {err} (max |out| {scale})"
+                );
             }
         }
     }

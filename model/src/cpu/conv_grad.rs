@@ -6,7 +6,7 @@
 
 use rayon::prelude::*;
 
-use super::conv::{ConvShape, TILE_FLOATS, conv2d, im2col, matmul, pad};
+use super::conv::{ConvShape, TILE_FLOATS, conv2d, im2col, matmul};
 
 /// `d loss / d x` from `d loss / d out`.
 ///
@@ -145,32 +145,31 @@ fn col2im_grad(grad: &[f32], weight: &[f32], shape: &ConvShape) -> Vec<f32> {
 pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
-    let [hp, wp] = shape.padded();
+    let [_, _, h, w] = shape.input;
     let k = shape.patch();
     let spatial = oh * ow;
     let pointwise = shape.pointwise();
     let rows_per_band = shape.band_rows(TILE_FLOATS);
     let bands = oh.div_ceil(rows_per_band);
     let tasks = batch * bands;
-    let padded = pad(x, shape);
-    let padded: &[f32] = padded.as_deref().unwrap_or(x);
     let workers = rayon::current_num_threads().clamp(1, tasks.max(1));
     let partial: Vec<Vec<f32>> = (0..workers)
         .into_par_iter()
         .map(|worker| {
             let mut acc = vec![0.0f32; c_out * k];
-            let mut col = Vec::new();
+            let mut col = super::scratch::scratch();
             for task in (worker..tasks).step_by(workers) {
                 let (b, band) = (task / bands, task % bands);
-                let image = &padded[b * c_in * hp * wp..(b + 1) * c_in * hp * wp];
+                let image = &x[b * c_in * h * w..(b + 1) * c_in * h * w];
                 let y0 = band * rows_per_band;
                 let y1 = (y0 + rows_per_band).min(oh);
                 let n = (y1 - y0) * ow;
                 let (cols, cols_rs): (&[f32], usize) = if pointwise {
                     (&image[y0 * ow..], spatial)
                 } else {
-                    im2col(image, shape, y0, y1, &mut col);
-                    (&col[..], n)
+                    let col = col.get(k * n);
+                    im2col(image, shape, y0, y1, col);
+                    (&*col, n)
                 };
                 // SAFETY: `acc` is `[c_out, k]` row-major; the left-hand side is the band of
                 // `grad` for image `b`, `[c_out, n]` with row stride `spatial`; the right-hand

@@ -8,6 +8,9 @@
 
 mod conv;
 mod conv_grad;
+mod lpips;
+mod pool;
+mod scratch;
 mod splat;
 mod tracked;
 mod winograd;
@@ -15,13 +18,15 @@ mod winograd;
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
 use burn::prelude::*;
-use burn::tensor::ops::ConvOptions;
+use burn::tensor::module::{avg_pool2d as burn_avg_pool2d, max_pool2d as burn_max_pool2d};
+use burn::tensor::ops::{AvgPoolOptions, ConvOptions, MaxPoolOptions};
 use burn::tensor::{DType, TensorData};
 
 use tracked::values;
 
 pub use conv::ConvShape;
 pub use conv_grad::{conv2d_input_grad, conv2d_weight_grad};
+pub use pool::{PoolKind, PoolShape};
 
 /// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).
 fn enabled() -> bool {
@@ -66,6 +71,38 @@ pub fn conv2d(
     bias: Option<Tensor<1>>,
     options: ConvOptions<2>,
 ) -> Tensor<4> {
+    conv2d_then(x, weight, bias, options, false)
+}
+
+/// `relu(conv2d(x, weight, bias, options))`, the ReLU applied in place to the native
+/// convolution's output (no second tensor).
+///
+/// # Shapes
+/// As [`conv2d`].
+pub fn conv2d_relu(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+    options: ConvOptions<2>,
+) -> Tensor<4> {
+    conv2d_then(x, weight, bias, options, true)
+}
+
+/// [`conv2d`], followed by a ReLU when `relu`.
+fn conv2d_then(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+    options: ConvOptions<2>,
+    relu: bool,
+) -> Tensor<4> {
+    let activate = |t: Tensor<4>| {
+        if relu {
+            burn::tensor::activation::relu(t)
+        } else {
+            t
+        }
+    };
     let [b, c_in, h, w] = x.dims();
     let [c_out, c_w, kh, kw] = weight.dims();
     let symmetric = options.padding.iter().all(|(begin, end)| begin == end);
@@ -82,12 +119,17 @@ pub fn conv2d(
     if fits && native(&x) && native(&weight) && bias.as_ref().is_none_or(native) {
         let device = x.device();
         let bias = bias.map(flex_values);
-        let out = conv::conv2d(
+        let mut out = conv::conv2d(
             values(&flex_values(x)),
             values(&flex_values(weight)),
             bias.as_ref().map(values),
             &shape,
         );
+        if relu {
+            use rayon::prelude::*;
+            out.par_chunks_mut(1 << 14)
+                .for_each(|chunk| chunk.iter_mut().for_each(|v| *v = v.max(0.0)));
+        }
         let dims = shape.output().expect("checked above");
         return Tensor::from_data(TensorData::new(out, dims), &device);
     }
@@ -95,12 +137,104 @@ pub fn conv2d(
         && x.device().is_autodiff()
         && let Some(out) = tracked::conv2d(&x, &weight, &shape)
     {
-        return match bias {
+        return activate(match bias {
             Some(bias) => out + bias.reshape([1, c_out, 1, 1]),
             None => out,
-        };
+        });
     }
-    burn::tensor::module::conv2d(x, weight, bias, options)
+    activate(burn::tensor::module::conv2d(x, weight, bias, options))
+}
+
+/// `burn::tensor::module::max_pool2d` with a square window (no dilation, floor mode),
+/// natively on the plain flex device.
+///
+/// # Shapes
+/// `[B, C, H, W] -> [B, C, (H + 2 padding - kernel) / stride + 1, ..]`
+pub fn max_pool2d(x: Tensor<4>, kernel: usize, stride: usize, padding: usize) -> Tensor<4> {
+    pool2d(x, PoolKind::Max, kernel, stride, padding)
+}
+
+/// `burn::tensor::module::avg_pool2d` with a square window, `count_include_pad = true` (the
+/// PyTorch default), natively on the plain flex device.
+///
+/// # Shapes
+/// As [`max_pool2d`].
+pub fn avg_pool2d(x: Tensor<4>, kernel: usize, stride: usize, padding: usize) -> Tensor<4> {
+    pool2d(x, PoolKind::Avg, kernel, stride, padding)
+}
+
+fn pool2d(x: Tensor<4>, kind: PoolKind, kernel: usize, stride: usize, padding: usize) -> Tensor<4> {
+    let shape = PoolShape {
+        input: x.dims(),
+        kernel,
+        stride,
+        padding,
+    };
+    if native(&x)
+        && let Some(dims) = shape.output()
+    {
+        let device = x.device();
+        let out = pool::pool2d(values(&flex_values(x)), &shape, kind);
+        return Tensor::from_data(TensorData::new(out, dims), &device);
+    }
+    let [k, s, p] = [kernel, stride, padding];
+    match kind {
+        PoolKind::Max => burn_max_pool2d(
+            x,
+            MaxPoolOptions::new([k; 2])
+                .with_stride([s; 2])
+                .with_padding([p; 2]),
+        ),
+        PoolKind::Avg => burn_avg_pool2d(
+            x,
+            AvgPoolOptions::new([k; 2])
+                .with_stride([s; 2])
+                .with_padding([p; 2])
+                .with_count_include_pad(true),
+        ),
+    }
+}
+
+/// `(x - shift) / scale` with one shift and one scale per channel, natively on the plain flex
+/// device (one pass instead of two broadcast operations).
+///
+/// # Shapes
+/// `x [B, C, H, W]`, `shift, scale [1, C, 1, 1]` `-> [B, C, H, W]`
+pub fn normalize_channels(x: Tensor<4>, shift: Tensor<4>, scale: Tensor<4>) -> Tensor<4> {
+    let [_, c, h, w] = x.dims();
+    if !(native(&x) && native(&shift) && native(&scale) && shift.dims()[1] == c) {
+        return (x - shift) / scale;
+    }
+    use rayon::prelude::*;
+    let (dims, device) = (x.dims(), x.device());
+    let (shift, scale) = (flex_values(shift), flex_values(scale));
+    let (shift, scale) = (values(&shift), values(&scale));
+    let mut out = values(&flex_values(x)).to_vec();
+    out.par_chunks_mut(h * w)
+        .enumerate()
+        .for_each(|(i, plane)| {
+            let (m, s) = (shift[i % c], scale[i % c]);
+            plane.iter_mut().for_each(|v| *v = (*v - m) / s);
+        });
+    Tensor::from_data(TensorData::new(out, dims), &device)
+}
+
+/// The LPIPS distance of one layer for each pair: `features [2B, C, H, W]` holds the first
+/// images of the B pairs, then the second ones; `lin [1, C, 1, 1]` is the layer's head. The
+/// caller checks [`native`] for both.
+///
+/// # Shapes
+/// `-> [B]`: the spatial mean of `sum_c lin_c (a_c / |a| - b_c / |b|)^2`.
+pub(crate) fn lpips_layer(features: Tensor<4>, lin: Tensor<4>) -> Tensor<1> {
+    let dims = features.dims();
+    let device = features.device();
+    let out = lpips::layer_distance(
+        values(&flex_values(features)),
+        values(&flex_values(lin)),
+        dims,
+    );
+    let pairs = out.len();
+    Tensor::from_data(TensorData::new(out, [pairs]), &device)
 }
 
 /// [`crate::splat_sum`] natively; the caller checks [`native`] for both tensors.
@@ -272,6 +406,58 @@ pub(crate) mod tests {
             assert!(max_diff(gw, gw_b) < 1e-3, "{input:?}: weight gradient");
             assert!(max_abs_diff(&gb, &gb_b) < 1e-3, "{input:?}: bias gradient");
         }
+    }
+
+    #[test]
+    fn the_native_pools_equal_burns() {
+        let device = Device::flex();
+        for (input, k, s, p) in [
+            ([2, 3, 95, 127], 3, 2, 0),
+            ([1, 4, 17, 16], 3, 2, 1),
+            ([1, 2, 12, 10], 2, 2, 0),
+            ([1, 2, 9, 9], 3, 1, 1),
+        ] {
+            let x = Tensor::<4>::random(input, Distribution::Normal(0.0, 1.0), &device);
+            let max_ours = max_pool2d(x.clone(), k, s, p);
+            let max_burns = burn_max_pool2d(
+                x.clone(),
+                MaxPoolOptions::new([k; 2])
+                    .with_stride([s; 2])
+                    .with_padding([p; 2]),
+            );
+            assert_eq!(max_ours.dims(), max_burns.dims());
+            assert_eq!(max_diff(max_ours, max_burns), 0.0, "{input:?} max");
+            let avg_ours = avg_pool2d(x.clone(), k, s, p);
+            let avg_burns = burn_avg_pool2d(
+                x,
+                AvgPoolOptions::new([k; 2])
+                    .with_stride([s; 2])
+                    .with_padding([p; 2])
+                    .with_count_include_pad(true),
+            );
+            assert!(max_diff(avg_ours, avg_burns) < 1e-6, "{input:?} avg");
+        }
+    }
+
+    #[test]
+    fn the_native_channel_normalisation_equals_burns() {
+        let device = Device::flex();
+        let x = Tensor::<4>::random([2, 3, 5, 7], Distribution::Default, &device);
+        let shift = Tensor::<4>::random([1, 3, 1, 1], Distribution::Default, &device);
+        let scale = Tensor::<4>::random([1, 3, 1, 1], Distribution::Uniform(0.5, 2.0), &device);
+        let ours = normalize_channels(x.clone(), shift.clone(), scale.clone());
+        assert_eq!(max_diff(ours, (x - shift) / scale), 0.0);
+    }
+
+    #[test]
+    fn the_fused_relu_equals_relu_of_the_convolution() {
+        let device = Device::flex();
+        let x = Tensor::<4>::random([1, 4, 9, 11], Distribution::Default, &device);
+        let w = Tensor::<4>::random([5, 4, 3, 3], Distribution::Normal(0.0, 1.0), &device);
+        let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+        let fused = conv2d_relu(x.clone(), w.clone(), None, options.clone());
+        let plain = burn::tensor::activation::relu(conv2d(x, w, None, options));
+        assert_eq!(max_diff(fused, plain), 0.0);
     }
 
     #[test]

@@ -89,16 +89,16 @@ pub(super) fn conv2d(
         }
     }
     tasks.into_par_iter().for_each_init(
-        || (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
-        |(v, m, rows, pair), (b, band, mut planes)| {
+        || std::array::from_fn::<_, 4, _>(|_| super::scratch::scratch()),
+        |[v, m, rows, pair], (b, band, mut planes)| {
             let r0 = band * rows_per_band;
             let r1 = (r0 + rows_per_band).min(th);
             let tiles = (r1 - r0) * tw;
             let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
-            v.resize(16 * c_in * tiles, 0.0);
-            m.resize(16 * c_out * tiles, 0.0);
-            rows.resize(8 * (tw + 1), 0.0);
-            pair.resize(8 * tw, 0.0);
+            let v = v.get(16 * c_in * tiles);
+            let m = m.get(16 * c_out * tiles);
+            let rows = rows.get(8 * (tw + 1));
+            let pair = pair.get(8 * tw);
             transform_input(image, c_in, hq, wq, tw, r0, r1, v, rows);
             for xi in 0..16 {
                 // SAFETY: `m` is [16, c_out, tiles], `u` [16, c_out, c_in], `v` [16, c_in,

@@ -1,6 +1,6 @@
 //! A 2D convolution, optionally spectral-normalised as `torch.nn.utils.spectral_norm` does.
 
-use crate::cpu::conv2d;
+use crate::cpu::{conv2d, conv2d_relu};
 use burn::module::{Param, RunningState};
 use burn::prelude::*;
 use burn::tensor::ops::ConvOptions;
@@ -177,6 +177,20 @@ impl Conv2d {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let (p, s) = (self.padding, self.stride);
         conv2d(
+            x,
+            self.effective_weight(),
+            self.bias.as_ref().map(|b| b.val()),
+            ConvOptions::new([s, s], [p, p], [1, 1], 1),
+        )
+    }
+
+    /// `relu(self.forward(x))`, fused on the CPU.
+    ///
+    /// # Shapes
+    /// As [`Self::forward`].
+    pub fn forward_relu(&self, x: Tensor<4>) -> Tensor<4> {
+        let (p, s) = (self.padding, self.stride);
+        conv2d_relu(
             x,
             self.effective_weight(),
             self.bias.as_ref().map(|b| b.val()),

@@ -2,8 +2,6 @@
 //! `return_mask=True`) and its mask.
 
 use burn::prelude::*;
-use burn::tensor::module::avg_pool2d;
-use burn::tensor::ops::AvgPoolOptions;
 
 use super::Conv2d;
 use crate::{Checkpoint, Result};
@@ -77,13 +75,7 @@ impl PartialConv {
     /// `x [B, in, H, W]`, mask over `in` channels `-> ([B, out, H, W], mask [B, 1, H, W] over out)`
     pub fn forward(&self, x: Tensor<4>, mask: &PMask) -> (Tensor<4>, PMask) {
         let c_in = mask.channels as f32;
-        let s = avg_pool2d(
-            mask.channel_sum(),
-            AvgPoolOptions::new([3, 3])
-                .with_stride([1, 1])
-                .with_padding([1, 1])
-                .with_count_include_pad(true),
-        ) * 9.0;
+        let s = crate::cpu::avg_pool2d(mask.channel_sum(), 3, 1, 1) * 9.0;
         let update = s.clone().clamp(0.0, 1.0);
         let ratio = (s + 1e-8).recip() * (9.0 * c_in) * update.clone();
         let raw = crate::cpu::conv2d(

@@ -6,8 +6,6 @@
 //! differentiates on every backend (Burn's bilinear `interpolate` has no backward on some).
 
 use burn::prelude::*;
-use burn::tensor::module::{avg_pool2d, max_pool2d};
-use burn::tensor::ops::{AvgPoolOptions, MaxPoolOptions};
 
 /// How a block changes resolution.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -26,23 +24,12 @@ pub enum Resample {
 /// # Shapes
 /// `[batch, C, H, W] -> [batch, C, ceil(H / 2), ceil(W / 2)]`
 pub fn avg_pool_down(x: Tensor<4>) -> Tensor<4> {
-    avg_pool2d(
-        x,
-        AvgPoolOptions::new([3, 3])
-            .with_stride([2, 2])
-            .with_padding([1, 1])
-            .with_count_include_pad(true),
-    )
+    crate::cpu::avg_pool2d(x, 3, 2, 1)
 }
 
 /// `MaxPool2d(kernel 3, stride 2, padding 1)`.
 pub fn max_pool_down(x: Tensor<4>) -> Tensor<4> {
-    max_pool2d(
-        x,
-        MaxPoolOptions::new([3, 3])
-            .with_stride([2, 2])
-            .with_padding([1, 1]),
-    )
+    crate::cpu::max_pool2d(x, 3, 2, 1)
 }
 
 /// Bilinear x2 upsampling with `align_corners = False` along dims 2 and 3.

@@ -1,0 +1,62 @@
+//! Per-thread scratch buffers that outlive a call: the kernels' working arrays (im2col bands,
+//! Winograd tiles) are taken from the thread's free list and given back when dropped, so a
+//! network's hundreds of convolutions neither allocate nor zero-fill them again.
+
+use std::cell::RefCell;
+
+thread_local! {
+    static FREE: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
+}
+
+/// A working array of this thread; its memory returns to the thread's free list on drop.
+pub(super) struct Scratch(Vec<f32>);
+
+/// A scratch buffer from this thread's free list (or a new, empty one).
+pub(super) fn scratch() -> Scratch {
+    Scratch(
+        FREE.with(|free| free.borrow_mut().pop())
+            .unwrap_or_default(),
+    )
+}
+
+impl Scratch {
+    /// The first `len` values (their contents are whatever an earlier user left; the buffer
+    /// only grows, zero-filling what it adds).
+    pub(super) fn get(&mut self, len: usize) -> &mut [f32] {
+        if self.0.len() < len {
+            self.0.resize(len, 0.0);
+        }
+        &mut self.0[..len]
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let buffer = std::mem::take(&mut self.0);
+        // Kept sorted by size, so that a call pops the largest buffer: the roles of the
+        // buffers a kernel takes together then settle on the same ones call after call.
+        let _ = FREE.try_with(|free| {
+            let mut free = free.borrow_mut();
+            let at = free.partition_point(|b| b.len() <= buffer.len());
+            free.insert(at, buffer);
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_buffer_is_reused_and_only_grows() {
+        let ptr = {
+            let mut s = scratch();
+            s.get(1000)[999] = 7.0;
+            s.get(1000).as_ptr()
+        };
+        let mut s = scratch();
+        assert_eq!(s.get(10).as_ptr(), ptr);
+        assert_eq!(s.get(1000)[999], 7.0);
+        assert_eq!(s.get(2000).len(), 2000);
+    }
+}
