@@ -70,7 +70,11 @@ impl LpipsAlex {
 
     /// The five ReLU outputs of AlexNet for scaled inputs.
     pub fn taps(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
-        let mut x = crate::cpu::normalize_channels(x, self.shift.val(), self.scale.val());
+        // (x - shift) / scale as x * (1 / scale) - shift / scale: one pass.
+        let c = self.shift.dims()[1];
+        let inv = self.scale.val().recip().reshape([c]);
+        let offset = -(self.shift.val().reshape([c]) * inv.clone());
+        let mut x = crate::cpu::channel_affine(x, inv, offset, false);
         let mut taps = Vec::with_capacity(5);
         for (i, conv) in self.features.iter().enumerate() {
             if i == 1 || i == 2 {

@@ -195,28 +195,56 @@ fn pool2d(x: Tensor<4>, kind: PoolKind, kernel: usize, stride: usize, padding: u
     }
 }
 
-/// `(x - shift) / scale` with one shift and one scale per channel, natively on the plain flex
-/// device (one pass instead of two broadcast operations).
+/// `x * scale + shift` with one scale and one shift per channel, then a ReLU when `relu`
+/// (the eval-mode batch norm and activation of the networks' blocks), natively on the plain
+/// flex device: one pass, in place when `x` owns its values.
 ///
 /// # Shapes
-/// `x [B, C, H, W]`, `shift, scale [1, C, 1, 1]` `-> [B, C, H, W]`
-pub fn normalize_channels(x: Tensor<4>, shift: Tensor<4>, scale: Tensor<4>) -> Tensor<4> {
+/// `x [B, C, H, W]`, `scale, shift [C]` `-> [B, C, H, W]`
+pub fn channel_affine(x: Tensor<4>, scale: Tensor<1>, shift: Tensor<1>, relu: bool) -> Tensor<4> {
     let [_, c, h, w] = x.dims();
-    if !(native(&x) && native(&shift) && native(&scale) && shift.dims()[1] == c) {
-        return (x - shift) / scale;
+    if !(native(&x) && native(&scale) && native(&shift))
+        || scale.dims() != [c]
+        || shift.dims() != [c]
+    {
+        let y = x * scale.reshape([1, c, 1, 1]) + shift.reshape([1, c, 1, 1]);
+        return if relu {
+            burn::tensor::activation::relu(y)
+        } else {
+            y
+        };
     }
-    use rayon::prelude::*;
-    let (dims, device) = (x.dims(), x.device());
-    let (shift, scale) = (flex_values(shift), flex_values(scale));
-    let (shift, scale) = (values(&shift), values(&scale));
-    let mut out = values(&flex_values(x)).to_vec();
-    out.par_chunks_mut(h * w)
-        .enumerate()
-        .for_each(|(i, plane)| {
-            let (m, s) = (shift[i % c], scale[i % c]);
-            plane.iter_mut().for_each(|v| *v = (*v - m) / s);
+    let (scale, shift) = (flex_values(scale), flex_values(shift));
+    let (scale, shift) = (values(&scale), values(&shift));
+    update_in_place(x, |v| {
+        use rayon::prelude::*;
+        v.par_chunks_mut(h * w).enumerate().for_each(|(i, plane)| {
+            let (m, a) = (scale[i % c], shift[i % c]);
+            if relu {
+                plane.iter_mut().for_each(|v| *v = (*v * m + a).max(0.0));
+            } else {
+                plane.iter_mut().for_each(|v| *v = *v * m + a);
+            }
         });
-    Tensor::from_data(TensorData::new(out, dims), &device)
+    })
+}
+
+/// `f` applied to the row-major values of a plain flex f32 tensor (checked by [`native`]):
+/// in place when the tensor is the only owner of exactly its values, on a copy otherwise.
+fn update_in_place<const D: usize>(t: Tensor<D>, f: impl FnOnce(&mut [f32])) -> Tensor<D> {
+    let (dims, device) = (t.dims(), t.device());
+    let mut flex = flex_values(t);
+    let n: usize = dims.iter().product();
+    if flex.layout().contiguous_offsets() == Some((0, n))
+        && let Some(v) = flex.try_storage_mut::<f32>()
+        && v.len() == n
+    {
+        f(v);
+        return Tensor::from_primitive::<Flex>(flex);
+    }
+    let mut v = values(&flex).to_vec();
+    f(&mut v);
+    Tensor::from_data(TensorData::new(v, dims), &device)
 }
 
 /// The LPIPS distance of one layer for each pair: `features [2B, C, H, W]` holds the first
@@ -440,13 +468,32 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn the_native_channel_normalisation_equals_burns() {
+    fn the_native_channel_affine_equals_burns_in_place_or_not() {
         let device = Device::flex();
         let x = Tensor::<4>::random([2, 3, 5, 7], Distribution::Default, &device);
-        let shift = Tensor::<4>::random([1, 3, 1, 1], Distribution::Default, &device);
-        let scale = Tensor::<4>::random([1, 3, 1, 1], Distribution::Uniform(0.5, 2.0), &device);
-        let ours = normalize_channels(x.clone(), shift.clone(), scale.clone());
-        assert_eq!(max_diff(ours, (x - shift) / scale), 0.0);
+        let scale = Tensor::<1>::random([3], Distribution::Normal(0.0, 1.0), &device);
+        let shift = Tensor::<1>::random([3], Distribution::Normal(0.0, 1.0), &device);
+        let want =
+            x.clone() * scale.clone().reshape([1, 3, 1, 1]) + shift.clone().reshape([1, 3, 1, 1]);
+        for relu in [false, true] {
+            let want = if relu {
+                burn::tensor::activation::relu(want.clone())
+            } else {
+                want.clone()
+            };
+            // Shared (`x` is used again below): computed on a copy, `x` unchanged.
+            let shared = channel_affine(x.clone(), scale.clone(), shift.clone(), relu);
+            assert_eq!(max_diff(shared, want.clone()), 0.0);
+            // Owned: in place.
+            let owned = Tensor::<4>::from_data(x.to_data(), &device);
+            let owned = channel_affine(owned, scale.clone(), shift.clone(), relu);
+            assert_eq!(max_diff(owned, want), 0.0);
+        }
+        // A view (narrowed) is not updated in place.
+        let view = x.clone().narrow(0, 1, 1);
+        let y = channel_affine(view.clone(), scale.clone(), shift.clone(), false);
+        assert_eq!(y.dims(), [1, 3, 5, 7]);
+        assert_eq!(max_diff(view, x.narrow(0, 1, 1)), 0.0);
     }
 
     #[test]

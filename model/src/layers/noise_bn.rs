@@ -105,6 +105,31 @@ impl NoiseBn {
         self.forward_masked(x, None)
     }
 
+    /// `relu(self.forward(x))`, one fused pass in eval on the CPU.
+    ///
+    /// # Shapes
+    /// `[batch, C, height, width] -> same`
+    pub fn forward_relu(&self, x: Tensor<4>) -> Tensor<4> {
+        self.forward_masked_relu(x, None)
+    }
+
+    /// `relu(self.forward_masked(x, mask))`, one fused pass in eval on the CPU.
+    pub fn forward_masked_relu(&self, x: Tensor<4>, mask: Option<&Tensor<4>>) -> Tensor<4> {
+        if !x.device().is_autodiff() {
+            let (scale, shift) = self.eval_affine();
+            return crate::cpu::channel_affine(x, scale, shift, true);
+        }
+        burn::tensor::activation::relu(self.forward_masked(x, mask))
+    }
+
+    /// The eval-mode normalisation as `x * scale + shift` per channel: `scale = 1 /
+    /// sqrt(var + eps)`, `shift = -mean scale` (`[C]` each).
+    fn eval_affine(&self) -> (Tensor<1>, Tensor<1>) {
+        let scale = (self.stored_var.value() + EPS).sqrt().recip();
+        let shift = -(self.stored_mean.value() * scale.clone());
+        (scale, shift)
+    }
+
     /// The partial batch norm: in training the statistics are sums over the batch and pixels
     /// divided by the mask's sum + 1e-5 (`mask` `[B, C or 1, H, W]`, `channels` it stands for
     /// on each of its channels); in eval the same as [`NoiseBn::forward`].
@@ -112,12 +137,8 @@ impl NoiseBn {
         let [b, c, _, _] = x.dims();
         let device = x.device();
         if !device.is_autodiff() {
-            let scale = (self.stored_var.value() + EPS)
-                .sqrt()
-                .recip()
-                .reshape([1, c, 1, 1]);
-            let mean = self.stored_mean.value().reshape([1, c, 1, 1]);
-            return (x - mean) * scale;
+            let (scale, shift) = self.eval_affine();
+            return crate::cpu::channel_affine(x, scale, shift, false);
         }
         let (mean, mean_sq) = match mask {
             None => (

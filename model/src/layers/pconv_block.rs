@@ -1,7 +1,6 @@
 //! The partial-convolution ResNet block of the decoders (`blocks.py: ResNet_Block_Pconv2`).
 
 use burn::prelude::*;
-use burn::tensor::activation::relu;
 
 use super::pconv::{PMask, PartialConv};
 use super::{Conv2d, NoiseBn, Resample};
@@ -68,9 +67,9 @@ impl PConvBlock {
     /// # Shapes
     /// `x [B, in, H, W]` with its mask `-> ([B, out, H', W'], mask)`
     pub fn forward(&self, x: Tensor<4>, mask: &PMask) -> (Tensor<4>, PMask) {
-        let a = relu(self.bn1.forward_masked(x.clone(), Some(&mask.mask)));
+        let a = self.bn1.forward_masked_relu(x.clone(), Some(&mask.mask));
         let (a, m) = self.conv_a.forward(a, mask);
-        let a = relu(self.bn2.forward_masked(a, Some(&m.mask)));
+        let a = self.bn2.forward_masked_relu(a, Some(&m.mask));
         let (a, m) = self.conv_b.forward(a, &m);
         let r = self.resample;
         let a = r.features(a);

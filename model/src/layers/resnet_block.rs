@@ -1,7 +1,6 @@
 //! The official pre-activation ResNet block (`blocks.py: ResNet_Block`).
 
 use burn::prelude::*;
-use burn::tensor::activation::relu;
 
 use super::{Conv2d, NoiseBn, Resample};
 use crate::{Checkpoint, Result};
@@ -100,8 +99,8 @@ impl ResNetBlock {
     /// # Shapes
     /// `[batch, in, H, W] -> [batch, out, H', W']` (H' = H, H/2 or 2H by `resample`)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let a = self.conv_a.forward(relu(self.bn1.forward(x.clone())));
-        let a = self.conv_b.forward(relu(self.bn2.forward(a)));
+        let a = self.conv_a.forward(self.bn1.forward_relu(x.clone()));
+        let a = self.conv_b.forward(self.bn2.forward_relu(a));
         let a = self.resample.features(a);
         let b = match &self.skip {
             Some(conv) => self.resample.features(conv.forward(x)),
