@@ -1,82 +1,213 @@
-//! PNG figures of a run: loss curves, validation curve, sample grids (drawn with `image`; no
-//! plotting dependency).
+//! PNG figures of a run: loss curves and validation metrics (plotters: axes, ticks, legend),
+//! sample grids (`image`).
+//!
+//! Text needs a TrueType font: `SLR_FONT` names one, else the first of the usual system fonts
+//! (DejaVu Sans, Liberation Sans, ...) found; without any, the charts are drawn without text.
 
 use std::path::Path;
+use std::sync::OnceLock;
 
 use burn::prelude::*;
 use image::{Rgb, RgbImage};
+use plotters::coord::combinators::IntoLogRange;
+use plotters::prelude::*;
 
 use crate::{Error, Result};
 
-const W: u32 = 640;
-const H: u32 = 360;
-const MARGIN: u32 = 30;
-const COLOURS: [[u8; 3]; 8] = [
-    [31, 119, 180],
-    [255, 127, 14],
-    [44, 160, 44],
-    [214, 39, 40],
-    [148, 103, 189],
-    [140, 86, 75],
-    [227, 119, 194],
-    [127, 127, 127],
+/// Pixel size of one chart panel.
+const PANEL: (u32, u32) = (720, 400);
+
+/// The series' colours (matplotlib's tab10).
+const COLOURS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
 ];
 
-/// A line chart of `series` (x, y) on a shared log-y axis; each series gets a colour.
-pub fn line_chart(path: &Path, series: &[Vec<(f64, f64)>]) -> Result<()> {
-    let mut img = RgbImage::from_pixel(W, H, Rgb([255, 255, 255]));
-    let pts: Vec<(f64, f64)> = series
-        .iter()
-        .flatten()
-        .copied()
-        .filter(|p| p.1 > 0.0 && p.1.is_finite())
-        .collect();
-    if pts.is_empty() {
-        return Ok(());
-    }
-    let (x0, x1) = pts
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
-    let (y0, y1) = pts.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
-        (a.min(p.1.ln()), b.max(p.1.ln()))
-    });
-    let sx = |x: f64| MARGIN as f64 + (x - x0) / (x1 - x0).max(1e-12) * (W - 2 * MARGIN) as f64;
-    let sy = |y: f64| {
-        (H - MARGIN) as f64 - (y.ln() - y0) / (y1 - y0).max(1e-12) * (H - 2 * MARGIN) as f64
-    };
-    for x in MARGIN..W - MARGIN {
-        img.put_pixel(x, H - MARGIN, Rgb([0, 0, 0]));
-    }
-    for y in MARGIN..H - MARGIN {
-        img.put_pixel(MARGIN, y, Rgb([0, 0, 0]));
-    }
-    for (i, s) in series.iter().enumerate() {
-        let c = Rgb(COLOURS[i % COLOURS.len()]);
-        let s: Vec<(f64, f64)> = s
-            .iter()
-            .copied()
-            .filter(|p| p.1 > 0.0 && p.1.is_finite())
-            .map(|(x, y)| (sx(x), sy(y)))
-            .collect();
-        for w in s.windows(2) {
-            let n = ((w[1].0 - w[0].0).abs().max((w[1].1 - w[0].1).abs()).ceil() as usize).max(1);
-            for k in 0..=n {
-                let t = k as f64 / n as f64;
-                let (x, y) = (
-                    w[0].0 + t * (w[1].0 - w[0].0),
-                    w[0].1 + t * (w[1].1 - w[0].1),
-                );
-                if x >= 0.0 && y >= 0.0 && (x as u32) < W && (y as u32) < H {
-                    img.put_pixel(x as u32, y as u32, c);
+/// Font files tried in order after `SLR_FONT`.
+const SYSTEM_FONTS: [&str; 6] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/Library/Fonts/Arial.ttf",
+    "C:\\Windows\\Fonts\\arial.ttf",
+];
+
+/// Whether a font is registered for the charts' text (looked for once per process).
+pub fn text_available() -> bool {
+    static FONT: OnceLock<bool> = OnceLock::new();
+    *FONT.get_or_init(|| {
+        let candidates = std::env::var_os("SLR_FONT")
+            .map(std::path::PathBuf::from)
+            .into_iter()
+            .chain(SYSTEM_FONTS.iter().map(std::path::PathBuf::from));
+        for path in candidates {
+            if let Ok(bytes) = std::fs::read(&path) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
                 }
             }
         }
-        if s.len() == 1 {
-            let (x, y) = s[0];
-            img.put_pixel(x as u32, y as u32, c);
+        tracing::warn!("no TrueType font found (set SLR_FONT): plots are drawn without text");
+        false
+    })
+}
+
+/// One panel of a figure: a title, the y axis' name and scale, and named (x, y) series.
+#[derive(Clone, Debug)]
+pub struct Panel {
+    /// Shown above the chart.
+    pub title: String,
+    /// The y axis' label (the x axis is the iteration).
+    pub y_label: String,
+    /// A logarithmic y axis (losses); non-positive values are then left out.
+    pub log_y: bool,
+    /// `(name, points)`, drawn in order with [`COLOURS`].
+    pub series: Vec<(String, Vec<(f64, f64)>)>,
+}
+
+/// Draws `panels` stacked vertically into one PNG; panels without a drawable point are left
+/// out and nothing is written when none has one.
+pub fn chart(path: &Path, panels: &[Panel]) -> Result<()> {
+    chart_with(path, panels, text_available())
+}
+
+/// [`chart`], with or without text.
+pub fn chart_with(path: &Path, panels: &[Panel], text: bool) -> Result<()> {
+    let keep =
+        |p: &(f64, f64), log_y: bool| p.0.is_finite() && p.1.is_finite() && (!log_y || p.1 > 0.0);
+    let panels: Vec<Panel> = panels
+        .iter()
+        .map(|p| Panel {
+            series: p
+                .series
+                .iter()
+                .map(|(n, s)| {
+                    (
+                        n.clone(),
+                        s.iter().copied().filter(|q| keep(q, p.log_y)).collect(),
+                    )
+                })
+                .collect(),
+            ..p.clone()
+        })
+        .filter(|p| p.series.iter().any(|(_, s)| !s.is_empty()))
+        .collect();
+    if panels.is_empty() {
+        return Ok(());
+    }
+    let (w, h) = (PANEL.0, PANEL.1 * panels.len() as u32);
+    let mut buffer = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
+        for (area, panel) in root.split_evenly((panels.len(), 1)).iter().zip(&panels) {
+            draw_panel(area, panel, text).map_err(|e| plot_error(path, e))?;
+        }
+        root.present().map_err(|e| plot_error(path, e))?;
+    }
+    let img = RgbImage::from_raw(w, h, buffer).expect("buffer of w * h RGB pixels");
+    save(&img, path)
+}
+
+fn plot_error(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::file(
+        path,
+        std::io::Error::other(format!("drawing the plot: {e}")),
+    )
+}
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+fn draw_panel(
+    area: &Area<'_>,
+    panel: &Panel,
+    text: bool,
+) -> std::result::Result<(), Box<dyn std::error::Error + 'static>> {
+    let points = || panel.series.iter().flat_map(|(_, s)| s.iter().copied());
+    let (x0, x1) = points().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let (y0, y1) = points().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+    let mut builder = ChartBuilder::on(area);
+    builder.margin(12).margin_right(28);
+    if text {
+        builder
+            .caption(&panel.title, ("sans-serif", 20))
+            .x_label_area_size(36)
+            .y_label_area_size(64);
+    }
+    // Each series as a line, with its legend entry when there is text.
+    macro_rules! draw {
+        ($chart:ident) => {{
+            let mut mesh = $chart.configure_mesh();
+            if text {
+                mesh.x_desc("iteration")
+                    .y_desc(panel.y_label.as_str())
+                    .x_label_formatter(&|x| format!("{x:.0}"))
+                    .y_label_formatter(&|y| tick(*y));
+            } else {
+                mesh.disable_x_axis().disable_y_axis();
+            }
+            mesh.light_line_style(RGBColor(235, 235, 235)).draw()?;
+            for (i, (name, s)) in panel.series.iter().enumerate() {
+                let colour = COLOURS[i % COLOURS.len()];
+                let line = $chart
+                    .draw_series(LineSeries::new(s.iter().copied(), colour.stroke_width(2)))?;
+                if text {
+                    line.label(name.as_str()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+                    });
+                }
+            }
+            if text && panel.series.len() > 1 {
+                $chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK.mix(0.3))
+                    .position(SeriesLabelPosition::UpperRight)
+                    .draw()?;
+            }
+        }};
+    }
+    if panel.log_y {
+        let (lo, hi) = if y1 > y0 {
+            (y0, y1)
+        } else {
+            (y0 * 0.9, y0 * 1.1)
+        };
+        let mut chart = builder.build_cartesian_2d(x0..x1, (lo..hi).log_scale())?;
+        draw!(chart);
+    } else {
+        let pad = ((y1 - y0) * 0.05).max(1e-9);
+        let mut chart = builder.build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
+        draw!(chart);
+    }
+    Ok(())
+}
+
+/// A tick label: three significant digits, exponent notation for very small or large values.
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-2..1e4).contains(&a) {
+        format!("{v:.1e}")
+    } else {
+        let digits = (2 - a.log10().floor() as i32).max(0) as usize;
+        let s = format!("{v:.digits$}");
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
         }
     }
-    save(&img, path)
 }
 
 fn save(img: &RgbImage, path: &Path) -> Result<()> {
@@ -94,41 +225,60 @@ fn read_jsonl(path: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
-/// `RUN/loss.png` (every loss term of `log.jsonl` over iterations, log scale) and
-/// `RUN/validation.png` (validation L1). Best effort: a figure that cannot be drawn is skipped.
+/// `RUN/loss.png` (every loss term of `log.jsonl` over iterations, log scale, one legend) and
+/// `RUN/validation.png` (one panel per validation metric of `validation.jsonl`). Best effort: a
+/// figure that cannot be drawn is skipped with a warning.
 pub fn plot_run(run: &Path) {
     let log = read_jsonl(&run.join("log.jsonl"));
-    let mut names: Vec<String> = log
-        .first()
-        .and_then(|l| l.as_object())
-        .map(|o| {
-            o.keys()
-                .filter(|k| !matches!(k.as_str(), "iteration" | "seconds" | "lr_g" | "lr_d"))
-                .cloned()
-                .collect()
-        })
-        .unwrap_or_default();
-    names.sort();
-    let series: Vec<Vec<(f64, f64)>> = names
-        .iter()
-        .map(|n| {
-            log.iter()
-                .filter_map(|l| Some((l.get("iteration")?.as_f64()?, l.get(n)?.as_f64()?)))
-                .collect()
-        })
-        .collect();
-    if let Err(e) = line_chart(&run.join("loss.png"), &series) {
+    let losses = Panel {
+        title: "training losses".into(),
+        y_label: "loss".into(),
+        log_y: true,
+        series: named_series(&log, &["iteration", "seconds", "lr_g", "lr_d"]),
+    };
+    if let Err(e) = chart(&run.join("loss.png"), &[losses]) {
         tracing::warn!("loss plot: {e}");
     }
     let val = read_jsonl(&run.join("validation.jsonl"));
-    let series = vec![
-        val.iter()
-            .filter_map(|l| Some((l.get("iteration")?.as_f64()?, l.get("l1")?.as_f64()?)))
-            .collect(),
-    ];
-    if let Err(e) = line_chart(&run.join("validation.png"), &series) {
+    let panels: Vec<Panel> = named_series(&val, &["iteration"])
+        .into_iter()
+        .map(|(name, points)| Panel {
+            title: format!("validation {name}"),
+            y_label: name.clone(),
+            log_y: false,
+            series: vec![(name, points)],
+        })
+        .collect();
+    if let Err(e) = chart(&run.join("validation.png"), &panels) {
         tracing::warn!("validation plot: {e}");
     }
+}
+
+/// Every numeric key of the JSONL lines except `skip`, as `(key, [(iteration, value)])`,
+/// sorted by key.
+fn named_series(lines: &[serde_json::Value], skip: &[&str]) -> Vec<(String, Vec<(f64, f64)>)> {
+    let mut names: Vec<String> = lines
+        .iter()
+        .filter_map(|l| l.as_object())
+        .flat_map(|o| {
+            o.iter()
+                .filter(|(_, v)| v.is_number())
+                .map(|(k, _)| k.clone())
+        })
+        .filter(|k| !skip.contains(&k.as_str()))
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+        .into_iter()
+        .map(|n| {
+            let points = lines
+                .iter()
+                .filter_map(|l| Some((l.get("iteration")?.as_f64()?, l.get(&n)?.as_f64()?)))
+                .collect();
+            (n, points)
+        })
+        .collect()
 }
 
 /// Rows of `prediction | target` for every item, images in [-1, 1] `[B, 3, H, W]`.
@@ -182,4 +332,100 @@ pub fn flow_grid(path: &Path, pred: Tensor<4>, target: Tensor<4>) -> Result<()> 
         model::tensor_from_vec(out, [b, 3, h, w], &device)
     };
     sample_grid(path, images(&p), images(&t))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn panel(log_y: bool) -> Panel {
+        Panel {
+            title: "losses".into(),
+            y_label: "loss".into(),
+            log_y,
+            series: vec![
+                (
+                    "l1".into(),
+                    (0..50)
+                        .map(|i| (i as f64, 1.0 / (1.0 + i as f64)))
+                        .collect(),
+                ),
+                // A non-positive and a non-finite value are left out on a log axis.
+                (
+                    "gan".into(),
+                    vec![(0.0, 0.5), (10.0, 0.0), (20.0, f64::NAN), (49.0, 0.3)],
+                ),
+            ],
+        }
+    }
+
+    /// Pixels of exactly `colour`.
+    fn count(img: &RgbImage, colour: RGBColor) -> usize {
+        img.pixels()
+            .filter(|p| p.0 == [colour.0, colour.1, colour.2])
+            .count()
+    }
+
+    #[test]
+    fn charts_draw_every_series_with_and_without_text() {
+        let dir = tempfile::tempdir().unwrap();
+        for text in [false, true] {
+            if text && !text_available() {
+                continue;
+            }
+            for log_y in [false, true] {
+                let path = dir.path().join(format!("c-{text}-{log_y}.png"));
+                chart_with(&path, &[panel(log_y), panel(!log_y)], text).unwrap();
+                let img = image::open(&path).unwrap().to_rgb8();
+                assert_eq!(img.dimensions(), (PANEL.0, 2 * PANEL.1));
+                assert!(count(&img, COLOURS[0]) > 200, "first series drawn");
+                assert!(count(&img, COLOURS[1]) > 50, "second series drawn");
+            }
+        }
+    }
+
+    #[test]
+    fn tick_labels_are_short() {
+        assert_eq!(tick(0.30000000000000004), "0.3");
+        assert_eq!(tick(0.123456), "0.123");
+        assert_eq!(tick(22.5), "22.5");
+        assert_eq!(tick(300.0), "300");
+        assert_eq!(tick(0.0), "0");
+        assert_eq!(tick(0.0005), "5.0e-4");
+        assert_eq!(tick(-2.0), "-2");
+    }
+
+    #[test]
+    fn a_figure_without_points_is_not_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("empty.png");
+        let mut empty = panel(true);
+        empty.series = vec![("l1".into(), vec![(0.0, -1.0)])];
+        chart_with(&path, &[empty], false).unwrap();
+        assert!(!path.exists());
+    }
+
+    #[test]
+    fn a_run_gets_one_validation_panel_per_metric() {
+        let dir = tempfile::tempdir().unwrap();
+        let lines = (0..4)
+            .map(|i| {
+                serde_json::json!({"iteration": i * 10, "l1": 0.3 - 0.01 * i as f64,
+                    "psnr": 20.0 + i as f64, "ssim": 0.5})
+                .to_string()
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        std::fs::write(dir.path().join("validation.jsonl"), lines).unwrap();
+        std::fs::write(
+            dir.path().join("log.jsonl"),
+            "{\"iteration\": 1, \"l1\": 0.5, \"seconds\": 1.0}\n{\"iteration\": 2, \"l1\": 0.4, \"seconds\": 1.0}\n",
+        )
+        .unwrap();
+        plot_run(dir.path());
+        let val = image::open(dir.path().join("validation.png")).unwrap();
+        assert_eq!(val.height(), 3 * PANEL.1);
+        let loss = image::open(dir.path().join("loss.png")).unwrap();
+        assert_eq!(loss.height(), PANEL.1);
+    }
 }

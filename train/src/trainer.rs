@@ -1003,13 +1003,20 @@ impl Run {
         }
     }
 
-    /// Mean L1 of the eval-mode prediction on the validation items; writes a sample grid and a
-    /// line of `validation.jsonl` when `out` is given.
+    /// Mean L1 (EPE for the motion stage) of the eval-mode prediction on the validation items;
+    /// when `out` is given, also the image metrics of `infer` (PSNR, SSIM, and LPIPS when the
+    /// perceptual network is LPIPS AlexNet) into a line of `validation.jsonl`, and a sample grid.
     fn validate(&self, v: &Validation, out: Option<(&Path, usize)>) -> Result<f64> {
         let g = self.generator.valid();
         let mut sum = 0.0;
         let mut first: Option<(Tensor<4>, Tensor<4>)> = None;
         let motion_stage = matches!(g, Generator::Motion(_));
+        // Sums over the items of PSNR, SSIM and LPIPS, and the item count.
+        let mut quality = ([0.0f64; 3], 0usize);
+        let lpips = match &self.perceptual {
+            Some(Perceptual::Alex(net)) if out.is_some() && !motion_stage => Some(net.valid()),
+            _ => None,
+        };
         for b in &v.batches {
             let (pred, target) = match &g {
                 Generator::Fluid(net) => (
@@ -1030,6 +1037,21 @@ impl Run {
                 l1(pred.clone(), target.clone())
             };
             sum += scalar(&err) as f64;
+            if out.is_some() && !motion_stage {
+                let unit = |t: Tensor<4>| ((t + 1.0) * 0.5).clamp(0.0, 1.0);
+                let mean_of = |t: Tensor<1>| {
+                    model::tensor_to_vec(t)
+                        .iter()
+                        .map(|&v| v as f64)
+                        .sum::<f64>()
+                };
+                quality.0[0] += mean_of(infer::psnr(unit(pred.clone()), unit(target.clone())));
+                quality.0[1] += mean_of(infer::ssim(unit(pred.clone()), unit(target.clone())));
+                if let Some(net) = &lpips {
+                    quality.0[2] += mean_of(net.forward(pred.clone(), target.clone()));
+                }
+                quality.1 += pred.dims()[0];
+            }
             if first.is_none() {
                 first = Some((pred, target));
             }
@@ -1037,7 +1059,16 @@ impl Run {
         let l1v = sum / v.batches.len().max(1) as f64;
         if let Some((dir, iteration)) = out {
             let metric = if motion_stage { "epe" } else { "l1" };
-            let line = serde_json::json!({ "iteration": iteration, metric: l1v });
+            let mut line = serde_json::json!({ "iteration": iteration, metric: l1v });
+            let ([psnr, ssim, lpips_sum], items) = quality;
+            if items > 0 {
+                let n = items as f64;
+                line["psnr"] = (psnr / n).into();
+                line["ssim"] = (ssim / n).into();
+                if lpips.is_some() {
+                    line["lpips"] = (lpips_sum / n).into();
+                }
+            }
             let mut f = std::fs::OpenOptions::new()
                 .create(true)
                 .append(true)

@@ -85,6 +85,20 @@ fn each_stage_trains_and_writes_loadable_checkpoints() {
                 assert!(first.get(term).is_some(), "joint term {term} in {first}");
             }
         }
+        // Validation lines carry the image metrics of `infer` (LPIPS with the AlexNet
+        // perceptual network).
+        let val = std::fs::read_to_string(out.join("validation.jsonl")).unwrap();
+        let line: serde_json::Value = serde_json::from_str(val.lines().last().unwrap()).unwrap();
+        let psnr = line["psnr"].as_f64().unwrap();
+        let ssim = line["ssim"].as_f64().unwrap();
+        assert!(
+            psnr > 0.0 && psnr <= 100.0 && (-1.0..=1.0).contains(&ssim),
+            "{line}"
+        );
+        if data::shared_path("weights").is_ok() {
+            let lpips = line["lpips"].as_f64().unwrap();
+            assert!((0.0..2.0).contains(&lpips), "{line}");
+        }
         for f in [
             "config.toml",
             "loss.png",
