@@ -10,6 +10,7 @@ mod conv;
 mod conv_grad;
 mod lpips;
 mod pool;
+mod resample;
 mod scratch;
 mod splat;
 mod tracked;
@@ -193,6 +194,50 @@ fn pool2d(x: Tensor<4>, kind: PoolKind, kernel: usize, stride: usize, padding: u
                 .with_count_include_pad(true),
         ),
     }
+}
+
+/// [`crate::layers::bilinear_up2`] natively (bit-identical); the caller checks [`native`].
+///
+/// # Shapes
+/// `[B, C, H, W] -> [B, C, 2H, 2W]`
+pub(crate) fn bilinear_up2(x: Tensor<4>) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    let device = x.device();
+    let out = resample::bilinear_up2(values(&flex_values(x)), [b, c, h, w]);
+    Tensor::from_data(TensorData::new(out, [b, c, 2 * h, 2 * w]), &device)
+}
+
+/// The partial convolution's rescaling, `(raw * ratio + bias) * update`, in one pass (in place
+/// when `raw` owns its values) on the plain flex device.
+///
+/// # Shapes
+/// `raw [B, C, H, W]`, `ratio, update [B, 1, H, W]`, `bias [C]` `-> [B, C, H, W]`
+pub fn partial_rescale(
+    raw: Tensor<4>,
+    ratio: Tensor<4>,
+    bias: Tensor<1>,
+    update: Tensor<4>,
+) -> Tensor<4> {
+    let [b, c, h, w] = raw.dims();
+    let fits = ratio.dims() == [b, 1, h, w] && update.dims() == [b, 1, h, w] && bias.dims() == [c];
+    if !(fits && native(&raw) && native(&ratio) && native(&bias) && native(&update)) {
+        return (raw * ratio + bias.reshape([1, c, 1, 1])) * update;
+    }
+    let (ratio, bias, update) = (flex_values(ratio), flex_values(bias), flex_values(update));
+    let (ratio, bias, update) = (values(&ratio), values(&bias), values(&update));
+    let hw = h * w;
+    update_in_place(raw, |v| {
+        use rayon::prelude::*;
+        v.par_chunks_mut(hw).enumerate().for_each(|(i, plane)| {
+            let (image, channel) = (i / c, i % c);
+            let r = &ratio[image * hw..(image + 1) * hw];
+            let u = &update[image * hw..(image + 1) * hw];
+            let add = bias[channel];
+            for ((v, &r), &u) in plane.iter_mut().zip(r).zip(u) {
+                *v = (*v * r + add) * u;
+            }
+        });
+    })
 }
 
 /// `x * scale + shift` with one scale and one shift per channel, then a ReLU when `relu`
@@ -494,6 +539,33 @@ pub(crate) mod tests {
         let y = channel_affine(view.clone(), scale.clone(), shift.clone(), false);
         assert_eq!(y.dims(), [1, 3, 5, 7]);
         assert_eq!(max_diff(view, x.narrow(0, 1, 1)), 0.0);
+    }
+
+    #[test]
+    fn the_native_bilinear_upsampling_is_bit_identical_to_the_tensor_one() {
+        let plain = Device::flex();
+        let tracked = Device::flex().autodiff();
+        for dims in [[2, 3, 5, 7], [1, 2, 1, 4], [1, 1, 3, 1], [1, 4, 16, 16]] {
+            let x = Tensor::<4>::random(dims, Distribution::Normal(0.0, 1.0), &plain);
+            let ours = crate::layers::bilinear_up2(x.clone());
+            let generic = crate::layers::bilinear_up2(Tensor::from_data(x.into_data(), &tracked));
+            let generic = Tensor::<4>::from_data(generic.into_data(), &plain);
+            assert_eq!(ours.dims(), [dims[0], dims[1], 2 * dims[2], 2 * dims[3]]);
+            assert_eq!(max_diff(ours, generic), 0.0, "{dims:?}");
+        }
+    }
+
+    #[test]
+    fn the_native_partial_rescale_equals_burns() {
+        let device = Device::flex();
+        let raw = Tensor::<4>::random([2, 3, 4, 5], Distribution::Default, &device);
+        let ratio = Tensor::<4>::random([2, 1, 4, 5], Distribution::Uniform(1.0, 3.0), &device);
+        let update = Tensor::<4>::random([2, 1, 4, 5], Distribution::Default, &device).round();
+        let bias = Tensor::<1>::random([3], Distribution::Default, &device);
+        let want =
+            (raw.clone() * ratio.clone() + bias.clone().reshape([1, 3, 1, 1])) * update.clone();
+        let ours = partial_rescale(raw, ratio, bias, update);
+        assert_eq!(max_diff(ours, want), 0.0);
     }
 
     #[test]

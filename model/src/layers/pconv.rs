@@ -90,9 +90,8 @@ impl PartialConv {
             .bias
             .as_ref()
             .expect("partial convolutions have a bias")
-            .val()
-            .reshape([1, c_out, 1, 1]);
-        let out = (raw * ratio + bias) * update.clone();
+            .val();
+        let out = crate::cpu::partial_rescale(raw, ratio, bias, update.clone());
         (
             out,
             PMask {

@@ -37,6 +37,9 @@ pub fn max_pool_down(x: Tensor<4>) -> Tensor<4> {
 /// # Shapes
 /// `[batch, C, H, W] -> [batch, C, 2H, 2W]`
 pub fn bilinear_up2(x: Tensor<4>) -> Tensor<4> {
+    if crate::cpu::native(&x) {
+        return crate::cpu::bilinear_up2(x);
+    }
     let x = up2_axis(x, 3);
     up2_axis(x, 2)
 }

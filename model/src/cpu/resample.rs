@@ -1,0 +1,35 @@
+//! Bilinear x2 upsampling (`align_corners = False`) on the CPU, one channel plane per task: a
+//! horizontal pass, then a vertical pass over whole rows. The weights and the order of the
+//! float operations are those of [`crate::layers::bilinear_up2`] (`0.25 prev + 0.75 x`,
+//! `0.75 x + 0.25 next`, edges clamped), so the results are bit-identical to it.
+
+use rayon::prelude::*;
+
+/// `x [B, C, H, W]` row-major `-> [B, C, 2H, 2W]` row-major.
+pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
+    let mut out = vec![0.0f32; x.len() * 4];
+    out.par_chunks_mut(4 * h * w)
+        .zip(x.par_chunks(h * w))
+        .for_each_init(Vec::new, |rows, (dst, plane)| {
+            // Horizontal: rows [H, 2W].
+            rows.resize(2 * h * w, 0.0);
+            for (src, row) in plane.chunks_exact(w).zip(rows.chunks_exact_mut(2 * w)) {
+                for j in 0..w {
+                    let (prev, next) = (src[j.saturating_sub(1)], src[(j + 1).min(w - 1)]);
+                    row[2 * j] = prev * 0.25 + src[j] * 0.75;
+                    row[2 * j + 1] = src[j] * 0.75 + next * 0.25;
+                }
+            }
+            // Vertical: output rows 2i and 2i + 1 from rows i - 1, i, i + 1 (clamped).
+            let row = |i: usize| &rows[i * 2 * w..(i + 1) * 2 * w];
+            for i in 0..h {
+                let (prev, cur, next) = (row(i.saturating_sub(1)), row(i), row((i + 1).min(h - 1)));
+                let (even, odd) = dst[2 * i * 2 * w..(2 * i + 2) * 2 * w].split_at_mut(2 * w);
+                for k in 0..2 * w {
+                    even[k] = prev[k] * 0.25 + cur[k] * 0.75;
+                    odd[k] = cur[k] * 0.75 + next[k] * 0.25;
+                }
+            }
+        });
+    out
+}
