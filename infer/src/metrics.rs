@@ -158,7 +158,7 @@ impl MetricNet {
 
     /// LPIPS (standard convention) of each pair of `[batch, 3, H, W]` images in [0, 1].
     pub fn lpips(&self, pred: Tensor<4>, gt: Tensor<4>) -> Vec<f32> {
-        tensor_to_vec(self.lpips.forward(pred * 2.0 - 1.0, gt * 2.0 - 1.0))
+        tensor_to_vec(self.lpips.forward_unit(pred, gt))
     }
 
     /// All four metrics for each pair of `pred` and `gt` (`[batch, 3, H, W]` in [0, 1]).

@@ -70,11 +70,16 @@ impl LpipsAlex {
 
     /// The five ReLU outputs of AlexNet for scaled inputs.
     pub fn taps(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
-        // (x - shift) / scale as x * (1 / scale) - shift / scale: one pass.
+        self.taps_of(x, 1.0, 0.0)
+    }
+
+    /// [`Self::taps`] of `mul x + add`, the input map folded into the scaling layer:
+    /// `((mul x + add) - shift) / scale` as one per-channel `x * m + a` pass.
+    fn taps_of(&self, x: Tensor<4>, mul: f32, add: f32) -> Vec<Tensor<4>> {
         let c = self.shift.dims()[1];
         let inv = self.scale.val().recip().reshape([c]);
-        let offset = -(self.shift.val().reshape([c]) * inv.clone());
-        let mut x = crate::cpu::channel_affine(x, inv, offset, false);
+        let offset = (-self.shift.val().reshape([c]) + add) * inv.clone();
+        let mut x = crate::cpu::channel_affine(x, inv * mul, offset, false);
         let mut taps = Vec::with_capacity(5);
         for (i, conv) in self.features.iter().enumerate() {
             if i == 1 || i == 2 {
@@ -92,11 +97,24 @@ impl LpipsAlex {
     /// # Shapes
     /// `a, b [batch, 3, H, W] -> [batch]`
     pub fn forward(&self, a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
+        self.distance(a, b, 1.0, 0.0)
+    }
+
+    /// [`Self::forward`] of images in [0, 1] mapped to [-1, 1] (`2 x - 1`, folded into the
+    /// input scaling: no extra pass).
+    ///
+    /// # Shapes
+    /// `a, b [batch, 3, H, W] -> [batch]`
+    pub fn forward_unit(&self, a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
+        self.distance(a, b, 2.0, -1.0)
+    }
+
+    fn distance(&self, a: Tensor<4>, b: Tensor<4>, mul: f32, add: f32) -> Tensor<1> {
         let batch = a.dims()[0];
         let mut total = Tensor::<1>::zeros([batch], &a.device());
         // Both images through the backbone as one batch: one convolution call per layer.
         for (f, lin) in self
-            .taps(Tensor::cat(vec![a, b], 0))
+            .taps_of(Tensor::cat(vec![a, b], 0), mul, add)
             .into_iter()
             .zip(&self.lin)
         {
