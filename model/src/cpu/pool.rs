@@ -8,7 +8,8 @@ use rayon::prelude::*;
 /// What a pooling window computes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PoolKind {
-    /// The maximum; padding counts as minus infinity (never chosen).
+    /// The maximum (NaN when the window holds one, as PyTorch); padding counts as minus
+    /// infinity (never chosen).
     Max,
     /// The mean with padding counted as zeros (`count_include_pad = True`): the window sum over
     /// `k * k`.
@@ -46,9 +47,16 @@ pub fn pool2d(x: &[f32], shape: &PoolShape, kind: PoolKind) -> Vec<f32> {
     let area = (shape.kernel * shape.kernel) as f32;
     // One monomorphised copy per kind, so the row loops vectorise.
     match kind {
-        PoolKind::Max => separable(x, shape, f32::NEG_INFINITY, f32::max, 1.0),
+        // A NaN in the window wins, as in PyTorch (`f32::max` would skip it).
+        PoolKind::Max => separable(x, shape, f32::NEG_INFINITY, nan_max, 1.0),
         PoolKind::Avg => separable(x, shape, 0.0, |a, b| a + b, 1.0 / area),
     }
+}
+
+/// The larger of two values, or NaN when `b` is (once NaN, it stays).
+#[inline(always)]
+fn nan_max(a: f32, b: f32) -> f32 {
+    if b > a || b.is_nan() { b } else { a }
 }
 
 /// Both passes with `combine` starting from `fill`, the result multiplied by `scale`.
@@ -164,6 +172,21 @@ mod tests {
                 assert!(err < 1e-6, "{shape:?} {kind:?}: {err}");
             }
         }
+    }
+
+    #[test]
+    fn a_nan_in_the_window_gives_nan_as_in_pytorch() {
+        let shape = PoolShape {
+            input: [1, 1, 5, 5],
+            kernel: 3,
+            stride: 2,
+            padding: 0,
+        };
+        let mut x = values(25, 1);
+        x[0] = f32::NAN;
+        let out = pool2d(&x, &shape, PoolKind::Max);
+        assert!(out[0].is_nan());
+        assert!(out[1..].iter().all(|v| v.is_finite()));
     }
 
     #[test]
