@@ -1039,16 +1039,17 @@ impl Run {
             sum += scalar(&err) as f64;
             if out.is_some() && !motion_stage {
                 let unit = |t: Tensor<4>| ((t + 1.0) * 0.5).clamp(0.0, 1.0);
-                let mean_of = |t: Tensor<1>| {
+                let (p, t) = (unit(pred.clone()), unit(target.clone()));
+                let sum_of = |t: Tensor<1>| {
                     model::tensor_to_vec(t)
                         .iter()
                         .map(|&v| v as f64)
                         .sum::<f64>()
                 };
-                quality.0[0] += mean_of(infer::psnr(unit(pred.clone()), unit(target.clone())));
-                quality.0[1] += mean_of(infer::ssim(unit(pred.clone()), unit(target.clone())));
+                quality.0[0] += sum_of(infer::psnr(p.clone(), t.clone()));
+                quality.0[1] += sum_of(infer::ssim(p, t));
                 if let Some(net) = &lpips {
-                    quality.0[2] += mean_of(net.forward(pred.clone(), target.clone()));
+                    quality.0[2] += sum_of(net.forward(pred.clone(), target.clone()));
                 }
                 quality.1 += pred.dims()[0];
             }

@@ -97,13 +97,7 @@ fn conv2d_then(
     options: ConvOptions<2>,
     relu: bool,
 ) -> Tensor<4> {
-    let activate = |t: Tensor<4>| {
-        if relu {
-            burn::tensor::activation::relu(t)
-        } else {
-            t
-        }
-    };
+    let activate = |t| relu_if(t, relu);
     let [b, c_in, h, w] = x.dims();
     let [c_out, c_w, kh, kw] = weight.dims();
     let symmetric = options.padding.iter().all(|(begin, end)| begin == end);
@@ -253,11 +247,7 @@ pub fn channel_affine(x: Tensor<4>, scale: Tensor<1>, shift: Tensor<1>, relu: bo
         || shift.dims() != [c]
     {
         let y = x * scale.reshape([1, c, 1, 1]) + shift.reshape([1, c, 1, 1]);
-        return if relu {
-            burn::tensor::activation::relu(y)
-        } else {
-            y
-        };
+        return relu_if(y, relu);
     }
     let (scale, shift) = (flex_values(scale), flex_values(shift));
     let (scale, shift) = (values(&scale), values(&shift));
@@ -272,6 +262,15 @@ pub fn channel_affine(x: Tensor<4>, scale: Tensor<1>, shift: Tensor<1>, relu: bo
             }
         });
     })
+}
+
+/// Burn's ReLU of `t` when `relu`, else `t` (the fallback paths of the fused operators).
+fn relu_if(t: Tensor<4>, relu: bool) -> Tensor<4> {
+    if relu {
+        burn::tensor::activation::relu(t)
+    } else {
+        t
+    }
 }
 
 /// `f` applied to the row-major values of a plain flex f32 tensor (checked by [`native`]):

@@ -78,10 +78,10 @@ fn separable(
     let mut out = vec![0.0f32; x.len() / (h * w) * oh * ow];
     out.par_chunks_mut(oh * ow)
         .zip(x.par_chunks(h * w))
-        .for_each_init(Vec::new, |rows, (dst, plane)| {
-            // Horizontal pass: `rows[y][ox]` combines the window of output column ox in row y.
-            rows.clear();
-            rows.resize(h * ow, fill);
+        .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
+            // Horizontal pass: `rows[y][ox]` combines the window of output column ox in row y
+            // (every value is written).
+            let rows = rows.get(h * ow);
             for (y, row) in rows.chunks_mut(ow).enumerate() {
                 let src = &plane[y * w..(y + 1) * w];
                 for (ox, v) in row.iter_mut().enumerate() {

@@ -10,9 +10,9 @@ pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
     let mut out = vec![0.0f32; x.len() * 4];
     out.par_chunks_mut(4 * h * w)
         .zip(x.par_chunks(h * w))
-        .for_each_init(Vec::new, |rows, (dst, plane)| {
-            // Horizontal: rows [H, 2W].
-            rows.resize(2 * h * w, 0.0);
+        .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
+            // Horizontal: rows [H, 2W] (every value is written).
+            let rows = rows.get(2 * h * w);
             for (src, row) in plane.chunks_exact(w).zip(rows.chunks_exact_mut(2 * w)) {
                 for j in 0..w {
                     let (prev, next) = (src[j.saturating_sub(1)], src[(j + 1).min(w - 1)]);

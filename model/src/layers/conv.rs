@@ -175,13 +175,7 @@ impl Conv2d {
     /// # Shapes
     /// `[batch, in, height, width] -> [batch, out, (height + 2p - k) / stride + 1, ...]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let (p, s) = (self.padding, self.stride);
-        conv2d(
-            x,
-            self.effective_weight(),
-            self.bias.as_ref().map(|b| b.val()),
-            ConvOptions::new([s, s], [p, p], [1, 1], 1),
-        )
+        self.apply(x, false)
     }
 
     /// `relu(self.forward(x))`, fused on the CPU.
@@ -189,8 +183,14 @@ impl Conv2d {
     /// # Shapes
     /// As [`Self::forward`].
     pub fn forward_relu(&self, x: Tensor<4>) -> Tensor<4> {
+        self.apply(x, true)
+    }
+
+    /// The convolution, followed by a ReLU when `relu`.
+    fn apply(&self, x: Tensor<4>, relu: bool) -> Tensor<4> {
         let (p, s) = (self.padding, self.stride);
-        conv2d_relu(
+        let op = if relu { conv2d_relu } else { conv2d };
+        op(
             x,
             self.effective_weight(),
             self.bias.as_ref().map(|b| b.val()),

@@ -115,30 +115,26 @@ impl NoiseBn {
 
     /// `relu(self.forward_masked(x, mask))`, one fused pass in eval on the CPU.
     pub fn forward_masked_relu(&self, x: Tensor<4>, mask: Option<&Tensor<4>>) -> Tensor<4> {
-        if !x.device().is_autodiff() {
-            let (scale, shift) = self.eval_affine();
-            return crate::cpu::channel_affine(x, scale, shift, true);
-        }
-        burn::tensor::activation::relu(self.forward_masked(x, mask))
-    }
-
-    /// The eval-mode normalisation as `x * scale + shift` per channel: `scale = 1 /
-    /// sqrt(var + eps)`, `shift = -mean scale` (`[C]` each).
-    fn eval_affine(&self) -> (Tensor<1>, Tensor<1>) {
-        let scale = (self.stored_var.value() + EPS).sqrt().recip();
-        let shift = -(self.stored_mean.value() * scale.clone());
-        (scale, shift)
+        self.normalise(x, mask, true)
     }
 
     /// The partial batch norm: in training the statistics are sums over the batch and pixels
     /// divided by the mask's sum + 1e-5 (`mask` `[B, C or 1, H, W]`, `channels` it stands for
     /// on each of its channels); in eval the same as [`NoiseBn::forward`].
     pub fn forward_masked(&self, x: Tensor<4>, mask: Option<&Tensor<4>>) -> Tensor<4> {
+        self.normalise(x, mask, false)
+    }
+
+    /// [`Self::forward_masked`], followed by a ReLU when `relu`. In eval the stored statistics
+    /// as one per-channel `x * scale + shift` pass, `scale = 1 / sqrt(var + eps)`,
+    /// `shift = -mean scale`.
+    fn normalise(&self, x: Tensor<4>, mask: Option<&Tensor<4>>, relu: bool) -> Tensor<4> {
         let [b, c, _, _] = x.dims();
         let device = x.device();
         if !device.is_autodiff() {
-            let (scale, shift) = self.eval_affine();
-            return crate::cpu::channel_affine(x, scale, shift, false);
+            let scale = (self.stored_var.value() + EPS).sqrt().recip();
+            let shift = -(self.stored_mean.value() * scale.clone());
+            return crate::cpu::channel_affine(x, scale, shift, relu);
         }
         let (mean, mean_sq) = match mask {
             None => (
@@ -166,6 +162,11 @@ impl NoiseBn {
         let bias = self.bias.forward(z).reshape([b, c, 1, 1]);
         let scale = (var + EPS).sqrt().recip() * gain;
         let shift = mean * scale.clone() - bias;
-        x * scale - shift
+        let y = x * scale - shift;
+        if relu {
+            burn::tensor::activation::relu(y)
+        } else {
+            y
+        }
     }
 }
