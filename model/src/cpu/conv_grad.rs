@@ -135,6 +135,21 @@ fn col2im_grad(grad: &[f32], weight: &[f32], shape: &ConvShape) -> Vec<f32> {
     out
 }
 
+/// `d loss / d bias` from `d loss / d out`: the sums of each output channel's planes.
+///
+/// # Shapes
+/// `grad [B, C_out, OH, OW]` -> `[C_out]`.
+pub fn conv2d_bias_grad(grad: &[f32], shape: &ConvShape) -> Vec<f32> {
+    let [batch, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let planes: Vec<f64> = grad
+        .par_chunks(oh * ow)
+        .map(|p| p.iter().map(|&v| v as f64).sum())
+        .collect();
+    (0..c_out)
+        .map(|c| (0..batch).map(|b| planes[b * c_out + c]).sum::<f64>() as f32)
+        .collect()
+}
+
 /// `d loss / d weight` from `d loss / d out`: `sum over images and bands of grad_band cols^T`.
 ///
 /// The bands are dealt to a fixed number of workers round-robin and the workers' sums added in
@@ -143,6 +158,131 @@ fn col2im_grad(grad: &[f32], weight: &[f32], shape: &ConvShape) -> Vec<f32> {
 /// # Shapes
 /// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, kh, kw]`, row-major.
 pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
+    if shape.stride == [1, 1] && !shape.pointwise() {
+        // Both copies of a band together about 2 MiB.
+        return shifted_weight_grad(x, grad, shape, 4 * TILE_FLOATS);
+    }
+    im2col_weight_grad(x, grad, shape)
+}
+
+/// The weight gradient of a stride-1 convolution without im2col: with the input padded (rows
+/// of `wp`) and the output gradient laid out on the same rows (zeros in its `wp - ow` extra
+/// columns), the input under kernel tap `(ky, kx)` is the padded input shifted by
+/// `ky dh wp + kx dw` values, so each tap's `[C_out, C_in]` slice of the gradient is one gemm
+/// whose inner dimension is a whole band of pixels (instead of one gemm per band against a
+/// `kh kw` times larger im2col copy). Bands of output rows are copied, with their halo, into
+/// per-thread buffers (about `band_floats` values) that stay in cache for the `kh kw` gemms;
+/// they are dealt to a fixed
+/// number of workers round-robin and the workers' sums added in worker order, so the result
+/// does not depend on scheduling.
+fn shifted_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape, band_floats: usize) -> Vec<f32> {
+    let [batch, c_in, h, w] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let [kh, kw] = shape.kernel;
+    let [dh, dw] = shape.dilation;
+    let [ph, pw] = shape.padding;
+    let [_, wp] = shape.padded();
+    let taps = kh * kw;
+    let halo = dh * (kh - 1);
+    let tail = dw * (kw - 1);
+    let rows = (band_floats / ((c_in + c_out) * wp).max(1)).clamp(1, oh);
+    let bands = oh.div_ceil(rows);
+    let tasks = batch * bands;
+    let workers = rayon::current_num_threads().clamp(1, tasks.max(1));
+    let partial: Vec<Vec<f32>> = (0..workers)
+        .into_par_iter()
+        .map(|worker| {
+            let mut acc = vec![0.0f32; taps * c_out * c_in];
+            let mut gbuf = super::scratch::scratch();
+            let mut xbuf = super::scratch::scratch();
+            let mut first = true;
+            for task in (worker..tasks).step_by(workers) {
+                let (b, band) = (task / bands, task % bands);
+                let y0 = band * rows;
+                let n_rows = rows.min(oh - y0);
+                let k = n_rows * wp;
+                // The band of the output gradient on rows of `wp`.
+                let gs = gbuf.get(c_out * k);
+                for co in 0..c_out {
+                    let src = &grad[((b * c_out + co) * oh + y0) * ow..];
+                    let dst = &mut gs[co * k..(co + 1) * k];
+                    for r in 0..n_rows {
+                        dst[r * wp..r * wp + ow].copy_from_slice(&src[r * ow..(r + 1) * ow]);
+                        dst[r * wp + ow..(r + 1) * wp].fill(0.0);
+                    }
+                }
+                // The padded input rows the band reads, `n_rows + halo` of them, and `tail`
+                // zeros after each channel (read only against the zero columns).
+                let xs_stride = (n_rows + halo) * wp + tail;
+                let xs = xbuf.get(c_in * xs_stride);
+                for ci in 0..c_in {
+                    let plane = &x[(b * c_in + ci) * h * w..(b * c_in + ci + 1) * h * w];
+                    let dst = &mut xs[ci * xs_stride..(ci + 1) * xs_stride];
+                    for r in 0..n_rows + halo {
+                        let row = &mut dst[r * wp..(r + 1) * wp];
+                        match (y0 + r).checked_sub(ph).filter(|&iy| iy < h) {
+                            Some(iy) => {
+                                row[..pw].fill(0.0);
+                                row[pw..pw + w].copy_from_slice(&plane[iy * w..(iy + 1) * w]);
+                                row[pw + w..].fill(0.0);
+                            }
+                            None => row.fill(0.0),
+                        }
+                    }
+                    dst[(n_rows + halo) * wp..].fill(0.0);
+                }
+                for ky in 0..kh {
+                    for kx in 0..kw {
+                        let t = ky * kw + kx;
+                        let offset = ky * dh * wp + kx * dw;
+                        // SAFETY: `acc` holds `taps` row-major `[c_out, c_in]` blocks; the
+                        // left-hand side is `gs` (`[c_out, k]`, row stride `k`); the
+                        // right-hand side is `xs` from `offset`, read as `[k, c_in]` (row
+                        // stride 1, column stride `xs_stride`): its last read is
+                        // `(c_in - 1) xs_stride + offset + k - 1 < c_in xs_stride`.
+                        unsafe {
+                            matmul(
+                                [c_out, c_in, k],
+                                acc.as_mut_ptr().add(t * c_out * c_in),
+                                c_in,
+                                !first,
+                                (gs.as_ptr(), k, 1),
+                                (xs.as_ptr().add(offset), 1, xs_stride),
+                                false,
+                            );
+                        }
+                    }
+                }
+                first = false;
+            }
+            acc
+        })
+        .collect();
+    let mut partial = partial.into_iter();
+    let mut sum = partial
+        .next()
+        .unwrap_or_else(|| vec![0.0; taps * c_out * c_in]);
+    for p in partial {
+        for (s, v) in sum.iter_mut().zip(p) {
+            *s += v;
+        }
+    }
+    // `[taps, C_out, C_in]` -> `[C_out, C_in, kh, kw]`.
+    let mut out = vec![0.0f32; c_out * c_in * taps];
+    for t in 0..taps {
+        for (i, &v) in sum[t * c_out * c_in..(t + 1) * c_out * c_in]
+            .iter()
+            .enumerate()
+        {
+            out[i * taps + t] = v;
+        }
+    }
+    out
+}
+
+/// The weight gradient of any convolution: one gemm per band of output rows against the
+/// band's im2col matrix.
+fn im2col_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     let [_, _, h, w] = shape.input;
@@ -267,6 +407,32 @@ mod tests {
                 err_w < 1e-5 * scale,
                 "{shape:?}: weight grad max |diff| {err_w}"
             );
+        }
+    }
+
+    #[test]
+    fn the_shifted_weight_gradient_equals_im2col_over_many_bands() {
+        for (input, c_out, kernel, padding, dilation) in [
+            ([2, 6, 17, 13], 5, [3, 3], [1, 1], [1, 1]),
+            ([1, 3, 11, 9], 4, [5, 3], [2, 0], [1, 2]),
+        ] {
+            let shape = ConvShape {
+                input,
+                c_out,
+                kernel,
+                stride: [1, 1],
+                padding,
+                dilation,
+            };
+            let x = values(input.iter().product(), 6);
+            let g = values(shape.output().unwrap().iter().product(), 7);
+            let want = im2col_weight_grad(&x, &g, &shape);
+            // One output row per band up to all of them in one.
+            for band in [1, 40, 200, 1 << 20] {
+                let got = shifted_weight_grad(&x, &g, &shape, band);
+                let err = crate::cpu::tests::max_abs_diff(&got, &want);
+                assert!(err < 1e-4, "{shape:?}, bands of {band}: {err}");
+            }
         }
     }
 

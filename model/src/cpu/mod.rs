@@ -6,6 +6,8 @@
 //! `SLR_CPU_KERNELS=burn` in the environment turns the native kernels off (to compare, or to
 //! rule them out).
 
+mod autodiff;
+mod batch_norm;
 mod conv;
 mod conv_grad;
 mod lpips;
@@ -25,8 +27,9 @@ use burn::tensor::{DType, TensorData};
 
 use tracked::values;
 
+pub(crate) use batch_norm::noise_bn;
 pub use conv::ConvShape;
-pub use conv_grad::{conv2d_input_grad, conv2d_weight_grad};
+pub use conv_grad::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 pub use pool::{PoolKind, PoolShape};
 
 /// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).
@@ -130,12 +133,9 @@ fn conv2d_then(
     }
     if fits
         && x.device().is_autodiff()
-        && let Some(out) = tracked::conv2d(&x, &weight, &shape)
+        && let Some(out) = tracked::conv2d(&x, &weight, bias.as_ref(), &shape)
     {
-        return activate(match bias {
-            Some(bias) => out + bias.reshape([1, c_out, 1, 1]),
-            None => out,
-        });
+        return activate(out);
     }
     activate(burn::tensor::module::conv2d(x, weight, bias, options))
 }
@@ -172,6 +172,15 @@ fn pool2d(x: Tensor<4>, kind: PoolKind, kernel: usize, stride: usize, padding: u
         let out = pool::pool2d(values(&flex_values(x)), &shape, kind);
         return Tensor::from_data(TensorData::new(out, dims), &device);
     }
+    if kind == PoolKind::Avg
+        && let Some(out) = autodiff::linear(&x, autodiff::Linear::AvgPool(shape))
+    {
+        return out;
+    }
+    if enabled() && x.device().is_autodiff() && !x.is_tracked() {
+        // A constant (a mask): pooled without the graph.
+        return Tensor::from_inner(pool2d(x.inner(), kind, kernel, stride, padding));
+    }
     let [k, s, p] = [kernel, stride, padding];
     match kind {
         PoolKind::Max => burn_max_pool2d(
@@ -190,15 +199,21 @@ fn pool2d(x: Tensor<4>, kind: PoolKind, kernel: usize, stride: usize, padding: u
     }
 }
 
-/// [`crate::layers::bilinear_up2`] natively (bit-identical); the caller checks [`native`].
+/// [`crate::layers::bilinear_up2`] natively (bit-identical), on the plain flex device or
+/// under autodiff (with the native backward); `None` elsewhere.
 ///
 /// # Shapes
 /// `[B, C, H, W] -> [B, C, 2H, 2W]`
-pub(crate) fn bilinear_up2(x: Tensor<4>) -> Tensor<4> {
+pub(crate) fn bilinear_up2(x: &Tensor<4>) -> Option<Tensor<4>> {
     let [b, c, h, w] = x.dims();
-    let device = x.device();
-    let out = resample::bilinear_up2(values(&flex_values(x)), [b, c, h, w]);
-    Tensor::from_data(TensorData::new(out, [b, c, 2 * h, 2 * w]), &device)
+    if !native(x) {
+        return autodiff::linear(x, autodiff::Linear::BilinearUp2([b, c, h, w]));
+    }
+    let out = resample::bilinear_up2(values(&flex_values(x.clone())), [b, c, h, w]);
+    Some(Tensor::from_data(
+        TensorData::new(out, [b, c, 2 * h, 2 * w]),
+        &x.device(),
+    ))
 }
 
 /// The partial convolution's rescaling, `(raw * ratio + bias) * update`, in one pass (in place
@@ -215,6 +230,9 @@ pub fn partial_rescale(
     let [b, c, h, w] = raw.dims();
     let fits = ratio.dims() == [b, 1, h, w] && update.dims() == [b, 1, h, w] && bias.dims() == [c];
     if !(fits && native(&raw) && native(&ratio) && native(&bias) && native(&update)) {
+        if fits && let Some(out) = autodiff::partial_rescale(&raw, &ratio, &bias, &update) {
+            return out;
+        }
         return (raw * ratio + bias.reshape([1, c, 1, 1])) * update;
     }
     let (ratio, bias, update) = (flex_values(ratio), flex_values(bias), flex_values(update));
@@ -443,7 +461,7 @@ pub(crate) mod tests {
                 let wt = lift(&w).require_grad();
                 let bt = Tensor::<1>::from_data(b.to_data(), &tracked).require_grad();
                 if native {
-                    assert!(tracked::conv2d(&xt, &wt, &shape).is_some());
+                    assert!(tracked::conv2d(&xt, &wt, Some(&bt), &shape).is_some());
                 }
                 let out = if native {
                     conv2d(xt.clone(), wt.clone(), Some(bt.clone()), options.clone())
@@ -547,8 +565,11 @@ pub(crate) mod tests {
         for dims in [[2, 3, 5, 7], [1, 2, 1, 4], [1, 1, 3, 1], [1, 4, 16, 16]] {
             let x = Tensor::<4>::random(dims, Distribution::Normal(0.0, 1.0), &plain);
             let ours = crate::layers::bilinear_up2(x.clone());
-            let generic = crate::layers::bilinear_up2(Tensor::from_data(x.into_data(), &tracked));
-            let generic = Tensor::<4>::from_data(generic.into_data(), &plain);
+            let generic = crate::layers::bilinear_up2_tensor(x.clone());
+            // Under autodiff too.
+            let tracked = crate::layers::bilinear_up2(Tensor::from_data(x.into_data(), &tracked));
+            let tracked = Tensor::<4>::from_data(tracked.into_data(), &plain);
+            assert_eq!(max_diff(tracked, generic.clone()), 0.0, "{dims:?}");
             assert_eq!(ours.dims(), [dims[0], dims[1], 2 * dims[2], 2 * dims[3]]);
             assert_eq!(max_diff(ours, generic), 0.0, "{dims:?}");
         }

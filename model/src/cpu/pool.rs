@@ -104,6 +104,46 @@ fn separable(
     out
 }
 
+/// The gradient of [`PoolKind::Avg`] pooling with respect to its input: every output
+/// gradient spread over its window (`1 / k^2` each), as the two passes' adjoints (vertical,
+/// then horizontal).
+///
+/// # Shapes
+/// `grad [B, C, OH, OW]` -> `[B, C, H, W]`, row-major.
+pub fn avg_pool2d_backward(grad: &[f32], shape: &PoolShape) -> Vec<f32> {
+    let [b, c, h, w] = shape.input;
+    let [_, _, oh, ow] = shape.output().expect("checked by the caller");
+    let (k, s, p) = (shape.kernel, shape.stride, shape.padding);
+    let scale = 1.0 / (k * k) as f32;
+    let window = move |i: usize, n: usize| {
+        let start = (i * s) as isize - p as isize;
+        (start.max(0) as usize)..((start + k as isize) as usize).min(n)
+    };
+    let mut gx = vec![0.0f32; b * c * h * w];
+    gx.par_chunks_mut(h * w)
+        .zip(grad.par_chunks(oh * ow))
+        .for_each_init(super::scratch::scratch, |rows, (dst, g)| {
+            // Vertical adjoint: `rows[y]` sums the gradient rows whose windows cover row y.
+            let rows = rows.get(h * ow);
+            rows.fill(0.0);
+            for (oy, g_row) in g.chunks_exact(ow).enumerate() {
+                for y in window(oy, h) {
+                    for (r, &v) in rows[y * ow..(y + 1) * ow].iter_mut().zip(g_row) {
+                        *r += v;
+                    }
+                }
+            }
+            // Horizontal adjoint.
+            for (row, out) in rows.chunks_exact(ow).zip(dst.chunks_exact_mut(w)) {
+                for (ox, &v) in row.iter().enumerate() {
+                    let v = v * scale;
+                    out[window(ox, w)].iter_mut().for_each(|o| *o += v);
+                }
+            }
+        });
+    gx
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

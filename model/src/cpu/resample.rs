@@ -33,3 +33,42 @@ pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
         });
     out
 }
+
+/// The gradient of [`bilinear_up2`] with respect to its input: the adjoints of its two passes
+/// (vertical, then horizontal), each output gradient sent back to the two values it mixed.
+///
+/// `grad [B, C, 2H, 2W]` row-major `-> [B, C, H, W]` row-major.
+pub fn bilinear_up2_backward(grad: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
+    let mut gx = vec![0.0f32; grad.len() / 4];
+    gx.par_chunks_mut(h * w)
+        .zip(grad.par_chunks(4 * h * w))
+        .for_each_init(super::scratch::scratch, |rows, (dst, g)| {
+            // Vertical: rows [H, 2W].
+            let rows = rows.get(2 * h * w);
+            rows.fill(0.0);
+            let w2 = 2 * w;
+            for i in 0..h {
+                let (even, odd) = (
+                    &g[2 * i * w2..(2 * i + 1) * w2],
+                    &g[(2 * i + 1) * w2..(2 * i + 2) * w2],
+                );
+                let (prev, next) = (i.saturating_sub(1), (i + 1).min(h - 1));
+                for k in 0..w2 {
+                    rows[i * w2 + k] += (even[k] + odd[k]) * 0.75;
+                    rows[prev * w2 + k] += even[k] * 0.25;
+                    rows[next * w2 + k] += odd[k] * 0.25;
+                }
+            }
+            // Horizontal.
+            for (row, out) in rows.chunks_exact(w2).zip(dst.chunks_exact_mut(w)) {
+                out.fill(0.0);
+                for j in 0..w {
+                    let (even, odd) = (row[2 * j], row[2 * j + 1]);
+                    out[j] += (even + odd) * 0.75;
+                    out[j.saturating_sub(1)] += even * 0.25;
+                    out[(j + 1).min(w - 1)] += odd * 0.25;
+                }
+            }
+        });
+    gx
+}

@@ -17,7 +17,7 @@ use super::conv::{self, ConvShape};
 use super::conv_grad;
 
 /// Flex under autodiff without gradient checkpointing (what `Device::flex().autodiff()` is).
-type Tracked = Autodiff<Flex>;
+pub(super) type Tracked = Autodiff<Flex>;
 
 /// The values of a flex f32 tensor, row-major and contiguous (copied only when they are not).
 pub(super) fn contiguous(t: FlexTensor) -> Option<FlexTensor> {
@@ -41,9 +41,10 @@ pub(super) fn flex_tensor<const D: usize>(values: Vec<f32>, dims: [usize; D]) ->
     FlexTensor::from_data(TensorData::new(values, dims))
 }
 
-/// The backward step: both gradients from the saved input and weight.
+/// The backward step: the input's and the weight's gradients from the saved input and weight
+/// (and the bias's, the sums of the output gradient, with `N = 3`).
 #[derive(Debug)]
-struct NativeConv2d;
+struct NativeConv2d<const N: usize>;
 
 /// What the backward step keeps: the input and the weight (contiguous) and the geometry.
 #[derive(Clone, Debug)]
@@ -53,16 +54,15 @@ struct Saved {
     shape: ConvShape,
 }
 
-impl Backward<Flex, 2> for NativeConv2d {
+impl<const N: usize> Backward<Flex, N> for NativeConv2d<N> {
     type State = Saved;
 
     fn backward(
         self,
-        ops: Ops<Self::State, 2>,
+        ops: Ops<Self::State, N>,
         grads: &mut Gradients,
         _checkpointer: &mut Checkpointer,
     ) {
-        let [node_x, node_weight] = ops.parents;
         let grad = contiguous(grads.consume::<Flex>(&ops.node)).expect("an f32 gradient");
         let Saved { x, weight, shape } = ops.state;
         let [c_out, c_in, kh, kw] = [
@@ -71,40 +71,67 @@ impl Backward<Flex, 2> for NativeConv2d {
             shape.kernel[0],
             shape.kernel[1],
         ];
-        if let Some(node) = node_x {
+        let mut parents = ops.parents.into_iter();
+        if let Some(node) = parents.next().flatten() {
             let gx = conv_grad::conv2d_input_grad(values(&grad), values(&weight), &shape);
             grads.register::<Flex>(node.id, flex_tensor(gx, shape.input));
         }
-        if let Some(node) = node_weight {
+        if let Some(node) = parents.next().flatten() {
             let gw = conv_grad::conv2d_weight_grad(values(&x), values(&grad), &shape);
             grads.register::<Flex>(node.id, flex_tensor(gw, [c_out, c_in, kh, kw]));
+        }
+        if let Some(node) = parents.next().flatten() {
+            let gb = conv_grad::conv2d_bias_grad(values(&grad), &shape);
+            grads.register::<Flex>(node.id, flex_tensor(gb, [c_out]));
         }
     }
 }
 
-/// `conv(x, weight)` (no bias) as a tracked operation when both tensors are flex f32 tensors
-/// under autodiff; `None` otherwise (the caller then uses Burn's operator).
-pub(super) fn conv2d(x: &Tensor<4>, weight: &Tensor<4>, shape: &ConvShape) -> Option<Tensor<4>> {
+/// `conv(x, weight) + bias` as a tracked operation when the tensors are flex f32 tensors under
+/// autodiff; `None` otherwise (the caller then uses Burn's operator).
+pub(super) fn conv2d(
+    x: &Tensor<4>,
+    weight: &Tensor<4>,
+    bias: Option<&Tensor<1>>,
+    shape: &ConvShape,
+) -> Option<Tensor<4>> {
     let x = x.clone().try_into_primitive::<Tracked>().ok()?;
     let weight = weight.clone().try_into_primitive::<Tracked>().ok()?;
+    let bias = match bias {
+        Some(b) => Some(b.clone().try_into_primitive::<Tracked>().ok()?),
+        None => None,
+    };
     let xv = contiguous(x.clone().into_primitive())?;
     let wv = contiguous(weight.clone().into_primitive())?;
+    let bv = match &bias {
+        Some(b) => Some(contiguous(b.clone().into_primitive())?),
+        None => None,
+    };
     let dims = shape.output()?;
-    let out = flex_tensor(conv::conv2d(values(&xv), values(&wv), None, shape), dims);
-    let out = match NativeConv2d
-        .prepare::<NoCheckpointing>([x.node(), weight.node()])
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(prep) => prep.finish(
-            Saved {
-                x: xv,
-                weight: wv,
-                shape: *shape,
-            },
-            out,
-        ),
-        OpsKind::UnTracked(prep) => prep.finish(out),
+    let out = conv::conv2d(values(&xv), values(&wv), bv.as_ref().map(values), shape);
+    let out = flex_tensor(out, dims);
+    let saved = Saved {
+        x: xv,
+        weight: wv,
+        shape: *shape,
+    };
+    let out = match bias {
+        None => match NativeConv2d::<2>
+            .prepare::<NoCheckpointing>([x.node(), weight.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish(saved, out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        },
+        Some(bias) => match NativeConv2d::<3>
+            .prepare::<NoCheckpointing>([x.node(), weight.node(), bias.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish(saved, out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        },
     };
     Some(Tensor::from_primitive::<Tracked>(out))
 }

@@ -16,6 +16,8 @@ pub use conv::{Conv2d, SpectralNorm};
 pub use noise_bn::{NOISE_SIZE, NoiseBn, NoiseLinear};
 pub use pconv::{PMask, PartialConv};
 pub use pconv_block::PConvBlock;
+#[cfg(test)]
+pub(crate) use resample::bilinear_up2_tensor;
 pub use resample::{Resample, avg_pool_down, bilinear_up2, max_pool_down, nearest_up2};
 pub use resize::{resize_bilinear, resize_nearest};
 pub use resnet_block::ResNetBlock;

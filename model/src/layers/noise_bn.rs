@@ -136,6 +136,14 @@ impl NoiseBn {
             let shift = -(self.stored_mean.value() * scale.clone());
             return crate::cpu::channel_affine(x, scale, shift, relu);
         }
+        let z = noise::sample([b, NOISE_SIZE], &device);
+        let gain = self.gain.forward(z.clone()) + 1.0;
+        let bias = self.bias.forward(z);
+        if let Some((y, mean, var)) = crate::cpu::noise_bn(&x, &gain, &bias, mask, relu) {
+            let stat = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [c]), &device);
+            self.update_stored(stat(mean), stat(var));
+            return y;
+        }
         let (mean, mean_sq) = match mask {
             None => (
                 x.clone().mean_dims(&[0, 2, 3]),
@@ -150,16 +158,11 @@ impl NoiseBn {
             }
         };
         let var = mean_sq - mean.clone().powi_scalar(2);
-        let keep = 1.0 - MOMENTUM;
-        self.stored_mean.update(
-            self.stored_mean.value_sync() * keep + mean.clone().detach().reshape([c]) * MOMENTUM,
+        self.update_stored(
+            mean.clone().detach().reshape([c]),
+            var.clone().detach().reshape([c]),
         );
-        self.stored_var.update(
-            self.stored_var.value_sync() * keep + var.clone().detach().reshape([c]) * MOMENTUM,
-        );
-        let z = noise::sample([b, NOISE_SIZE], &device);
-        let gain = (self.gain.forward(z.clone()) + 1.0).reshape([b, c, 1, 1]);
-        let bias = self.bias.forward(z).reshape([b, c, 1, 1]);
+        let (gain, bias) = (gain.reshape([b, c, 1, 1]), bias.reshape([b, c, 1, 1]));
         let scale = (var + EPS).sqrt().recip() * gain;
         let shift = mean * scale.clone() - bias;
         let y = x * scale - shift;
@@ -168,5 +171,14 @@ impl NoiseBn {
         } else {
             y
         }
+    }
+
+    /// The stored statistics moved towards a batch's by the momentum.
+    fn update_stored(&self, mean: Tensor<1>, var: Tensor<1>) {
+        let keep = 1.0 - MOMENTUM;
+        self.stored_mean
+            .update(self.stored_mean.value_sync() * keep + mean * MOMENTUM);
+        self.stored_var
+            .update(self.stored_var.value_sync() * keep + var * MOMENTUM);
     }
 }

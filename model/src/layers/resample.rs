@@ -37,9 +37,14 @@ pub fn max_pool_down(x: Tensor<4>) -> Tensor<4> {
 /// # Shapes
 /// `[batch, C, H, W] -> [batch, C, 2H, 2W]`
 pub fn bilinear_up2(x: Tensor<4>) -> Tensor<4> {
-    if crate::cpu::native(&x) {
-        return crate::cpu::bilinear_up2(x);
+    match crate::cpu::bilinear_up2(&x) {
+        Some(y) => y,
+        None => bilinear_up2_tensor(x),
     }
+}
+
+/// [`bilinear_up2`] written with Burn's tensor operators (what runs off the CPU kernels).
+pub(crate) fn bilinear_up2_tensor(x: Tensor<4>) -> Tensor<4> {
     let x = up2_axis(x, 3);
     up2_axis(x, 2)
 }

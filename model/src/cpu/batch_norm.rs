@@ -1,0 +1,371 @@
+//! Training-mode NoiseBN (batch statistics, a gain and a bias per sample and channel),
+//! optionally followed by a ReLU, as one native operation of Burn's autodiff graph on flex.
+//!
+//! `y = relu((x - mean_c) s_c g_bc + beta_bc)` with `s_c = 1 / sqrt(var_c + eps)`,
+//! `mean_c = sum x / n_c`, `var_c = sum x^2 / n_c - mean_c^2` (sums over batch and pixels;
+//! `n_c` is their count, or the partial batch norm's mask sum). Written with Burn's operators
+//! this is six passes over the tensor forward and about ten backward, each with a temporary of
+//! its own; here it is two forward (statistics, output) and two backward (sums, input
+//! gradient). Sums are taken in f64 over f32 blocks.
+
+use burn::backend::Flex;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::flex::FlexTensor;
+use burn::prelude::*;
+use rayon::prelude::*;
+
+use super::tracked::{Tracked, contiguous, flex_tensor, values};
+
+/// The epsilon of the official batch norm.
+const EPS: f64 = 1e-5;
+
+/// Geometry and per-channel constants of one batch norm.
+#[derive(Clone, Debug)]
+struct Norm {
+    /// `[B, C, H, W]`.
+    dims: [usize; 4],
+    /// `mean_c`.
+    mean: Vec<f32>,
+    /// `s_c = 1 / sqrt(var_c + eps)`.
+    inv_std: Vec<f32>,
+    /// `n_c`.
+    count: Vec<f64>,
+    /// `g_bc`, `[B * C]`.
+    gain: Vec<f32>,
+    /// `beta_bc`, `[B * C]`.
+    bias: Vec<f32>,
+    relu: bool,
+}
+
+impl Norm {
+    /// `(a, b)` of plane `i = b C + c`: `y = x a + b` before the ReLU.
+    fn affine(&self, i: usize) -> (f32, f32) {
+        let c = i % self.dims[1];
+        let a = self.inv_std[c] * self.gain[i];
+        (a, self.bias[i] - self.mean[c] * a)
+    }
+}
+
+/// `(sum x, sum x^2)` of a plane, f32 blocks summed in f64.
+fn moments(plane: &[f32]) -> (f64, f64) {
+    let (mut s1, mut s2) = (0.0f64, 0.0f64);
+    for block in plane.chunks(1024) {
+        let (mut a, mut b) = ([0.0f32; 8], [0.0f32; 8]);
+        let mut lanes = block.chunks_exact(8);
+        for l in &mut lanes {
+            for k in 0..8 {
+                a[k] += l[k];
+                b[k] += l[k] * l[k];
+            }
+        }
+        for &v in lanes.remainder() {
+            a[0] += v;
+            b[0] += v * v;
+        }
+        s1 += a.iter().map(|&v| v as f64).sum::<f64>();
+        s2 += b.iter().map(|&v| v as f64).sum::<f64>();
+    }
+    (s1, s2)
+}
+
+/// The forward pass: `(y, mean [C], biased var [C])`.
+///
+/// # Shapes
+/// `x [B, C, H, W]` row-major, `gain, bias [B, C]`, `count [C]`.
+fn forward(
+    x: &[f32],
+    dims: [usize; 4],
+    gain: &[f32],
+    bias: &[f32],
+    count: &[f64],
+    relu: bool,
+) -> (Vec<f32>, Norm, Vec<f32>) {
+    let [b, c, h, w] = dims;
+    let hw = h * w;
+    let planes: Vec<(f64, f64)> = x.par_chunks(hw).map(moments).collect();
+    let mut mean = vec![0.0f32; c];
+    let mut var = vec![0.0f32; c];
+    let mut inv_std = vec![0.0f32; c];
+    for ch in 0..c {
+        let (s1, s2) = (0..b).fold((0.0, 0.0), |(s1, s2), i| {
+            let (a, q) = planes[i * c + ch];
+            (s1 + a, s2 + q)
+        });
+        let m = s1 / count[ch];
+        let v = s2 / count[ch] - m * m;
+        mean[ch] = m as f32;
+        var[ch] = v as f32;
+        inv_std[ch] = (1.0 / (v + EPS).sqrt()) as f32;
+    }
+    let norm = Norm {
+        dims,
+        mean,
+        inv_std,
+        count: count.to_vec(),
+        gain: gain.to_vec(),
+        bias: bias.to_vec(),
+        relu,
+    };
+    let mut y = vec![0.0f32; x.len()];
+    y.par_chunks_mut(hw)
+        .zip(x.par_chunks(hw))
+        .enumerate()
+        .for_each(|(i, (y, x))| {
+            let (a, s) = norm.affine(i);
+            if relu {
+                y.iter_mut()
+                    .zip(x)
+                    .for_each(|(y, &x)| *y = (x * a + s).max(0.0));
+            } else {
+                y.iter_mut().zip(x).for_each(|(y, &x)| *y = x * a + s);
+            }
+        });
+    (y, norm, var)
+}
+
+/// The backward pass: `(dx, d gain, d bias)` from `dy`.
+fn backward(x: &[f32], dy: &[f32], n: &Norm) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let [b, c, h, w] = n.dims;
+    let hw = h * w;
+    // The gradient through the ReLU: dy where the pre-activation is positive.
+    let live = |a: f32, s: f32, x: f32, g: f32| {
+        if !n.relu || x * a + s > 0.0 { g } else { 0.0 }
+    };
+    // Per plane: sum g' and sum g' xhat, the gradients of bias and gain.
+    let sums: Vec<(f64, f64)> = x
+        .par_chunks(hw)
+        .zip(dy.par_chunks(hw))
+        .enumerate()
+        .map(|(i, (x, dy))| {
+            let (a, s) = n.affine(i);
+            let ch = i % c;
+            let (m, r) = (n.mean[ch], n.inv_std[ch]);
+            let (mut sg, mut sgx) = (0.0f64, 0.0f64);
+            for (xb, gb) in x.chunks(1024).zip(dy.chunks(1024)) {
+                let (mut p, mut q) = (0.0f32, 0.0f32);
+                for (&x, &g) in xb.iter().zip(gb) {
+                    let g = live(a, s, x, g);
+                    p += g;
+                    q += g * ((x - m) * r);
+                }
+                sg += p as f64;
+                sgx += q as f64;
+            }
+            (sg, sgx)
+        })
+        .collect();
+    let d_bias: Vec<f32> = sums.iter().map(|s| s.0 as f32).collect();
+    let d_gain: Vec<f32> = sums.iter().map(|s| s.1 as f32).collect();
+    // Per channel: the means of d xhat and of d xhat * xhat (d xhat = g' gain).
+    let mut k1 = vec![0.0f32; c];
+    let mut k2 = vec![0.0f32; c];
+    for ch in 0..c {
+        let (a, q) = (0..b).fold((0.0f64, 0.0f64), |(a, q), i| {
+            let g = n.gain[i * c + ch] as f64;
+            (a + g * sums[i * c + ch].0, q + g * sums[i * c + ch].1)
+        });
+        k1[ch] = (a / n.count[ch]) as f32;
+        k2[ch] = (q / n.count[ch]) as f32;
+    }
+    let mut dx = vec![0.0f32; x.len()];
+    dx.par_chunks_mut(hw)
+        .zip(x.par_chunks(hw).zip(dy.par_chunks(hw)))
+        .enumerate()
+        .for_each(|(i, (dx, (x, dy)))| {
+            let (a, s) = n.affine(i);
+            let ch = i % c;
+            let (m, r, g) = (n.mean[ch], n.inv_std[ch], n.gain[i]);
+            let (k1, k2) = (k1[ch], k2[ch]);
+            for ((dx, &x), &d) in dx.iter_mut().zip(x).zip(dy) {
+                let xhat = (x - m) * r;
+                *dx = r * (live(a, s, x, d) * g - k1 - xhat * k2);
+            }
+        });
+    (dx, d_gain, d_bias)
+}
+
+/// The backward step of [`noise_bn`].
+#[derive(Debug)]
+struct NoiseBnBackward;
+
+/// What the backward step keeps: the input (shared with its producer) and the constants.
+#[derive(Clone, Debug)]
+struct Saved {
+    x: FlexTensor,
+    norm: Norm,
+}
+
+impl Backward<Flex, 3> for NoiseBnBackward {
+    type State = Saved;
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x, node_gain, node_bias] = ops.parents;
+        let dy = contiguous(grads.consume::<Flex>(&ops.node)).expect("an f32 gradient");
+        let Saved { x, norm } = ops.state;
+        let (dx, d_gain, d_bias) = backward(values(&x), values(&dy), &norm);
+        let [b, c, _, _] = norm.dims;
+        if let Some(node) = node_x {
+            grads.register::<Flex>(node.id, flex_tensor(dx, norm.dims));
+        }
+        if let Some(node) = node_gain {
+            grads.register::<Flex>(node.id, flex_tensor(d_gain, [b, c]));
+        }
+        if let Some(node) = node_bias {
+            grads.register::<Flex>(node.id, flex_tensor(d_bias, [b, c]));
+        }
+    }
+}
+
+/// Training-mode NoiseBN (+ ReLU) of `x` on flex under autodiff: `(y, mean [C], var [C])`,
+/// the statistics for the stored running averages. With a `mask` (the partial batch norm) the
+/// sums are divided by `sum(mask) + eps` instead of the count of batch and pixels. `None` when
+/// the tensors are not flex f32 tensors under autodiff.
+///
+/// # Shapes
+/// `x [B, C, H, W]`, `gain, bias [B, C]` (`g` and `beta`), `mask [B, C or 1, H, W]`
+/// `-> [B, C, H, W]`
+pub(crate) fn noise_bn(
+    x: &Tensor<4>,
+    gain: &Tensor<2>,
+    bias: &Tensor<2>,
+    mask: Option<&Tensor<4>>,
+    relu: bool,
+) -> Option<(Tensor<4>, Vec<f32>, Vec<f32>)> {
+    let dims = x.dims();
+    let [b, c, h, w] = dims;
+    let mask_fits = mask.is_none_or(|m| {
+        let [mb, mc, mh, mw] = m.dims();
+        [mb, mh, mw] == [b, h, w] && (mc == 1 || mc == c)
+    });
+    if !super::enabled() || gain.dims() != [b, c] || bias.dims() != [b, c] || !mask_fits {
+        return None;
+    }
+    let x = x.clone().try_into_primitive::<Tracked>().ok()?;
+    let gain = gain.clone().try_into_primitive::<Tracked>().ok()?;
+    let bias = bias.clone().try_into_primitive::<Tracked>().ok()?;
+    let xv = contiguous(x.clone().into_primitive())?;
+    let gv = contiguous(gain.clone().into_primitive())?;
+    let bv = contiguous(bias.clone().into_primitive())?;
+    let count = match mask {
+        None => vec![(b * h * w) as f64; c],
+        Some(m) => {
+            let sums: Vec<f32> = (m.clone().sum_dims(&[0, 2, 3]) + EPS)
+                .into_data()
+                .try_to_vec::<f32>()
+                .ok()?;
+            (0..c).map(|ch| f64::from(sums[ch % sums.len()])).collect()
+        }
+    };
+    let (y, norm, var) = forward(values(&xv), dims, values(&gv), values(&bv), &count, relu);
+    let mean = norm.mean.clone();
+    let y = flex_tensor(y, dims);
+    let y = match NoiseBnBackward
+        .prepare::<NoCheckpointing>([x.node(), gain.node(), bias.node()])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => prep.finish(Saved { x: xv, norm }, y),
+        OpsKind::UnTracked(prep) => prep.finish(y),
+    };
+    Some((Tensor::from_primitive::<Tracked>(y), mean, var))
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::tensor::Distribution;
+
+    use super::*;
+    use crate::cpu::tests::max_abs_diff;
+
+    fn vec4(t: Tensor<4>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    fn vec2(t: Tensor<2>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    /// The official formula with Burn's operators (what `NoiseBn` ran before).
+    fn reference(
+        x: Tensor<4>,
+        gain: Tensor<2>,
+        bias: Tensor<2>,
+        mask: Option<Tensor<4>>,
+        relu: bool,
+    ) -> Tensor<4> {
+        let [b, c, _, _] = x.dims();
+        let (mean, mean_sq) = match mask {
+            None => (
+                x.clone().mean_dims(&[0, 2, 3]),
+                x.clone().powi_scalar(2).mean_dims(&[0, 2, 3]),
+            ),
+            Some(m) => {
+                let count = m.sum_dims(&[0, 2, 3]) + EPS;
+                (
+                    x.clone().sum_dims(&[0, 2, 3]) / count.clone(),
+                    x.clone().powi_scalar(2).sum_dims(&[0, 2, 3]) / count,
+                )
+            }
+        };
+        let var = mean_sq - mean.clone().powi_scalar(2);
+        let scale = (var + EPS).sqrt().recip() * gain.reshape([b, c, 1, 1]);
+        let shift = mean * scale.clone() - bias.reshape([b, c, 1, 1]);
+        let y = x * scale - shift;
+        if relu {
+            burn::tensor::activation::relu(y)
+        } else {
+            y
+        }
+    }
+
+    #[test]
+    fn the_fused_noise_bn_has_the_formulas_values_and_gradients() {
+        let device = Device::flex().autodiff();
+        let dims = [3, 4, 6, 5];
+        for (relu, masked) in [(true, false), (false, false), (true, true)] {
+            let x0 = Tensor::<4>::random(dims, Distribution::Normal(0.3, 1.5), &device);
+            let g0 = Tensor::<2>::random([3, 4], Distribution::Uniform(0.5, 1.5), &device);
+            let b0 = Tensor::<2>::random([3, 4], Distribution::Normal(0.0, 0.5), &device);
+            let r = Tensor::<4>::random(dims, Distribution::Normal(0.0, 1.0), &device);
+            let mask = masked.then(|| {
+                Tensor::<4>::random([3, 1, 6, 5], Distribution::Uniform(0.0, 1.0), &device)
+                    .greater_elem(0.3)
+                    .float()
+            });
+            let run = |fused: bool| {
+                let (x, g, b) = (
+                    x0.clone().detach().require_grad(),
+                    g0.clone().detach().require_grad(),
+                    b0.clone().detach().require_grad(),
+                );
+                let y = if fused {
+                    noise_bn(&x, &g, &b, mask.as_ref(), relu).unwrap().0
+                } else {
+                    reference(x.clone(), g.clone(), b.clone(), mask.clone(), relu)
+                };
+                let grads = (y.clone() * r.clone()).sum().backward();
+                (
+                    vec4(y),
+                    vec4(x.grad(&grads).unwrap()),
+                    vec2(g.grad(&grads).unwrap()),
+                    vec2(b.grad(&grads).unwrap()),
+                )
+            };
+            let (y, dx, dg, db) = run(true);
+            let (y_r, dx_r, dg_r, db_r) = run(false);
+            let case = format!("relu {relu}, masked {masked}");
+            assert!(max_abs_diff(&y, &y_r) < 1e-5, "{case}: forward");
+            assert!(max_abs_diff(&dx, &dx_r) < 1e-4, "{case}: dx");
+            assert!(max_abs_diff(&dg, &dg_r) < 1e-4, "{case}: d gain");
+            assert!(max_abs_diff(&db, &db_r) < 1e-4, "{case}: d bias");
+        }
+    }
+}
