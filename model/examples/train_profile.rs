@@ -72,6 +72,9 @@ fn main() {
     for (c_in, c_out, s) in [(64usize, 64usize, w), (128, 128, w), (256, 256, w / 4)] {
         let x: Vec<f32> = (0..c_in * s * s).map(|i| (i % 97) as f32 * 0.01).collect();
         let g: Vec<f32> = (0..c_out * s * s).map(|i| (i % 89) as f32 * 0.01).collect();
+        let k: Vec<f32> = (0..c_out * c_in * 9)
+            .map(|i| (i % 83) as f32 * 0.01)
+            .collect();
         let shape = model::cpu::ConvShape {
             input: [1, c_in, s, s],
             c_out,
@@ -94,11 +97,7 @@ fn main() {
         );
         let t = Instant::now();
         for _ in 0..reps {
-            std::hint::black_box(model::cpu::conv2d_input_grad(
-                &g,
-                &x[..c_out * c_in * 9],
-                &shape,
-            ));
+            std::hint::black_box(model::cpu::conv2d_input_grad(&g, &k, &shape));
         }
         let secs = t.elapsed().as_secs_f64() / reps as f64;
         println!(

@@ -9,8 +9,9 @@
 //! and LPIPS AlexNet. Operators: softmax splatting ([`splat_sum`]) and the composite. The SLR
 //! forward comes in test mode ([`Slr::encode`] once per video, [`Slr::render`] per frame,
 //! checked against the official forward pass) and training mode ([`Slr::forward_train`]);
-//! [`Generator`] loads whichever generator a checkpoint holds. On the plain flex device the
-//! convolutions and the splat run as native CPU kernels ([`cpu`]): same operators, faster.
+//! [`Generator`] loads whichever generator a checkpoint holds. On flex (plain or under
+//! autodiff) the convolutions, pooling, upsampling, NoiseBN and the splat run as native CPU
+//! kernels ([`cpu`]): same operators, faster.
 #![warn(missing_docs)]
 
 mod checkpoint;

@@ -13,9 +13,14 @@ use burn::tensor::{IndexingUpdateOp, Int};
 /// # Shapes
 /// `values [batch, C, H, W]`, `flow [batch, 2, H, W]` (pixels) `-> [batch, C, H, W]`
 pub fn splat_sum(values: Tensor<4>, flow: Tensor<4>) -> Tensor<4> {
-    if crate::cpu::native(&values) && crate::cpu::native(&flow) {
-        return crate::cpu::splat_sum(values, flow);
+    match crate::cpu::splat_sum(&values, &flow) {
+        Some(out) => out,
+        None => splat_sum_tensor(values, flow),
     }
+}
+
+/// [`splat_sum`] written with Burn's tensor operators (what runs off the CPU kernels).
+pub(crate) fn splat_sum_tensor(values: Tensor<4>, flow: Tensor<4>) -> Tensor<4> {
     let [b, c, h, w] = values.dims();
     let device = values.device();
     let xs = Tensor::<1, Int>::arange(0..w as i64, &device)

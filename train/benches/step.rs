@@ -1,12 +1,19 @@
 //! Seconds per training iteration of stage 3 (joint, GAN and perceptual terms included),
 //! batch 1, W = 256, on the CPU backend: median of the per-iteration times the run logs
-//! (`cargo bench -p train --bench step`; `SLR_BENCH_ITERS` sets the iterations, default 6).
+//! (`cargo bench -p train --bench step`; `SLR_BENCH_ITERS` sets the iterations, default 6;
+//! `RUST_LOG=train=debug` prints the parts of each step).
 
 use burn::prelude::*;
 use data::{DatasetKind, PrepareOptions, SynthOptions};
 use train::{PerceptualNet, Stage, TrainConfig, TrainOptions};
 
 fn main() {
+    if let Ok(filter) = tracing_subscriber::EnvFilter::try_from_default_env() {
+        tracing_subscriber::fmt()
+            .with_env_filter(filter)
+            .with_writer(std::io::stderr)
+            .init();
+    }
     let iters: usize = std::env::var("SLR_BENCH_ITERS")
         .ok()
         .and_then(|v| v.parse().ok())

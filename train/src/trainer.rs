@@ -132,6 +132,7 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
             "training needs an autodiff device (e.g. Device::flex().autodiff())".into(),
         ));
     }
+    crate::keep_freed_memory();
     let parts = 1 + opts.replicas.len();
     if opts.replicas.iter().any(|d| !d.is_autodiff()) {
         return Err(Error::Usage(
@@ -621,11 +622,17 @@ fn shard_step(
     seed: u64,
 ) -> Result<ShardGrads> {
     noise::reseed(seed, nets.cfg.noise);
+    let clock = Instant::now();
     let f = nets.forward(batch)?;
+    let forward_s = clock.elapsed().as_secs_f64();
     let mut terms = f.terms;
     if let Some(d) = discriminator {
-        let fake = d.forward(f.pred.clone());
-        let real = d.forward(f.target.clone());
+        // The generator's terms through a copy of the discriminator whose parameters are
+        // constants: its backward stops at the prediction (no discriminator weight gradients,
+        // which the generator's optimiser would drop) and the real pass records no graph.
+        let frozen = d.clone().no_grad();
+        let fake = frozen.forward(f.pred.clone());
+        let real = frozen.forward(f.target.clone());
         terms.push(("gan", hinge_generator_loss(&fake)));
         terms.push((
             "gan_feat",
@@ -656,7 +663,9 @@ fn shard_step(
     let share = |loss: Tensor<1>| {
         if parts > 1 { loss / parts as f32 } else { loss }
     };
+    let losses_s = clock.elapsed().as_secs_f64() - forward_s;
     let generator = nets.generator.gradients(share(total).backward());
+    let backward_s = clock.elapsed().as_secs_f64() - forward_s - losses_s;
     let discriminator = match discriminator {
         Some(d) => {
             let fake = d.forward(f.pred.detach());
@@ -670,6 +679,11 @@ fn shard_step(
         }
         None => None,
     };
+    tracing::debug!(
+        "iteration {iteration}: forward {forward_s:.2} s, losses {losses_s:.2} s, backward \
+         {backward_s:.2} s, discriminator step {:.2} s",
+        clock.elapsed().as_secs_f64() - forward_s - losses_s - backward_s
+    );
     Ok(ShardGrads {
         values,
         generator,
@@ -894,6 +908,7 @@ impl Run {
         } else {
             self.parallel_step(batch, iteration, seed)?
         };
+        let clock = Instant::now();
         self.generator = self
             .generator
             .clone()
@@ -903,6 +918,10 @@ impl Run {
             self.discriminator = Some(self.adam_d.step(d, &grads, self.state.lr_d));
             self.state.adam_d_step = self.adam_d.step;
         }
+        tracing::debug!(
+            "iteration {iteration}: optimiser steps {:.2} s",
+            clock.elapsed().as_secs_f64()
+        );
         Ok(values)
     }
 

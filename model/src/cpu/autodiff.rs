@@ -1,5 +1,6 @@
 //! The native kernels around the convolutions as operations of Burn's autodiff graph on flex
-//! (average pooling, bilinear x2 upsampling, the partial convolution's rescaling), so that
+//! (average pooling, bilinear x2 upsampling, the partial convolution's rescaling, the softmax
+//! splat), so that
 //! training runs them as one pass forward and one backward instead of Burn's chains of
 //! broadcast operators, each with a temporary. Untracked inputs (masks) record nothing.
 
@@ -14,6 +15,7 @@ use rayon::prelude::*;
 
 use super::pool::{self, PoolKind, PoolShape};
 use super::resample;
+use super::splat;
 use super::tracked::{Tracked, contiguous, flex_tensor, values};
 
 /// A linear map of one tensor whose adjoint needs only the geometry.
@@ -228,6 +230,83 @@ pub(super) fn partial_rescale(
     Some(Tensor::from_primitive::<Tracked>(out))
 }
 
+/// The summation splat of `values` by `flow`, differentiable in both.
+#[derive(Debug)]
+struct SplatBackward;
+
+#[derive(Clone, Debug)]
+struct Splatted {
+    values: FlexTensor,
+    flow: FlexTensor,
+    dims: [usize; 4],
+}
+
+impl Backward<Flex, 2> for SplatBackward {
+    type State = Splatted;
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 2>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let [node_values, node_flow] = ops.parents;
+        let g = contiguous(grads.consume::<Flex>(&ops.node)).expect("an f32 gradient");
+        let Splatted { values, flow, dims } = ops.state;
+        let (d_values, d_flow) = splat::splat_sum_backward(
+            values_of(&values),
+            values_of(&flow),
+            super::tracked::values(&g),
+            dims,
+            node_values.is_some(),
+            node_flow.is_some(),
+        );
+        let [b, _, h, w] = dims;
+        if let Some(node) = node_values {
+            grads.register::<Flex>(node.id, flex_tensor(d_values, dims));
+        }
+        if let Some(node) = node_flow {
+            grads.register::<Flex>(node.id, flex_tensor(d_flow, [b, 2, h, w]));
+        }
+    }
+}
+
+/// [`super::tracked::values`] under another name (`values` is also the splat's argument).
+fn values_of(t: &FlexTensor) -> &[f32] {
+    values(t)
+}
+
+/// [`crate::splat_sum`] as an operation on flex under autodiff; `None` when the tensors are not
+/// flex f32 tensors under autodiff or their shapes do not fit.
+pub(super) fn splat_sum(values: &Tensor<4>, flow: &Tensor<4>) -> Option<Tensor<4>> {
+    let dims = values.dims();
+    let [b, _, h, w] = dims;
+    if !super::enabled() || flow.dims() != [b, 2, h, w] {
+        return None;
+    }
+    let values = values.clone().try_into_primitive::<Tracked>().ok()?;
+    let flow = flow.clone().try_into_primitive::<Tracked>().ok()?;
+    let vv = contiguous(values.clone().into_primitive())?;
+    let fv = contiguous(flow.clone().into_primitive())?;
+    let out = flex_tensor(splat::splat_sum(values_of(&vv), values_of(&fv), dims), dims);
+    let out = match SplatBackward
+        .prepare::<NoCheckpointing>([values.node(), flow.node()])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => prep.finish(
+            Splatted {
+                values: vv,
+                flow: fv,
+                dims,
+            },
+            out,
+        ),
+        OpsKind::UnTracked(prep) => prep.finish(out),
+    };
+    Some(Tensor::from_primitive::<Tracked>(out))
+}
+
 #[cfg(test)]
 mod tests {
     use burn::tensor::Distribution;
@@ -331,6 +410,39 @@ mod tests {
         assert_eq!(y, y_r);
         assert!(max_abs_diff(&d_raw, &d_raw_r) < 1e-6);
         assert!(max_abs_diff(&d_bias, &d_bias_r) < 1e-5);
+    }
+
+    #[test]
+    fn the_tracked_splat_has_the_tensor_forms_values_and_gradients() {
+        let device = Device::flex().autodiff();
+        let dims = [2, 3, 9, 11];
+        let values = Tensor::<4>::random(dims, Distribution::Normal(0.0, 1.0), &device);
+        // Displacements up to 4 pixels: some taps leave the frame.
+        let flow = Tensor::<4>::random([2, 2, 9, 11], Distribution::Uniform(-4.0, 4.0), &device);
+        let run = |native: bool| {
+            let (v, f) = (
+                values.clone().detach().require_grad(),
+                flow.clone().detach().require_grad(),
+            );
+            let y = if native {
+                crate::splat_sum(v.clone(), f.clone())
+            } else {
+                crate::splat::splat_sum_tensor(v.clone(), f.clone())
+            };
+            let r = crate::cpu::tests::values(dims.iter().product(), 3);
+            let r = Tensor::<4>::from_data(TensorData::new(r, dims), &device);
+            let grads = (y.clone() * r).sum().backward();
+            (
+                vec4(y),
+                vec4(v.grad(&grads).unwrap()),
+                vec4(f.grad(&grads).unwrap()),
+            )
+        };
+        let (y, dv, df) = run(true);
+        let (y_t, dv_t, df_t) = run(false);
+        assert!(max_abs_diff(&y, &y_t) < 1e-5, "values");
+        assert!(max_abs_diff(&dv, &dv_t) < 1e-5, "d values");
+        assert!(max_abs_diff(&df, &df_t) < 1e-4, "d flow");
     }
 
     #[test]

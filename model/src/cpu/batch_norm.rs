@@ -5,8 +5,9 @@
 //! `mean_c = sum x / n_c`, `var_c = sum x^2 / n_c - mean_c^2` (sums over batch and pixels;
 //! `n_c` is their count, or the partial batch norm's mask sum). Written with Burn's operators
 //! this is six passes over the tensor forward and about ten backward, each with a temporary of
-//! its own; here it is two forward (statistics, output) and two backward (sums, input
-//! gradient). Sums are taken in f64 over f32 blocks.
+//! its own; here one task per channel reads its planes twice, back to back while they are in
+//! cache (forward: statistics, then the output; backward: sums, then the input gradient).
+//! Sums are taken in f64 over f32 blocks.
 
 use burn::backend::Flex;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
@@ -17,6 +18,7 @@ use burn::backend::flex::FlexTensor;
 use burn::prelude::*;
 use rayon::prelude::*;
 
+use super::conv::SharedMut;
 use super::tracked::{Tracked, contiguous, flex_tensor, values};
 
 /// The epsilon of the official batch norm.
@@ -71,7 +73,29 @@ fn moments(plane: &[f32]) -> (f64, f64) {
     (s1, s2)
 }
 
-/// The forward pass: `(y, mean [C], biased var [C])`.
+/// The planes `b C + ch` of channel `ch`, `(b, plane)`.
+fn channel_planes(
+    x: &[f32],
+    [b, c, h, w]: [usize; 4],
+    ch: usize,
+) -> impl Iterator<Item = (usize, &[f32])> {
+    let hw = h * w;
+    (0..b).map(move |i| {
+        let p = i * c + ch;
+        (p, &x[p * hw..(p + 1) * hw])
+    })
+}
+
+/// Plane `p` of a `[B, C, H, W]` buffer behind `dst`, for the one task that writes it.
+///
+/// # Safety
+/// `dst` points at `B C H W` values and no other task touches plane `p` meanwhile.
+unsafe fn plane_mut<'a>(dst: SharedMut, p: usize, hw: usize) -> &'a mut [f32] {
+    // SAFETY: forwarded from the caller.
+    unsafe { std::slice::from_raw_parts_mut(dst.get().add(p * hw), hw) }
+}
+
+/// The forward pass: `(y, the constants, biased var [C])`.
 ///
 /// # Shapes
 /// `x [B, C, H, W]` row-major, `gain, bias [B, C]`, `count [C]`.
@@ -83,107 +107,112 @@ fn forward(
     count: &[f64],
     relu: bool,
 ) -> (Vec<f32>, Norm, Vec<f32>) {
-    let [b, c, h, w] = dims;
+    let [_, c, h, w] = dims;
     let hw = h * w;
-    let planes: Vec<(f64, f64)> = x.par_chunks(hw).map(moments).collect();
-    let mut mean = vec![0.0f32; c];
-    let mut var = vec![0.0f32; c];
-    let mut inv_std = vec![0.0f32; c];
-    for ch in 0..c {
-        let (s1, s2) = (0..b).fold((0.0, 0.0), |(s1, s2), i| {
-            let (a, q) = planes[i * c + ch];
-            (s1 + a, s2 + q)
-        });
-        let m = s1 / count[ch];
-        let v = s2 / count[ch] - m * m;
-        mean[ch] = m as f32;
-        var[ch] = v as f32;
-        inv_std[ch] = (1.0 / (v + EPS).sqrt()) as f32;
-    }
+    let mut y = vec![0.0f32; x.len()];
+    let dst = SharedMut(y.as_mut_ptr());
+    let stats: Vec<(f32, f32, f32)> = (0..c)
+        .into_par_iter()
+        .map(|ch| {
+            let (s1, s2) = channel_planes(x, dims, ch)
+                .map(|(_, plane)| moments(plane))
+                .fold((0.0, 0.0), |(a, q), (s1, s2)| (a + s1, q + s2));
+            let m = s1 / count[ch];
+            let v = s2 / count[ch] - m * m;
+            let (mean, inv_std) = (m as f32, (1.0 / (v + EPS).sqrt()) as f32);
+            for (p, plane) in channel_planes(x, dims, ch) {
+                let a = inv_std * gain[p];
+                let s = bias[p] - mean * a;
+                // SAFETY: plane p belongs to channel ch, which only this task writes.
+                let out = unsafe { plane_mut(dst, p, hw) };
+                if relu {
+                    out.iter_mut()
+                        .zip(plane)
+                        .for_each(|(y, &x)| *y = (x * a + s).max(0.0));
+                } else {
+                    out.iter_mut().zip(plane).for_each(|(y, &x)| *y = x * a + s);
+                }
+            }
+            (mean, v as f32, inv_std)
+        })
+        .collect();
     let norm = Norm {
         dims,
-        mean,
-        inv_std,
+        mean: stats.iter().map(|s| s.0).collect(),
+        inv_std: stats.iter().map(|s| s.2).collect(),
         count: count.to_vec(),
         gain: gain.to_vec(),
         bias: bias.to_vec(),
         relu,
     };
-    let mut y = vec![0.0f32; x.len()];
-    y.par_chunks_mut(hw)
-        .zip(x.par_chunks(hw))
-        .enumerate()
-        .for_each(|(i, (y, x))| {
-            let (a, s) = norm.affine(i);
-            if relu {
-                y.iter_mut()
-                    .zip(x)
-                    .for_each(|(y, &x)| *y = (x * a + s).max(0.0));
-            } else {
-                y.iter_mut().zip(x).for_each(|(y, &x)| *y = x * a + s);
-            }
-        });
-    (y, norm, var)
+    (y, norm, stats.iter().map(|s| s.1).collect())
 }
 
 /// The backward pass: `(dx, d gain, d bias)` from `dy`.
 fn backward(x: &[f32], dy: &[f32], n: &Norm) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
-    let [b, c, h, w] = n.dims;
+    let dims = n.dims;
+    let [b, c, h, w] = dims;
     let hw = h * w;
     // The gradient through the ReLU: dy where the pre-activation is positive.
     let live = |a: f32, s: f32, x: f32, g: f32| {
         if !n.relu || x * a + s > 0.0 { g } else { 0.0 }
     };
-    // Per plane: sum g' and sum g' xhat, the gradients of bias and gain.
-    let sums: Vec<(f64, f64)> = x
-        .par_chunks(hw)
-        .zip(dy.par_chunks(hw))
-        .enumerate()
-        .map(|(i, (x, dy))| {
-            let (a, s) = n.affine(i);
-            let ch = i % c;
+    let mut dx = vec![0.0f32; x.len()];
+    let dst = SharedMut(dx.as_mut_ptr());
+    // Per channel: per plane sum g' and sum g' xhat (the gradients of bias and gain), then the
+    // input gradient with the channel's means of d xhat and d xhat * xhat (d xhat = g' gain).
+    let sums: Vec<Vec<(f64, f64)>> = (0..c)
+        .into_par_iter()
+        .map(|ch| {
             let (m, r) = (n.mean[ch], n.inv_std[ch]);
-            let (mut sg, mut sgx) = (0.0f64, 0.0f64);
-            for (xb, gb) in x.chunks(1024).zip(dy.chunks(1024)) {
-                let (mut p, mut q) = (0.0f32, 0.0f32);
-                for (&x, &g) in xb.iter().zip(gb) {
-                    let g = live(a, s, x, g);
-                    p += g;
-                    q += g * ((x - m) * r);
+            let sums: Vec<(f64, f64)> = channel_planes(x, dims, ch)
+                .map(|(p, x)| {
+                    let (a, s) = n.affine(p);
+                    let g = &dy[p * hw..(p + 1) * hw];
+                    let (mut sg, mut sgx) = (0.0f64, 0.0f64);
+                    for (xb, gb) in x.chunks(1024).zip(g.chunks(1024)) {
+                        let (mut u, mut q) = (0.0f32, 0.0f32);
+                        for (&x, &g) in xb.iter().zip(gb) {
+                            let g = live(a, s, x, g);
+                            u += g;
+                            q += g * ((x - m) * r);
+                        }
+                        sg += u as f64;
+                        sgx += q as f64;
+                    }
+                    (sg, sgx)
+                })
+                .collect();
+            let (k1, k2) = sums
+                .iter()
+                .enumerate()
+                .fold((0.0f64, 0.0f64), |(k1, k2), (i, s)| {
+                    let g = n.gain[i * c + ch] as f64;
+                    (k1 + g * s.0, k2 + g * s.1)
+                });
+            let (k1, k2) = ((k1 / n.count[ch]) as f32, (k2 / n.count[ch]) as f32);
+            for (p, x) in channel_planes(x, dims, ch) {
+                let (a, s) = n.affine(p);
+                let g = n.gain[p];
+                let dy = &dy[p * hw..(p + 1) * hw];
+                // SAFETY: plane p belongs to channel ch, which only this task writes.
+                let out = unsafe { plane_mut(dst, p, hw) };
+                for ((dx, &x), &d) in out.iter_mut().zip(x).zip(dy) {
+                    let xhat = (x - m) * r;
+                    *dx = r * (live(a, s, x, d) * g - k1 - xhat * k2);
                 }
-                sg += p as f64;
-                sgx += q as f64;
             }
-            (sg, sgx)
+            sums
         })
         .collect();
-    let d_bias: Vec<f32> = sums.iter().map(|s| s.0 as f32).collect();
-    let d_gain: Vec<f32> = sums.iter().map(|s| s.1 as f32).collect();
-    // Per channel: the means of d xhat and of d xhat * xhat (d xhat = g' gain).
-    let mut k1 = vec![0.0f32; c];
-    let mut k2 = vec![0.0f32; c];
-    for ch in 0..c {
-        let (a, q) = (0..b).fold((0.0f64, 0.0f64), |(a, q), i| {
-            let g = n.gain[i * c + ch] as f64;
-            (a + g * sums[i * c + ch].0, q + g * sums[i * c + ch].1)
-        });
-        k1[ch] = (a / n.count[ch]) as f32;
-        k2[ch] = (q / n.count[ch]) as f32;
+    let mut d_gain = vec![0.0f32; b * c];
+    let mut d_bias = vec![0.0f32; b * c];
+    for (ch, sums) in sums.iter().enumerate() {
+        for (i, &(sg, sgx)) in sums.iter().enumerate() {
+            d_bias[i * c + ch] = sg as f32;
+            d_gain[i * c + ch] = sgx as f32;
+        }
     }
-    let mut dx = vec![0.0f32; x.len()];
-    dx.par_chunks_mut(hw)
-        .zip(x.par_chunks(hw).zip(dy.par_chunks(hw)))
-        .enumerate()
-        .for_each(|(i, (dx, (x, dy)))| {
-            let (a, s) = n.affine(i);
-            let ch = i % c;
-            let (m, r, g) = (n.mean[ch], n.inv_std[ch], n.gain[i]);
-            let (k1, k2) = (k1[ch], k2[ch]);
-            for ((dx, &x), &d) in dx.iter_mut().zip(x).zip(dy) {
-                let xhat = (x - m) * r;
-                *dx = r * (live(a, s, x, d) * g - k1 - xhat * k2);
-            }
-        });
     (dx, d_gain, d_bias)
 }
 

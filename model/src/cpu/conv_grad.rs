@@ -185,10 +185,17 @@ fn shifted_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape, band_floats: 
     let taps = kh * kw;
     let halo = dh * (kh - 1);
     let tail = dw * (kw - 1);
-    let rows = (band_floats / ((c_in + c_out) * wp).max(1)).clamp(1, oh);
+    // Bands of at most `band_floats`, at least enough for every worker, of equal height.
+    let threads = rayon::current_num_threads().max(1);
+    let widest = (band_floats / ((c_in + c_out) * wp).max(1)).clamp(1, oh);
+    let per_image = oh
+        .div_ceil(widest)
+        .max(threads.div_ceil(batch.max(1)))
+        .min(oh);
+    let rows = oh.div_ceil(per_image);
     let bands = oh.div_ceil(rows);
     let tasks = batch * bands;
-    let workers = rayon::current_num_threads().clamp(1, tasks.max(1));
+    let workers = threads.clamp(1, tasks.max(1));
     let partial: Vec<Vec<f32>> = (0..workers)
         .into_par_iter()
         .map(|worker| {

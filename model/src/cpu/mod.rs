@@ -1,8 +1,9 @@
 //! Native CPU kernels on the flex device, where the networks spend their time: the
-//! convolution (forward, and both gradients as an autodiff operation for training) and the
-//! softmax splat (inference). Each public function here takes and returns Burn tensors and runs
-//! the native kernel only on flex f32 tensors; anywhere else (wgpu, other dtypes) it is Burn's
-//! own operator, so results and gradients are the same on every backend.
+//! convolution, pooling, upsampling, the softmax splat and fused eval passes for inference, and
+//! the same as operations of Burn's autodiff graph with native backward passes for training
+//! (with NoiseBN in batch statistics). Each public function here takes and returns Burn tensors
+//! and runs the native kernel only on flex f32 tensors; anywhere else (wgpu, other dtypes) it is
+//! Burn's own operator, so results and gradients are the same on every backend.
 //! `SLR_CPU_KERNELS=burn` in the environment turns the native kernels off (to compare, or to
 //! rule them out).
 
@@ -327,19 +328,29 @@ pub(crate) fn lpips_layer(features: Tensor<4>, lin: Tensor<4>) -> Tensor<1> {
     Tensor::from_data(TensorData::new(out, [pairs]), &device)
 }
 
-/// [`crate::splat_sum`] natively; the caller checks [`native`] for both tensors.
+/// [`crate::splat_sum`] natively, on the plain flex device or under autodiff (with the native
+/// backward); `None` elsewhere.
 ///
 /// # Shapes
 /// `values [B, C, H, W]`, `flow [B, 2, H, W]` (pixels) `-> [B, C, H, W]`
-pub(crate) fn splat_sum(values: Tensor<4>, flow: Tensor<4>) -> Tensor<4> {
+pub(crate) fn splat_sum(values: &Tensor<4>, flow: &Tensor<4>) -> Option<Tensor<4>> {
     let dims = values.dims();
-    let device = values.device();
+    if !(native(values) && native(flow)) {
+        return autodiff::splat_sum(values, flow);
+    }
+    let [b, _, h, w] = dims;
+    if flow.dims() != [b, 2, h, w] {
+        return None;
+    }
     let out = splat::splat_sum(
-        tracked::values(&flex_values(values)),
-        tracked::values(&flex_values(flow)),
+        tracked::values(&flex_values(values.clone())),
+        tracked::values(&flex_values(flow.clone())),
         dims,
     );
-    Tensor::from_data(TensorData::new(out, dims), &device)
+    Some(Tensor::from_data(
+        TensorData::new(out, dims),
+        &values.device(),
+    ))
 }
 
 #[cfg(test)]
@@ -615,13 +626,16 @@ pub(crate) mod tests {
         let flow = Tensor::<4>::from_data(TensorData::new(flow, [2, 2, 13, 17]), &plain);
         assert!(native(&values) && native(&flow));
         let ours = crate::splat_sum(values.clone(), flow.clone());
-        let generic = crate::splat_sum(
+        let generic = crate::splat::splat_sum_tensor(values.clone(), flow.clone());
+        let err = max_diff(ours, generic.clone());
+        assert!(err < 1e-5, "{err}");
+        // Under autodiff too.
+        let tracked = crate::splat_sum(
             Tensor::from_data(values.into_data(), &tracked),
             Tensor::from_data(flow.into_data(), &tracked),
         );
-        assert!(!native(&generic));
-        let generic = Tensor::<4>::from_data(generic.into_data(), &plain);
-        let err = max_diff(ours, generic);
+        let tracked = Tensor::<4>::from_data(tracked.into_data(), &plain);
+        let err = max_diff(tracked, generic);
         assert!(err < 1e-5, "{err}");
     }
 }

@@ -1,0 +1,27 @@
+//! The allocator setting of a training process.
+//!
+//! A training step at W = 256 allocates a few GiB in tensors of tens of MiB each (what the
+//! backward pass keeps) and frees them at its end. glibc serves blocks that large with `mmap` and
+//! unmaps them on free, so every step page-faults and zero-fills the same memory again (measured
+//! here: a stage-3 step, batch 1, W = 256, 13.7-13.8 s with the default, 12.2 s without, and the
+//! step times far less even). With `mmap` off for ordinary allocations and the heap never
+//! trimmed, freed blocks are reused by the next step; the process keeps its peak memory.
+
+/// Keeps freed memory in the heap for the next step (glibc on Linux; elsewhere nothing). It is a
+/// process-wide setting; [`crate::train`] calls it.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            // SAFETY: `mallopt` only changes glibc's allocation parameters (-1: never trim).
+            let ok = unsafe {
+                libc::mallopt(libc::M_MMAP_MAX, 0) == 1
+                    && libc::mallopt(libc::M_TRIM_THRESHOLD, -1) == 1
+            };
+            if !ok {
+                tracing::debug!("mallopt refused the training allocator settings");
+            }
+        });
+    }
+}
