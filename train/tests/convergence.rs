@@ -1,7 +1,7 @@
 //! The CPU presets learn: on synthetic clips at W = 64 (four clips, the last held out), each of
-//! `configs/cpu-{fluid,joint}.toml` lowers the held-out L1 of its eval-mode prediction by at least
-//! 20% from its own initialisation (best checkpoint of the run; `cpu-background.toml` only
-//! trains, see below), and the joint stage decomposes: its composite
+//! `configs/cpu-{fluid,background,joint}.toml` lowers the held-out L1 of its eval-mode
+//! prediction by at least 20% from its own initialisation (best checkpoint of the run), and the
+//! joint stage decomposes: its composite
 //! alpha is lower on the transparent shallows (ground-truth alpha 0.3 over the rocks) than on
 //! the opaque fluid. `cpu-motion.toml` lowers the held-out end-point error by 20% at W = 256.
 
@@ -111,15 +111,12 @@ fn the_cpu_presets_lower_the_held_out_loss_and_the_joint_stage_decomposes() {
         vec![],
         Some(MARGIN),
     );
-    // The background stage trains but does not reach the margin in this budget (measured: the
-    // fresh network's eval-mode output is already at L1 0.36 from the averaged frames; 45
-    // iterations give +39% with the perceptual term, -6% without): checked for finite losses.
     let bg = run(
         preset("cpu-background.toml"),
         &root,
         &dir.path().join("bg"),
         vec![],
-        None,
+        Some(MARGIN),
     );
     run(
         preset("cpu-joint.toml"),
