@@ -252,11 +252,15 @@ impl Backward<Flex, 2> for SplatBackward {
     ) {
         let [node_values, node_flow] = ops.parents;
         let g = contiguous(grads.consume::<Flex>(&ops.node)).expect("an f32 gradient");
-        let Splatted { values, flow, dims } = ops.state;
+        let Splatted {
+            values: source,
+            flow,
+            dims,
+        } = ops.state;
         let (d_values, d_flow) = splat::splat_sum_backward(
-            values_of(&values),
-            values_of(&flow),
-            super::tracked::values(&g),
+            values(&source),
+            values(&flow),
+            values(&g),
             dims,
             node_values.is_some(),
             node_flow.is_some(),
@@ -271,26 +275,21 @@ impl Backward<Flex, 2> for SplatBackward {
     }
 }
 
-/// [`super::tracked::values`] under another name (`values` is also the splat's argument).
-fn values_of(t: &FlexTensor) -> &[f32] {
-    values(t)
-}
-
 /// [`crate::splat_sum`] as an operation on flex under autodiff; `None` when the tensors are not
 /// flex f32 tensors under autodiff or their shapes do not fit.
-pub(super) fn splat_sum(values: &Tensor<4>, flow: &Tensor<4>) -> Option<Tensor<4>> {
-    let dims = values.dims();
+pub(super) fn splat_sum(source: &Tensor<4>, flow: &Tensor<4>) -> Option<Tensor<4>> {
+    let dims = source.dims();
     let [b, _, h, w] = dims;
     if !super::enabled() || flow.dims() != [b, 2, h, w] {
         return None;
     }
-    let values = values.clone().try_into_primitive::<Tracked>().ok()?;
+    let source = source.clone().try_into_primitive::<Tracked>().ok()?;
     let flow = flow.clone().try_into_primitive::<Tracked>().ok()?;
-    let vv = contiguous(values.clone().into_primitive())?;
+    let vv = contiguous(source.clone().into_primitive())?;
     let fv = contiguous(flow.clone().into_primitive())?;
-    let out = flex_tensor(splat::splat_sum(values_of(&vv), values_of(&fv), dims), dims);
+    let out = flex_tensor(splat::splat_sum(values(&vv), values(&fv), dims), dims);
     let out = match SplatBackward
-        .prepare::<NoCheckpointing>([values.node(), flow.node()])
+        .prepare::<NoCheckpointing>([source.node(), flow.node()])
         .compute_bound()
         .stateful()
     {

@@ -13,29 +13,9 @@ const DROPPED: usize = usize::MAX;
 /// [`crate::splat_sum`]: `X = x + u`, `x0 = floor(X)`, `NW = (x0 + 1 - X)(y0 + 1 - Y)`, ...;
 /// taps outside the frame (and every tap of a non-finite target) are dropped.
 fn taps(flow: &[f32], h: usize, w: usize) -> Vec<Taps> {
-    let (u, v) = flow.split_at(h * w);
-    (0..h * w)
-        .into_par_iter()
-        .map(|i| {
-            let fx = u[i] + (i % w) as f32;
-            let fy = v[i] + (i / w) as f32;
-            let (x0, y0) = (fx.floor(), fy.floor());
-            let (x1, y1) = (x0 + 1.0, y0 + 1.0);
-            let corners = [
-                (x0, y0, (x1 - fx) * (y1 - fy)),
-                (x1, y0, (fx - x0) * (y1 - fy)),
-                (x0, y1, (x1 - fx) * (fy - y0)),
-                (x1, y1, (fx - x0) * (fy - y0)),
-            ];
-            corners.map(|(tx, ty, weight)| {
-                let inside = tx >= 0.0 && tx < w as f32 && ty >= 0.0 && ty < h as f32;
-                if inside {
-                    (ty as usize * w + tx as usize, weight)
-                } else {
-                    (DROPPED, 0.0)
-                }
-            })
-        })
+    sloped_taps(flow, h, w)
+        .into_iter()
+        .map(|t| t.map(|(index, weight, _, _)| (index, weight)))
         .collect()
 }
 
@@ -62,8 +42,7 @@ pub fn splat_sum(values: &[f32], flow: &[f32], [b, c, h, w]: [usize; 4]) -> Vec<
 }
 
 /// The taps of every source pixel with the derivatives of their weights with respect to the
-/// target position: `(index, weight, d weight / dX, d weight / dY)` ([`taps`]' arithmetic;
-/// dropped taps have zeros).
+/// target position: `(index, weight, d weight / dX, d weight / dY)` (dropped taps have zeros).
 fn sloped_taps(flow: &[f32], h: usize, w: usize) -> Vec<[(usize, f32, f32, f32); 4]> {
     let (u, v) = flow.split_at(h * w);
     (0..h * w)
