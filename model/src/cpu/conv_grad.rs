@@ -265,15 +265,7 @@ fn shifted_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape, band_floats: 
             acc
         })
         .collect();
-    let mut partial = partial.into_iter();
-    let mut sum = partial
-        .next()
-        .unwrap_or_else(|| vec![0.0; taps * c_out * c_in]);
-    for p in partial {
-        for (s, v) in sum.iter_mut().zip(p) {
-            *s += v;
-        }
-    }
+    let sum = sum_in_order(partial, taps * c_out * c_in);
     // `[taps, C_out, C_in]` -> `[C_out, C_in, kh, kw]`.
     let mut out = vec![0.0f32; c_out * c_in * taps];
     for t in 0..taps {
@@ -336,8 +328,14 @@ fn im2col_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
             acc
         })
         .collect();
+    sum_in_order(partial, c_out * k)
+}
+
+/// The workers' partial sums added in worker order (so the result does not depend on
+/// scheduling); `len` zeros when there are none.
+fn sum_in_order(partial: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
     let mut partial = partial.into_iter();
-    let mut sum = partial.next().unwrap_or_else(|| vec![0.0; c_out * k]);
+    let mut sum = partial.next().unwrap_or_else(|| vec![0.0; len]);
     for p in partial {
         for (s, v) in sum.iter_mut().zip(p) {
             *s += v;
