@@ -83,10 +83,22 @@ impl Slr {
     /// # Shapes
     /// `[B, 3, H, W]` (I0 in [-1, 1], H and W divisible by 4)
     pub fn encode(&self, image: Tensor<4>) -> Result<SlrState> {
-        let enc = self.encoder.forward(image.clone())?;
+        // The three networks are independent: side by side, they fill the cores where one
+        // network alone leaves them idle (its serial parts: normalisation, allocation).
+        let device = image.device();
+        let (enc, (bg_raw, alpha_logits)) = side_by_side(
+            &device,
+            || self.encoder.forward(image.clone()),
+            || {
+                side_by_side(
+                    &device,
+                    || self.net_bg.forward(image.clone()),
+                    || self.net_alpha_encoder.forward(image.clone()),
+                )
+            },
+        );
+        let enc = enc?;
         let z = enc.z.clone() - enc.z.max().reshape([1, 1, 1, 1]);
-        let bg_raw = self.net_bg.forward(image.clone());
-        let alpha_logits = self.net_alpha_encoder.forward(image);
         let alpha_b = sigmoid(alpha_logits.clone().narrow(1, 0, 1));
         let alpha_f_logit = alpha_logits.clone().narrow(1, 1, 1);
         let sf = sigmoid(alpha_f_logit.clone());
@@ -129,11 +141,16 @@ impl Slr {
             + splat_sum(source * (1.0 - alpha), disp_bwd);
         let features = s.clone().narrow(1, 0, 64) / s.clone().narrow(1, 66, 1).clamp_min(1e-8);
         let alpha_logit = s.clone().narrow(1, 64, 1) / s.clone().narrow(1, 65, 1).clamp_min(1e-8);
-        let decoder_raw = self.projector.forward(features.clone());
+        // The decoder and the refiner are independent: side by side, as in `encode`.
+        let (decoder_raw, refiner_logit) = side_by_side(
+            &features.device(),
+            || self.projector.forward(features.clone()),
+            || {
+                self.net_alpha_decoder
+                    .forward(Tensor::cat(vec![features.clone(), alpha_logit.clone()], 1))
+            },
+        );
         let fluid = decoder_raw.clone().tanh();
-        let refiner_logit = self
-            .net_alpha_decoder
-            .forward(Tensor::cat(vec![features.clone(), alpha_logit.clone()], 1));
         let alpha_f = sigmoid(refiner_logit.clone());
         let (image, composite_alpha) = composite(
             fluid.clone(),
@@ -152,5 +169,20 @@ impl Slr {
             composite_alpha,
             image,
         }
+    }
+}
+
+/// `(a(), b())`, side by side on the CPU's thread pool unless `device` trains (autodiff): Burn
+/// keeps running state (NoiseBN's stored statistics, spectral norm's vectors) per thread, so a
+/// training forward's updates must stay on the caller's thread.
+fn side_by_side<A: Send, B: Send>(
+    device: &Device,
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if device.is_autodiff() {
+        (a(), b())
+    } else {
+        rayon::join(a, b)
     }
 }

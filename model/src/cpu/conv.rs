@@ -306,12 +306,17 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::cpu::tests::{NETWORK_CASES, shape, values};
 
     /// The definition, one output at a time.
-    fn reference(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
+    pub(crate) fn reference(
+        x: &[f32],
+        weight: &[f32],
+        bias: Option<&[f32]>,
+        s: &ConvShape,
+    ) -> Vec<f32> {
         let [batch, c_in, h, w] = s.input;
         let [_, c_out, oh, ow] = s.output().unwrap();
         let [kh, kw] = s.kernel;
@@ -353,14 +358,14 @@ mod tests {
             ([2, 8, 9, 11], 9, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([1, 8, 5, 6], 12, [3, 3], [1, 1], [2, 2], [1, 1]),
             ([1, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
-            // Winograd's domain (3x3, stride 1, >= 96 channels): odd and even sizes, the
+            // Winograd's domain (3x3, stride 1, >= 64 channels): odd and even sizes, the
             // smallest (2x2 outputs), paddings 0..2, batch 2, many bands.
             ([2, 96, 9, 11], 16, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([1, 128, 5, 6], 4, [3, 3], [1, 1], [2, 2], [1, 1]),
             ([1, 96, 4, 4], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 96, 60, 7], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([2, 128, 16, 16], 64, [3, 3], [1, 1], [1, 1], [1, 1]),
-            // 32-64 channels (im2col): ragged edges, no padding, many bands.
+            // 32-63 channels (im2col): ragged edges, no padding, many bands.
             ([1, 32, 10, 13], 5, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 40, 70, 9], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([2, 32, 8, 8], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
@@ -377,8 +382,9 @@ mod tests {
                 let want = reference(&x, &wt, bias, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want);
                 let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                // Relative to the largest output: F(4x4, 3x3)'s rounding grows with it.
                 assert!(
-                    err < 1e-4,
+                    err <= 1e-5 * scale,
                     "{shape:?}: max |diff| {err} (max |out| {scale})"
                 );
             }
@@ -395,18 +401,19 @@ mod tests {
             padding: [1, 1],
             dilation: [1, 1],
         };
-        assert!(super::super::winograd::applies(&shape(96, [3, 3], [1, 1])));
-        assert!(!super::super::winograd::applies(&shape(64, [3, 3], [1, 1])));
-        assert!(!super::super::winograd::applies(&shape(
-            128,
+        let applies = |s| super::super::winograd::applies(&s);
+        assert!(applies(shape(
+            super::super::winograd::MIN_CHANNELS,
             [3, 3],
-            [2, 2]
-        )));
-        assert!(!super::super::winograd::applies(&shape(
-            128,
-            [5, 5],
             [1, 1]
         )));
+        assert!(!applies(shape(
+            super::super::winograd::MIN_CHANNELS - 1,
+            [3, 3],
+            [1, 1]
+        )));
+        assert!(!applies(shape(128, [3, 3], [2, 2])));
+        assert!(!applies(shape(128, [5, 5], [1, 1])));
     }
 
     #[test]

@@ -10,43 +10,57 @@ use rayon::prelude::*;
 
 use super::conv::{ConvShape, matmul, pad_to};
 
+/// Fewest input channels for which [`conv2d`] takes a convolution (measured here: at 64
+/// channels Winograd is 2.3x faster than im2col, 64->64 at 256x256 41 -> 18 ms; at 32 the
+/// encoders are no faster).
+pub(super) const MIN_CHANNELS: usize = 64;
+
 /// Whether [`conv2d`] takes this convolution: 3x3, stride 1, no dilation, enough input
-/// channels for the transforms to pay (measured here: at 64 channels im2col is as fast, from
-/// 128 Winograd is 1.3-1.5x faster).
+/// channels for the transforms to pay.
 pub(super) fn applies(shape: &ConvShape) -> bool {
     let [_, c_in, h, w] = shape.input;
     shape.kernel == [3, 3]
         && shape.stride == [1, 1]
         && shape.dilation == [1, 1]
-        && c_in >= 96
+        && c_in >= MIN_CHANNELS
         && h + 2 * shape.padding[0] >= 4
         && w + 2 * shape.padding[1] >= 4
 }
 
 /// `U = G g G^T` for every (output, input) channel pair, as 16 matrices `[C_out, C_in]`.
 fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
-    let mut u = vec![0.0f32; 16 * c_out * c_in];
-    for co in 0..c_out {
-        for ci in 0..c_in {
-            let g = &weight[(co * c_in + ci) * 9..(co * c_in + ci + 1) * 9];
-            // G g: [4, 3] with G = [[1, 0, 0], [1/2, 1/2, 1/2], [1/2, -1/2, 1/2], [0, 0, 1]].
-            let mut t = [[0.0f32; 3]; 4];
-            for c in 0..3 {
-                let (g0, g1, g2) = (g[c], g[3 + c], g[6 + c]);
-                t[0][c] = g0;
-                t[1][c] = 0.5 * (g0 + g1 + g2);
-                t[2][c] = 0.5 * (g0 - g1 + g2);
-                t[3][c] = g2;
-            }
-            for (i, row) in t.iter().enumerate() {
-                let [a, b, c] = *row;
-                let v = [a, 0.5 * (a + b + c), 0.5 * (a - b + c), c];
-                for (j, value) in v.into_iter().enumerate() {
-                    u[((i * 4 + j) * c_out + co) * c_in + ci] = value;
+    // Per output channel `[C_in, 16]` (one task each), then regrouped as `[16, C_out, C_in]`.
+    let mut per_out = vec![0.0f32; c_out * c_in * 16];
+    per_out
+        .par_chunks_mut(c_in * 16)
+        .enumerate()
+        .for_each(|(co, dst)| {
+            for (ci, u) in dst.chunks_exact_mut(16).enumerate() {
+                let g = &weight[(co * c_in + ci) * 9..(co * c_in + ci + 1) * 9];
+                // G g: [4, 3] with G = [[1, 0, 0], [1/2, 1/2, 1/2], [1/2, -1/2, 1/2], [0, 0, 1]].
+                let mut t = [[0.0f32; 3]; 4];
+                for c in 0..3 {
+                    let (g0, g1, g2) = (g[c], g[3 + c], g[6 + c]);
+                    t[0][c] = g0;
+                    t[1][c] = 0.5 * (g0 + g1 + g2);
+                    t[2][c] = 0.5 * (g0 - g1 + g2);
+                    t[3][c] = g2;
+                }
+                for (i, row) in t.iter().enumerate() {
+                    let [a, b, c] = *row;
+                    let v = [a, 0.5 * (a + b + c), 0.5 * (a - b + c), c];
+                    u[i * 4..i * 4 + 4].copy_from_slice(&v);
                 }
             }
-        }
-    }
+        });
+    let mut u = vec![0.0f32; 16 * c_out * c_in];
+    u.par_chunks_mut(c_out * c_in)
+        .enumerate()
+        .for_each(|(xi, dst)| {
+            for (d, src) in dst.iter_mut().zip(per_out.chunks_exact(16)) {
+                *d = src[xi];
+            }
+        });
     u
 }
 
