@@ -158,6 +158,9 @@ pub fn conv2d_bias_grad(grad: &[f32], shape: &ConvShape) -> Vec<f32> {
 /// # Shapes
 /// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, kh, kw]`, row-major.
 pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
+    if super::winograd_enabled() && super::winograd::applies(shape) {
+        return super::winograd::weight_grad(x, grad, shape);
+    }
     if shape.stride == [1, 1] && !shape.pointwise() {
         // Both copies of a band together about 2 MiB.
         return shifted_weight_grad(x, grad, shape, 4 * TILE_FLOATS);
@@ -333,7 +336,7 @@ fn im2col_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
 
 /// The workers' partial sums added in worker order (so the result does not depend on
 /// scheduling); `len` zeros when there are none.
-fn sum_in_order(partial: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
+pub(super) fn sum_in_order(partial: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
     let mut partial = partial.into_iter();
     let mut sum = partial.next().unwrap_or_else(|| vec![0.0; len]);
     for p in partial {
@@ -392,7 +395,15 @@ mod tests {
             // Dilation 2, padding beyond the kernel's reach, many channels.
             ([1, 4, 12, 10], 3, [3, 3], [1, 1], [2, 2], [2, 2]),
             ([1, 4, 7, 7], 3, [3, 3], [1, 1], [3, 3], [1, 1]),
+            // Winograd's domain (3x3, stride 1, >= 64 channels): odd sizes, paddings 0..2,
+            // the smallest outputs, batch 2, many bands.
             ([2, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 64, 9, 11], 70, [3, 3], [1, 1], [0, 0], [1, 1]),
+            ([1, 96, 5, 6], 8, [3, 3], [1, 1], [2, 2], [1, 1]),
+            ([1, 64, 1, 1], 5, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 64, 3, 4], 3, [3, 3], [1, 1], [0, 0], [1, 1]),
+            ([1, 64, 70, 37], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([3, 128, 8, 8], 16, [3, 3], [1, 1], [1, 1], [1, 1]),
         ];
         for case in NETWORK_CASES.into_iter().chain(extra) {
             let shape = shape(case);
@@ -443,19 +454,22 @@ mod tests {
 
     #[test]
     fn the_weight_gradient_repeats_exactly() {
-        let shape = ConvShape {
-            input: [2, 16, 40, 33],
-            c_out: 8,
-            kernel: [3, 3],
-            stride: [1, 1],
-            padding: [1, 1],
-            dilation: [1, 1],
-        };
-        let x = values(2 * 16 * 40 * 33, 4);
-        let g = values(2 * 8 * 40 * 33, 5);
-        let first = conv2d_weight_grad(&x, &g, &shape);
-        for _ in 0..3 {
-            assert_eq!(conv2d_weight_grad(&x, &g, &shape), first);
+        // The shifted gemms, then Winograd's tiles.
+        for c_in in [16, 64] {
+            let shape = ConvShape {
+                input: [2, c_in, 40, 33],
+                c_out: 8,
+                kernel: [3, 3],
+                stride: [1, 1],
+                padding: [1, 1],
+                dilation: [1, 1],
+            };
+            let x = values(2 * c_in * 40 * 33, 4);
+            let g = values(2 * 8 * 40 * 33, 5);
+            let first = conv2d_weight_grad(&x, &g, &shape);
+            for _ in 0..3 {
+                assert_eq!(conv2d_weight_grad(&x, &g, &shape), first);
+            }
         }
     }
 }

@@ -150,6 +150,100 @@ pub(super) fn conv2d(
     out
 }
 
+/// `d loss / d weight` of a convolution that [`applies`], from `d loss / d out`: the same
+/// tiling transposed, `dW = G^T (sum over tiles of (A dY A^T) . (B^T d B)) G`, i.e. per band of
+/// tile rows the input transform of the forward, the output gradient's transform
+/// `P = A dY A^T`, and 16 gemms `M_xi += P_xi V_xi^T` whose inner dimension is the band's
+/// tiles (16 multiplications per tile and channel pair instead of 36). The bands are dealt to a
+/// fixed number of workers round-robin and the workers' sums added in worker order, so the
+/// result does not depend on scheduling.
+///
+/// # Shapes
+/// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, 3, 3]`, row-major.
+pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
+    let [batch, c_in, _, _] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let (th, tw) = (oh.div_ceil(2), ow.div_ceil(2));
+    let (hq, wq) = (2 * th + 2, 2 * tw + 2);
+    let padded = pad_to(x, shape, [hq, wq]);
+    // Bands of about 128 tiles (their two transforms stay in a core's L2 with the gemm's
+    // panels; measured here 1.2x faster than 512), at least one per worker, of equal height.
+    let threads = rayon::current_num_threads().max(1);
+    let widest = (128 / tw).clamp(1, th);
+    let per_image = th
+        .div_ceil(widest)
+        .max(threads.div_ceil(batch.max(1)))
+        .min(th);
+    let rows = th.div_ceil(per_image);
+    let bands = th.div_ceil(rows);
+    let tasks = batch * bands;
+    let workers = threads.clamp(1, tasks.max(1));
+    let partial: Vec<Vec<f32>> = (0..workers)
+        .into_par_iter()
+        .map(|worker| {
+            let mut acc = vec![0.0f32; 16 * c_out * c_in];
+            let [mut v, mut p, mut work] = std::array::from_fn(|_| super::scratch::scratch());
+            let mut first = true;
+            for task in (worker..tasks).step_by(workers) {
+                let (b, band) = (task / bands, task % bands);
+                let r0 = band * rows;
+                let r1 = (r0 + rows).min(th);
+                let tiles = (r1 - r0) * tw;
+                let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
+                let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
+                let v = v.get(16 * c_in * tiles);
+                let p = p.get(16 * c_out * tiles);
+                let work = work.get(8 * (tw + 1));
+                transform_input(image, c_in, hq, wq, tw, r0, r1, v, work);
+                transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
+                for xi in 0..16 {
+                    // SAFETY: `acc` is [16, c_out, c_in], `p` [16, c_out, tiles] and `v`
+                    // [16, c_in, tiles] (read transposed: row stride 1, column stride
+                    // `tiles`), all row-major and sized above; xi < 16.
+                    unsafe {
+                        matmul(
+                            [c_out, c_in, tiles],
+                            acc.as_mut_ptr().add(xi * c_out * c_in),
+                            c_in,
+                            !first,
+                            (p.as_ptr().add(xi * c_out * tiles), tiles, 1),
+                            (v.as_ptr().add(xi * c_in * tiles), 1, tiles),
+                            false,
+                        );
+                    }
+                }
+                first = false;
+            }
+            acc
+        })
+        .collect();
+    let m = super::conv_grad::sum_in_order(partial, 16 * c_out * c_in);
+    // dW = G^T M G per channel pair, with G^T = [[1, 1/2, 1/2, 0], [0, 1/2, -1/2, 0],
+    // [0, 1/2, 1/2, 1]].
+    let mut out = vec![0.0f32; c_out * c_in * 9];
+    out.par_chunks_mut(c_in * 9)
+        .enumerate()
+        .for_each(|(co, dst)| {
+            for (ci, dw) in dst.chunks_exact_mut(9).enumerate() {
+                let at = |i: usize, j: usize| m[((i * 4 + j) * c_out + co) * c_in + ci];
+                // T = G^T M: [3, 4].
+                let mut t = [[0.0f32; 4]; 3];
+                for j in 0..4 {
+                    let (m0, m1, m2, m3) = (at(0, j), at(1, j), at(2, j), at(3, j));
+                    t[0][j] = m0 + 0.5 * (m1 + m2);
+                    t[1][j] = 0.5 * (m1 - m2);
+                    t[2][j] = 0.5 * (m1 + m2) + m3;
+                }
+                for (i, [t0, t1, t2, t3]) in t.into_iter().enumerate() {
+                    dw[i * 3] = t0 + 0.5 * (t1 + t2);
+                    dw[i * 3 + 1] = 0.5 * (t1 - t2);
+                    dw[i * 3 + 2] = 0.5 * (t1 + t2) + t3;
+                }
+            }
+        });
+    out
+}
+
 /// Defines `fn $name` twice over the same body: compiled for AVX-512 and picked at run time
 /// when the CPU has it (the transforms are plain loops that the compiler vectorises to the
 /// widest registers it may use), otherwise for the build's baseline.
@@ -304,6 +398,72 @@ widest! {
                 if let Some(x) = last.first_mut() {
                     let tx = ow / 2;
                     *x = t0[tx] + t1[tx] + t2[tx] + add;
+                }
+            }
+        }
+    }
+}
+
+widest! {
+    /// `P = A dY A^T` (`A = [[1, 0], [1, 1], [1, -1], [0, -1]]`) for the 2x2 tiles of tile rows
+    /// `r0..r1` of one image's output gradient `[C_out, OH, OW]` (zeros past its edges), into
+    /// `p [16, C_out, (r1 - r0) tw]`; `work` is scratch of `4 (tw + 1)` values.
+    fn transform_grad(
+        grad: &[f32],
+        c_out: usize,
+        oh: usize,
+        ow: usize,
+        tw: usize,
+        r0: usize,
+        r1: usize,
+        p: &mut [f32],
+        work: &mut [f32],
+    ) {
+        let tiles = (r1 - r0) * tw;
+        let chunk = c_out * tiles;
+        let (even, odd) = work[..4 * tw].split_at_mut(2 * tw);
+        for co in 0..c_out {
+            let plane = &grad[co * oh * ow..(co + 1) * oh * ow];
+            for ty in r0..r1 {
+                // The tile row's two gradient rows as even and odd columns, zero past the edges.
+                for (k, (e, o)) in even.chunks_exact_mut(tw).zip(odd.chunks_exact_mut(tw)).enumerate()
+                {
+                    let y = 2 * ty + k;
+                    e.fill(0.0);
+                    o.fill(0.0);
+                    if y < oh {
+                        let row = &plane[y * ow..(y + 1) * ow];
+                        for (tx, pair) in row.chunks(2).enumerate() {
+                            e[tx] = pair[0];
+                            if let Some(&b) = pair.get(1) {
+                                o[tx] = b;
+                            }
+                        }
+                    }
+                }
+                let (e0, e1) = even.split_at(tw);
+                let (o0, o1) = odd.split_at(tw);
+                let off = co * tiles + (ty - r0) * tw;
+                // A over the rows: (g0, g0 + g1, g0 - g1, -g1), then over the columns the same.
+                for i in 0..4 {
+                    let group = &mut p[i * 4 * chunk..(i + 1) * 4 * chunk];
+                    let (p0, rest) = group.split_at_mut(chunk);
+                    let (p1, rest) = rest.split_at_mut(chunk);
+                    let (p2, p3) = rest.split_at_mut(chunk);
+                    let (p0, p1) = (&mut p0[off..off + tw], &mut p1[off..off + tw]);
+                    let (p2, p3) = (&mut p2[off..off + tw], &mut p3[off..off + tw]);
+                    for tx in 0..tw {
+                        let (x, y) = match i {
+                            0 => (e0[tx], o0[tx]),
+                            1 => (e0[tx] + e1[tx], o0[tx] + o1[tx]),
+                            2 => (e0[tx] - e1[tx], o0[tx] - o1[tx]),
+                            _ => (-e1[tx], -o1[tx]),
+                        };
+                        p0[tx] = x;
+                        p1[tx] = x + y;
+                        p2[tx] = x - y;
+                        p3[tx] = -y;
+                    }
                 }
             }
         }
