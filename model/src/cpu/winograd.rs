@@ -226,15 +226,13 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
         .for_each(|(co, dst)| {
             for (ci, dw) in dst.chunks_exact_mut(9).enumerate() {
                 let at = |i: usize, j: usize| m[((i * 4 + j) * c_out + co) * c_in + ci];
-                // T = G^T M: [3, 4].
-                let mut t = [[0.0f32; 4]; 3];
-                for j in 0..4 {
+                // T = G^T M: [3, 4], built column by column.
+                let columns: [[f32; 3]; 4] = std::array::from_fn(|j| {
                     let (m0, m1, m2, m3) = (at(0, j), at(1, j), at(2, j), at(3, j));
-                    t[0][j] = m0 + 0.5 * (m1 + m2);
-                    t[1][j] = 0.5 * (m1 - m2);
-                    t[2][j] = 0.5 * (m1 + m2) + m3;
-                }
-                for (i, [t0, t1, t2, t3]) in t.into_iter().enumerate() {
+                    [m0 + 0.5 * (m1 + m2), 0.5 * (m1 - m2), 0.5 * (m1 + m2) + m3]
+                });
+                for i in 0..3 {
+                    let [t0, t1, t2, t3] = columns.map(|c| c[i]);
                     dw[i * 3] = t0 + 0.5 * (t1 + t2);
                     dw[i * 3 + 1] = 0.5 * (t1 - t2);
                     dw[i * 3 + 2] = 0.5 * (t1 + t2) + t3;
