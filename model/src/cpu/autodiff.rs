@@ -138,7 +138,7 @@ impl Backward<Flex, 2> for RescaleBackward {
             )
         };
         if let Some(node) = node_raw {
-            let mut d = vec![0.0f32; g.len()];
+            let mut d = super::scratch::zeroed(g.len());
             d.par_chunks_mut(hw)
                 .zip(g.par_chunks(hw))
                 .enumerate()
@@ -196,7 +196,7 @@ pub(super) fn partial_rescale(
     let rv = contiguous(raw.clone().into_primitive())?;
     let bv = contiguous(bias.clone().into_primitive())?;
     let (r, u, bias_v) = (values(&ratio), values(&update), values(&bv));
-    let mut out = vec![0.0f32; dims.iter().product()];
+    let mut out = super::scratch::zeroed(dims.iter().product());
     out.par_chunks_mut(hw)
         .zip(values(&rv).par_chunks(hw))
         .enumerate()

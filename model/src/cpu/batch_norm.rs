@@ -109,7 +109,7 @@ fn forward(
 ) -> (Vec<f32>, Norm, Vec<f32>) {
     let [_, c, h, w] = dims;
     let hw = h * w;
-    let mut y = vec![0.0f32; x.len()];
+    let mut y = super::scratch::zeroed(x.len());
     let dst = SharedMut(y.as_mut_ptr());
     let stats: Vec<(f32, f32, f32)> = (0..c)
         .into_par_iter()
@@ -157,7 +157,7 @@ fn backward(x: &[f32], dy: &[f32], n: &Norm) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let live = |a: f32, s: f32, x: f32, g: f32| {
         if !n.relu || x * a + s > 0.0 { g } else { 0.0 }
     };
-    let mut dx = vec![0.0f32; x.len()];
+    let mut dx = super::scratch::zeroed(x.len());
     let dst = SharedMut(dx.as_mut_ptr());
     // Per channel: per plane sum g' and sum g' xhat (the gradients of bias and gain), then the
     // input gradient with the channel's means of d xhat and d xhat * xhat (d xhat = g' gain).

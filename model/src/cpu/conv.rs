@@ -144,7 +144,7 @@ pub(super) unsafe fn matmul(
 pub(super) fn pad_to(x: &[f32], shape: &ConvShape, [hq, wq]: [usize; 2]) -> Vec<f32> {
     let [batch, c_in, h, w] = shape.input;
     let [ph, pw] = shape.padding;
-    let mut p = vec![0.0f32; batch * c_in * hq * wq];
+    let mut p = super::scratch::zeroed(batch * c_in * hq * wq);
     p.par_chunks_mut(hq * wq)
         .enumerate()
         .for_each(|(bc, plane)| {
@@ -255,7 +255,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
     let spatial = oh * ow;
     // Without a bias gemm overwrites the output instead of reading it: reading freshly mapped
     // zero pages and then writing them costs a copy-on-write fault per page.
-    let mut out = vec![0.0f32; batch * c_out * spatial];
+    let mut out = super::scratch::zeroed(batch * c_out * spatial);
     if let Some(bias) = bias {
         out.par_chunks_mut(spatial)
             .enumerate()

@@ -71,7 +71,7 @@ fn col2im_grad(grad: &[f32], weight: &[f32], shape: &ConvShape) -> Vec<f32> {
     let k = shape.patch();
     let spatial = oh * ow;
     let rows_per_band = shape.band_rows(4 * TILE_FLOATS);
-    let mut padded = vec![0.0f32; batch * c_in * hp * wp];
+    let mut padded = super::scratch::zeroed(batch * c_in * hp * wp);
     let mut col = vec![0.0f32; k * rows_per_band * ow];
     for b in 0..batch {
         let image = &mut padded[b * c_in * hp * wp..(b + 1) * c_in * hp * wp];
@@ -123,7 +123,7 @@ fn col2im_grad(grad: &[f32], weight: &[f32], shape: &ConvShape) -> Vec<f32> {
     if ph == 0 && pw == 0 {
         return padded;
     }
-    let mut out = vec![0.0f32; batch * c_in * h * w];
+    let mut out = super::scratch::zeroed(batch * c_in * h * w);
     out.par_chunks_mut(h * w)
         .zip(padded.par_chunks(hp * wp))
         .for_each(|(dst, src)| {

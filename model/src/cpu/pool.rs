@@ -75,7 +75,7 @@ fn separable(
         let start = (i * s) as isize - p as isize;
         (start.max(0) as usize)..((start + k as isize) as usize).min(n)
     };
-    let mut out = vec![0.0f32; x.len() / (h * w) * oh * ow];
+    let mut out = super::scratch::zeroed(x.len() / (h * w) * oh * ow);
     out.par_chunks_mut(oh * ow)
         .zip(x.par_chunks(h * w))
         .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
@@ -119,7 +119,7 @@ pub fn avg_pool2d_backward(grad: &[f32], shape: &PoolShape) -> Vec<f32> {
         let start = (i * s) as isize - p as isize;
         (start.max(0) as usize)..((start + k as isize) as usize).min(n)
     };
-    let mut gx = vec![0.0f32; b * c * h * w];
+    let mut gx = super::scratch::zeroed(b * c * h * w);
     gx.par_chunks_mut(h * w)
         .zip(grad.par_chunks(oh * ow))
         .for_each_init(super::scratch::scratch, |rows, (dst, g)| {

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 /// `x [B, C, H, W]` row-major `-> [B, C, 2H, 2W]` row-major.
 pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
-    let mut out = vec![0.0f32; x.len() * 4];
+    let mut out = super::scratch::zeroed(x.len() * 4);
     out.par_chunks_mut(4 * h * w)
         .zip(x.par_chunks(h * w))
         .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
@@ -39,7 +39,7 @@ pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
 ///
 /// `grad [B, C, 2H, 2W]` row-major `-> [B, C, H, W]` row-major.
 pub fn bilinear_up2_backward(grad: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
-    let mut gx = vec![0.0f32; grad.len() / 4];
+    let mut gx = super::scratch::zeroed(grad.len() / 4);
     gx.par_chunks_mut(h * w)
         .zip(grad.par_chunks(4 * h * w))
         .for_each_init(super::scratch::scratch, |rows, (dst, g)| {

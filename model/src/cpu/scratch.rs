@@ -1,8 +1,11 @@
-//! Per-thread scratch buffers that outlive a call: the kernels' working arrays (im2col bands,
-//! Winograd tiles) are taken from the thread's free list and given back when dropped, so a
-//! network's hundreds of convolutions neither allocate nor zero-fill them again.
+//! Working memory. Per-thread scratch buffers that outlive a call: the kernels' working arrays
+//! (im2col bands, Winograd tiles) are taken from the thread's free list and given back when
+//! dropped, so a network's hundreds of convolutions neither allocate nor zero-fill them again.
+//! And [`zeroed`], the kernels' zero-filled outputs, filled in parallel.
 
 use std::cell::RefCell;
+
+use rayon::prelude::*;
 
 thread_local! {
     static FREE: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
@@ -43,6 +46,25 @@ impl Drop for Scratch {
     }
 }
 
+/// A new vector of `len` zeros, large ones zero-filled by the pool's threads (one thread
+/// alone fills a few tens of MiB in milliseconds while the other cores wait).
+pub(super) fn zeroed(len: usize) -> Vec<f32> {
+    if len < 1 << 16 {
+        return vec![0.0; len];
+    }
+    let mut v: Vec<f32> = Vec::with_capacity(len);
+    v.spare_capacity_mut()
+        .par_chunks_mut(1 << 15)
+        .for_each(|chunk| {
+            for x in chunk {
+                x.write(0.0);
+            }
+        });
+    // SAFETY: the capacity is at least `len` and all `len` values were written above.
+    unsafe { v.set_len(len) };
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -58,5 +80,14 @@ mod tests {
         assert_eq!(s.get(10).as_ptr(), ptr);
         assert_eq!(s.get(1000)[999], 7.0);
         assert_eq!(s.get(2000).len(), 2000);
+    }
+
+    #[test]
+    fn zeroed_vectors_are_zeros_at_every_size() {
+        for len in [0, 5, (1 << 16) - 1, 1 << 16, 3 << 17 | 7] {
+            let v = zeroed(len);
+            assert_eq!(v.len(), len);
+            assert!(v.iter().all(|&x| x == 0.0));
+        }
     }
 }

@@ -82,7 +82,7 @@ pub(super) fn conv2d(
     let (hq, wq) = (2 * th + 2, 2 * tw + 2);
     let u = transform_kernels(weight, c_out, c_in);
     let padded = pad_to(x, shape, [hq, wq]);
-    let mut out = vec![0.0f32; batch * c_out * oh * ow];
+    let mut out = super::scratch::zeroed(batch * c_out * oh * ow);
     // About 512 tiles per band (gemms wide enough for the widest microkernel), and at least
     // four bands per image so that every core gets work.
     let rows_per_band = (512 / tw).clamp(1, th.div_ceil(4));
