@@ -1,8 +1,10 @@
 //! The two gradients of the CPU convolution ([`super::conv::conv2d`]), for training on flex:
 //! with respect to the input (stride 1: a convolution of the output gradient with the rotated,
 //! transposed kernel; otherwise a gemm into im2col form scattered back, col2im) and with
-//! respect to the weight (one gemm per band of output rows against the band's im2col matrix,
-//! summed in a fixed order so that runs repeat exactly).
+//! respect to the weight (Winograd's tiling transposed for the layers the forward tiles,
+//! [`super::winograd::weight_grad`]; for other stride-1 layers one gemm per kernel tap over a
+//! shifted band of the padded input; otherwise one gemm per band of output rows against the
+//! band's im2col matrix; all summed in a fixed order so that runs repeat exactly).
 
 use rayon::prelude::*;
 

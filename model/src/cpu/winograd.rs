@@ -4,7 +4,11 @@
 //! input transform `V = B^T d B` (vectorised along the row), 16 gemms `M_xi = U_xi V_xi` over the
 //! channels with the transformed kernels `U = G g G^T`, and the output transform `Y = A^T M A`.
 //! The numbers equal the direct convolution up to float rounding (the transforms only add and
-//! halve).
+//! halve). The weight gradient ([`weight_grad`]) runs the same tiling transposed.
+//!
+//! F(4x4, 3x3) (36 gemms for 4x4 tiles, 4x fewer multiplications) was tried and measured here:
+//! no faster at 64-256 channels (its larger transforms and tiles outweigh the saved
+//! multiplications) and 10-15x the rounding error, so it is not used.
 
 use rayon::prelude::*;
 
