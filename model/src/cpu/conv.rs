@@ -306,17 +306,12 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
     use crate::cpu::tests::{NETWORK_CASES, shape, values};
 
     /// The definition, one output at a time.
-    pub(crate) fn reference(
-        x: &[f32],
-        weight: &[f32],
-        bias: Option<&[f32]>,
-        s: &ConvShape,
-    ) -> Vec<f32> {
+    fn reference(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
         let [batch, c_in, h, w] = s.input;
         let [_, c_out, oh, ow] = s.output().unwrap();
         let [kh, kw] = s.kernel;
@@ -357,9 +352,9 @@ pub(crate) mod tests {
             // Odd and even sizes, paddings 0..2, more channels than the tile holds rows.
             ([2, 8, 9, 11], 9, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([1, 8, 5, 6], 12, [3, 3], [1, 1], [2, 2], [1, 1]),
-            ([1, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
             // Winograd's domain (3x3, stride 1, >= 64 channels): odd and even sizes, the
             // smallest (2x2 outputs), paddings 0..2, batch 2, many bands.
+            ([1, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([2, 96, 9, 11], 16, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([1, 128, 5, 6], 4, [3, 3], [1, 1], [2, 2], [1, 1]),
             ([1, 96, 4, 4], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
@@ -382,7 +377,7 @@ pub(crate) mod tests {
                 let want = reference(&x, &wt, bias, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want);
                 let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-                // Relative to the largest output: F(4x4, 3x3)'s rounding grows with it.
+                // Relative to the largest output: the rounding grows with it.
                 assert!(
                     err <= 1e-5 * scale,
                     "{shape:?}: max |diff| {err} (max |out| {scale})"
