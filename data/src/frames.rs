@@ -24,8 +24,7 @@ pub enum FrameSource {
 }
 
 fn open_image(path: &Path) -> Result<RgbImage> {
-    sim::image_io::open_rgb(path)
-        .map_err(|e| Error::file(path, crate::motion::strip(&e.to_string(), path)))
+    sim::image_io::open_rgb(path).map_err(|e| Error::file(path, e.reason()))
 }
 
 /// Reads an RGB image (PNG/JPEG), naming the file in any error.

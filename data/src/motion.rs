@@ -59,10 +59,9 @@ pub fn read_motion(path: &Path) -> Result<MotionField> {
     match ext.as_deref() {
         Some("pth") => read_motion_pth(path),
         Some("flo" | "npy") => {
-            let f =
-                sim::read_flow(path).map_err(|e| Error::file(path, strip(&e.to_string(), path)))?;
+            let f = sim::read_flow(path).map_err(|e| Error::file(path, e.reason()))?;
             f.check_finite("flow")
-                .map_err(|e| Error::file(path, strip(&e.to_string(), path)))?;
+                .map_err(|e| Error::file(path, e.reason()))?;
             Ok(f)
         }
         _ => Err(Error::file(
@@ -70,9 +69,4 @@ pub fn read_motion(path: &Path) -> Result<MotionField> {
             "unknown motion format (expected _motion.pth, .flo or .npy)",
         )),
     }
-}
-
-pub(crate) fn strip(msg: &str, path: &Path) -> String {
-    let p = format!("{}: ", path.display());
-    msg.strip_prefix(&p).unwrap_or(msg).to_string()
 }

@@ -96,8 +96,7 @@ pub fn index_path(out: &Path, shard: (usize, usize)) -> PathBuf {
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    sim::write_atomic(path, bytes)
-        .map_err(|e| crate::Error::file(path, crate::motion::strip(&e.to_string(), path)))
+    sim::write_atomic(path, bytes).map_err(|e| crate::Error::file(path, e.reason()))
 }
 
 /// All clips of a dataset root (Holynski: train and validation).

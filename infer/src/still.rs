@@ -49,8 +49,7 @@ impl Still {
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("npy"))
         {
-            let arr =
-                sim::npy::read_npy(path).map_err(|e| bad(strip_path(&e.to_string(), path)))?;
+            let arr = sim::npy::read_npy(path).map_err(|e| bad(e.reason()))?;
             let (h, w) = match arr.shape.as_slice() {
                 [3, h, w] | [1, 3, h, w] => (*h, *w),
                 s => {
@@ -76,8 +75,7 @@ impl Still {
                 quantized: false,
             });
         }
-        let img =
-            sim::image_io::open_rgb(path).map_err(|e| bad(strip_path(&e.to_string(), path)))?;
+        let img = sim::image_io::open_rgb(path).map_err(|e| bad(e.reason()))?;
         Ok(Self::from_image(&img))
     }
 
@@ -119,11 +117,6 @@ impl Still {
     pub fn to_image(&self) -> image::RgbImage {
         crate::output::planar_to_image(&self.rgb, self.width, self.height)
     }
-}
-
-fn strip_path(msg: &str, path: &Path) -> String {
-    let p = format!("{}: ", path.display());
-    msg.strip_prefix(&p).unwrap_or(msg).to_string()
 }
 
 fn quantize(v: &mut [f32]) {

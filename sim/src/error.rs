@@ -62,6 +62,17 @@ pub enum Error {
 }
 
 impl Error {
+    /// What went wrong without the file name the message starts with (`Io`, `Format`,
+    /// `Image`), for callers that name the file themselves; the whole message otherwise.
+    pub fn reason(&self) -> String {
+        match self {
+            Error::Io { source, .. } => source.to_string(),
+            Error::Format { reason, .. } => reason.clone(),
+            Error::Image { source, .. } => source.to_string(),
+            other => other.to_string(),
+        }
+    }
+
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),

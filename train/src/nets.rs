@@ -10,6 +10,30 @@ use model::{BackgroundNet, Checkpoint, MotionTranslator, RawTensor, SingleLayer,
 use crate::{Adam, Result, Stage};
 use burn::optim::GradientsParams;
 
+/// `$body` with `$m` bound to the network of whichever [`Generator`] `$g` is.
+macro_rules! each_net {
+    ($g:expr, $m:ident => $body:expr) => {
+        match $g {
+            Generator::Fluid($m) => $body,
+            Generator::Background($m) => $body,
+            Generator::Joint($m) => $body,
+            Generator::Motion($m) => $body,
+        }
+    };
+}
+
+/// [`each_net!`] whose `$body` makes a network of the same kind, wrapped back in its variant.
+macro_rules! map_net {
+    ($g:expr, $m:ident => $body:expr) => {
+        match $g {
+            Generator::Fluid($m) => Generator::Fluid($body),
+            Generator::Background($m) => Generator::Background($body),
+            Generator::Joint($m) => Generator::Joint($body),
+            Generator::Motion($m) => Generator::Motion($body),
+        }
+    };
+}
+
 /// The generator of a stage.
 #[derive(Debug, Clone)]
 pub enum Generator {
@@ -42,64 +66,33 @@ impl Generator {
 
     /// The official-key tensors (after `valid()`: running statistics up to date).
     pub fn state_dict(&self, keys: &[String]) -> BTreeMap<String, RawTensor> {
-        match self {
-            Self::Fluid(m) => state_dict(m, keys),
-            Self::Background(m) => state_dict(m, keys),
-            Self::Joint(m) => state_dict(m, keys),
-            Self::Motion(m) => state_dict(m, keys),
-        }
+        each_net!(self, m => state_dict(m, keys))
     }
 
     /// One optimiser step on the generator's parameters.
     pub fn step(self, adam: &mut Adam, grads: &GradientsParams, lr: f64) -> Self {
-        match self {
-            Self::Fluid(m) => Self::Fluid(adam.step(m, grads, lr)),
-            Self::Background(m) => Self::Background(adam.step(m, grads, lr)),
-            Self::Joint(m) => Self::Joint(adam.step(m, grads, lr)),
-            Self::Motion(m) => Self::Motion(adam.step(m, grads, lr)),
-        }
+        map_net!(self, m => adam.step(m, grads, lr))
     }
 
     /// The eval-mode copy on the plain device.
     pub fn valid(&self) -> Self {
-        match self {
-            Self::Fluid(m) => Self::Fluid(m.valid()),
-            Self::Background(m) => Self::Background(m.valid()),
-            Self::Joint(m) => Self::Joint(m.valid()),
-            Self::Motion(m) => Self::Motion(m.valid()),
-        }
+        map_net!(self, m => m.valid())
     }
 
     /// The gradients of this generator's parameters in `grads`.
     pub fn gradients(&self, grads: burn::tensor::Gradients) -> GradientsParams {
-        match self {
-            Self::Fluid(m) => GradientsParams::from_grads(grads, m),
-            Self::Background(m) => GradientsParams::from_grads(grads, m),
-            Self::Joint(m) => GradientsParams::from_grads(grads, m),
-            Self::Motion(m) => GradientsParams::from_grads(grads, m),
-        }
+        each_net!(self, m => GradientsParams::from_grads(grads, m))
     }
 
     /// A data-parallel replica on `device`: the same parameters (same ids) and buffers,
     /// sharing no state with `self` (see [`replica`]).
     pub fn replica(&self, device: &Device) -> Self {
-        match self {
-            Self::Fluid(m) => Self::Fluid(replica(m, device)),
-            Self::Background(m) => Self::Background(replica(m, device)),
-            Self::Joint(m) => Self::Joint(replica(m, device)),
-            Self::Motion(m) => Self::Motion(replica(m, device)),
-        }
+        map_net!(self, m => replica(m, device))
     }
 
     /// The shards' gradients summed on `device` ([`crate::trainer::all_reduce`]).
     pub fn all_reduce(&self, grads: Vec<GradientsParams>, device: &Device) -> GradientsParams {
-        use crate::trainer::all_reduce;
-        match self {
-            Self::Fluid(m) => all_reduce(m, grads, device),
-            Self::Background(m) => all_reduce(m, grads, device),
-            Self::Joint(m) => all_reduce(m, grads, device),
-            Self::Motion(m) => all_reduce(m, grads, device),
-        }
+        each_net!(self, m => crate::trainer::all_reduce(m, grads, device))
     }
 }
 
@@ -112,13 +105,25 @@ pub fn replica<M: Module>(module: &M, device: &Device) -> M {
     module.valid().train().fork(device)
 }
 
-/// The tensors of several checkpoints merged (later files override earlier ones), options from
-/// the first that has them.
+/// The `--init` files (a run directory stands for its generator file) opened and merged (see
+/// `merge`).
 pub fn merge_checkpoints(paths: &[PathBuf]) -> Result<Checkpoint> {
+    let opened = paths
+        .iter()
+        .map(|p| {
+            let p = crate::run_dir::init_file(p)?;
+            Ok((Checkpoint::open(&p)?, p))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(merge(opened))
+}
+
+/// The opened `--init` checkpoints as one (a later file's key wins; the first options found),
+/// named after their files.
+pub(crate) fn merge(opened: Vec<(Checkpoint, PathBuf)>) -> Checkpoint {
     let mut tensors = BTreeMap::new();
     let mut options = None;
-    for p in paths {
-        let c = Checkpoint::open(&crate::run_dir::init_file(p)?)?;
+    for (c, _) in &opened {
         if options.is_none() {
             options = c.options().cloned();
         }
@@ -128,10 +133,10 @@ pub fn merge_checkpoints(paths: &[PathBuf]) -> Result<Checkpoint> {
             tensors.insert(k.clone(), t.clone());
         }
     }
-    let name = paths
+    let name = opened
         .iter()
-        .map(|p| p.display().to_string())
+        .map(|(_, p)| p.display().to_string())
         .collect::<Vec<_>>()
         .join(" + ");
-    Ok(Checkpoint::from_tensors(Path::new(&name), tensors, options))
+    Checkpoint::from_tensors(Path::new(&name), tensors, options)
 }

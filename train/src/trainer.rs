@@ -21,7 +21,7 @@ use model::{
 use sim::MotionField;
 
 use crate::losses::{Perceptual, end_point_error, l1, smooth_l1, total_variation};
-use crate::nets::{Generator, merge_checkpoints, replica};
+use crate::nets::{Generator, merge, merge_checkpoints, replica};
 use crate::run_dir::{self, TrainState};
 use crate::{Adam, Error, PerceptualNet, Result, Stage, TrainConfig};
 
@@ -348,17 +348,17 @@ fn perceptual(opts: &TrainOptions, init: Option<&Checkpoint>) -> Result<Option<P
 const MOTION_PREFIX: &str = "motion_predictor.";
 
 /// Loads the frozen motion translator of a finetune run from the `--init` file that has one,
-/// writes it into the run directory, and returns it with the other `--init` files.
-fn finetune_motion(opts: &TrainOptions) -> Result<(MotionTranslator, Vec<PathBuf>)> {
+/// writes it into the run directory, and returns it with the other `--init` files, opened.
+fn finetune_motion(opts: &TrainOptions) -> Result<(MotionTranslator, Vec<(Checkpoint, PathBuf)>)> {
     let mut motion = None;
     let mut rest = Vec::new();
     for p in &opts.init {
-        let p = &run_dir::init_file(p)?;
-        let c = Checkpoint::open(p)?;
+        let p = run_dir::init_file(p)?;
+        let c = Checkpoint::open(&p)?;
         if motion.is_none() && c.keys().any(|k| k.starts_with(MOTION_PREFIX)) {
             motion = Some(c);
         } else {
-            rest.push(p.clone());
+            rest.push((c, p));
         }
     }
     let Some(c) = motion else {
@@ -382,17 +382,15 @@ fn finetune_motion(opts: &TrainOptions) -> Result<(MotionTranslator, Vec<PathBuf
 fn start(opts: &TrainOptions) -> Result<Run> {
     let cfg = &opts.config;
     let device = &opts.device;
-    let (motion, init_files) = if cfg.stage == Stage::Finetune {
+    let (motion, init) = if cfg.stage == Stage::Finetune {
         let (m, rest) = finetune_motion(opts)?;
-        (Some(m), rest)
+        (Some(m), (!rest.is_empty()).then(|| merge(rest)))
+    } else if opts.init.is_empty() {
+        (None, None)
     } else {
-        (None, opts.init.clone())
+        (None, Some(merge_checkpoints(&opts.init)?))
     };
-    let init = if init_files.is_empty() {
-        None
-    } else {
-        Some(merge_checkpoints(&init_files)?)
-    };
+    let initialised = init.is_some();
     let perceptual = perceptual(opts, init.as_ref())?;
     let ckpt = match init {
         Some(c) => c.or_fresh(cfg.seed),
@@ -400,7 +398,7 @@ fn start(opts: &TrainOptions) -> Result<Run> {
     };
     let generator = Generator::load(cfg.stage, &ckpt, device)?;
     let fresh: Vec<String> = ckpt.generated_keys();
-    if !init_files.is_empty() && !fresh.is_empty() {
+    if initialised && !fresh.is_empty() {
         let mut nets: Vec<&str> = fresh
             .iter()
             .map(|k| k.split('.').next().unwrap_or(""))
