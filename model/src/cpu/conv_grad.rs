@@ -176,10 +176,8 @@ pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
 /// `ky dh wp + kx dw` values, so each tap's `[C_out, C_in]` slice of the gradient is one gemm
 /// whose inner dimension is a whole band of pixels (instead of one gemm per band against a
 /// `kh kw` times larger im2col copy). Bands of output rows are copied, with their halo, into
-/// per-thread buffers (about `band_floats` values) that stay in cache for the `kh kw` gemms;
-/// they are dealt to a fixed
-/// number of workers round-robin and the workers' sums added in worker order, so the result
-/// does not depend on scheduling.
+/// per-thread buffers (about `band_floats` values) that stay in cache for the `kh kw` gemms,
+/// and summed by [`sum_over_bands`].
 fn shifted_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape, band_floats: usize) -> Vec<f32> {
     let [batch, c_in, h, w] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
@@ -190,87 +188,66 @@ fn shifted_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape, band_floats: 
     let taps = kh * kw;
     let halo = dh * (kh - 1);
     let tail = dw * (kw - 1);
-    // Bands of at most `band_floats`, at least enough for every worker, of equal height.
-    let threads = rayon::current_num_threads().max(1);
-    let widest = (band_floats / ((c_in + c_out) * wp).max(1)).clamp(1, oh);
-    let per_image = oh
-        .div_ceil(widest)
-        .max(threads.div_ceil(batch.max(1)))
-        .min(oh);
-    let rows = oh.div_ceil(per_image);
-    let bands = oh.div_ceil(rows);
-    let tasks = batch * bands;
-    let workers = threads.clamp(1, tasks.max(1));
-    let partial: Vec<Vec<f32>> = (0..workers)
-        .into_par_iter()
-        .map(|worker| {
-            let mut acc = vec![0.0f32; taps * c_out * c_in];
-            let mut gbuf = super::scratch::scratch();
-            let mut xbuf = super::scratch::scratch();
-            let mut first = true;
-            for task in (worker..tasks).step_by(workers) {
-                let (b, band) = (task / bands, task % bands);
-                let y0 = band * rows;
-                let n_rows = rows.min(oh - y0);
-                let k = n_rows * wp;
-                // The band of the output gradient on rows of `wp`.
-                let gs = gbuf.get(c_out * k);
-                for co in 0..c_out {
-                    let src = &grad[((b * c_out + co) * oh + y0) * ow..];
-                    let dst = &mut gs[co * k..(co + 1) * k];
-                    for r in 0..n_rows {
-                        dst[r * wp..r * wp + ow].copy_from_slice(&src[r * ow..(r + 1) * ow]);
-                        dst[r * wp + ow..(r + 1) * wp].fill(0.0);
-                    }
-                }
-                // The padded input rows the band reads, `n_rows + halo` of them, and `tail`
-                // zeros after each channel (read only against the zero columns).
-                let xs_stride = (n_rows + halo) * wp + tail;
-                let xs = xbuf.get(c_in * xs_stride);
-                for ci in 0..c_in {
-                    let plane = &x[(b * c_in + ci) * h * w..(b * c_in + ci + 1) * h * w];
-                    let dst = &mut xs[ci * xs_stride..(ci + 1) * xs_stride];
-                    for r in 0..n_rows + halo {
-                        let row = &mut dst[r * wp..(r + 1) * wp];
-                        match (y0 + r).checked_sub(ph).filter(|&iy| iy < h) {
-                            Some(iy) => {
-                                row[..pw].fill(0.0);
-                                row[pw..pw + w].copy_from_slice(&plane[iy * w..(iy + 1) * w]);
-                                row[pw + w..].fill(0.0);
-                            }
-                            None => row.fill(0.0),
-                        }
-                    }
-                    dst[(n_rows + halo) * wp..].fill(0.0);
-                }
-                for ky in 0..kh {
-                    for kx in 0..kw {
-                        let t = ky * kw + kx;
-                        let offset = ky * dh * wp + kx * dw;
-                        // SAFETY: `acc` holds `taps` row-major `[c_out, c_in]` blocks; the
-                        // left-hand side is `gs` (`[c_out, k]`, row stride `k`); the
-                        // right-hand side is `xs` from `offset`, read as `[k, c_in]` (row
-                        // stride 1, column stride `xs_stride`): its last read is
-                        // `(c_in - 1) xs_stride + offset + k - 1 < c_in xs_stride`.
-                        unsafe {
-                            matmul(
-                                [c_out, c_in, k],
-                                acc.as_mut_ptr().add(t * c_out * c_in),
-                                c_in,
-                                !first,
-                                (gs.as_ptr(), k, 1),
-                                (xs.as_ptr().add(offset), 1, xs_stride),
-                                false,
-                            );
-                        }
-                    }
-                }
-                first = false;
+    let len = taps * c_out * c_in;
+    // Bands of at most `band_floats`.
+    let widest = band_floats / ((c_in + c_out) * wp).max(1);
+    let sum = sum_over_bands(batch, oh, widest, len, |acc, accumulate, b, y0, y1| {
+        let n_rows = y1 - y0;
+        let k = n_rows * wp;
+        let (mut gbuf, mut xbuf) = (super::scratch::scratch(), super::scratch::scratch());
+        // The band of the output gradient on rows of `wp`.
+        let gs = gbuf.get(c_out * k);
+        for co in 0..c_out {
+            let src = &grad[((b * c_out + co) * oh + y0) * ow..];
+            let dst = &mut gs[co * k..(co + 1) * k];
+            for r in 0..n_rows {
+                dst[r * wp..r * wp + ow].copy_from_slice(&src[r * ow..(r + 1) * ow]);
+                dst[r * wp + ow..(r + 1) * wp].fill(0.0);
             }
-            acc
-        })
-        .collect();
-    let sum = sum_in_order(partial, taps * c_out * c_in);
+        }
+        // The padded input rows the band reads, `n_rows + halo` of them, and `tail`
+        // zeros after each channel (read only against the zero columns).
+        let xs_stride = (n_rows + halo) * wp + tail;
+        let xs = xbuf.get(c_in * xs_stride);
+        for ci in 0..c_in {
+            let plane = &x[(b * c_in + ci) * h * w..(b * c_in + ci + 1) * h * w];
+            let dst = &mut xs[ci * xs_stride..(ci + 1) * xs_stride];
+            for r in 0..n_rows + halo {
+                let row = &mut dst[r * wp..(r + 1) * wp];
+                match (y0 + r).checked_sub(ph).filter(|&iy| iy < h) {
+                    Some(iy) => {
+                        row[..pw].fill(0.0);
+                        row[pw..pw + w].copy_from_slice(&plane[iy * w..(iy + 1) * w]);
+                        row[pw + w..].fill(0.0);
+                    }
+                    None => row.fill(0.0),
+                }
+            }
+            dst[(n_rows + halo) * wp..].fill(0.0);
+        }
+        for ky in 0..kh {
+            for kx in 0..kw {
+                let t = ky * kw + kx;
+                let offset = ky * dh * wp + kx * dw;
+                // SAFETY: `acc` holds `taps` row-major `[c_out, c_in]` blocks; the
+                // left-hand side is `gs` (`[c_out, k]`, row stride `k`); the
+                // right-hand side is `xs` from `offset`, read as `[k, c_in]` (row
+                // stride 1, column stride `xs_stride`): its last read is
+                // `(c_in - 1) xs_stride + offset + k - 1 < c_in xs_stride`.
+                unsafe {
+                    matmul(
+                        [c_out, c_in, k],
+                        acc.as_mut_ptr().add(t * c_out * c_in),
+                        c_in,
+                        accumulate,
+                        (gs.as_ptr(), k, 1),
+                        (xs.as_ptr().add(offset), 1, xs_stride),
+                        false,
+                    );
+                }
+            }
+        }
+    });
     // `[taps, C_out, C_in]` -> `[C_out, C_in, kh, kw]`.
     let mut out = vec![0.0f32; c_out * c_in * taps];
     for t in 0..taps {
@@ -336,9 +313,47 @@ fn im2col_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
     sum_in_order(partial, c_out * k)
 }
 
+/// The weight-gradient reduction of the banded paths: each image's `rows` (output or tile
+/// rows) cut into bands of at most `widest` rows, at least enough for every worker, of equal
+/// height; the bands dealt to a fixed number of workers round-robin, each worker adding
+/// `band(acc, accumulate, image, r0, r1)` into its own `len` values (`accumulate` is false on
+/// its first band: overwrite), and the workers' sums added in worker order, so the result does
+/// not depend on scheduling.
+pub(super) fn sum_over_bands(
+    batch: usize,
+    rows: usize,
+    widest: usize,
+    len: usize,
+    band: impl Fn(&mut [f32], bool, usize, usize, usize) + Sync,
+) -> Vec<f32> {
+    let threads = rayon::current_num_threads().max(1);
+    let widest = widest.clamp(1, rows);
+    let per_image = rows
+        .div_ceil(widest)
+        .max(threads.div_ceil(batch.max(1)))
+        .min(rows);
+    let height = rows.div_ceil(per_image);
+    let bands = rows.div_ceil(height);
+    let tasks = batch * bands;
+    let workers = threads.clamp(1, tasks.max(1));
+    let partial: Vec<Vec<f32>> = (0..workers)
+        .into_par_iter()
+        .map(|worker| {
+            let mut acc = vec![0.0f32; len];
+            for (i, task) in (worker..tasks).step_by(workers).enumerate() {
+                let (b, k) = (task / bands, task % bands);
+                let r0 = k * height;
+                band(&mut acc, i > 0, b, r0, (r0 + height).min(rows));
+            }
+            acc
+        })
+        .collect();
+    sum_in_order(partial, len)
+}
+
 /// The workers' partial sums added in worker order (so the result does not depend on
 /// scheduling); `len` zeros when there are none.
-pub(super) fn sum_in_order(partial: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
+fn sum_in_order(partial: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
     let mut partial = partial.into_iter();
     let mut sum = partial.next().unwrap_or_else(|| vec![0.0; len]);
     for p in partial {

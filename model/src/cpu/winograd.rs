@@ -171,57 +171,36 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
     let (hq, wq) = (2 * th + 2, 2 * tw + 2);
     let padded = pad_to(x, shape, [hq, wq]);
     // Bands of about 128 tiles (their two transforms stay in a core's L2 with the gemm's
-    // panels; measured here 1.2x faster than 512), at least one per worker, of equal height.
-    let threads = rayon::current_num_threads().max(1);
-    let widest = (128 / tw).clamp(1, th);
-    let per_image = th
-        .div_ceil(widest)
-        .max(threads.div_ceil(batch.max(1)))
-        .min(th);
-    let rows = th.div_ceil(per_image);
-    let bands = th.div_ceil(rows);
-    let tasks = batch * bands;
-    let workers = threads.clamp(1, tasks.max(1));
-    let partial: Vec<Vec<f32>> = (0..workers)
-        .into_par_iter()
-        .map(|worker| {
-            let mut acc = vec![0.0f32; 16 * c_out * c_in];
+    // panels; measured here 1.2x faster than 512).
+    let len = 16 * c_out * c_in;
+    let m =
+        super::conv_grad::sum_over_bands(batch, th, 128 / tw, len, |acc, accumulate, b, r0, r1| {
             let [mut v, mut p, mut work] = std::array::from_fn(|_| super::scratch::scratch());
-            let mut first = true;
-            for task in (worker..tasks).step_by(workers) {
-                let (b, band) = (task / bands, task % bands);
-                let r0 = band * rows;
-                let r1 = (r0 + rows).min(th);
-                let tiles = (r1 - r0) * tw;
-                let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
-                let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
-                let v = v.get(16 * c_in * tiles);
-                let p = p.get(16 * c_out * tiles);
-                let work = work.get(8 * (tw + 1));
-                transform_input(image, c_in, hq, wq, tw, r0, r1, v, work);
-                transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
-                for xi in 0..16 {
-                    // SAFETY: `acc` is [16, c_out, c_in], `p` [16, c_out, tiles] and `v`
-                    // [16, c_in, tiles] (read transposed: row stride 1, column stride
-                    // `tiles`), all row-major and sized above; xi < 16.
-                    unsafe {
-                        matmul(
-                            [c_out, c_in, tiles],
-                            acc.as_mut_ptr().add(xi * c_out * c_in),
-                            c_in,
-                            !first,
-                            (p.as_ptr().add(xi * c_out * tiles), tiles, 1),
-                            (v.as_ptr().add(xi * c_in * tiles), 1, tiles),
-                            false,
-                        );
-                    }
+            let tiles = (r1 - r0) * tw;
+            let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
+            let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
+            let v = v.get(16 * c_in * tiles);
+            let p = p.get(16 * c_out * tiles);
+            let work = work.get(8 * (tw + 1));
+            transform_input(image, c_in, hq, wq, tw, r0, r1, v, work);
+            transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
+            for xi in 0..16 {
+                // SAFETY: `acc` is [16, c_out, c_in], `p` [16, c_out, tiles] and `v`
+                // [16, c_in, tiles] (read transposed: row stride 1, column stride
+                // `tiles`), all row-major and sized above; xi < 16.
+                unsafe {
+                    matmul(
+                        [c_out, c_in, tiles],
+                        acc.as_mut_ptr().add(xi * c_out * c_in),
+                        c_in,
+                        accumulate,
+                        (p.as_ptr().add(xi * c_out * tiles), tiles, 1),
+                        (v.as_ptr().add(xi * c_in * tiles), 1, tiles),
+                        false,
+                    );
                 }
-                first = false;
             }
-            acc
-        })
-        .collect();
-    let m = super::conv_grad::sum_in_order(partial, 16 * c_out * c_in);
+        });
     // dW = G^T M G per channel pair, with G^T = [[1, 1/2, 1/2, 0], [0, 1/2, -1/2, 0],
     // [0, 1/2, 1/2, 1]].
     let mut out = vec![0.0f32; c_out * c_in * 9];
