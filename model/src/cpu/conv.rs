@@ -246,6 +246,9 @@ pub(super) fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in, kh, kw]`, `bias [C_out]`, all row-major;
 /// returns `[B, C_out, OH, OW]` row-major. The caller checks that `shape.output()` is `Some`.
 pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
+    if super::winograd4_enabled() && super::winograd4::applies(shape) {
+        return super::winograd4::conv2d(x, weight, bias, shape);
+    }
     if super::winograd_enabled() && super::winograd::applies(shape) {
         return super::winograd::conv2d(x, weight, bias, shape);
     }
@@ -360,6 +363,13 @@ mod tests {
             ([1, 96, 4, 4], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 96, 60, 7], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([2, 128, 16, 16], 64, [3, 3], [1, 1], [1, 1], [1, 1]),
+            // F(4x4, 3x3) (a padded input of 6x6 or more): the smallest padded input (one 6x6 patch), sizes
+            // not a multiple of 4, no padding, batch 2, many bands.
+            ([1, 128, 4, 4], 5, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([2, 128, 9, 11], 7, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 160, 13, 7], 6, [3, 3], [1, 1], [0, 0], [1, 1]),
+            ([1, 128, 70, 10], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 256, 16, 16], 20, [3, 3], [1, 1], [1, 1], [1, 1]),
             // 32-63 channels (im2col): ragged edges, no padding, many bands.
             ([1, 32, 10, 13], 5, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 40, 70, 9], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
@@ -373,13 +383,26 @@ mod tests {
             let wt = values(c_out * input[1] * kernel[0] * kernel[1], 2);
             let bias = values(c_out, 3);
             for bias in [None, Some(&bias[..])] {
-                let got = conv2d(&x, &wt, bias, &shape);
                 let want = reference(&x, &wt, bias, &shape);
+                // F(2x2, 3x3) too where it applies (F(4x4, 3x3) takes most of its domain).
+                if super::super::winograd::applies(&shape) {
+                    let got = super::super::winograd::conv2d(&x, &wt, bias, &shape);
+                    let err = crate::cpu::tests::max_abs_diff(&got, &want);
+                    let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                    assert!(err <= 1e-5 * scale, "F(2x2) {shape:?}: {err} ({scale})");
+                }
+                let got = conv2d(&x, &wt, bias, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want);
                 let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-                // Relative to the largest output: the rounding grows with it.
+                // Relative to the largest output: the rounding grows with it (F(4x4, 3x3)'s
+                // transforms round more).
+                let tolerance = if super::super::winograd4::applies(&shape) {
+                    4e-5
+                } else {
+                    1e-5
+                };
                 assert!(
-                    err <= 1e-5 * scale,
+                    err <= tolerance * scale,
                     "{shape:?}: max |diff| {err} (max |out| {scale})"
                 );
             }
@@ -409,6 +432,24 @@ mod tests {
         )));
         assert!(!applies(shape(128, [3, 3], [2, 2])));
         assert!(!applies(shape(128, [5, 5], [1, 1])));
+        let four = |s| super::super::winograd4::applies(&s);
+        assert!(four(shape(
+            super::super::winograd4::MIN_CHANNELS,
+            [3, 3],
+            [1, 1]
+        )));
+        assert!(!four(shape(
+            super::super::winograd4::MIN_CHANNELS - 1,
+            [3, 3],
+            [1, 1]
+        )));
+        assert!(!four(shape(128, [3, 3], [2, 2])));
+        // A padded input smaller than one 6x6 patch stays on F(2x2, 3x3).
+        let small = ConvShape {
+            input: [1, 128, 3, 3],
+            ..shape(128, [3, 3], [1, 1])
+        };
+        assert!(!four(small) && applies(small));
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! with respect to the input (stride 1: a convolution of the output gradient with the rotated,
 //! transposed kernel; otherwise a gemm into im2col form scattered back, col2im) and with
 //! respect to the weight (Winograd's tiling transposed for the layers the forward tiles,
-//! [`super::winograd::weight_grad`]; for other stride-1 layers one gemm per kernel tap over a
+//! [`super::winograd4::weight_grad`] and [`super::winograd::weight_grad`]; for other stride-1 layers one gemm per kernel tap over a
 //! shifted band of the padded input; otherwise one gemm per band of output rows against the
 //! band's im2col matrix; all summed in a fixed order so that runs repeat exactly).
 
@@ -160,6 +160,9 @@ pub fn conv2d_bias_grad(grad: &[f32], shape: &ConvShape) -> Vec<f32> {
 /// # Shapes
 /// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, kh, kw]`, row-major.
 pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
+    if super::winograd4_enabled() && super::winograd4::applies(shape) {
+        return super::winograd4::weight_grad(x, grad, shape);
+    }
     if super::winograd_enabled() && super::winograd::applies(shape) {
         return super::winograd::weight_grad(x, grad, shape);
     }
@@ -421,6 +424,12 @@ mod tests {
             ([1, 64, 3, 4], 3, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 64, 70, 37], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([3, 128, 8, 8], 16, [3, 3], [1, 1], [1, 1], [1, 1]),
+            // F(4x4, 3x3)'s (a padded input of 6x6 or more): sizes not a multiple of 4, no
+            // padding, the smallest patch, many bands.
+            ([1, 64, 13, 7], 6, [3, 3], [1, 1], [0, 0], [1, 1]),
+            ([2, 128, 10, 9], 5, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 64, 4, 4], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 64, 90, 22], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
         ];
         for case in NETWORK_CASES.into_iter().chain(extra) {
             let shape = shape(case);
@@ -435,11 +444,23 @@ mod tests {
             let err_x = crate::cpu::tests::max_abs_diff(&got_x, &want_x);
             let err_w = crate::cpu::tests::max_abs_diff(&got_w, &want_w);
             let scale = want_w.iter().fold(1.0f32, |m, v| m.max(v.abs()));
+            // F(4x4, 3x3)'s transforms round more.
+            let tolerance = if super::super::winograd4::applies(&shape) {
+                4e-5
+            } else {
+                1e-5
+            };
             assert!(err_x < 1e-4, "{shape:?}: input grad max |diff| {err_x}");
             assert!(
-                err_w < 1e-5 * scale,
-                "{shape:?}: weight grad max |diff| {err_w}"
+                err_w < tolerance * scale,
+                "{shape:?}: weight grad max |diff| {err_w} (max |dW| {scale})"
             );
+            // F(2x2, 3x3) too where it applies (F(4x4, 3x3) takes most of its domain).
+            if super::super::winograd::applies(&shape) {
+                let got = super::super::winograd::weight_grad(&x, &g, &shape);
+                let err = crate::cpu::tests::max_abs_diff(&got, &want_w);
+                assert!(err < 1e-5 * scale, "F(2x2) {shape:?}: weight grad {err}");
+            }
         }
     }
 
@@ -472,7 +493,7 @@ mod tests {
     #[test]
     fn the_weight_gradient_repeats_exactly() {
         // The shifted gemms, then Winograd's tiles.
-        for c_in in [16, 64] {
+        for c_in in [16, 64, 128] {
             let shape = ConvShape {
                 input: [2, c_in, 40, 33],
                 c_out: 8,

@@ -7,6 +7,46 @@
 //! `SLR_CPU_KERNELS=burn` in the environment turns the native kernels off (to compare, or to
 //! rule them out).
 
+/// Defines `fn $name` over one body compiled three times and picked at run time: for AVX-512
+/// or AVX2 + FMA when the CPU has them (the kernels are plain loops that the compiler
+/// vectorises to the widest registers it may use; the build's baseline is SSE2), otherwise for
+/// the baseline.
+macro_rules! widest {
+    ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
+        $(#[$doc])*
+        #[allow(clippy::too_many_arguments)]
+        fn $name($($arg: $ty),*) {
+            #[inline(always)]
+            #[allow(clippy::too_many_arguments)]
+            fn body($($arg: $ty),*) $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx2,fma")]
+                #[allow(clippy::too_many_arguments)]
+                fn avx512($($arg: $ty),*) {
+                    body($($arg),*)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                #[allow(clippy::too_many_arguments)]
+                fn avx2($($arg: $ty),*) {
+                    body($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU has the features `avx512` is compiled for.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: the CPU has the features `avx2` is compiled for.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            body($($arg),*)
+        }
+    };
+}
+
 mod autodiff;
 mod batch_norm;
 mod conv;
@@ -18,6 +58,7 @@ mod scratch;
 mod splat;
 mod tracked;
 mod winograd;
+mod winograd4;
 
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
@@ -39,11 +80,20 @@ fn enabled() -> bool {
     *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("burn"))
 }
 
-/// Whether 3x3 stride-1 convolutions use Winograd's F(2x2, 3x3) (`SLR_CPU_KERNELS=im2col`
-/// keeps them on im2col + gemm).
+/// Whether 3x3 stride-1 convolutions use Winograd's F(2x2, 3x3) and F(4x4, 3x3)
+/// (`SLR_CPU_KERNELS=im2col` keeps them on im2col + gemm).
 fn winograd_enabled() -> bool {
     static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("im2col"))
+}
+
+/// Whether the widest 3x3 stride-1 convolutions use F(4x4, 3x3) (`SLR_CPU_KERNELS=winograd2`
+/// keeps them on F(2x2, 3x3), to compare).
+fn winograd4_enabled() -> bool {
+    static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ENABLED.get_or_init(|| {
+        winograd_enabled() && std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("winograd2")
+    })
 }
 
 /// Whether `t` lives on the plain flex device as f32 (the inference kernels' domain) and the

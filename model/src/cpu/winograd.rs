@@ -6,9 +6,11 @@
 //! The numbers equal the direct convolution up to float rounding (the transforms only add and
 //! halve). The weight gradient ([`weight_grad`]) runs the same tiling transposed.
 //!
-//! F(4x4, 3x3) (36 gemms for 4x4 tiles, 4x fewer multiplications) was tried and measured here:
-//! no faster at 64-256 channels (its larger transforms and tiles outweigh the saved
-//! multiplications) and 10-15x the rounding error, so it is not used.
+//! F(4x4, 3x3) ([`super::winograd4`]) takes these convolutions wherever the padded input holds
+//! a 6x6 patch (it needs 36 multiplications per channel pair for 16 outputs where this needs
+//! 64); this one stays for smaller inputs and as the comparison (`SLR_CPU_KERNELS=winograd2`).
+//! On the machine of earlier sessions F(4x4, 3x3) measured no faster; on an AMD Zen 1 (256-bit
+//! AVX2 at half rate), where the gemms dominate, it is 1.3-1.45x faster at 64-128 channels.
 
 use rayon::prelude::*;
 
@@ -223,34 +225,6 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
             }
         });
     out
-}
-
-/// Defines `fn $name` twice over the same body: compiled for AVX-512 and picked at run time
-/// when the CPU has it (the transforms are plain loops that the compiler vectorises to the
-/// widest registers it may use), otherwise for the build's baseline.
-macro_rules! widest {
-    ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
-        $(#[$doc])*
-        #[allow(clippy::too_many_arguments)]
-        fn $name($($arg: $ty),*) {
-            #[inline(always)]
-            #[allow(clippy::too_many_arguments)]
-            fn body($($arg: $ty),*) $body
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f,avx2,fma")]
-                #[allow(clippy::too_many_arguments)]
-                fn wide($($arg: $ty),*) {
-                    body($($arg),*)
-                }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the CPU has the features `wide` is compiled for.
-                    return unsafe { wide($($arg),*) };
-                }
-            }
-            body($($arg),*)
-        }
-    };
 }
 
 widest! {

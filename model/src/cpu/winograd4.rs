@@ -1,0 +1,489 @@
+//! Winograd's F(4x4, 3x3) for the 3x3 stride-1 convolutions with 64 or more input channels:
+//! each 4x4 block of outputs from its 6x6 input patch with 36 multiplications per (input,
+//! output) channel pair instead of 144 (F(2x2, 3x3), [`super::winograd`], needs 64 for the same
+//! outputs). Same scheme as
+//! F(2x2, 3x3): per band of tile rows the input transform `V = B^T d B`, 36 gemms
+//! `M_xi = U_xi V_xi` over the channels with `U = G g G^T`, and `Y = A^T M A`, with the
+//! interpolation points 0, 1, -1, 2, -2 (Lavin & Gray, CVPR 2016). The weight gradient
+//! ([`weight_grad`]) runs the same tiling transposed.
+//!
+//! Its transforms multiply by 2, 4, 5, 8 and by 1/6, 1/12, 1/24, so its rounding error is
+//! larger: relative to the largest output ~1e-6..1e-5 where F(2x2, 3x3) gives ~5e-7 (tested
+//! against the definition; the SLR parity intermediates moved from <= 2.9e-6 to <= 3.5e-6).
+//! It is used from [`MIN_CHANNELS`] input channels, in training and inference alike.
+
+use rayon::prelude::*;
+
+use super::conv::{ConvShape, matmul, pad_to};
+
+/// Fewest input channels for which [`conv2d`] takes a convolution (measured here: 64->64 at
+/// 256x256 as the input gradient 53 -> 39 ms against F(2x2, 3x3), 128->128 184 -> 125 ms; at
+/// 32 channels the encoders are no faster).
+pub(super) const MIN_CHANNELS: usize = 64;
+
+/// Tiles per band of tile rows (the gemms' width; 128 measured the same, 512 5% slower).
+const BAND_TILES: usize = 256;
+
+/// Whether [`conv2d`] takes this convolution: 3x3, stride 1, no dilation, at least
+/// [`MIN_CHANNELS`] input channels and a padded input of at least one 6x6 patch.
+pub(super) fn applies(shape: &ConvShape) -> bool {
+    let [_, c_in, h, w] = shape.input;
+    shape.kernel == [3, 3]
+        && shape.stride == [1, 1]
+        && shape.dilation == [1, 1]
+        && c_in >= MIN_CHANNELS
+        && h + 2 * shape.padding[0] >= 6
+        && w + 2 * shape.padding[1] >= 6
+}
+
+/// `G`, `[6, 3]`.
+const G: [[f64; 3]; 6] = [
+    [0.25, 0.0, 0.0],
+    [-1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0],
+    [-1.0 / 6.0, 1.0 / 6.0, -1.0 / 6.0],
+    [1.0 / 24.0, 1.0 / 12.0, 1.0 / 6.0],
+    [1.0 / 24.0, -1.0 / 12.0, 1.0 / 6.0],
+    [0.0, 0.0, 1.0],
+];
+
+/// `B^T d` for one column `d` of six values.
+#[inline(always)]
+fn bt([d0, d1, d2, d3, d4, d5]: [f32; 6]) -> [f32; 6] {
+    [
+        4.0 * d0 - 5.0 * d2 + d4,
+        d3 + d4 - 4.0 * (d1 + d2),
+        d4 - d3 + 4.0 * (d1 - d2),
+        d4 - d2 + 2.0 * (d3 - d1),
+        d4 - d2 + 2.0 * (d1 - d3),
+        4.0 * d1 - 5.0 * d3 + d5,
+    ]
+}
+
+/// `A^T m` for one column `m` of six values.
+#[inline(always)]
+fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 4] {
+    let (s12, d12) = (m1 + m2, m1 - m2);
+    let (s34, d34) = (m3 + m4, m3 - m4);
+    [
+        m0 + s12 + s34,
+        d12 + 2.0 * d34,
+        s12 + 4.0 * s34,
+        d12 + 8.0 * d34 + m5,
+    ]
+}
+
+/// `U = G g G^T` for every (output, input) channel pair, as 36 matrices `[C_out, C_in]`
+/// (computed in f64).
+fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
+    let mut per_out = vec![0.0f32; c_out * c_in * 36];
+    per_out
+        .par_chunks_mut(c_in * 36)
+        .enumerate()
+        .for_each(|(co, dst)| {
+            for (ci, u) in dst.chunks_exact_mut(36).enumerate() {
+                let g = &weight[(co * c_in + ci) * 9..(co * c_in + ci + 1) * 9];
+                // T = G g: [6, 3].
+                let t: [[f64; 3]; 6] = std::array::from_fn(|i| {
+                    std::array::from_fn(|c| (0..3).map(|k| G[i][k] * g[k * 3 + c] as f64).sum())
+                });
+                for i in 0..6 {
+                    for j in 0..6 {
+                        u[i * 6 + j] = (0..3).map(|c| t[i][c] * G[j][c]).sum::<f64>() as f32;
+                    }
+                }
+            }
+        });
+    let mut u = vec![0.0f32; 36 * c_out * c_in];
+    u.par_chunks_mut(c_out * c_in)
+        .enumerate()
+        .for_each(|(xi, dst)| {
+            for (d, src) in dst.iter_mut().zip(per_out.chunks_exact(36)) {
+                *d = src[xi];
+            }
+        });
+    u
+}
+
+/// `out = conv(x, weight) + bias` for a convolution that [`applies`].
+///
+/// # Shapes
+/// `x [B, C_in, H, W]`, `weight [C_out, C_in, 3, 3]`, `bias [C_out]`, all row-major;
+/// returns `[B, C_out, OH, OW]` row-major.
+pub(super) fn conv2d(
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    shape: &ConvShape,
+) -> Vec<f32> {
+    let [batch, c_in, _, _] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    // Tiles of 4x4 outputs; the padded image is extended with zeros to whole 6x6 patches.
+    let (th, tw) = (oh.div_ceil(4), ow.div_ceil(4));
+    let (hq, wq) = (4 * th + 2, 4 * tw + 2);
+    let u = transform_kernels(weight, c_out, c_in);
+    let padded = pad_to(x, shape, [hq, wq]);
+    let mut out = super::scratch::zeroed(batch * c_out * oh * ow);
+    // At least four bands per image so that every core gets work.
+    let rows_per_band = (BAND_TILES / tw).clamp(1, th.div_ceil(4));
+    let bands = th.div_ceil(rows_per_band);
+    let band_out = rows_per_band * 4 * ow;
+    let mut tasks: Vec<(usize, usize, Vec<&mut [f32]>)> = Vec::with_capacity(batch * bands);
+    for (b, image) in out.chunks_mut(c_out * oh * ow).enumerate() {
+        let mut per_band: Vec<Vec<&mut [f32]>> = (0..bands).map(|_| Vec::new()).collect();
+        for plane in image.chunks_mut(oh * ow) {
+            for (band, rows) in plane.chunks_mut(band_out).enumerate() {
+                per_band[band].push(rows);
+            }
+        }
+        for (band, planes) in per_band.into_iter().enumerate() {
+            tasks.push((b, band, planes));
+        }
+    }
+    tasks.into_par_iter().for_each_init(
+        || std::array::from_fn::<_, 3, _>(|_| super::scratch::scratch()),
+        |[v, m, work], (b, band, mut planes)| {
+            let r0 = band * rows_per_band;
+            let r1 = (r0 + rows_per_band).min(th);
+            let tiles = (r1 - r0) * tw;
+            let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
+            let v = v.get(36 * c_in * tiles);
+            let m = m.get(36 * c_out * tiles);
+            let work = work.get(48 * (tw + 1));
+            transform_input(image, c_in, hq, wq, tw, r0, r1, v, work);
+            for xi in 0..36 {
+                // SAFETY: `m` is [36, c_out, tiles], `u` [36, c_out, c_in], `v` [36, c_in,
+                // tiles], all row-major and sized above; xi < 36.
+                unsafe {
+                    matmul(
+                        [c_out, tiles, c_in],
+                        m.as_mut_ptr().add(xi * c_out * tiles),
+                        tiles,
+                        false,
+                        (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
+                        (v.as_ptr().add(xi * c_in * tiles), tiles, 1),
+                        false,
+                    );
+                }
+            }
+            for (co, dst) in planes.iter_mut().enumerate() {
+                let add = bias.map_or(0.0, |b| b[co]);
+                let rows = (oh - 4 * r0).min(4 * (r1 - r0));
+                transform_output(m, co, c_out, tiles, tw, r1 - r0, ow, rows, add, dst, work);
+            }
+        },
+    );
+    out
+}
+
+/// `d loss / d weight` of a convolution that [`applies`], from `d loss / d out`: the tiling
+/// transposed, `dW = G^T (sum over tiles of (A dY A^T) . (B^T d B)) G` (as
+/// [`super::winograd::weight_grad`] for F(2x2, 3x3)): per band of tile rows the forward's input
+/// transform, the output gradient's `P = A dY A^T`, and 36 gemms `M_xi += P_xi V_xi^T` over the
+/// band's tiles; bands summed by [`super::conv_grad::sum_over_bands`] (fixed workers, fixed
+/// order), the back transform in f64.
+///
+/// # Shapes
+/// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, 3, 3]`, row-major.
+pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
+    let [batch, c_in, _, _] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let (th, tw) = (oh.div_ceil(4), ow.div_ceil(4));
+    let (hq, wq) = (4 * th + 2, 4 * tw + 2);
+    let padded = pad_to(x, shape, [hq, wq]);
+    let len = 36 * c_out * c_in;
+    let m = super::conv_grad::sum_over_bands(
+        batch,
+        th,
+        GRAD_BAND_TILES / tw,
+        len,
+        |acc, accumulate, b, r0, r1| {
+            let [mut v, mut p, mut work] = std::array::from_fn(|_| super::scratch::scratch());
+            let tiles = (r1 - r0) * tw;
+            let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
+            let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
+            let v = v.get(36 * c_in * tiles);
+            let p = p.get(36 * c_out * tiles);
+            let work = work.get(48 * (tw + 1));
+            transform_input(image, c_in, hq, wq, tw, r0, r1, v, work);
+            transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
+            for xi in 0..36 {
+                // SAFETY: `acc` is [36, c_out, c_in], `p` [36, c_out, tiles] and `v`
+                // [36, c_in, tiles] (read transposed: row stride 1, column stride `tiles`),
+                // all row-major and sized above; xi < 36.
+                unsafe {
+                    matmul(
+                        [c_out, c_in, tiles],
+                        acc.as_mut_ptr().add(xi * c_out * c_in),
+                        c_in,
+                        accumulate,
+                        (p.as_ptr().add(xi * c_out * tiles), tiles, 1),
+                        (v.as_ptr().add(xi * c_in * tiles), 1, tiles),
+                        false,
+                    );
+                }
+            }
+        },
+    );
+    // dW = G^T M G per channel pair.
+    let mut out = vec![0.0f32; c_out * c_in * 9];
+    out.par_chunks_mut(c_in * 9)
+        .enumerate()
+        .for_each(|(co, dst)| {
+            for (ci, dw) in dst.chunks_exact_mut(9).enumerate() {
+                let at = |i: usize, j: usize| m[((i * 6 + j) * c_out + co) * c_in + ci] as f64;
+                // T = G^T M: [3, 6].
+                let t: [[f64; 6]; 3] = std::array::from_fn(|k| {
+                    std::array::from_fn(|j| (0..6).map(|i| G[i][k] * at(i, j)).sum())
+                });
+                for k in 0..3 {
+                    for l in 0..3 {
+                        dw[k * 3 + l] = (0..6).map(|j| t[k][j] * G[j][l]).sum::<f64>() as f32;
+                    }
+                }
+            }
+        });
+    out
+}
+
+/// Tiles per band of the weight gradient (the gemms' inner dimension; 128 and 512 measured the
+/// same).
+const GRAD_BAND_TILES: usize = 256;
+
+/// `A y` for one column `y` of four values (`A = (A^T)^T`, `[6, 4]`).
+#[inline(always)]
+fn a([y0, y1, y2, y3]: [f32; 4]) -> [f32; 6] {
+    let (s02, s13) = (y0 + y2, y1 + y3);
+    let (q02, q13) = (y0 + 4.0 * y2, 2.0 * y1 + 8.0 * y3);
+    [y0, s02 + s13, s02 - s13, q02 + q13, q02 - q13, y3]
+}
+
+widest! {
+    /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one padded image `[C_in, hq, wq]`
+    /// (`wq = 4 tw + 2`), into `v [36, C_in, (r1 - r0) tw]`; `work` is scratch of
+    /// `48 (tw + 1)` values.
+    ///
+    /// The six input rows of a tile row are first split into their four column phases
+    /// (columns `4 k + r`), so that `B^T` over the rows and `B` over the columns are loops along
+    /// a row with unit stride.
+    fn transform_input(
+        image: &[f32],
+        c_in: usize,
+        hq: usize,
+        wq: usize,
+        tw: usize,
+        r0: usize,
+        r1: usize,
+        v: &mut [f32],
+        work: &mut [f32],
+    ) {
+        let tiles = (r1 - r0) * tw;
+        let chunk = c_in * tiles;
+        let n = tw + 1;
+        let (phases, combos) = work[..48 * n].split_at_mut(24 * n);
+        for c in 0..c_in {
+            let plane = &image[c * hq * wq..(c + 1) * hq * wq];
+            for ty in r0..r1 {
+                // phases[(k * 4 + r) n + j] = row 4 ty + k, column 4 j + r (zero past the end).
+                for k in 0..6 {
+                    let row = &plane[(4 * ty + k) * wq..(4 * ty + k + 1) * wq];
+                    let split = &mut phases[k * 4 * n..(k + 1) * 4 * n];
+                    let (f0, rest) = split.split_at_mut(n);
+                    let (f1, rest) = rest.split_at_mut(n);
+                    let (f2, f3) = rest.split_at_mut(n);
+                    for (j, quad) in row[..4 * tw].chunks_exact(4).enumerate() {
+                        f0[j] = quad[0];
+                        f1[j] = quad[1];
+                        f2[j] = quad[2];
+                        f3[j] = quad[3];
+                    }
+                    f0[tw] = row[4 * tw];
+                    f1[tw] = row[4 * tw + 1];
+                    f2[tw] = 0.0;
+                    f3[tw] = 0.0;
+                }
+                // B^T over the rows: combos[(i * 4 + r) n + j].
+                for r in 0..4 {
+                    let p = |k: usize| &phases[(k * 4 + r) * n..(k * 4 + r + 1) * n];
+                    let (p0, p1, p2, p3, p4, p5) = (p(0), p(1), p(2), p(3), p(4), p(5));
+                    let mut out: [&mut [f32]; 6] = [&mut [], &mut [], &mut [], &mut [], &mut [], &mut []];
+                    for (i, chunk) in combos.chunks_exact_mut(4 * n).enumerate() {
+                        out[i] = &mut chunk[r * n..(r + 1) * n];
+                    }
+                    for j in 0..n {
+                        let t = bt([p0[j], p1[j], p2[j], p3[j], p4[j], p5[j]]);
+                        for i in 0..6 {
+                            out[i][j] = t[i];
+                        }
+                    }
+                }
+                // B over the columns: columns 4 tx .. 4 tx + 5 are phases 0..3 at tx and
+                // phases 0, 1 at tx + 1.
+                let off = c * tiles + (ty - r0) * tw;
+                for i in 0..6 {
+                    let q = &combos[i * 4 * n..(i + 1) * 4 * n];
+                    let (q0, q1, q2, q3) = (&q[..n], &q[n..2 * n], &q[2 * n..3 * n], &q[3 * n..]);
+                    let group = &mut v[i * 6 * chunk..(i + 1) * 6 * chunk];
+                    let mut dst: [&mut [f32]; 6] = [&mut [], &mut [], &mut [], &mut [], &mut [], &mut []];
+                    for (j, part) in group.chunks_exact_mut(chunk).enumerate() {
+                        dst[j] = &mut part[off..off + tw];
+                    }
+                    for tx in 0..tw {
+                        let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q0[tx + 1], q1[tx + 1]]);
+                        for j in 0..6 {
+                            dst[j][tx] = t[j];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+widest! {
+    /// `Y = A^T M A` for output channel `co` of a band: `m [36, C_out, band_rows tw]` into
+    /// `dst`, the band's `rows` output rows of that channel (of `ow` each), plus `add`; `work`
+    /// is scratch of at least `24 tw` values.
+    fn transform_output(
+        m: &[f32],
+        co: usize,
+        c_out: usize,
+        tiles: usize,
+        tw: usize,
+        band_rows: usize,
+        ow: usize,
+        rows: usize,
+        add: f32,
+        dst: &mut [f32],
+        work: &mut [f32],
+    ) {
+        let full = ow / 4;
+        for r in 0..band_rows {
+            let base = r * tw;
+            let g = |xi: usize| {
+                let start = (xi * c_out + co) * tiles + base;
+                &m[start..start + tw]
+            };
+            // A^T over the rows: s[(l * 6 + j) tw + tx] for output row l of the tile.
+            let s = &mut work[..24 * tw];
+            for j in 0..6 {
+                let (m0, m1, m2, m3, m4, m5) = (g(j), g(6 + j), g(12 + j), g(18 + j), g(24 + j), g(30 + j));
+                for tx in 0..tw {
+                    let t = at([m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx]]);
+                    for l in 0..4 {
+                        s[(l * 6 + j) * tw + tx] = t[l];
+                    }
+                }
+            }
+            // A over the columns, written out interleaved (columns 4 tx .. 4 tx + 3).
+            for l in 0..4 {
+                let y = 4 * r + l;
+                if y >= rows {
+                    break;
+                }
+                let t = &s[l * 6 * tw..(l + 1) * 6 * tw];
+                let col = |j: usize| &t[j * tw..(j + 1) * tw];
+                let (t0, t1, t2, t3, t4, t5) = (col(0), col(1), col(2), col(3), col(4), col(5));
+                let out = &mut dst[y * ow..(y + 1) * ow];
+                let (quads, rest) = out.split_at_mut(full * 4);
+                for (tx, q) in quads.chunks_exact_mut(4).enumerate() {
+                    let y4 = at([t0[tx], t1[tx], t2[tx], t3[tx], t4[tx], t5[tx]]);
+                    for k in 0..4 {
+                        q[k] = y4[k] + add;
+                    }
+                }
+                if !rest.is_empty() {
+                    let tx = full;
+                    let y4 = at([t0[tx], t1[tx], t2[tx], t3[tx], t4[tx], t5[tx]]);
+                    for (k, o) in rest.iter_mut().enumerate() {
+                        *o = y4[k] + add;
+                    }
+                }
+            }
+        }
+    }
+}
+
+widest! {
+    /// `P = A dY A^T` for the 4x4 tiles of tile rows `r0..r1` of one image's output gradient
+    /// `[C_out, OH, OW]` (zeros past its edges), into `p [36, C_out, (r1 - r0) tw]`; `work` is
+    /// scratch of at least `40 tw` values.
+    fn transform_grad(
+        grad: &[f32],
+        c_out: usize,
+        oh: usize,
+        ow: usize,
+        tw: usize,
+        r0: usize,
+        r1: usize,
+        p: &mut [f32],
+        work: &mut [f32],
+    ) {
+        let tiles = (r1 - r0) * tw;
+        let chunk = c_out * tiles;
+        let full = ow / 4;
+        let (phases, combos) = work[..40 * tw].split_at_mut(16 * tw);
+        for co in 0..c_out {
+            let plane = &grad[co * oh * ow..(co + 1) * oh * ow];
+            for ty in r0..r1 {
+                // phases[(k * 4 + r) tw + tx] = row 4 ty + k, column 4 tx + r (zero past the
+                // edges).
+                for k in 0..4 {
+                    let y = 4 * ty + k;
+                    let split = &mut phases[k * 4 * tw..(k + 1) * 4 * tw];
+                    if y >= oh {
+                        split.fill(0.0);
+                        continue;
+                    }
+                    let row = &plane[y * ow..(y + 1) * ow];
+                    let (f0, rest) = split.split_at_mut(tw);
+                    let (f1, rest) = rest.split_at_mut(tw);
+                    let (f2, f3) = rest.split_at_mut(tw);
+                    for (tx, quad) in row[..4 * full].chunks_exact(4).enumerate() {
+                        f0[tx] = quad[0];
+                        f1[tx] = quad[1];
+                        f2[tx] = quad[2];
+                        f3[tx] = quad[3];
+                    }
+                    if full < tw {
+                        let tail = &row[4 * full..];
+                        for (r, f) in [f0, f1, f2, f3].into_iter().enumerate() {
+                            f[full] = tail.get(r).copied().unwrap_or(0.0);
+                        }
+                    }
+                }
+                // A over the rows: combos[(i * 4 + r) tw + tx].
+                for r in 0..4 {
+                    let q = |k: usize| &phases[(k * 4 + r) * tw..(k * 4 + r + 1) * tw];
+                    let (q0, q1, q2, q3) = (q(0), q(1), q(2), q(3));
+                    let mut out: [&mut [f32]; 6] = [&mut [], &mut [], &mut [], &mut [], &mut [], &mut []];
+                    for (i, part) in combos.chunks_exact_mut(4 * tw).enumerate() {
+                        out[i] = &mut part[r * tw..(r + 1) * tw];
+                    }
+                    for tx in 0..tw {
+                        let t = a([q0[tx], q1[tx], q2[tx], q3[tx]]);
+                        for i in 0..6 {
+                            out[i][tx] = t[i];
+                        }
+                    }
+                }
+                // A over the columns.
+                let off = co * tiles + (ty - r0) * tw;
+                for i in 0..6 {
+                    let c = &combos[i * 4 * tw..(i + 1) * 4 * tw];
+                    let (c0, c1, c2, c3) = (&c[..tw], &c[tw..2 * tw], &c[2 * tw..3 * tw], &c[3 * tw..]);
+                    let group = &mut p[i * 6 * chunk..(i + 1) * 6 * chunk];
+                    let mut dst: [&mut [f32]; 6] = [&mut [], &mut [], &mut [], &mut [], &mut [], &mut []];
+                    for (j, part) in group.chunks_exact_mut(chunk).enumerate() {
+                        dst[j] = &mut part[off..off + tw];
+                    }
+                    for tx in 0..tw {
+                        let t = a([c0[tx], c1[tx], c2[tx], c3[tx]]);
+                        for j in 0..6 {
+                            dst[j][tx] = t[j];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
