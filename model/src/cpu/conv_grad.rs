@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-use super::conv::{ConvShape, TILE_FLOATS, conv2d, im2col, matmul};
+use super::conv::{ConvShape, TILE_FLOATS, conv2d_training, im2col, matmul};
 
 /// `d loss / d x` from `d loss / d out`.
 ///
@@ -56,7 +56,7 @@ fn transposed_convolution(
         padding,
         dilation: shape.dilation,
     };
-    conv2d(grad, &rotated, None, &transposed)
+    conv2d_training(grad, &rotated, None, &transposed)
 }
 
 /// Any stride: for each band of output rows, `cols = W^T grad_band` (`[C_in kh kw, n]`), then
@@ -160,7 +160,7 @@ pub fn conv2d_bias_grad(grad: &[f32], shape: &ConvShape) -> Vec<f32> {
 /// # Shapes
 /// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, kh, kw]`, row-major.
 pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
-    if super::winograd4_enabled() && super::winograd4::applies(shape) {
+    if super::winograd4_in_training() && super::winograd4::applies(shape) {
         return super::winograd4::weight_grad(x, grad, shape);
     }
     if super::winograd_enabled() && super::winograd::applies(shape) {
@@ -455,7 +455,13 @@ mod tests {
                 err_w < tolerance * scale,
                 "{shape:?}: weight grad max |diff| {err_w} (max |dW| {scale})"
             );
-            // F(2x2, 3x3) too where it applies (F(4x4, 3x3) takes most of its domain).
+            // F(4x4, 3x3) explicitly (training uses it only when asked).
+            if super::super::winograd4::applies(&shape) {
+                let got = super::super::winograd4::weight_grad(&x, &g, &shape);
+                let err = crate::cpu::tests::max_abs_diff(&got, &want_w);
+                assert!(err < 4e-5 * scale, "F(4x4) {shape:?}: weight grad {err}");
+            }
+            // F(2x2, 3x3) too where it applies.
             if super::super::winograd::applies(&shape) {
                 let got = super::super::winograd::weight_grad(&x, &g, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want_w);
@@ -492,7 +498,7 @@ mod tests {
 
     #[test]
     fn the_weight_gradient_repeats_exactly() {
-        // The shifted gemms, then Winograd's tiles.
+        // The shifted gemms, then Winograd's tiles (F(2x2), and F(4x4) explicitly).
         for c_in in [16, 64, 128] {
             let shape = ConvShape {
                 input: [2, c_in, 40, 33],
@@ -507,6 +513,12 @@ mod tests {
             let first = conv2d_weight_grad(&x, &g, &shape);
             for _ in 0..3 {
                 assert_eq!(conv2d_weight_grad(&x, &g, &shape), first);
+            }
+            if super::super::winograd4::applies(&shape) {
+                let first = super::super::winograd4::weight_grad(&x, &g, &shape);
+                for _ in 0..3 {
+                    assert_eq!(super::super::winograd4::weight_grad(&x, &g, &shape), first);
+                }
             }
         }
     }

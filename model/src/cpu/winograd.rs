@@ -6,9 +6,10 @@
 //! The numbers equal the direct convolution up to float rounding (the transforms only add and
 //! halve). The weight gradient ([`weight_grad`]) runs the same tiling transposed.
 //!
-//! F(4x4, 3x3) ([`super::winograd4`]) takes these convolutions wherever the padded input holds
-//! a 6x6 patch (it needs 36 multiplications per channel pair for 16 outputs where this needs
-//! 64); this one stays for smaller inputs and as the comparison (`SLR_CPU_KERNELS=winograd2`).
+//! In inference F(4x4, 3x3) ([`super::winograd4`]) takes these convolutions wherever the
+//! padded input holds a 6x6 patch (it needs 36 multiplications per channel pair for 16 outputs
+//! where this needs 64); this one stays for smaller inputs, for training (unless
+//! `SLR_CPU_KERNELS=winograd4`) and as the comparison (`SLR_CPU_KERNELS=winograd2`).
 //! On the machine of earlier sessions F(4x4, 3x3) measured no faster; on an AMD Zen 1 (256-bit
 //! AVX2 at half rate), where the gemms dominate, it is 1.3-1.45x faster at 64-128 channels.
 

@@ -10,7 +10,9 @@
 //! Its transforms multiply by 2, 4, 5, 8 and by 1/6, 1/12, 1/24, so its rounding error is
 //! larger: relative to the largest output ~1e-6..1e-5 where F(2x2, 3x3) gives ~5e-7 (tested
 //! against the definition; the SLR parity intermediates moved from <= 2.9e-6 to <= 3.5e-6).
-//! It is used from [`MIN_CHANNELS`] input channels, in training and inference alike.
+//! Inference uses it from [`MIN_CHANNELS`] input channels; training only with
+//! `SLR_CPU_KERNELS=winograd4` (the CPU presets' convergence margins were measured with
+//! F(2x2, 3x3); see `winograd4_in_training`).
 
 use rayon::prelude::*;
 
