@@ -93,22 +93,9 @@ pub(super) fn conv2d(
     // About 512 tiles per band (gemms wide enough for the widest microkernel), and at least
     // four bands per image so that every core gets work.
     let rows_per_band = (512 / tw).clamp(1, th.div_ceil(4));
-    let bands = th.div_ceil(rows_per_band);
     let band_out = rows_per_band * 2 * ow;
-    // Each task writes output rows [2 * r0, 2 * r1) of every channel of one image: chunks of
-    // the output per (image, channel) are split by band below.
-    let mut tasks: Vec<(usize, usize, Vec<&mut [f32]>)> = Vec::with_capacity(batch * bands);
-    for (b, image) in out.chunks_mut(c_out * oh * ow).enumerate() {
-        let mut per_band: Vec<Vec<&mut [f32]>> = (0..bands).map(|_| Vec::new()).collect();
-        for plane in image.chunks_mut(oh * ow) {
-            for (band, rows) in plane.chunks_mut(band_out).enumerate() {
-                per_band[band].push(rows);
-            }
-        }
-        for (band, planes) in per_band.into_iter().enumerate() {
-            tasks.push((b, band, planes));
-        }
-    }
+    // Each task writes output rows [2 * r0, 2 * r1) of every channel of one image.
+    let tasks = band_tasks(&mut out, [c_out, oh * ow], band_out);
     tasks.into_par_iter().for_each_init(
         || std::array::from_fn::<_, 4, _>(|_| super::scratch::scratch()),
         |[v, m, rows, pair], (b, band, mut planes)| {
@@ -155,6 +142,30 @@ pub(super) fn conv2d(
         },
     );
     out
+}
+
+/// The output `[B, C_out, OH, OW]` split into one task per (image, band of `band_out` values of
+/// each plane): `(image, band, the band's slice of every channel plane)`, so that each task
+/// writes its output rows of every channel (shared by both Winograd forwards).
+pub(super) fn band_tasks(
+    out: &mut [f32],
+    [c_out, plane]: [usize; 2],
+    band_out: usize,
+) -> Vec<(usize, usize, Vec<&mut [f32]>)> {
+    let bands = plane.div_ceil(band_out);
+    let mut tasks = Vec::with_capacity(out.len() / (c_out * plane).max(1) * bands);
+    for (b, image) in out.chunks_mut(c_out * plane).enumerate() {
+        let mut per_band: Vec<Vec<&mut [f32]>> = (0..bands).map(|_| Vec::new()).collect();
+        for p in image.chunks_mut(plane) {
+            for (band, rows) in p.chunks_mut(band_out).enumerate() {
+                per_band[band].push(rows);
+            }
+        }
+        for (band, planes) in per_band.into_iter().enumerate() {
+            tasks.push((b, band, planes));
+        }
+    }
+    tasks
 }
 
 /// `d loss / d weight` of a convolution that [`applies`], from `d loss / d out`: the same

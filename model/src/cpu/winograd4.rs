@@ -127,20 +127,9 @@ pub(super) fn conv2d(
     let mut out = super::scratch::zeroed(batch * c_out * oh * ow);
     // At least four bands per image so that every core gets work.
     let rows_per_band = (BAND_TILES / tw).clamp(1, th.div_ceil(4));
-    let bands = th.div_ceil(rows_per_band);
     let band_out = rows_per_band * 4 * ow;
-    let mut tasks: Vec<(usize, usize, Vec<&mut [f32]>)> = Vec::with_capacity(batch * bands);
-    for (b, image) in out.chunks_mut(c_out * oh * ow).enumerate() {
-        let mut per_band: Vec<Vec<&mut [f32]>> = (0..bands).map(|_| Vec::new()).collect();
-        for plane in image.chunks_mut(oh * ow) {
-            for (band, rows) in plane.chunks_mut(band_out).enumerate() {
-                per_band[band].push(rows);
-            }
-        }
-        for (band, planes) in per_band.into_iter().enumerate() {
-            tasks.push((b, band, planes));
-        }
-    }
+    // Each task writes output rows [4 * r0, 4 * r1) of every channel of one image.
+    let tasks = super::winograd::band_tasks(&mut out, [c_out, oh * ow], band_out);
     tasks.into_par_iter().for_each_init(
         || std::array::from_fn::<_, 3, _>(|_| super::scratch::scratch()),
         |[v, m, work], (b, band, mut planes)| {
