@@ -1,7 +1,8 @@
 //! Seconds per training iteration of stage 3 (joint, GAN and perceptual terms included),
 //! batch 1, W = 256, on the CPU backend: median of the per-iteration times the run logs
 //! (`cargo bench -p train --bench step`; `SLR_BENCH_ITERS` sets the iterations, default 6;
-//! `RUST_LOG=train=debug` prints the parts of each step).
+//! `RUST_LOG=train=debug` prints the parts of each step). `SLR_BENCH_CONFIG=configs/cpu-fluid.toml`
+//! times a preset's step instead (its stage, size, batch and loss terms; no validation).
 
 use burn::prelude::*;
 use data::{DatasetKind, PrepareOptions, SynthOptions};
@@ -18,9 +19,12 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(6);
+    let preset = std::env::var_os("SLR_BENCH_CONFIG")
+        .map(|p| TrainConfig::load(std::path::Path::new(&p)).expect("the preset"));
+    let size = preset.as_ref().map_or(256, |c| c.size);
     let dir = tempfile::tempdir().expect("a temporary folder");
     let root = dir.path().join("clips");
-    let photo = image::RgbImage::from_fn(384, 256, |x, y| {
+    let photo = image::RgbImage::from_fn(3 * size as u32 / 2, size as u32, |x, y| {
         image::Rgb([(x % 256) as u8, (y % 256) as u8, ((x * y) % 256) as u8])
     });
     data::synthesize(
@@ -28,7 +32,7 @@ fn main() {
         &root,
         &SynthOptions {
             clips: 2,
-            size: 256,
+            size,
             frames: 12,
             seed: 0,
             shallow_alpha: 0.3,
@@ -42,24 +46,53 @@ fn main() {
         |_, _, _, _| {},
     )
     .expect("backgrounds");
-    let config = TrainConfig {
-        stage: Stage::Joint,
-        size: 256,
-        batch: 1,
-        epoch_iters: 1000,
-        max_epochs: 1,
-        perceptual_net: if data::shared_path("weights").is_ok() {
-            PerceptualNet::Alex
-        } else {
-            PerceptualNet::None
-        },
-        gan: true,
-        checkpoint_every: 1000,
-        holdout: 1,
-        validation_batches: 1,
-        workers: 1,
-        ..TrainConfig::default()
+    let perceptual_net = if data::shared_path("weights").is_ok() {
+        PerceptualNet::Alex
+    } else {
+        PerceptualNet::None
     };
+    let config = match preset {
+        Some(c) => TrainConfig {
+            epoch_iters: 1000,
+            max_epochs: 1,
+            checkpoint_every: 1000,
+            holdout: 1,
+            validation_batches: 1,
+            standing_stats: 0,
+            perceptual_net: if c.perceptual_net == PerceptualNet::None {
+                PerceptualNet::None
+            } else {
+                perceptual_net
+            },
+            ..c
+        },
+        None => TrainConfig {
+            stage: Stage::Joint,
+            size: 256,
+            batch: 1,
+            epoch_iters: 1000,
+            max_epochs: 1,
+            perceptual_net,
+            gan: true,
+            checkpoint_every: 1000,
+            holdout: 1,
+            validation_batches: 1,
+            workers: 1,
+            ..TrainConfig::default()
+        },
+    };
+    let label = format!(
+        "{:?} W={} batch={}{}{}",
+        config.stage,
+        config.size,
+        config.batch,
+        if config.gan { " GAN" } else { "" },
+        if config.perceptual > 0.0 && config.perceptual_net != PerceptualNet::None {
+            " perceptual"
+        } else {
+            ""
+        }
+    );
     let out = dir.path().join("run");
     let opts = TrainOptions {
         config,
@@ -85,7 +118,7 @@ fn main() {
     secs.sort_by(|a, b| a.total_cmp(b));
     let median = secs[secs.len() / 2];
     println!(
-        "train_step joint W=256 batch=1 (GAN + perceptual): median {median:.2} s over {} iterations (min {:.2}, max {:.2})",
+        "train_step {label}: median {median:.2} s over {} iterations (min {:.2}, max {:.2})",
         secs.len(),
         secs[0],
         secs[secs.len() - 1]
