@@ -19,8 +19,13 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(6);
-    let preset = std::env::var_os("SLR_BENCH_CONFIG")
-        .map(|p| TrainConfig::load(std::path::Path::new(&p)).expect("the preset"));
+    // A relative path is read from the workspace root (cargo runs benches in `train/`).
+    let preset = std::env::var_os("SLR_BENCH_CONFIG").map(|p| {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(p);
+        TrainConfig::load(&path).expect("the preset")
+    });
     let size = preset.as_ref().map_or(256, |c| c.size);
     let dir = tempfile::tempdir().expect("a temporary folder");
     let root = dir.path().join("clips");
@@ -51,35 +56,28 @@ fn main() {
     } else {
         PerceptualNet::None
     };
-    let config = match preset {
-        Some(c) => TrainConfig {
-            epoch_iters: 1000,
-            max_epochs: 1,
-            checkpoint_every: 1000,
-            holdout: 1,
-            validation_batches: 1,
-            standing_stats: 0,
-            perceptual_net: if c.perceptual_net == PerceptualNet::None {
-                PerceptualNet::None
-            } else {
-                perceptual_net
-            },
-            ..c
+    let base = preset.unwrap_or(TrainConfig {
+        stage: Stage::Joint,
+        size: 256,
+        batch: 1,
+        gan: true,
+        workers: 1,
+        ..TrainConfig::default()
+    });
+    // One long epoch, no validation, checkpoint or standing pass inside the timed iterations.
+    let config = TrainConfig {
+        epoch_iters: 1000,
+        max_epochs: 1,
+        checkpoint_every: 1000,
+        holdout: 1,
+        validation_batches: 1,
+        standing_stats: 0,
+        perceptual_net: if base.perceptual_net == PerceptualNet::None {
+            PerceptualNet::None
+        } else {
+            perceptual_net
         },
-        None => TrainConfig {
-            stage: Stage::Joint,
-            size: 256,
-            batch: 1,
-            epoch_iters: 1000,
-            max_epochs: 1,
-            perceptual_net,
-            gan: true,
-            checkpoint_every: 1000,
-            holdout: 1,
-            validation_batches: 1,
-            workers: 1,
-            ..TrainConfig::default()
-        },
+        ..base
     };
     let label = format!(
         "{:?} W={} batch={}{}{}",
