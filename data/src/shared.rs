@@ -4,8 +4,18 @@ use std::path::{Path, PathBuf};
 
 use crate::{Error, Result};
 
-/// The repository root (the workspace folder holding this crate).
+/// The repository root: under cargo (tests, benches, `cargo run`) the nearest folder holding
+/// `Cargo.lock` above the running package (`CARGO_MANIFEST_DIR` at run time, so that a build
+/// reused from another checkout, as a shared target folder does, still finds this checkout's
+/// neighbour); otherwise the workspace folder this crate was compiled in.
 fn repo_root() -> PathBuf {
+    let running = std::env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from);
+    if let Some(root) = running
+        .as_deref()
+        .and_then(|dir| dir.ancestors().find(|a| a.join("Cargo.lock").is_file()))
+    {
+        return root.to_path_buf();
+    }
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .map(Path::to_path_buf)

@@ -385,9 +385,11 @@ mod tests {
             ([1, 96, 4, 4], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 96, 60, 7], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([2, 128, 16, 16], 64, [3, 3], [1, 1], [1, 1], [1, 1]),
-            // F(4x4, 3x3) (a padded input of 6x6 or more): the smallest padded input (one 6x6 patch), sizes
-            // not a multiple of 4, no padding, batch 2, many bands.
+            // F(4x4, 3x3) (checked directly: the dispatch leaves images of few tiles to
+            // F(2x2, 3x3)): one 6x6 patch, a padded input smaller than one, sizes not a
+            // multiple of 4, no padding, batch 2, many bands.
             ([1, 128, 4, 4], 5, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 64, 2, 3], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([2, 128, 9, 11], 7, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([1, 160, 13, 7], 6, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 128, 70, 10], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
@@ -406,16 +408,21 @@ mod tests {
             let bias = values(c_out, 3);
             for bias in [None, Some(&bias[..])] {
                 let want = reference(&x, &wt, bias, &shape);
-                // F(2x2, 3x3) too where it applies (F(4x4, 3x3) takes most of its domain).
+                let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                // Both Winograd forms on every shape they compute (the dispatch below picks
+                // one by channels and size).
                 if super::super::winograd::applies(&shape) {
                     let got = super::super::winograd::conv2d(&x, &wt, bias, &shape);
                     let err = crate::cpu::tests::max_abs_diff(&got, &want);
-                    let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
                     assert!(err <= 1e-5 * scale, "F(2x2) {shape:?}: {err} ({scale})");
+                }
+                if super::super::winograd4::fits(&shape) {
+                    let got = super::super::winograd4::conv2d(&x, &wt, bias, &shape);
+                    let err = crate::cpu::tests::max_abs_diff(&got, &want);
+                    assert!(err <= 4e-5 * scale, "F(4x4) {shape:?}: {err} ({scale})");
                 }
                 let got = conv2d(&x, &wt, bias, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want);
-                let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
                 // Relative to the largest output: the rounding grows with it (F(4x4, 3x3)'s
                 // transforms round more).
                 let tolerance = if super::super::winograd4::applies(&shape) {
@@ -455,23 +462,34 @@ mod tests {
         assert!(!applies(shape(128, [3, 3], [2, 2])));
         assert!(!applies(shape(128, [5, 5], [1, 1])));
         let four = |s| super::super::winograd4::applies(&s);
-        assert!(four(shape(
+        // F(4x4, 3x3) from 64 channels on images of at least 128 tiles of 4x4 (over the batch).
+        let large = |c_in, kernel, stride| ConvShape {
+            input: [1, c_in, 48, 48],
+            ..shape(c_in, kernel, stride)
+        };
+        assert!(four(large(
             super::super::winograd4::MIN_CHANNELS,
             [3, 3],
             [1, 1]
         )));
-        assert!(!four(shape(
+        assert!(!four(large(
             super::super::winograd4::MIN_CHANNELS - 1,
             [3, 3],
             [1, 1]
         )));
-        assert!(!four(shape(128, [3, 3], [2, 2])));
-        // A padded input smaller than one 6x6 patch stays on F(2x2, 3x3).
-        let small = ConvShape {
+        assert!(!four(large(128, [3, 3], [2, 2])));
+        // 32x32 is 64 tiles: F(2x2, 3x3), unless the batch makes it 128.
+        let batch = |b| ConvShape {
+            input: [b, 128, 32, 32],
+            ..shape(128, [3, 3], [1, 1])
+        };
+        assert!(!four(batch(1)) && applies(batch(1)) && four(batch(2)));
+        // The kernels themselves take any size, down to a padded input smaller than a patch.
+        let tiny = ConvShape {
             input: [1, 128, 3, 3],
             ..shape(128, [3, 3], [1, 1])
         };
-        assert!(!four(small) && applies(small));
+        assert!(super::super::winograd4::fits(&tiny) && !four(tiny) && applies(tiny));
     }
 
     #[test]

@@ -455,8 +455,9 @@ mod tests {
                 err_w < tolerance * scale,
                 "{shape:?}: weight grad max |diff| {err_w} (max |dW| {scale})"
             );
-            // F(4x4, 3x3) explicitly (training uses it only when asked).
-            if super::super::winograd4::applies(&shape) {
+            // F(4x4, 3x3) explicitly (training uses it only when asked, and only on images of
+            // enough tiles), on every shape it computes.
+            if super::super::winograd4::fits(&shape) {
                 let got = super::super::winograd4::weight_grad(&x, &g, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want_w);
                 assert!(err < 4e-5 * scale, "F(4x4) {shape:?}: weight grad {err}");
@@ -514,7 +515,7 @@ mod tests {
             for _ in 0..3 {
                 assert_eq!(conv2d_weight_grad(&x, &g, &shape), first);
             }
-            if super::super::winograd4::applies(&shape) {
+            if super::super::winograd4::fits(&shape) {
                 let first = super::super::winograd4::weight_grad(&x, &g, &shape);
                 for _ in 0..3 {
                     assert_eq!(super::super::winograd4::weight_grad(&x, &g, &shape), first);

@@ -6,10 +6,13 @@
 //! The numbers equal the direct convolution up to float rounding (the transforms only add and
 //! halve). The weight gradient ([`weight_grad`]) runs the same tiling transposed.
 //!
-//! In inference F(4x4, 3x3) ([`super::winograd4`]) takes these convolutions wherever the
-//! padded input holds a 6x6 patch (it needs 36 multiplications per channel pair for 16 outputs
-//! where this needs 64); this one stays for smaller inputs, for training (unless
-//! `SLR_CPU_KERNELS=winograd4`) and as the comparison (`SLR_CPU_KERNELS=winograd2`).
+//! In inference F(4x4, 3x3) ([`super::winograd4`]) takes these convolutions on images of at
+//! least 128 of its 4x4 tiles (it needs 36 multiplications per channel pair for 16 outputs
+//! where this needs 64, but its kernel and tile transforms cost more, which small images do not
+//! repay); this one stays for smaller images, for training (unless `SLR_CPU_KERNELS=winograd4`)
+//! and as the comparison (`SLR_CPU_KERNELS=winograd2`). A small image (fewer than
+//! [`SMALL_TILES`] tiles) is one band whose gemms run side by side, instead of four narrow bands
+//! that would each pack all of the transformed kernels.
 //! On the machine of earlier sessions F(4x4, 3x3) measured no faster; on an AMD Zen 1 (256-bit
 //! AVX2 at half rate), where the gemms dominate, it is 1.3-1.45x faster at 64-128 channels.
 
@@ -34,41 +37,57 @@ pub(super) fn applies(shape: &ConvShape) -> bool {
         && w + 2 * shape.padding[1] >= 4
 }
 
-/// `U = G g G^T` for every (output, input) channel pair, as 16 matrices `[C_out, C_in]`.
+/// `U = G g G^T` for every (output, input) channel pair, as 16 matrices `[C_out, C_in]`: per
+/// output channel `[16, C_in]` (one task each), then copied row by row into place.
 fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
-    // Per output channel `[C_in, 16]` (one task each), then regrouped as `[16, C_out, C_in]`.
-    let mut per_out = vec![0.0f32; c_out * c_in * 16];
+    let mut per_out = vec![0.0f32; c_out * 16 * c_in];
     per_out
-        .par_chunks_mut(c_in * 16)
+        .par_chunks_mut(16 * c_in)
         .enumerate()
         .for_each(|(co, dst)| {
-            for (ci, u) in dst.chunks_exact_mut(16).enumerate() {
-                let g = &weight[(co * c_in + ci) * 9..(co * c_in + ci + 1) * 9];
-                // G g: [4, 3] with G = [[1, 0, 0], [1/2, 1/2, 1/2], [1/2, -1/2, 1/2], [0, 0, 1]].
-                let mut t = [[0.0f32; 3]; 4];
-                for c in 0..3 {
-                    let (g0, g1, g2) = (g[c], g[3 + c], g[6 + c]);
-                    t[0][c] = g0;
-                    t[1][c] = 0.5 * (g0 + g1 + g2);
-                    t[2][c] = 0.5 * (g0 - g1 + g2);
-                    t[3][c] = g2;
-                }
-                for (i, row) in t.iter().enumerate() {
-                    let [a, b, c] = *row;
-                    let v = [a, 0.5 * (a + b + c), 0.5 * (a - b + c), c];
-                    u[i * 4..i * 4 + 4].copy_from_slice(&v);
+            kernel_rows(&weight[co * c_in * 9..(co + 1) * c_in * 9], c_in, dst);
+        });
+    regroup(&per_out, 16, c_out, c_in)
+}
+
+/// Input channels per step of [`kernel_rows`] (its working arrays, on the stack).
+const LANES: usize = 64;
+
+widest! {
+    /// `U = G g G^T` of one output channel's kernels `g [C_in, 3, 3]` into `dst [16, C_in]`,
+    /// along the input channels so that it vectorises; `G = [[1, 0, 0], [1/2, 1/2, 1/2],
+    /// [1/2, -1/2, 1/2], [0, 0, 1]]`.
+    fn kernel_rows(g: &[f32], c_in: usize, dst: &mut [f32]) {
+        for c0 in (0..c_in).step_by(LANES) {
+            let n = LANES.min(c_in - c0);
+            let mut taps = [[0.0f32; LANES]; 9];
+            for (q, plane) in taps.iter_mut().enumerate() {
+                for (l, v) in plane[..n].iter_mut().enumerate() {
+                    *v = g[(c0 + l) * 9 + q];
                 }
             }
-        });
-    let mut u = vec![0.0f32; 16 * c_out * c_in];
-    u.par_chunks_mut(c_out * c_in)
-        .enumerate()
-        .for_each(|(xi, dst)| {
-            for (d, src) in dst.iter_mut().zip(per_out.chunks_exact(16)) {
-                *d = src[xi];
+            // T = G g: [4, 3] per channel.
+            let mut t = [[[0.0f32; LANES]; 3]; 4];
+            for c in 0..3 {
+                let (g0, g1, g2) = (&taps[c], &taps[3 + c], &taps[6 + c]);
+                for l in 0..LANES {
+                    t[0][c][l] = g0[l];
+                    t[1][c][l] = 0.5 * (g0[l] + g1[l] + g2[l]);
+                    t[2][c][l] = 0.5 * (g0[l] - g1[l] + g2[l]);
+                    t[3][c][l] = g2[l];
+                }
             }
-        });
-    u
+            for (i, [a, b, c]) in t.iter().enumerate() {
+                let row = |j: usize| (i * 4 + j) * c_in + c0;
+                for l in 0..n {
+                    dst[row(0) + l] = a[l];
+                    dst[row(1) + l] = 0.5 * (a[l] + b[l] + c[l]);
+                    dst[row(2) + l] = 0.5 * (a[l] - b[l] + c[l]);
+                    dst[row(3) + l] = c[l];
+                }
+            }
+        }
+    }
 }
 
 /// `out = conv(x, weight) + bias` for a convolution that [`applies`].
@@ -90,9 +109,15 @@ pub(super) fn conv2d(
     let u = transform_kernels(weight, c_out, c_in);
     let padded = pad_to(x, shape, [hq, wq]);
     let mut out = super::scratch::zeroed(batch * c_out * oh * ow);
-    // About 512 tiles per band (gemms wide enough for the widest microkernel), and at least
-    // four bands per image so that every core gets work.
-    let rows_per_band = (512 / tw).clamp(1, th.div_ceil(4));
+    let small = th * tw < SMALL_TILES;
+    // A small image is one band, its 16 gemms side by side; a larger one about 512 tiles per
+    // band (gemms wide enough for the widest microkernel), and at least four bands so that
+    // every core gets work.
+    let rows_per_band = if small {
+        th
+    } else {
+        (512 / tw).clamp(1, th.div_ceil(4))
+    };
     let band_out = rows_per_band * 2 * ow;
     // Each task writes output rows [2 * r0, 2 * r1) of every channel of one image.
     let tasks = band_tasks(&mut out, [c_out, oh * ow], band_out);
@@ -105,16 +130,14 @@ pub(super) fn conv2d(
             let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
             let v = v.get(16 * c_in * tiles);
             let m = m.get(16 * c_out * tiles);
-            let rows = rows.get(8 * (tw + 1));
-            let pair = pair.get(8 * tw);
-            transform_input(image, c_in, hq, wq, tw, r0, r1, v, rows);
-            for xi in 0..16 {
-                // SAFETY: `m` is [16, c_out, tiles], `u` [16, c_out, c_in], `v` [16, c_in,
+            transform_input(image, c_in, hq, wq, tw, r0, r1, v, rows.get(8 * (tw + 1)));
+            let gemm = |xi: usize, m_xi: &mut [f32]| {
+                // SAFETY: `m_xi` is [c_out, tiles], `u` [16, c_out, c_in], `v` [16, c_in,
                 // tiles], all row-major and sized above; xi < 16.
                 unsafe {
                     matmul(
                         [c_out, tiles, c_in],
-                        m.as_mut_ptr().add(xi * c_out * tiles),
+                        m_xi.as_mut_ptr(),
                         tiles,
                         false,
                         (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
@@ -122,9 +145,10 @@ pub(super) fn conv2d(
                         false,
                     );
                 }
-            }
-            for (co, dst) in planes.iter_mut().enumerate() {
+            };
+            let output = |co: usize, dst: &mut [f32], m: &[f32], pair: &mut [f32]| {
                 let add = bias.map_or(0.0, |b| b[co]);
+                let out_rows = oh - 2 * r0;
                 transform_output(
                     m,
                     co,
@@ -133,15 +157,82 @@ pub(super) fn conv2d(
                     tw,
                     r1 - r0,
                     ow,
-                    oh - 2 * r0,
+                    out_rows,
                     add,
                     dst,
                     pair,
                 );
-            }
+            };
+            gemms_then_output(
+                m,
+                c_out * tiles,
+                small,
+                gemm,
+                &mut planes,
+                pair,
+                8 * tw,
+                output,
+            );
         },
     );
     out
+}
+
+/// Fewer tiles than this per image (smaller than 64x64) make [`conv2d`] take the image as one
+/// band with its 16 gemms in parallel (four bands of a few tiles each would pack all of `U` for
+/// gemms a few tiles wide). Measured here: 128->128 at 24x24 2.7 -> 1.9 ms, 64->64 at 16x16
+/// 0.56 -> 0.36 ms, 256->256 at 32x32 13.0 -> 11.6 ms.
+const SMALL_TILES: usize = 1024;
+
+/// `[C_out, n, C_in]` as `[n, C_out, C_in]` (both Winograd forms' kernel transforms), whole
+/// rows of `C_in` copied.
+pub(super) fn regroup(per_out: &[f32], n: usize, c_out: usize, c_in: usize) -> Vec<f32> {
+    let mut u = vec![0.0f32; n * c_out * c_in];
+    u.par_chunks_mut(c_out * c_in)
+        .enumerate()
+        .for_each(|(xi, dst)| {
+            for (co, row) in dst.chunks_exact_mut(c_in).enumerate() {
+                row.copy_from_slice(&per_out[(co * n + xi) * c_in..(co * n + xi + 1) * c_in]);
+            }
+        });
+    u
+}
+
+/// The second half of a band in both Winograd forwards: `gemm(xi, m_xi)` for each transform
+/// point's slice `m_xi` (`per_xi` values of `m`), then `output(co, plane, m, work)` for each
+/// channel's plane of the band (`work` scratch of `work_len` values); all side by side on the
+/// pool when `parallel` (a small image's one band), in order otherwise.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn gemms_then_output(
+    m: &mut [f32],
+    per_xi: usize,
+    parallel: bool,
+    gemm: impl Fn(usize, &mut [f32]) + Sync,
+    planes: &mut [&mut [f32]],
+    work: &mut super::scratch::Scratch,
+    work_len: usize,
+    output: impl Fn(usize, &mut [f32], &[f32], &mut [f32]) + Sync,
+) {
+    if parallel {
+        m.par_chunks_mut(per_xi)
+            .enumerate()
+            .for_each(|(xi, m_xi)| gemm(xi, m_xi));
+        let m: &[f32] = m;
+        planes
+            .par_iter_mut()
+            .enumerate()
+            .for_each_init(super::scratch::scratch, |work, (co, plane)| {
+                output(co, plane, m, work.get(work_len))
+            });
+    } else {
+        for (xi, m_xi) in m.chunks_mut(per_xi).enumerate() {
+            gemm(xi, m_xi);
+        }
+        let work = work.get(work_len);
+        for (co, plane) in planes.iter_mut().enumerate() {
+            output(co, plane, m, work);
+        }
+    }
 }
 
 /// The output `[B, C_out, OH, OW]` split into one task per (image, band of `band_out` values of

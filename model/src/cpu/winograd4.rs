@@ -26,17 +26,32 @@ pub(super) const MIN_CHANNELS: usize = 64;
 /// Tiles per band of tile rows (the gemms' width; 128 measured the same, 512 5% slower).
 const BAND_TILES: usize = 256;
 
-/// Whether [`conv2d`] takes this convolution: 3x3, stride 1, no dilation, at least
-/// [`MIN_CHANNELS`] input channels and a padded input of at least one 6x6 patch.
+/// Whether [`conv2d`] takes this convolution: one it [`fits`] with at least [`MIN_TILES`]
+/// output tiles over the batch.
 pub(super) fn applies(shape: &ConvShape) -> bool {
-    let [_, c_in, h, w] = shape.input;
+    let [batch, ..] = shape.input;
+    fits(shape)
+        && shape
+            .output()
+            .is_some_and(|[_, _, oh, ow]| batch * oh.div_ceil(4) * ow.div_ceil(4) >= MIN_TILES)
+}
+
+/// Whether [`conv2d`] and [`weight_grad`] compute this convolution: 3x3, stride 1, no
+/// dilation, at least [`MIN_CHANNELS`] input channels, an output.
+pub(super) fn fits(shape: &ConvShape) -> bool {
     shape.kernel == [3, 3]
         && shape.stride == [1, 1]
         && shape.dilation == [1, 1]
-        && c_in >= MIN_CHANNELS
-        && h + 2 * shape.padding[0] >= 6
-        && w + 2 * shape.padding[1] >= 6
+        && shape.input[1] >= MIN_CHANNELS
+        && shape.output().is_some()
 }
+
+/// Fewest 4x4 output tiles for which [`conv2d`] takes a convolution: its kernel transform (per
+/// call, in f64) and its larger tile transforms cost more than F(2x2, 3x3) saves on small
+/// images. Measured here against F(2x2, 3x3): 256->256 at 32x32 (64 tiles) 16.2 against 13.2 ms,
+/// at 48x48 (144 tiles) 20.4 against 22.0, at 64x64 30.3 against 36.7; 384->256 at 23x31
+/// 19.3 against 13.3.
+const MIN_TILES: usize = 128;
 
 /// `G`, `[6, 3]`.
 const G: [[f64; 3]; 6] = [
@@ -75,35 +90,56 @@ fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 4] {
 }
 
 /// `U = G g G^T` for every (output, input) channel pair, as 36 matrices `[C_out, C_in]`
-/// (computed in f64).
+/// (computed in f64): per output channel `[36, C_in]` (one task each), then copied row by row
+/// into place.
 fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
-    let mut per_out = vec![0.0f32; c_out * c_in * 36];
+    let mut per_out = vec![0.0f32; c_out * 36 * c_in];
     per_out
-        .par_chunks_mut(c_in * 36)
+        .par_chunks_mut(36 * c_in)
         .enumerate()
         .for_each(|(co, dst)| {
-            for (ci, u) in dst.chunks_exact_mut(36).enumerate() {
-                let g = &weight[(co * c_in + ci) * 9..(co * c_in + ci + 1) * 9];
-                // T = G g: [6, 3].
-                let t: [[f64; 3]; 6] = std::array::from_fn(|i| {
-                    std::array::from_fn(|c| (0..3).map(|k| G[i][k] * g[k * 3 + c] as f64).sum())
-                });
-                for i in 0..6 {
-                    for j in 0..6 {
-                        u[i * 6 + j] = (0..3).map(|c| t[i][c] * G[j][c]).sum::<f64>() as f32;
+            kernel_rows(&weight[co * c_in * 9..(co + 1) * c_in * 9], c_in, dst);
+        });
+    super::winograd::regroup(&per_out, 36, c_out, c_in)
+}
+
+/// Input channels per step of [`kernel_rows`] and [`back_transform_rows`] (their working
+/// arrays, on the stack).
+const LANES: usize = 32;
+
+widest! {
+    /// `U = G g G^T` of one output channel's kernels `g [C_in, 3, 3]` into `dst [36, C_in]`,
+    /// along the input channels so that it vectorises.
+    fn kernel_rows(g: &[f32], c_in: usize, dst: &mut [f32]) {
+        for c0 in (0..c_in).step_by(LANES) {
+            let n = LANES.min(c_in - c0);
+            let mut taps = [[0.0f64; LANES]; 9];
+            for (q, plane) in taps.iter_mut().enumerate() {
+                for (l, v) in plane[..n].iter_mut().enumerate() {
+                    *v = g[(c0 + l) * 9 + q] as f64;
+                }
+            }
+            // T = G g: [6, 3] per channel.
+            let mut t = [[[0.0f64; LANES]; 3]; 6];
+            for (i, row) in t.iter_mut().enumerate() {
+                for (c, tc) in row.iter_mut().enumerate() {
+                    let (g0, g1, g2) = (&taps[c], &taps[3 + c], &taps[6 + c]);
+                    for l in 0..LANES {
+                        tc[l] = G[i][0] * g0[l] + G[i][1] * g1[l] + G[i][2] * g2[l];
                     }
                 }
             }
-        });
-    let mut u = vec![0.0f32; 36 * c_out * c_in];
-    u.par_chunks_mut(c_out * c_in)
-        .enumerate()
-        .for_each(|(xi, dst)| {
-            for (d, src) in dst.iter_mut().zip(per_out.chunks_exact(36)) {
-                *d = src[xi];
+            for i in 0..6 {
+                for j in 0..6 {
+                    let out = &mut dst[(i * 6 + j) * c_in + c0..(i * 6 + j) * c_in + c0 + n];
+                    let [t0, t1, t2] = &t[i];
+                    for (l, o) in out.iter_mut().enumerate() {
+                        *o = (t0[l] * G[j][0] + t1[l] * G[j][1] + t2[l] * G[j][2]) as f32;
+                    }
+                }
             }
-        });
-    u
+        }
+    }
 }
 
 /// `out = conv(x, weight) + bias` for a convolution that [`applies`].
@@ -125,8 +161,14 @@ pub(super) fn conv2d(
     let u = transform_kernels(weight, c_out, c_in);
     let padded = pad_to(x, shape, [hq, wq]);
     let mut out = super::scratch::zeroed(batch * c_out * oh * ow);
-    // At least four bands per image so that every core gets work.
-    let rows_per_band = (BAND_TILES / tw).clamp(1, th.div_ceil(4));
+    let small = th * tw < SMALL_TILES;
+    // A small image is one band, its 36 gemms side by side; a larger one at least four bands
+    // so that every core gets work.
+    let rows_per_band = if small {
+        th
+    } else {
+        (BAND_TILES / tw).clamp(1, th.div_ceil(4))
+    };
     let band_out = rows_per_band * 4 * ow;
     // Each task writes output rows [4 * r0, 4 * r1) of every channel of one image.
     let tasks = super::winograd::band_tasks(&mut out, [c_out, oh * ow], band_out);
@@ -139,15 +181,15 @@ pub(super) fn conv2d(
             let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
             let v = v.get(36 * c_in * tiles);
             let m = m.get(36 * c_out * tiles);
-            let work = work.get(48 * (tw + 1));
-            transform_input(image, c_in, hq, wq, tw, r0, r1, v, work);
-            for xi in 0..36 {
-                // SAFETY: `m` is [36, c_out, tiles], `u` [36, c_out, c_in], `v` [36, c_in,
+            let work_len = 48 * (tw + 1);
+            transform_input(image, c_in, hq, wq, tw, r0, r1, v, work.get(work_len));
+            let gemm = |xi: usize, m_xi: &mut [f32]| {
+                // SAFETY: `m_xi` is [c_out, tiles], `u` [36, c_out, c_in], `v` [36, c_in,
                 // tiles], all row-major and sized above; xi < 36.
                 unsafe {
                     matmul(
                         [c_out, tiles, c_in],
-                        m.as_mut_ptr().add(xi * c_out * tiles),
+                        m_xi.as_mut_ptr(),
                         tiles,
                         false,
                         (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
@@ -155,16 +197,32 @@ pub(super) fn conv2d(
                         false,
                     );
                 }
-            }
-            for (co, dst) in planes.iter_mut().enumerate() {
+            };
+            let rows = (oh - 4 * r0).min(4 * (r1 - r0));
+            let output = |co: usize, dst: &mut [f32], m: &[f32], work: &mut [f32]| {
                 let add = bias.map_or(0.0, |b| b[co]);
-                let rows = (oh - 4 * r0).min(4 * (r1 - r0));
                 transform_output(m, co, c_out, tiles, tw, r1 - r0, ow, rows, add, dst, work);
-            }
+            };
+            super::winograd::gemms_then_output(
+                m,
+                c_out * tiles,
+                small,
+                gemm,
+                &mut planes,
+                work,
+                work_len,
+                output,
+            );
         },
     );
     out
 }
+
+/// Fewer tiles than this per image make [`conv2d`] take the image as one band with its 36
+/// gemms in parallel (four bands of a few tiles each would pack all of `U` for gemms a few
+/// tiles wide). Measured here: 256->256 at 32x32 17.3 -> 15.8 ms, at 48x48 21.7 -> 22.6 (noise);
+/// at 64x64 (256 tiles) the bands are faster, 33 against 36 ms.
+const SMALL_TILES: usize = 256;
 
 /// `d loss / d weight` of a convolution that [`applies`], from `d loss / d out`: the tiling
 /// transposed, `dW = G^T (sum over tiles of (A dY A^T) . (B^T d B)) G` (as
@@ -219,21 +277,53 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
     let mut out = vec![0.0f32; c_out * c_in * 9];
     out.par_chunks_mut(c_in * 9)
         .enumerate()
-        .for_each(|(co, dst)| {
-            for (ci, dw) in dst.chunks_exact_mut(9).enumerate() {
-                let at = |i: usize, j: usize| m[((i * 6 + j) * c_out + co) * c_in + ci] as f64;
-                // T = G^T M: [3, 6].
-                let t: [[f64; 6]; 3] = std::array::from_fn(|k| {
-                    std::array::from_fn(|j| (0..6).map(|i| G[i][k] * at(i, j)).sum())
-                });
-                for k in 0..3 {
-                    for l in 0..3 {
-                        dw[k * 3 + l] = (0..6).map(|j| t[k][j] * G[j][l]).sum::<f64>() as f32;
+        .for_each(|(co, dst)| back_transform_rows(&m, co, c_out, c_in, dst));
+    out
+}
+
+widest! {
+    /// `dW = G^T M G` of output channel `co` from `m [36, C_out, C_in]` into `dst [C_in, 3, 3]`,
+    /// in f64, along the input channels so that it vectorises.
+    fn back_transform_rows(m: &[f32], co: usize, c_out: usize, c_in: usize, dst: &mut [f32]) {
+        for c0 in (0..c_in).step_by(LANES) {
+            let n = LANES.min(c_in - c0);
+            let mut rows = [[0.0f64; LANES]; 36];
+            for (p, row) in rows.iter_mut().enumerate() {
+                let src = &m[(p * c_out + co) * c_in + c0..(p * c_out + co) * c_in + c0 + n];
+                for (r, v) in row.iter_mut().zip(src) {
+                    *r = *v as f64;
+                }
+            }
+            // T = G^T M: [3, 6] per channel.
+            let mut t = [[[0.0f64; LANES]; 6]; 3];
+            for (k, tk) in t.iter_mut().enumerate() {
+                for (j, tkj) in tk.iter_mut().enumerate() {
+                    for l in 0..LANES {
+                        tkj[l] = G[0][k] * rows[j][l]
+                            + G[1][k] * rows[6 + j][l]
+                            + G[2][k] * rows[12 + j][l]
+                            + G[3][k] * rows[18 + j][l]
+                            + G[4][k] * rows[24 + j][l]
+                            + G[5][k] * rows[30 + j][l];
                     }
                 }
             }
-        });
-    out
+            for l in 0..n {
+                let dw = &mut dst[(c0 + l) * 9..(c0 + l + 1) * 9];
+                for k in 0..3 {
+                    for q in 0..3 {
+                        let tk = &t[k];
+                        dw[k * 3 + q] = (tk[0][l] * G[0][q]
+                            + tk[1][l] * G[1][q]
+                            + tk[2][l] * G[2][q]
+                            + tk[3][l] * G[3][q]
+                            + tk[4][l] * G[4][q]
+                            + tk[5][l] * G[5][q]) as f32;
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Tiles per band of the weight gradient (the gemms' inner dimension; 128 and 512 measured the
