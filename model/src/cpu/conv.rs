@@ -246,29 +246,7 @@ pub(super) fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in, kh, kw]`, `bias [C_out]`, all row-major;
 /// returns `[B, C_out, OH, OW]` row-major. The caller checks that `shape.output()` is `Some`.
 pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
-    conv2d_with(x, weight, bias, shape, super::winograd4_enabled())
-}
-
-/// [`conv2d`] for training (the forward and the input gradient): F(4x4, 3x3) only when
-/// `SLR_CPU_KERNELS=winograd4` (see [`super::winograd4_in_training`]).
-pub(super) fn conv2d_training(
-    x: &[f32],
-    weight: &[f32],
-    bias: Option<&[f32]>,
-    shape: &ConvShape,
-) -> Vec<f32> {
-    conv2d_with(x, weight, bias, shape, super::winograd4_in_training())
-}
-
-/// [`conv2d`], with F(4x4, 3x3) where it applies when `four`.
-fn conv2d_with(
-    x: &[f32],
-    weight: &[f32],
-    bias: Option<&[f32]>,
-    shape: &ConvShape,
-    four: bool,
-) -> Vec<f32> {
-    if four && super::winograd4::applies(shape) {
+    if super::winograd4_enabled() && super::winograd4::applies(shape) {
         return super::winograd4::conv2d(x, weight, bias, shape);
     }
     if super::winograd_enabled() && super::winograd::applies(shape) {

@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-use super::conv::{ConvShape, TILE_FLOATS, conv2d_training, im2col, matmul};
+use super::conv::{ConvShape, TILE_FLOATS, conv2d, im2col, matmul};
 
 /// `d loss / d x` from `d loss / d out`.
 ///
@@ -56,7 +56,7 @@ fn transposed_convolution(
         padding,
         dilation: shape.dilation,
     };
-    conv2d_training(grad, &rotated, None, &transposed)
+    conv2d(grad, &rotated, None, &transposed)
 }
 
 /// Any stride: for each band of output rows, `cols = W^T grad_band` (`[C_in kh kw, n]`), then
@@ -160,7 +160,7 @@ pub fn conv2d_bias_grad(grad: &[f32], shape: &ConvShape) -> Vec<f32> {
 /// # Shapes
 /// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, kh, kw]`, row-major.
 pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
-    if super::winograd4_in_training() && super::winograd4::applies(shape) {
+    if super::winograd4_enabled() && super::winograd4::applies(shape) {
         return super::winograd4::weight_grad(x, grad, shape);
     }
     if super::winograd_enabled() && super::winograd::applies(shape) {

@@ -74,15 +74,6 @@ pub use conv::ConvShape;
 pub use conv_grad::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 pub use pool::{PoolKind, PoolShape};
 
-/// Whether training (the convolutions' forward and both gradients) uses F(4x4, 3x3) too: only
-/// with `SLR_CPU_KERNELS=winograd4`. It makes a stage-3 step ~18% faster on a Zen 1 but rounds
-/// ~20x more, and the CPU presets' convergence margins were measured with F(2x2, 3x3): with
-/// F(4x4) the joint preset reached -19% in its 6 epochs (the test asks for -20%).
-fn winograd4_in_training() -> bool {
-    static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() == Ok("winograd4"))
-}
-
 /// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).
 fn enabled() -> bool {
     static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
@@ -96,8 +87,9 @@ fn winograd_enabled() -> bool {
     *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("im2col"))
 }
 
-/// Whether inference's 3x3 stride-1 convolutions from 64 channels use F(4x4, 3x3)
-/// (`SLR_CPU_KERNELS=winograd2` keeps them on F(2x2, 3x3), to compare).
+/// Whether 3x3 stride-1 convolutions from 64 channels on images of enough tiles use
+/// F(4x4, 3x3), in inference and in training (forward and both gradients):
+/// `SLR_CPU_KERNELS=winograd2` keeps them on F(2x2, 3x3), which rounds ~20x less, to compare.
 fn winograd4_enabled() -> bool {
     static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ENABLED.get_or_init(|| {

@@ -108,7 +108,7 @@ pub(super) fn conv2d(
         None => None,
     };
     let dims = shape.output()?;
-    let out = conv::conv2d_training(values(&xv), values(&wv), bv.as_ref().map(values), shape);
+    let out = conv::conv2d(values(&xv), values(&wv), bv.as_ref().map(values), shape);
     let out = flex_tensor(out, dims);
     let saved = Saved {
         x: xv,

@@ -6,11 +6,10 @@
 //! The numbers equal the direct convolution up to float rounding (the transforms only add and
 //! halve). The weight gradient ([`weight_grad`]) runs the same tiling transposed.
 //!
-//! In inference F(4x4, 3x3) ([`super::winograd4`]) takes these convolutions on images of at
-//! least 128 of its 4x4 tiles (it needs 36 multiplications per channel pair for 16 outputs
-//! where this needs 64, but its kernel and tile transforms cost more, which small images do not
-//! repay); this one stays for smaller images, for training (unless `SLR_CPU_KERNELS=winograd4`)
-//! and as the comparison (`SLR_CPU_KERNELS=winograd2`). A small image (fewer than
+//! F(4x4, 3x3) ([`super::winograd4`]) takes these convolutions on images of at least 128 of
+//! its 4x4 tiles (it needs 36 multiplications per channel pair for 16 outputs where this needs
+//! 64, but its kernel and tile transforms cost more, which small images do not repay); this
+//! one stays for smaller images and as the comparison (`SLR_CPU_KERNELS=winograd2`). A small image (fewer than
 //! [`SMALL_TILES`] tiles) is one band whose gemms run side by side, instead of four narrow bands
 //! that would each pack all of the transformed kernels.
 //! On the machine of earlier sessions F(4x4, 3x3) measured no faster; on an AMD Zen 1 (256-bit

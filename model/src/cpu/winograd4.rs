@@ -10,9 +10,11 @@
 //! Its transforms multiply by 2, 4, 5, 8 and by 1/6, 1/12, 1/24, so its rounding error is
 //! larger: relative to the largest output ~1e-6..1e-5 where F(2x2, 3x3) gives ~5e-7 (tested
 //! against the definition; the SLR parity intermediates moved from <= 2.9e-6 to <= 3.5e-6).
-//! Inference uses it from [`MIN_CHANNELS`] input channels; training only with
-//! `SLR_CPU_KERNELS=winograd4` (the CPU presets' convergence margins were measured with
-//! F(2x2, 3x3); see `winograd4_in_training`).
+//! Inference and training use it from [`MIN_CHANNELS`] input channels on images of at least
+//! [`MIN_TILES`] tiles (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere). Training
+//! with it converges as with F(2x2, 3x3): on the CPU presets' synthetic clips (seed 0) the
+//! held-out L1 fell by 33% / 28% / 27% (fluid / background / joint) against 35% / 28% / 26%.
+//! (Before small images went to F(2x2, 3x3), the joint preset had reached only -19% with it.)
 
 use rayon::prelude::*;
 
