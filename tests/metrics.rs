@@ -68,9 +68,19 @@ fn mismatched_sizes_and_missing_files_are_one_line_errors() {
     image::RgbImage::new(10, 8)
         .save(tmp.path().join("small.png"))
         .unwrap();
+    // A cut-off JPEG (decoders fill the rest with grey) and a text file named .png.
+    let corrupt = data::shared_path("data/datasets/corrupt").unwrap();
+    for name in ["truncated_input.jpg", "text_as_image.png"] {
+        std::fs::copy(corrupt.join(name), tmp.path().join(name)).unwrap();
+    }
     let a = dir.join("pairs/0_a_astronaut.png");
     let w = weights.to_str().unwrap();
-    for (pred, needle) in [("small.png", "10x8"), ("missing.png", "missing.png")] {
+    for (pred, needle) in [
+        ("small.png", "10x8"),
+        ("missing.png", "missing.png"),
+        ("truncated_input.jpg", "truncated JPEG"),
+        ("text_as_image.png", "text_as_image.png"),
+    ] {
         let out = slr(
             &[
                 "metrics",

@@ -23,13 +23,9 @@ pub enum FrameSource {
     },
 }
 
-fn open_image(path: &Path) -> Result<RgbImage> {
-    sim::image_io::open_rgb(path).map_err(|e| Error::file(path, e.reason()))
-}
-
 /// Reads an RGB image (PNG/JPEG), naming the file in any error.
 pub fn read_image(path: &Path) -> Result<RgbImage> {
-    open_image(path)
+    sim::image_io::open_rgb(path).map_err(|e| Error::file(path, e.reason()))
 }
 
 impl FrameSource {
@@ -92,7 +88,7 @@ impl FrameSource {
                     let p = paths.get(i).ok_or_else(|| {
                         Error::file(&paths[0], format!("frame {i} of {}", paths.len()))
                     })?;
-                    let img = open_image(p)?;
+                    let img = read_image(p)?;
                     if (img.width() as usize, img.height() as usize) != (*width, *height) {
                         return Err(Error::file(
                             p,

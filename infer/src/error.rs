@@ -14,14 +14,6 @@ pub enum Error {
     /// Videos, datasets, external tools.
     #[error(transparent)]
     Data(#[from] data::Error),
-    /// An image could not be read.
-    #[error("{}: {source}", path.display())]
-    Image {
-        /// The file.
-        path: PathBuf,
-        /// What the codec said.
-        source: image::ImageError,
-    },
     /// An input file is unusable.
     #[error("{}: {reason}", path.display())]
     Input {

@@ -26,14 +26,9 @@ pub struct Metrics {
     pub ssim: f64,
 }
 
-/// Reads an image as RGB.
+/// Reads an image as RGB (PNG or JPEG; a truncated JPEG is an error, not a grey-filled image).
 pub fn load_image(path: &Path) -> Result<image::RgbImage> {
-    image::open(path)
-        .map(|i| i.to_rgb8())
-        .map_err(|source| Error::Image {
-            path: path.to_path_buf(),
-            source,
-        })
+    Ok(sim::image_io::open_rgb(path)?)
 }
 
 /// An RGB image as a `[1, 3, H, W]` tensor in [0, 1] (8-bit values / 255).

@@ -1,6 +1,7 @@
 //! Seconds per training iteration of stage 3 (joint, GAN and perceptual terms included),
 //! batch 1, W = 256, on the CPU backend: median of the per-iteration times the run logs
-//! (`cargo bench -p train --bench step`; `SLR_BENCH_ITERS` sets the iterations, default 6;
+//! (`cargo bench -p train --bench step`; `SLR_BENCH_ITERS` sets the iterations, default 6, at
+//! least 2: the first, with its one-off allocations, is not counted;
 //! `RUST_LOG=train=debug` prints the parts of each step). `SLR_BENCH_CONFIG=configs/cpu-fluid.toml`
 //! times a preset's step instead (its stage, size, batch and loss terms; no validation).
 
@@ -18,7 +19,8 @@ fn main() {
     let iters: usize = std::env::var("SLR_BENCH_ITERS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(6);
+        .unwrap_or(6)
+        .max(2);
     // A relative path is read from the workspace root (cargo runs benches in `train/`).
     let preset = std::env::var_os("SLR_BENCH_CONFIG").map(|p| {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -72,8 +72,9 @@ pub struct Summary {
     pub best_validation: f64,
 }
 
-/// Validation items: fixed, unaugmented, from the held-out clips.
-struct Validation {
+/// Batches drawn once and reused: the validation items (unaugmented, from the held-out clips)
+/// or the standing pass's training items (augmented as in training).
+struct FixedBatches {
     batches: Vec<Batch>,
 }
 
@@ -162,9 +163,9 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
         .collect();
     run_dir::write_atomic(&opts.out.join("config.toml"), cfg.to_toml().as_bytes())?;
     let eval_device = opts.device.clone().inner();
-    let validation = Validation::new(&val_set, cfg, &eval_device)?;
+    let validation = FixedBatches::validation(&val_set, cfg, &eval_device)?;
     // No items (and no pass) when `standing_stats` is 0.
-    let standing = Validation::standing(&train_set, cfg, &opts.device)?;
+    let standing = FixedBatches::standing(&train_set, cfg, &opts.device)?;
     if !opts.resume {
         // (A resumed run's checkpoint was saved right after its standing pass.)
         run.standing(&standing)?;
@@ -176,20 +177,9 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
     let loader = Loader::new(
         Arc::new(train_set),
         LoaderOptions {
-            batch: cfg.batch,
-            workers: cfg.workers,
-            prefetch: 2,
-            seed: cfg.seed,
-            epoch: 0,
             batches: Some(end.saturating_sub(start_iter)),
             first_batch: start_iter,
-            balanced: cfg.balanced,
-            sample: SampleOptions {
-                size: cfg.size,
-                augment: true,
-                hints: cfg.stage.needs_hints(),
-            },
-            cache_bytes: 1 << 30,
+            ..loader_options(cfg)
         },
         &opts.device,
     );
@@ -870,7 +860,7 @@ impl Run {
     /// The standing pass: training-mode forwards without gradients over fixed training items,
     /// so the stored batch-norm statistics and spectral-norm vectors follow the current weights
     /// (see [`TrainConfig::standing_stats`]). Deterministic: fixed items, reseeded noise.
-    fn standing(&self, items: &Validation) -> Result<()> {
+    fn standing(&self, items: &FixedBatches) -> Result<()> {
         if items.batches.is_empty() {
             return Ok(());
         }
@@ -1023,7 +1013,7 @@ impl Run {
     /// Mean L1 (EPE for the motion stage) of the eval-mode prediction on the validation items;
     /// when `out` is given, also the image metrics of `infer` (PSNR, SSIM, and LPIPS when the
     /// perceptual network is LPIPS AlexNet) into a line of `validation.jsonl`, and a sample grid.
-    fn validate(&self, v: &Validation, out: Option<(&Path, usize)>) -> Result<f64> {
+    fn validate(&self, v: &FixedBatches, out: Option<(&Path, usize)>) -> Result<f64> {
         let g = self.generator.valid();
         let mut sum = 0.0;
         let mut first: Option<(Tensor<4>, Tensor<4>)> = None;
@@ -1129,8 +1119,28 @@ impl Run {
     }
 }
 
-impl Validation {
-    fn new(set: &Dataset, cfg: &TrainConfig, device: &Device) -> Result<Self> {
+/// The training loader's options for `cfg`, from its first batch to the end of its epochs.
+fn loader_options(cfg: &TrainConfig) -> LoaderOptions {
+    LoaderOptions {
+        batch: cfg.batch,
+        workers: cfg.workers,
+        prefetch: 2,
+        seed: cfg.seed,
+        epoch: 0,
+        batches: None,
+        first_batch: 0,
+        balanced: cfg.balanced,
+        sample: SampleOptions {
+            size: cfg.size,
+            augment: true,
+            hints: cfg.stage.needs_hints(),
+        },
+        cache_bytes: 1 << 30,
+    }
+}
+
+impl FixedBatches {
+    fn validation(set: &Dataset, cfg: &TrainConfig, device: &Device) -> Result<Self> {
         Self::items(
             set,
             cfg,
@@ -1154,21 +1164,18 @@ impl Validation {
         salt: u64,
         device: &Device,
     ) -> Result<Self> {
+        let base = loader_options(cfg);
         let opts = LoaderOptions {
-            batch: cfg.batch,
             workers: 1,
             prefetch: 1,
             seed: cfg.seed ^ salt,
-            epoch: 0,
             batches: Some(count),
-            first_batch: 0,
             balanced: false,
             sample: SampleOptions {
-                size: cfg.size,
                 augment,
-                hints: cfg.stage.needs_hints(),
+                ..base.sample
             },
-            cache_bytes: 1 << 30,
+            ..base
         };
         let mut cache = ClipCache::new(opts.cache_bytes);
         let mut batches = Vec::new();
