@@ -58,7 +58,7 @@ fn checkpoint_frames_equal_the_official_frames_at_w64() {
             .iter()
             .zip(&reference.data)
             .map(|(a, b)| (a - (b * 0.5 + 0.5)).abs())
-            .fold(0.0f32, f32::max);
+            .fold(0.0, |m: f32, d| if d > m || d.is_nan() { d } else { m });
         assert!(max <= 1e-3, "t = {t}: max |diff| {max}");
     }
     // The layers composite back to the frames: frame = alpha fluid + (1 - alpha) background.

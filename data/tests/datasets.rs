@@ -157,7 +157,7 @@ fn averaged_backgrounds_equal_the_official_means() {
         .iter()
         .zip(&npy.data)
         .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+        .fold(0.0, |m: f32, d| if d > m || d.is_nan() { d } else { m });
     assert!(max <= 1.0, "{max}");
 }
 

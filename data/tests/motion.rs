@@ -70,7 +70,7 @@ fn every_variant_equals_its_reference() {
                 .iter()
                 .zip(&reference.data)
                 .map(|(a, b)| (a - b).abs())
-                .fold(0.0f32, f32::max);
+                .fold(0.0, |m: f32, d| if d > m || d.is_nan() { d } else { m });
             assert!(max == 0.0, "{name}: {max}");
         } else {
             assert_eq!(m.as_planar(), reference.data.as_slice(), "{name}");

@@ -51,7 +51,7 @@ fn the_single_layer_baseline_loads_from_encoder_and_projector_keys_and_renders()
         .iter()
         .zip(&direct)
         .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+        .fold(0.0, |m: f32, d| if d > m || d.is_nan() { d } else { m });
     assert!(max < 1e-5, "{max}");
     // `no_clamp_Z` in the options turns the clamp off (the official `in opt` test).
     let tensors = full

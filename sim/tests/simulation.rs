@@ -244,7 +244,10 @@ fn cotangent_laplacian_is_symmetric_and_annihilates_linear_functions() {
     for &(i, j, v) in &entries {
         map.insert((i, j), v);
     }
-    let scale = entries.iter().map(|e| e.2.abs()).fold(0.0, f64::max);
+    let scale = entries
+        .iter()
+        .map(|e| e.2.abs())
+        .fold(0.0, |m: f64, d| if d > m || d.is_nan() { d } else { m });
     for (&(i, j), &v) in &map {
         assert!(
             (v - map.get(&(j, i)).copied().unwrap_or(0.0)).abs() <= 1e-12 * scale,
@@ -319,7 +322,10 @@ fn surface_projection_makes_the_flow_weakly_divergence_free() {
         .collect();
     let faces = sim.face_velocities();
     let scale = faces.iter().map(|v| v.length()).sum::<f64>() / faces.len() as f64;
-    let worst = free.iter().map(|d| d.abs()).fold(0.0, f64::max);
+    let worst = free
+        .iter()
+        .map(|d| d.abs())
+        .fold(0.0, |m: f64, d| if d > m || d.is_nan() { d } else { m });
     println!("max weak divergence at free vertices {worst:.3e} (mean face speed {scale:.3e})");
     assert!(worst < 1e-9 * scale.max(1e-12) * 10.0);
 }

@@ -39,7 +39,7 @@ fn the_all_reduced_shard_gradients_are_the_whole_batchs() {
         a.iter()
             .zip(&b)
             .map(|(p, q)| (p - q).abs())
-            .fold(0.0, f32::max)
+            .fold(0.0, |m: f32, d| if d > m || d.is_nan() { d } else { m })
     };
     let id = conv.weight.id;
     let err = max_diff(

@@ -453,13 +453,14 @@ pub(crate) mod tests {
         }
     }
 
-    /// `max |a - b|` over two value lists of the same length.
+    /// `max |a - b|` over two value lists of the same length; NaN if any difference is NaN
+    /// (`f32::max` would drop it), so that a NaN fails every `err <= tolerance` check.
     pub(super) fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
         assert_eq!(a.len(), b.len());
         a.iter()
             .zip(b)
             .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f32::max)
+            .fold(0.0, |m: f32, d| if d > m || d.is_nan() { d } else { m })
     }
 
     fn max_diff(a: Tensor<4>, b: Tensor<4>) -> f32 {

@@ -26,13 +26,13 @@ pub fn field_tensor(m: &sim::MotionField, device: &Device) -> Tensor<4> {
     )
 }
 
-/// `max |a - b|` over two value lists of the same length.
+/// `max |a - b|` over two value lists of the same length (NaN if any difference is NaN).
 pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
     a.iter()
         .zip(b)
         .map(|(x, y)| (x - y).abs())
-        .fold(0.0f32, f32::max)
+        .fold(0.0, |m: f32, d| if d > m || d.is_nan() { d } else { m })
 }
 
 /// A training triplet of two `[2, 3, w, w]` images in [-1, 1] and two displacement fields
