@@ -5,6 +5,8 @@
 //! Same numbers as any other convolution up to float summation order; used by
 //! [`crate::cpu::conv2d`] on the flex device (and by its backward, [`super::conv_grad`]).
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 /// The geometry of a convolution (square or not; symmetric padding, groups = 1).
@@ -144,15 +146,32 @@ pub(super) unsafe fn matmul(
 pub(super) fn pad_to(x: &[f32], shape: &ConvShape, [hq, wq]: [usize; 2]) -> Vec<f32> {
     let [batch, c_in, h, w] = shape.input;
     let [ph, pw] = shape.padding;
-    let mut p = super::scratch::zeroed(batch * c_in * hq * wq);
-    p.par_chunks_mut(hq * wq)
+    debug_assert!(hq >= h + ph && wq >= w + pw);
+    let len = batch * c_in * hq * wq;
+    // Written once, row by row (zeros and copies), rather than zero-filled and then copied
+    // into: one pass over the memory instead of two.
+    let zero = MaybeUninit::new(0.0f32);
+    let mut p = super::scratch::unwritten(len);
+    p.spare_capacity_mut()[..len]
+        .par_chunks_mut((hq * wq).max(1))
         .enumerate()
         .for_each(|(bc, plane)| {
-            for y in 0..h {
-                let src = &x[(bc * h + y) * w..(bc * h + y + 1) * w];
-                plane[(y + ph) * wq + pw..(y + ph) * wq + pw + w].copy_from_slice(src);
+            for (py, row) in plane.chunks_exact_mut(wq.max(1)).enumerate() {
+                match py.checked_sub(ph).filter(|&y| y < h) {
+                    Some(y) => {
+                        let (left, rest) = row.split_at_mut(pw);
+                        let (middle, right) = rest.split_at_mut(w);
+                        left.fill(zero);
+                        middle.write_copy_of_slice(&x[(bc * h + y) * w..(bc * h + y + 1) * w]);
+                        right.fill(zero);
+                    }
+                    None => row.fill(zero),
+                }
             }
         });
+    // SAFETY: the capacity is at least `len`, and the loop above wrote every one of the `len`
+    // values: each of the `batch c_in` planes of `hq wq` values, row by row.
+    unsafe { p.set_len(len) };
     p
 }
 
@@ -256,13 +275,15 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     let k = shape.patch();
     let spatial = oh * ow;
-    // Without a bias gemm overwrites the output instead of reading it: reading freshly mapped
-    // zero pages and then writing them costs a copy-on-write fault per page.
-    let mut out = super::scratch::zeroed(batch * c_out * spatial);
+    // Without a bias gemm overwrites the output (it never reads it): the output is left
+    // unwritten until then instead of being zero-filled first.
+    let len = batch * c_out * spatial;
+    let mut out = super::scratch::unwritten(len);
     if let Some(bias) = bias {
-        out.par_chunks_mut(spatial)
+        out.spare_capacity_mut()[..len]
+            .par_chunks_mut(spatial.max(1))
             .enumerate()
-            .for_each(|(i, plane)| plane.fill(bias[i % c_out]));
+            .for_each(|(i, plane)| plane.fill(MaybeUninit::new(bias[i % c_out])));
     }
     let read_dst = bias.is_some();
     let pointwise = shape.pointwise();
@@ -305,6 +326,10 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
                 );
             }
         });
+    // SAFETY: the capacity is at least `len`; the tasks cover every (image, band of output
+    // rows) and their gemms wrote all `c_out` rows of their columns (with `read_dst` only when
+    // the bias was written above; gemm never reads the output otherwise).
+    unsafe { out.set_len(len) };
     out
 }
 

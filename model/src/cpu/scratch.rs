@@ -1,7 +1,8 @@
 //! Working memory. Per-thread scratch buffers that outlive a call: the kernels' working arrays
 //! (im2col bands, Winograd tiles) are taken from the thread's free list and given back when
 //! dropped, so a network's hundreds of convolutions neither allocate nor zero-fill them again.
-//! And [`zeroed`], the kernels' zero-filled outputs, filled in parallel.
+//! And [`zeroed`], the kernels' zero-filled outputs, filled in parallel, or [`unwritten`] room
+//! for outputs that a kernel writes in full.
 
 use std::cell::RefCell;
 
@@ -44,6 +45,18 @@ impl Drop for Scratch {
             free.insert(at, buffer);
         });
     }
+}
+
+/// An empty vector with room for `len` values, for a kernel that writes every one of them
+/// (through `spare_capacity_mut` or the vector's pointer) and then sets the length, instead of
+/// zero-filling memory it overwrites anyway. Under test the room is filled with NaN, so that a
+/// value the kernel fails to write shows in its results.
+pub(super) fn unwritten(len: usize) -> Vec<f32> {
+    #[allow(unused_mut)]
+    let mut v = Vec::with_capacity(len);
+    #[cfg(test)]
+    v.spare_capacity_mut()[..len].fill(std::mem::MaybeUninit::new(f32::NAN));
+    v
 }
 
 /// A new vector of `len` zeros, large ones zero-filled by the pool's threads (one thread

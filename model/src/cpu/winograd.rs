@@ -15,6 +15,8 @@
 //! On the machine of earlier sessions F(4x4, 3x3) measured no faster; on an AMD Zen 1 (256-bit
 //! AVX2 at half rate), where the gemms dominate, it is 1.3-1.45x faster at 64-128 channels.
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 use super::conv::{ConvShape, matmul, pad_to};
@@ -107,7 +109,9 @@ pub(super) fn conv2d(
     let (hq, wq) = (2 * th + 2, 2 * tw + 2);
     let u = transform_kernels(weight, c_out, c_in);
     let padded = pad_to(x, shape, [hq, wq]);
-    let mut out = super::scratch::zeroed(batch * c_out * oh * ow);
+    // Every value is written by the output transform (not zero-filled first).
+    let len = batch * c_out * oh * ow;
+    let mut out = super::scratch::unwritten(len);
     let small = th * tw < SMALL_TILES;
     // A small image is one band, its 16 gemms side by side; a larger one about 512 tiles per
     // band (gemms wide enough for the widest microkernel), and at least four bands so that
@@ -119,7 +123,11 @@ pub(super) fn conv2d(
     };
     let band_out = rows_per_band * 2 * ow;
     // Each task writes output rows [2 * r0, 2 * r1) of every channel of one image.
-    let tasks = band_tasks(&mut out, [c_out, oh * ow], band_out);
+    let tasks = band_tasks(
+        &mut out.spare_capacity_mut()[..len],
+        [c_out, oh * ow],
+        band_out,
+    );
     tasks.into_par_iter().for_each_init(
         || std::array::from_fn::<_, 4, _>(|_| super::scratch::scratch()),
         |[v, m, rows, pair], (b, band, mut planes)| {
@@ -145,7 +153,7 @@ pub(super) fn conv2d(
                     );
                 }
             };
-            let output = |co: usize, dst: &mut [f32], m: &[f32], pair: &mut [f32]| {
+            let output = |co: usize, dst: &mut [MaybeUninit<f32>], m: &[f32], pair: &mut [f32]| {
                 let add = bias.map_or(0.0, |b| b[co]);
                 let out_rows = oh - 2 * r0;
                 transform_output(
@@ -174,6 +182,9 @@ pub(super) fn conv2d(
             );
         },
     );
+    // SAFETY: the capacity is at least `len`; the tasks cover every (image, band) slice of
+    // every channel plane and each output transform wrote all of its slice's rows.
+    unsafe { out.set_len(len) };
     out
 }
 
@@ -207,10 +218,10 @@ pub(super) fn gemms_then_output(
     per_xi: usize,
     parallel: bool,
     gemm: impl Fn(usize, &mut [f32]) + Sync,
-    planes: &mut [&mut [f32]],
+    planes: &mut [&mut [MaybeUninit<f32>]],
     work: &mut super::scratch::Scratch,
     work_len: usize,
-    output: impl Fn(usize, &mut [f32], &[f32], &mut [f32]) + Sync,
+    output: impl Fn(usize, &mut [MaybeUninit<f32>], &[f32], &mut [f32]) + Sync,
 ) {
     if parallel {
         m.par_chunks_mut(per_xi)
@@ -236,16 +247,17 @@ pub(super) fn gemms_then_output(
 
 /// The output `[B, C_out, OH, OW]` split into one task per (image, band of `band_out` values of
 /// each plane): `(image, band, the band's slice of every channel plane)`, so that each task
-/// writes its output rows of every channel (shared by both Winograd forwards).
-pub(super) fn band_tasks(
-    out: &mut [f32],
+/// writes its output rows of every channel (shared by both Winograd forwards; the output not
+/// yet written).
+pub(super) fn band_tasks<T>(
+    out: &mut [T],
     [c_out, plane]: [usize; 2],
     band_out: usize,
-) -> Vec<(usize, usize, Vec<&mut [f32]>)> {
+) -> Vec<(usize, usize, Vec<&mut [T]>)> {
     let bands = plane.div_ceil(band_out);
     let mut tasks = Vec::with_capacity(out.len() / (c_out * plane).max(1) * bands);
     for (b, image) in out.chunks_mut(c_out * plane).enumerate() {
-        let mut per_band: Vec<Vec<&mut [f32]>> = (0..bands).map(|_| Vec::new()).collect();
+        let mut per_band: Vec<Vec<&mut [T]>> = (0..bands).map(|_| Vec::new()).collect();
         for p in image.chunks_mut(plane) {
             for (band, rows) in p.chunks_mut(band_out).enumerate() {
                 per_band[band].push(rows);
@@ -417,7 +429,7 @@ widest! {
         ow: usize,
         rows_left: usize,
         add: f32,
-        dst: &mut [f32],
+        dst: &mut [MaybeUninit<f32>],
         pair: &mut [f32],
     ) {
         let rows = rows_left.min(2 * band_rows);
@@ -449,12 +461,12 @@ widest! {
                 let out = &mut dst[y * ow..(y + 1) * ow];
                 let (pairs, last) = out.split_at_mut(ow / 2 * 2);
                 for (tx, p) in pairs.chunks_exact_mut(2).enumerate() {
-                    p[0] = t0[tx] + t1[tx] + t2[tx] + add;
-                    p[1] = t1[tx] - t2[tx] - t3[tx] + add;
+                    p[0] = MaybeUninit::new(t0[tx] + t1[tx] + t2[tx] + add);
+                    p[1] = MaybeUninit::new(t1[tx] - t2[tx] - t3[tx] + add);
                 }
                 if let Some(x) = last.first_mut() {
                     let tx = ow / 2;
-                    *x = t0[tx] + t1[tx] + t2[tx] + add;
+                    *x = MaybeUninit::new(t0[tx] + t1[tx] + t2[tx] + add);
                 }
             }
         }

@@ -16,6 +16,8 @@
 //! held-out L1 fell by 33% / 28% / 27% (fluid / background / joint) against 35% / 28% / 26%.
 //! (Before small images went to F(2x2, 3x3), the joint preset had reached only -19% with it.)
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 use super::conv::{ConvShape, matmul, pad_to};
@@ -162,7 +164,9 @@ pub(super) fn conv2d(
     let (hq, wq) = (4 * th + 2, 4 * tw + 2);
     let u = transform_kernels(weight, c_out, c_in);
     let padded = pad_to(x, shape, [hq, wq]);
-    let mut out = super::scratch::zeroed(batch * c_out * oh * ow);
+    // Every value is written by the output transform (not zero-filled first).
+    let len = batch * c_out * oh * ow;
+    let mut out = super::scratch::unwritten(len);
     let small = th * tw < SMALL_TILES;
     // A small image is one band, its 36 gemms side by side; a larger one at least four bands
     // so that every core gets work.
@@ -173,7 +177,11 @@ pub(super) fn conv2d(
     };
     let band_out = rows_per_band * 4 * ow;
     // Each task writes output rows [4 * r0, 4 * r1) of every channel of one image.
-    let tasks = super::winograd::band_tasks(&mut out, [c_out, oh * ow], band_out);
+    let tasks = super::winograd::band_tasks(
+        &mut out.spare_capacity_mut()[..len],
+        [c_out, oh * ow],
+        band_out,
+    );
     tasks.into_par_iter().for_each_init(
         || std::array::from_fn::<_, 3, _>(|_| super::scratch::scratch()),
         |[v, m, work], (b, band, mut planes)| {
@@ -201,7 +209,7 @@ pub(super) fn conv2d(
                 }
             };
             let rows = (oh - 4 * r0).min(4 * (r1 - r0));
-            let output = |co: usize, dst: &mut [f32], m: &[f32], work: &mut [f32]| {
+            let output = |co: usize, dst: &mut [MaybeUninit<f32>], m: &[f32], work: &mut [f32]| {
                 let add = bias.map_or(0.0, |b| b[co]);
                 transform_output(m, co, c_out, tiles, tw, r1 - r0, ow, rows, add, dst, work);
             };
@@ -217,6 +225,9 @@ pub(super) fn conv2d(
             );
         },
     );
+    // SAFETY: the capacity is at least `len`; the tasks cover every (image, band) slice of
+    // every channel plane and each output transform wrote all of its slice's rows.
+    unsafe { out.set_len(len) };
     out
 }
 
@@ -436,7 +447,7 @@ widest! {
         ow: usize,
         rows: usize,
         add: f32,
-        dst: &mut [f32],
+        dst: &mut [MaybeUninit<f32>],
         work: &mut [f32],
     ) {
         let full = ow / 4;
@@ -471,14 +482,14 @@ widest! {
                 for (tx, q) in quads.chunks_exact_mut(4).enumerate() {
                     let y4 = at([t0[tx], t1[tx], t2[tx], t3[tx], t4[tx], t5[tx]]);
                     for k in 0..4 {
-                        q[k] = y4[k] + add;
+                        q[k] = MaybeUninit::new(y4[k] + add);
                     }
                 }
                 if !rest.is_empty() {
                     let tx = full;
                     let y4 = at([t0[tx], t1[tx], t2[tx], t3[tx], t4[tx], t5[tx]]);
                     for (k, o) in rest.iter_mut().enumerate() {
-                        *o = y4[k] + add;
+                        *o = MaybeUninit::new(y4[k] + add);
                     }
                 }
             }
