@@ -1,8 +1,6 @@
 //! End-to-end smoke run of `slr train --stage fluid` on the Holynski sample: a few iterations,
 //! then `slr animate` loads the checkpoint it wrote.
 
-use std::path::Path;
-
 mod common;
 
 use common::{example, ok};
@@ -14,10 +12,7 @@ fn a_fluid_run_on_the_holynski_sample_writes_a_checkpoint_slr_animate_loads() {
     };
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("fluid.toml");
-    let preset = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/cpu-fluid.toml"),
-    )
-    .unwrap();
+    let preset = std::fs::read_to_string(data::repo_root().join("configs/cpu-fluid.toml")).unwrap();
     std::fs::write(&config, preset.replace("size = 64", "size = 32")).unwrap();
     let run = dir.path().join("run");
     let out = ok(

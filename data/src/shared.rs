@@ -6,9 +6,10 @@ use crate::{Error, Result};
 
 /// The repository root: under cargo (tests, benches, `cargo run`) the nearest folder holding
 /// `Cargo.lock` above the running package (`CARGO_MANIFEST_DIR` at run time, so that a build
-/// reused from another checkout, as a shared target folder does, still finds this checkout's
-/// neighbour); otherwise the workspace folder this crate was compiled in.
-fn repo_root() -> PathBuf {
+/// reused from another checkout, as a shared target folder does, still reads this checkout's
+/// files); otherwise the workspace folder this crate was compiled in. Tests and benches find
+/// `configs/` and `examples/` from it.
+pub fn repo_root() -> PathBuf {
     let running = std::env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from);
     if let Some(root) = running
         .as_deref()

@@ -8,9 +8,7 @@ use base64::Engine;
 use serde_json::{Value, json};
 
 fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../examples")
-        .join(name)
+    data::repo_root().join("examples").join(name)
 }
 
 fn server(out: &Path) -> editor::Server {

@@ -152,9 +152,7 @@ impl Drop for Driver {
 }
 
 fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../examples")
-        .join(name)
+    data::repo_root().join("examples").join(name)
 }
 
 #[test]

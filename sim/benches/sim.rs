@@ -5,7 +5,6 @@
 //! Targets on a 2-core machine: `sim_surface/full_256x256` under 0.5 s, `full_768x768` under 5 s.
 
 use std::hint::black_box;
-use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use sim::{
@@ -57,7 +56,12 @@ fn full_frame(size: usize) -> Case {
 }
 
 fn example() -> Option<Case> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
+    // The running package's folder (cargo sets it at run time), else the one compiled in.
+    let package = std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
+        || env!("CARGO_MANIFEST_DIR").into(),
+        std::path::PathBuf::from,
+    );
+    let dir = package.join("../examples");
     let mask = Mask::load(&dir.join("chenonceau_mask.png")).ok()?;
     let obstacles = Mask::load(&dir.join("chenonceau_obstacles.png")).ok()?;
     let hints = Hints::load(&dir.join("chenonceau_hints.json")).ok()?;

@@ -6,9 +6,7 @@ use std::process::{Command, Output};
 
 /// A file of the bundled example (`examples/`).
 pub fn example(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("examples")
-        .join(name)
+    data::repo_root().join("examples").join(name)
 }
 
 /// Runs the built `slr` with `args` in `dir`.

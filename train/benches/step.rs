@@ -23,9 +23,7 @@ fn main() {
         .max(2);
     // A relative path is read from the workspace root (cargo runs benches in `train/`).
     let preset = std::env::var_os("SLR_BENCH_CONFIG").map(|p| {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("..")
-            .join(p);
+        let path = data::repo_root().join(p);
         TrainConfig::load(&path).expect("the preset")
     });
     let size = preset.as_ref().map_or(256, |c| c.size);

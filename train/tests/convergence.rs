@@ -18,9 +18,7 @@ use train::{PerceptualNet, Stage, TrainConfig, TrainOptions};
 const MARGIN: f64 = 0.8;
 
 fn preset(name: &str) -> TrainConfig {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../configs")
-        .join(name);
+    let path = data::repo_root().join("configs").join(name);
     let mut cfg = TrainConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
     if cfg.perceptual_net == PerceptualNet::Alex && data::shared_for_test("weights").is_none() {
         cfg.perceptual_net = PerceptualNet::None;
