@@ -4,6 +4,8 @@
 //! training runs them as one pass forward and one backward instead of Burn's chains of
 //! broadcast operators, each with a temporary. Untracked inputs (masks) record nothing.
 
+use std::mem::MaybeUninit;
+
 use burn::backend::Flex;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
@@ -138,16 +140,19 @@ impl Backward<Flex, 2> for RescaleBackward {
             )
         };
         if let Some(node) = node_raw {
-            let mut d = super::scratch::zeroed(g.len());
-            d.par_chunks_mut(hw)
-                .zip(g.par_chunks(hw))
+            let mut d = super::scratch::unwritten(g.len());
+            d.spare_capacity_mut()[..g.len()]
+                .par_chunks_mut(hw.max(1))
+                .zip(g.par_chunks(hw.max(1)))
                 .enumerate()
                 .for_each(|(i, (d, g))| {
                     let (r, u) = mask(i);
                     for (((d, &g), &r), &u) in d.iter_mut().zip(g).zip(r).zip(u) {
-                        *d = g * u * r;
+                        *d = MaybeUninit::new(g * u * r);
                     }
                 });
+            // SAFETY: the capacity is `g.len()`, and every plane was written above.
+            unsafe { d.set_len(g.len()) };
             grads.register::<Flex>(node.id, flex_tensor(d, dims));
         }
         if let Some(node) = node_bias {
@@ -196,9 +201,11 @@ pub(super) fn partial_rescale(
     let rv = contiguous(raw.clone().into_primitive())?;
     let bv = contiguous(bias.clone().into_primitive())?;
     let (r, u, bias_v) = (values(&ratio), values(&update), values(&bv));
-    let mut out = super::scratch::zeroed(dims.iter().product());
-    out.par_chunks_mut(hw)
-        .zip(values(&rv).par_chunks(hw))
+    let len: usize = dims.iter().product();
+    let mut out = super::scratch::unwritten(len);
+    out.spare_capacity_mut()[..len]
+        .par_chunks_mut(hw.max(1))
+        .zip(values(&rv).par_chunks(hw.max(1)))
         .enumerate()
         .for_each(|(i, (o, x))| {
             let image = i / c;
@@ -208,9 +215,11 @@ pub(super) fn partial_rescale(
             );
             let add = bias_v[i % c];
             for (((o, &x), &r), &u) in o.iter_mut().zip(x).zip(r).zip(u) {
-                *o = (x * r + add) * u;
+                *o = MaybeUninit::new((x * r + add) * u);
             }
         });
+    // SAFETY: the capacity is `len`, and every plane was written above.
+    unsafe { out.set_len(len) };
     let out = flex_tensor(out, dims);
     let out = match RescaleBackward
         .prepare::<NoCheckpointing>([raw.node(), bias.node()])

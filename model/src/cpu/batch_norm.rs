@@ -9,6 +9,8 @@
 //! cache (forward: statistics, then the output; backward: sums, then the input gradient).
 //! Sums are taken in f64 over f32 blocks.
 
+use std::mem::MaybeUninit;
+
 use burn::backend::Flex;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
@@ -86,13 +88,14 @@ fn channel_planes(
     })
 }
 
-/// Plane `p` of a `[B, C, H, W]` buffer behind `dst`, for the one task that writes it.
+/// Plane `p` of a `[B, C, H, W]` buffer behind `dst` (not yet written), for the one task that
+/// writes it.
 ///
 /// # Safety
 /// `dst` points at `B C H W` values and no other task touches plane `p` meanwhile.
-unsafe fn plane_mut<'a>(dst: SharedMut, p: usize, hw: usize) -> &'a mut [f32] {
-    // SAFETY: forwarded from the caller.
-    unsafe { std::slice::from_raw_parts_mut(dst.get().add(p * hw), hw) }
+unsafe fn plane_mut<'a>(dst: SharedMut, p: usize, hw: usize) -> &'a mut [MaybeUninit<f32>] {
+    // SAFETY: forwarded from the caller (the values need not be initialised yet).
+    unsafe { std::slice::from_raw_parts_mut(dst.get().add(p * hw).cast(), hw) }
 }
 
 /// The forward pass: `(y, the constants, biased var [C])`.
@@ -109,7 +112,7 @@ fn forward(
 ) -> (Vec<f32>, Norm, Vec<f32>) {
     let [_, c, h, w] = dims;
     let hw = h * w;
-    let mut y = super::scratch::zeroed(x.len());
+    let mut y = super::scratch::unwritten(x.len());
     let dst = SharedMut(y.as_mut_ptr());
     let stats: Vec<(f32, f32, f32)> = (0..c)
         .into_par_iter()
@@ -128,14 +131,18 @@ fn forward(
                 if relu {
                     out.iter_mut()
                         .zip(plane)
-                        .for_each(|(y, &x)| *y = (x * a + s).max(0.0));
+                        .for_each(|(y, &x)| *y = MaybeUninit::new((x * a + s).max(0.0)));
                 } else {
-                    out.iter_mut().zip(plane).for_each(|(y, &x)| *y = x * a + s);
+                    out.iter_mut()
+                        .zip(plane)
+                        .for_each(|(y, &x)| *y = MaybeUninit::new(x * a + s));
                 }
             }
             (mean, v as f32, inv_std)
         })
         .collect();
+    // SAFETY: the capacity is `x.len()`, and the channels' tasks wrote every plane.
+    unsafe { y.set_len(x.len()) };
     let norm = Norm {
         dims,
         mean: stats.iter().map(|s| s.0).collect(),
@@ -157,7 +164,7 @@ fn backward(x: &[f32], dy: &[f32], n: &Norm) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let live = |a: f32, s: f32, x: f32, g: f32| {
         if !n.relu || x * a + s > 0.0 { g } else { 0.0 }
     };
-    let mut dx = super::scratch::zeroed(x.len());
+    let mut dx = super::scratch::unwritten(x.len());
     let dst = SharedMut(dx.as_mut_ptr());
     // Per channel: per plane sum g' and sum g' xhat (the gradients of bias and gain), then the
     // input gradient with the channel's means of d xhat and d xhat * xhat (d xhat = g' gain).
@@ -199,12 +206,14 @@ fn backward(x: &[f32], dy: &[f32], n: &Norm) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
                 let out = unsafe { plane_mut(dst, p, hw) };
                 for ((dx, &x), &d) in out.iter_mut().zip(x).zip(dy) {
                     let xhat = (x - m) * r;
-                    *dx = r * (live(a, s, x, d) * g - k1 - xhat * k2);
+                    *dx = MaybeUninit::new(r * (live(a, s, x, d) * g - k1 - xhat * k2));
                 }
             }
             sums
         })
         .collect();
+    // SAFETY: the capacity is `x.len()`, and the channels' tasks wrote every plane.
+    unsafe { dx.set_len(x.len()) };
     let mut d_gain = vec![0.0f32; b * c];
     let mut d_bias = vec![0.0f32; b * c];
     for (ch, sums) in sums.iter().enumerate() {

@@ -3,13 +3,17 @@
 //! float operations are those of [`crate::layers::bilinear_up2`] (`0.25 prev + 0.75 x`,
 //! `0.75 x + 0.25 next`, edges clamped), so the results are bit-identical to it.
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 /// `x [B, C, H, W]` row-major `-> [B, C, 2H, 2W]` row-major.
 pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
-    let mut out = super::scratch::zeroed(x.len() * 4);
-    out.par_chunks_mut(4 * h * w)
-        .zip(x.par_chunks(h * w))
+    let len = x.len() * 4;
+    let mut out = super::scratch::unwritten(len);
+    out.spare_capacity_mut()[..len]
+        .par_chunks_mut((4 * h * w).max(1))
+        .zip(x.par_chunks((h * w).max(1)))
         .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
             // Horizontal: rows [H, 2W] (every value is written).
             let rows = rows.get(2 * h * w);
@@ -26,11 +30,13 @@ pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
                 let (prev, cur, next) = (row(i.saturating_sub(1)), row(i), row((i + 1).min(h - 1)));
                 let (even, odd) = dst[2 * i * 2 * w..(2 * i + 2) * 2 * w].split_at_mut(2 * w);
                 for k in 0..2 * w {
-                    even[k] = prev[k] * 0.25 + cur[k] * 0.75;
-                    odd[k] = cur[k] * 0.75 + next[k] * 0.25;
+                    even[k] = MaybeUninit::new(prev[k] * 0.25 + cur[k] * 0.75);
+                    odd[k] = MaybeUninit::new(cur[k] * 0.75 + next[k] * 0.25);
                 }
             }
         });
+    // SAFETY: the capacity is `len`; each plane's `2H` rows of `2W` were written above.
+    unsafe { out.set_len(len) };
     out
 }
 
