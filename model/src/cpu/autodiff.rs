@@ -140,19 +140,20 @@ impl Backward<Flex, 2> for RescaleBackward {
             )
         };
         if let Some(node) = node_raw {
-            let mut d = super::scratch::unwritten(g.len());
-            d.spare_capacity_mut()[..g.len()]
-                .par_chunks_mut(hw.max(1))
-                .zip(g.par_chunks(hw.max(1)))
-                .enumerate()
-                .for_each(|(i, (d, g))| {
-                    let (r, u) = mask(i);
-                    for (((d, &g), &r), &u) in d.iter_mut().zip(g).zip(r).zip(u) {
-                        *d = MaybeUninit::new(g * u * r);
-                    }
-                });
-            // SAFETY: the capacity is `g.len()`, and every plane was written above.
-            unsafe { d.set_len(g.len()) };
+            let write = |d: &mut [MaybeUninit<f32>]| {
+                d.par_chunks_mut(hw.max(1))
+                    .zip(g.par_chunks(hw.max(1)))
+                    .enumerate()
+                    .for_each(|(i, (d, g))| {
+                        let (r, u) = mask(i);
+                        for (((d, &g), &r), &u) in d.iter_mut().zip(g).zip(r).zip(u) {
+                            *d = MaybeUninit::new(g * u * r);
+                        }
+                    })
+            };
+            // SAFETY: the planes of `d` and of `g` pair up one to one (same length), and
+            // each value of every plane is written.
+            let d = unsafe { super::scratch::written_by(g.len(), write) };
             grads.register::<Flex>(node.id, flex_tensor(d, dims));
         }
         if let Some(node) = node_bias {
@@ -202,24 +203,25 @@ pub(super) fn partial_rescale(
     let bv = contiguous(bias.clone().into_primitive())?;
     let (r, u, bias_v) = (values(&ratio), values(&update), values(&bv));
     let len: usize = dims.iter().product();
-    let mut out = super::scratch::unwritten(len);
-    out.spare_capacity_mut()[..len]
-        .par_chunks_mut(hw.max(1))
-        .zip(values(&rv).par_chunks(hw.max(1)))
-        .enumerate()
-        .for_each(|(i, (o, x))| {
-            let image = i / c;
-            let (r, u) = (
-                &r[image * hw..(image + 1) * hw],
-                &u[image * hw..(image + 1) * hw],
-            );
-            let add = bias_v[i % c];
-            for (((o, &x), &r), &u) in o.iter_mut().zip(x).zip(r).zip(u) {
-                *o = MaybeUninit::new((x * r + add) * u);
-            }
-        });
-    // SAFETY: the capacity is `len`, and every plane was written above.
-    unsafe { out.set_len(len) };
+    let write = |out: &mut [MaybeUninit<f32>]| {
+        out.par_chunks_mut(hw.max(1))
+            .zip(values(&rv).par_chunks(hw.max(1)))
+            .enumerate()
+            .for_each(|(i, (o, x))| {
+                let image = i / c;
+                let (r, u) = (
+                    &r[image * hw..(image + 1) * hw],
+                    &u[image * hw..(image + 1) * hw],
+                );
+                let add = bias_v[i % c];
+                for (((o, &x), &r), &u) in o.iter_mut().zip(x).zip(r).zip(u) {
+                    *o = MaybeUninit::new((x * r + add) * u);
+                }
+            })
+    };
+    // SAFETY: `raw` has the `len` values of `dims`, so its planes pair up one to one with
+    // those of the output, and each value of every plane is written.
+    let out = unsafe { super::scratch::written_by(len, write) };
     let out = flex_tensor(out, dims);
     let out = match RescaleBackward
         .prepare::<NoCheckpointing>([raw.node(), bias.node()])

@@ -112,37 +112,40 @@ fn forward(
 ) -> (Vec<f32>, Norm, Vec<f32>) {
     let [_, c, h, w] = dims;
     let hw = h * w;
-    let mut y = super::scratch::unwritten(x.len());
-    let dst = SharedMut(y.as_mut_ptr());
-    let stats: Vec<(f32, f32, f32)> = (0..c)
-        .into_par_iter()
-        .map(|ch| {
-            let (s1, s2) = channel_planes(x, dims, ch)
-                .map(|(_, plane)| moments(plane))
-                .fold((0.0, 0.0), |(a, q), (s1, s2)| (a + s1, q + s2));
-            let m = s1 / count[ch];
-            let v = s2 / count[ch] - m * m;
-            let (mean, inv_std) = (m as f32, (1.0 / (v + EPS).sqrt()) as f32);
-            for (p, plane) in channel_planes(x, dims, ch) {
-                let a = inv_std * gain[p];
-                let s = bias[p] - mean * a;
-                // SAFETY: plane p belongs to channel ch, which only this task writes.
-                let out = unsafe { plane_mut(dst, p, hw) };
-                if relu {
-                    out.iter_mut()
-                        .zip(plane)
-                        .for_each(|(y, &x)| *y = MaybeUninit::new((x * a + s).max(0.0)));
-                } else {
-                    out.iter_mut()
-                        .zip(plane)
-                        .for_each(|(y, &x)| *y = MaybeUninit::new(x * a + s));
+    let mut stats: Vec<(f32, f32, f32)> = Vec::new();
+    let write = |y: &mut [MaybeUninit<f32>]| {
+        let dst = SharedMut(y.as_mut_ptr().cast::<f32>());
+        stats = (0..c)
+            .into_par_iter()
+            .map(|ch| {
+                let (s1, s2) = channel_planes(x, dims, ch)
+                    .map(|(_, plane)| moments(plane))
+                    .fold((0.0, 0.0), |(a, q), (s1, s2)| (a + s1, q + s2));
+                let m = s1 / count[ch];
+                let v = s2 / count[ch] - m * m;
+                let (mean, inv_std) = (m as f32, (1.0 / (v + EPS).sqrt()) as f32);
+                for (p, plane) in channel_planes(x, dims, ch) {
+                    let a = inv_std * gain[p];
+                    let s = bias[p] - mean * a;
+                    // SAFETY: plane p belongs to channel ch, which only this task writes.
+                    let out = unsafe { plane_mut(dst, p, hw) };
+                    if relu {
+                        out.iter_mut()
+                            .zip(plane)
+                            .for_each(|(y, &x)| *y = MaybeUninit::new((x * a + s).max(0.0)));
+                    } else {
+                        out.iter_mut()
+                            .zip(plane)
+                            .for_each(|(y, &x)| *y = MaybeUninit::new(x * a + s));
+                    }
                 }
-            }
-            (mean, v as f32, inv_std)
-        })
-        .collect();
-    // SAFETY: the capacity is `x.len()`, and the channels' tasks wrote every plane.
-    unsafe { y.set_len(x.len()) };
+                (mean, v as f32, inv_std)
+            })
+            .collect();
+    };
+    // SAFETY: the channels' tasks write every plane of their channel, and the channels are
+    // all of `0..c`.
+    let y = unsafe { super::scratch::written_by(x.len(), write) };
     let norm = Norm {
         dims,
         mean: stats.iter().map(|s| s.0).collect(),
@@ -164,56 +167,59 @@ fn backward(x: &[f32], dy: &[f32], n: &Norm) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let live = |a: f32, s: f32, x: f32, g: f32| {
         if !n.relu || x * a + s > 0.0 { g } else { 0.0 }
     };
-    let mut dx = super::scratch::unwritten(x.len());
-    let dst = SharedMut(dx.as_mut_ptr());
-    // Per channel: per plane sum g' and sum g' xhat (the gradients of bias and gain), then the
-    // input gradient with the channel's means of d xhat and d xhat * xhat (d xhat = g' gain).
-    let sums: Vec<Vec<(f64, f64)>> = (0..c)
-        .into_par_iter()
-        .map(|ch| {
-            let (m, r) = (n.mean[ch], n.inv_std[ch]);
-            let sums: Vec<(f64, f64)> = channel_planes(x, dims, ch)
-                .map(|(p, x)| {
-                    let (a, s) = n.affine(p);
-                    let g = &dy[p * hw..(p + 1) * hw];
-                    let (mut sg, mut sgx) = (0.0f64, 0.0f64);
-                    for (xb, gb) in x.chunks(1024).zip(g.chunks(1024)) {
-                        let (mut u, mut q) = (0.0f32, 0.0f32);
-                        for (&x, &g) in xb.iter().zip(gb) {
-                            let g = live(a, s, x, g);
-                            u += g;
-                            q += g * ((x - m) * r);
+    let mut sums: Vec<Vec<(f64, f64)>> = Vec::new();
+    let write = |dx: &mut [MaybeUninit<f32>]| {
+        let dst = SharedMut(dx.as_mut_ptr().cast::<f32>());
+        // Per channel: per plane sum g' and sum g' xhat (the gradients of bias and gain), then the
+        // input gradient with the channel's means of d xhat and d xhat * xhat (d xhat = g' gain).
+        sums = (0..c)
+            .into_par_iter()
+            .map(|ch| {
+                let (m, r) = (n.mean[ch], n.inv_std[ch]);
+                let sums: Vec<(f64, f64)> = channel_planes(x, dims, ch)
+                    .map(|(p, x)| {
+                        let (a, s) = n.affine(p);
+                        let g = &dy[p * hw..(p + 1) * hw];
+                        let (mut sg, mut sgx) = (0.0f64, 0.0f64);
+                        for (xb, gb) in x.chunks(1024).zip(g.chunks(1024)) {
+                            let (mut u, mut q) = (0.0f32, 0.0f32);
+                            for (&x, &g) in xb.iter().zip(gb) {
+                                let g = live(a, s, x, g);
+                                u += g;
+                                q += g * ((x - m) * r);
+                            }
+                            sg += u as f64;
+                            sgx += q as f64;
                         }
-                        sg += u as f64;
-                        sgx += q as f64;
+                        (sg, sgx)
+                    })
+                    .collect();
+                let (k1, k2) =
+                    sums.iter()
+                        .enumerate()
+                        .fold((0.0f64, 0.0f64), |(k1, k2), (i, s)| {
+                            let g = n.gain[i * c + ch] as f64;
+                            (k1 + g * s.0, k2 + g * s.1)
+                        });
+                let (k1, k2) = ((k1 / n.count[ch]) as f32, (k2 / n.count[ch]) as f32);
+                for (p, x) in channel_planes(x, dims, ch) {
+                    let (a, s) = n.affine(p);
+                    let g = n.gain[p];
+                    let dy = &dy[p * hw..(p + 1) * hw];
+                    // SAFETY: plane p belongs to channel ch, which only this task writes.
+                    let out = unsafe { plane_mut(dst, p, hw) };
+                    for ((dx, &x), &d) in out.iter_mut().zip(x).zip(dy) {
+                        let xhat = (x - m) * r;
+                        *dx = MaybeUninit::new(r * (live(a, s, x, d) * g - k1 - xhat * k2));
                     }
-                    (sg, sgx)
-                })
-                .collect();
-            let (k1, k2) = sums
-                .iter()
-                .enumerate()
-                .fold((0.0f64, 0.0f64), |(k1, k2), (i, s)| {
-                    let g = n.gain[i * c + ch] as f64;
-                    (k1 + g * s.0, k2 + g * s.1)
-                });
-            let (k1, k2) = ((k1 / n.count[ch]) as f32, (k2 / n.count[ch]) as f32);
-            for (p, x) in channel_planes(x, dims, ch) {
-                let (a, s) = n.affine(p);
-                let g = n.gain[p];
-                let dy = &dy[p * hw..(p + 1) * hw];
-                // SAFETY: plane p belongs to channel ch, which only this task writes.
-                let out = unsafe { plane_mut(dst, p, hw) };
-                for ((dx, &x), &d) in out.iter_mut().zip(x).zip(dy) {
-                    let xhat = (x - m) * r;
-                    *dx = MaybeUninit::new(r * (live(a, s, x, d) * g - k1 - xhat * k2));
                 }
-            }
-            sums
-        })
-        .collect();
-    // SAFETY: the capacity is `x.len()`, and the channels' tasks wrote every plane.
-    unsafe { dx.set_len(x.len()) };
+                sums
+            })
+            .collect();
+    };
+    // SAFETY: the channels' tasks write every plane of their channel, and the channels are
+    // all of `0..c`.
+    let dx = unsafe { super::scratch::written_by(x.len(), write) };
     let mut d_gain = vec![0.0f32; b * c];
     let mut d_bias = vec![0.0f32; b * c];
     for (ch, sums) in sums.iter().enumerate() {

@@ -141,40 +141,6 @@ pub(super) unsafe fn matmul(
     }
 }
 
-/// The images with `padding` zeros before each row and column, in planes of `[hq, wq]` (at
-/// least the padded size; zeros fill the rest).
-pub(super) fn pad_to(x: &[f32], shape: &ConvShape, [hq, wq]: [usize; 2]) -> Vec<f32> {
-    let [batch, c_in, h, w] = shape.input;
-    let [ph, pw] = shape.padding;
-    debug_assert!(hq >= h + ph && wq >= w + pw);
-    let len = batch * c_in * hq * wq;
-    // Written once, row by row (zeros and copies), rather than zero-filled and then copied
-    // into: one pass over the memory instead of two.
-    let zero = MaybeUninit::new(0.0f32);
-    let mut p = super::scratch::unwritten(len);
-    p.spare_capacity_mut()[..len]
-        .par_chunks_mut((hq * wq).max(1))
-        .enumerate()
-        .for_each(|(bc, plane)| {
-            for (py, row) in plane.chunks_exact_mut(wq.max(1)).enumerate() {
-                match py.checked_sub(ph).filter(|&y| y < h) {
-                    Some(y) => {
-                        let (left, rest) = row.split_at_mut(pw);
-                        let (middle, right) = rest.split_at_mut(w);
-                        left.fill(zero);
-                        middle.write_copy_of_slice(&x[(bc * h + y) * w..(bc * h + y + 1) * w]);
-                        right.fill(zero);
-                    }
-                    None => row.fill(zero),
-                }
-            }
-        });
-    // SAFETY: the capacity is at least `len`, and the loop above wrote every one of the `len`
-    // values: each of the `batch c_in` planes of `hq wq` values, row by row.
-    unsafe { p.set_len(len) };
-    p
-}
-
 /// The im2col band of output rows `y0..y1` of one image `[C_in, H, W]` (its zero padding
 /// implied, never materialised): `col` becomes `[C_in kh kw, (y1 - y0) OW]` row-major (whole
 /// rows copied when the stride is 1); `col` holds exactly that many values.
@@ -275,62 +241,60 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     let k = shape.patch();
     let spatial = oh * ow;
-    // Without a bias gemm overwrites the output (it never reads it): the output is left
-    // unwritten until then instead of being zero-filled first.
-    let len = batch * c_out * spatial;
-    let mut out = super::scratch::unwritten(len);
-    if let Some(bias) = bias {
-        out.spare_capacity_mut()[..len]
-            .par_chunks_mut(spatial.max(1))
-            .enumerate()
-            .for_each(|(i, plane)| plane.fill(MaybeUninit::new(bias[i % c_out])));
-    }
-    let read_dst = bias.is_some();
     let pointwise = shape.pointwise();
     let [_, _, h, w] = shape.input;
     let rows_per_tile = shape.band_rows(TILE_FLOATS);
     let tiles = oh.div_ceil(rows_per_tile);
-    let dst = SharedMut(out.as_mut_ptr());
-    // One task per (image, band of output rows): small late layers still fill every core.
-    (0..batch * tiles)
-        .into_par_iter()
-        .for_each_init(super::scratch::scratch, |col, task| {
-            let (b, tile) = (task / tiles, task % tiles);
-            let input = &x[b * c_in * h * w..(b + 1) * c_in * h * w];
-            let out_base = b * c_out * spatial;
-            let y0 = tile * rows_per_tile;
-            let y1 = (y0 + rows_per_tile).min(oh);
-            let n = (y1 - y0) * ow;
-            let rhs: &[f32] = if pointwise {
-                &input[y0 * ow..]
-            } else {
-                let col = col.get(k * n);
-                im2col(input, shape, y0, y1, col);
-                col
-            };
-            // Row stride of the right-hand side: a pointwise input is the image itself.
-            let rhs_rs = if pointwise { spatial } else { n };
-            // SAFETY: `dst` points to `out`, alive for the whole loop; this tile writes the
-            // columns `y0 * ow .. y1 * ow` of every output channel of batch `b` and no other
-            // task writes those. `weight` is `[c_out, k]` row-major, `rhs` is `[k, n]` with
-            // row stride `rhs_rs`, both long enough for the strides given.
-            unsafe {
-                matmul(
-                    [c_out, n, k],
-                    dst.get().add(out_base + y0 * ow),
-                    spatial,
-                    read_dst,
-                    (weight.as_ptr(), k, 1),
-                    (rhs.as_ptr(), rhs_rs, 1),
-                    false,
-                );
-            }
-        });
-    // SAFETY: the capacity is at least `len`; the tasks cover every (image, band of output
-    // rows) and their gemms wrote all `c_out` rows of their columns (with `read_dst` only when
-    // the bias was written above; gemm never reads the output otherwise).
-    unsafe { out.set_len(len) };
-    out
+    // Without a bias gemm overwrites the output (it never reads it): the output is left
+    // unwritten until then instead of being zero-filled first.
+    let read_dst = bias.is_some();
+    let write = |out: &mut [MaybeUninit<f32>]| {
+        if let Some(bias) = bias {
+            out.par_chunks_mut(spatial.max(1))
+                .enumerate()
+                .for_each(|(i, plane)| plane.fill(MaybeUninit::new(bias[i % c_out])));
+        }
+        let dst = SharedMut(out.as_mut_ptr().cast::<f32>());
+        // One task per (image, band of output rows): small late layers still fill every core.
+        (0..batch * tiles)
+            .into_par_iter()
+            .for_each_init(super::scratch::scratch, |col, task| {
+                let (b, tile) = (task / tiles, task % tiles);
+                let input = &x[b * c_in * h * w..(b + 1) * c_in * h * w];
+                let out_base = b * c_out * spatial;
+                let y0 = tile * rows_per_tile;
+                let y1 = (y0 + rows_per_tile).min(oh);
+                let n = (y1 - y0) * ow;
+                let rhs: &[f32] = if pointwise {
+                    &input[y0 * ow..]
+                } else {
+                    let col = col.get(k * n);
+                    im2col(input, shape, y0, y1, col);
+                    col
+                };
+                // Row stride of the right-hand side: a pointwise input is the image itself.
+                let rhs_rs = if pointwise { spatial } else { n };
+                // SAFETY: `dst` points to `out`, alive for the whole loop; this tile writes the
+                // columns `y0 * ow .. y1 * ow` of every output channel of batch `b` and no other
+                // task writes those. `weight` is `[c_out, k]` row-major, `rhs` is `[k, n]` with
+                // row stride `rhs_rs`, both long enough for the strides given.
+                unsafe {
+                    matmul(
+                        [c_out, n, k],
+                        dst.get().add(out_base + y0 * ow),
+                        spatial,
+                        read_dst,
+                        (weight.as_ptr(), k, 1),
+                        (rhs.as_ptr(), rhs_rs, 1),
+                        false,
+                    );
+                }
+            });
+    };
+    // SAFETY: the tasks cover every (image, band of output rows) and their gemms write all
+    // `c_out` rows of their columns (reading them, with `read_dst`, only where the bias was
+    // written first; gemm never reads the output otherwise).
+    unsafe { super::scratch::written_by(batch * c_out * spatial, write) }
 }
 
 #[cfg(test)]

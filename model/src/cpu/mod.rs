@@ -52,6 +52,7 @@ mod batch_norm;
 mod conv;
 mod conv_grad;
 mod lpips;
+mod padded;
 mod pool;
 mod resample;
 mod scratch;

@@ -9,35 +9,35 @@ use rayon::prelude::*;
 
 /// `x [B, C, H, W]` row-major `-> [B, C, 2H, 2W]` row-major.
 pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
-    let len = x.len() * 4;
-    let mut out = super::scratch::unwritten(len);
-    out.spare_capacity_mut()[..len]
-        .par_chunks_mut((4 * h * w).max(1))
-        .zip(x.par_chunks((h * w).max(1)))
-        .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
-            // Horizontal: rows [H, 2W] (every value is written).
-            let rows = rows.get(2 * h * w);
-            for (src, row) in plane.chunks_exact(w).zip(rows.chunks_exact_mut(2 * w)) {
-                for j in 0..w {
-                    let (prev, next) = (src[j.saturating_sub(1)], src[(j + 1).min(w - 1)]);
-                    row[2 * j] = prev * 0.25 + src[j] * 0.75;
-                    row[2 * j + 1] = src[j] * 0.75 + next * 0.25;
+    let write = |out: &mut [MaybeUninit<f32>]| {
+        out.par_chunks_mut((4 * h * w).max(1))
+            .zip(x.par_chunks((h * w).max(1)))
+            .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
+                // Horizontal: rows [H, 2W] (every value is written).
+                let rows = rows.get(2 * h * w);
+                for (src, row) in plane.chunks_exact(w).zip(rows.chunks_exact_mut(2 * w)) {
+                    for j in 0..w {
+                        let (prev, next) = (src[j.saturating_sub(1)], src[(j + 1).min(w - 1)]);
+                        row[2 * j] = prev * 0.25 + src[j] * 0.75;
+                        row[2 * j + 1] = src[j] * 0.75 + next * 0.25;
+                    }
                 }
-            }
-            // Vertical: output rows 2i and 2i + 1 from rows i - 1, i, i + 1 (clamped).
-            let row = |i: usize| &rows[i * 2 * w..(i + 1) * 2 * w];
-            for i in 0..h {
-                let (prev, cur, next) = (row(i.saturating_sub(1)), row(i), row((i + 1).min(h - 1)));
-                let (even, odd) = dst[2 * i * 2 * w..(2 * i + 2) * 2 * w].split_at_mut(2 * w);
-                for k in 0..2 * w {
-                    even[k] = MaybeUninit::new(prev[k] * 0.25 + cur[k] * 0.75);
-                    odd[k] = MaybeUninit::new(cur[k] * 0.75 + next[k] * 0.25);
+                // Vertical: output rows 2i and 2i + 1 from rows i - 1, i, i + 1 (clamped).
+                let row = |i: usize| &rows[i * 2 * w..(i + 1) * 2 * w];
+                for i in 0..h {
+                    let (prev, cur, next) =
+                        (row(i.saturating_sub(1)), row(i), row((i + 1).min(h - 1)));
+                    let (even, odd) = dst[2 * i * 2 * w..(2 * i + 2) * 2 * w].split_at_mut(2 * w);
+                    for k in 0..2 * w {
+                        even[k] = MaybeUninit::new(prev[k] * 0.25 + cur[k] * 0.75);
+                        odd[k] = MaybeUninit::new(cur[k] * 0.75 + next[k] * 0.25);
+                    }
                 }
-            }
-        });
-    // SAFETY: the capacity is `len`; each plane's `2H` rows of `2W` were written above.
-    unsafe { out.set_len(len) };
-    out
+            })
+    };
+    // SAFETY: each plane's `2H` rows of `2W` are written, and the planes pair up one to one
+    // with those of `x`.
+    unsafe { super::scratch::written_by(x.len() * 4, write) }
 }
 
 /// The gradient of [`bilinear_up2`] with respect to its input: the adjoints of its two passes
@@ -45,36 +45,39 @@ pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
 ///
 /// `grad [B, C, 2H, 2W]` row-major `-> [B, C, H, W]` row-major.
 pub fn bilinear_up2_backward(grad: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
-    let mut gx = super::scratch::zeroed(grad.len() / 4);
-    gx.par_chunks_mut(h * w)
-        .zip(grad.par_chunks(4 * h * w))
-        .for_each_init(super::scratch::scratch, |rows, (dst, g)| {
-            // Vertical: rows [H, 2W].
-            let rows = rows.get(2 * h * w);
-            rows.fill(0.0);
-            let w2 = 2 * w;
-            for i in 0..h {
-                let (even, odd) = (
-                    &g[2 * i * w2..(2 * i + 1) * w2],
-                    &g[(2 * i + 1) * w2..(2 * i + 2) * w2],
-                );
-                let (prev, next) = (i.saturating_sub(1), (i + 1).min(h - 1));
-                for k in 0..w2 {
-                    rows[i * w2 + k] += (even[k] + odd[k]) * 0.75;
-                    rows[prev * w2 + k] += even[k] * 0.25;
-                    rows[next * w2 + k] += odd[k] * 0.25;
+    let write = |gx: &mut [MaybeUninit<f32>]| {
+        gx.par_chunks_mut((h * w).max(1))
+            .zip(grad.par_chunks((4 * h * w).max(1)))
+            .for_each_init(super::scratch::scratch, |rows, (dst, g)| {
+                // Vertical: rows [H, 2W].
+                let rows = rows.get(2 * h * w);
+                rows.fill(0.0);
+                let w2 = 2 * w;
+                for i in 0..h {
+                    let (even, odd) = (
+                        &g[2 * i * w2..(2 * i + 1) * w2],
+                        &g[(2 * i + 1) * w2..(2 * i + 2) * w2],
+                    );
+                    let (prev, next) = (i.saturating_sub(1), (i + 1).min(h - 1));
+                    for k in 0..w2 {
+                        rows[i * w2 + k] += (even[k] + odd[k]) * 0.75;
+                        rows[prev * w2 + k] += even[k] * 0.25;
+                        rows[next * w2 + k] += odd[k] * 0.25;
+                    }
                 }
-            }
-            // Horizontal.
-            for (row, out) in rows.chunks_exact(w2).zip(dst.chunks_exact_mut(w)) {
-                out.fill(0.0);
-                for j in 0..w {
-                    let (even, odd) = (row[2 * j], row[2 * j + 1]);
-                    out[j] += (even + odd) * 0.75;
-                    out[j.saturating_sub(1)] += even * 0.25;
-                    out[(j + 1).min(w - 1)] += odd * 0.25;
+                // Horizontal.
+                for (row, out) in rows.chunks_exact(w2).zip(dst.chunks_exact_mut(w)) {
+                    let out = super::scratch::filled(out, 0.0);
+                    for j in 0..w {
+                        let (even, odd) = (row[2 * j], row[2 * j + 1]);
+                        out[j] += (even + odd) * 0.75;
+                        out[j.saturating_sub(1)] += even * 0.25;
+                        out[(j + 1).min(w - 1)] += odd * 0.25;
+                    }
                 }
-            }
-        });
-    gx
+            })
+    };
+    // SAFETY: every row of every plane is filled before it is added into, and the planes pair
+    // up one to one with those of `grad`.
+    unsafe { super::scratch::written_by(grad.len() / 4, write) }
 }

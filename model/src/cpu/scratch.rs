@@ -1,10 +1,11 @@
 //! Working memory. Per-thread scratch buffers that outlive a call: the kernels' working arrays
 //! (im2col bands, Winograd tiles) are taken from the thread's free list and given back when
 //! dropped, so a network's hundreds of convolutions neither allocate nor zero-fill them again.
-//! And [`zeroed`], the kernels' zero-filled outputs, filled in parallel, or [`unwritten`] room
-//! for outputs that a kernel writes in full.
+//! And [`zeroed`], the kernels' zero-filled outputs, filled in parallel, or outputs
+//! [`written_by`] a kernel that writes every value, never zero-filled.
 
 use std::cell::RefCell;
+use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
@@ -47,16 +48,36 @@ impl Drop for Scratch {
     }
 }
 
-/// An empty vector with room for `len` values, for a kernel that writes every one of them
-/// (through `spare_capacity_mut` or the vector's pointer) and then sets the length, instead of
-/// zero-filling memory it overwrites anyway. Under test the room is filled with NaN, so that a
-/// value the kernel fails to write shows in its results.
-pub(super) fn unwritten(len: usize) -> Vec<f32> {
-    #[allow(unused_mut)]
+/// A vector of `len` values that `write` writes, every one of them, into room that was never
+/// initialised, for a kernel that would otherwise zero-fill memory it then overwrites. Under
+/// test the room is filled with NaN first, so that a value `write` leaves out shows in the
+/// kernel's results.
+///
+/// # Safety
+/// `write` must initialise all `len` values of the slice it is given (the vector's length is
+/// set to `len` after it returns).
+pub(super) unsafe fn written_by(
+    len: usize,
+    write: impl FnOnce(&mut [MaybeUninit<f32>]),
+) -> Vec<f32> {
     let mut v = Vec::with_capacity(len);
+    let room = &mut v.spare_capacity_mut()[..len];
     #[cfg(test)]
-    v.spare_capacity_mut()[..len].fill(std::mem::MaybeUninit::new(f32::NAN));
+    room.fill(MaybeUninit::new(f32::NAN));
+    write(room);
+    // SAFETY: the capacity is at least `len`, and the caller guarantees that `write`
+    // initialised the first `len` values.
+    unsafe { v.set_len(len) };
     v
+}
+
+/// `dst` filled with `value`, as the initialised values it now holds (for a kernel that adds
+/// into part of its [`written_by`] room).
+pub(super) fn filled(dst: &mut [MaybeUninit<f32>], value: f32) -> &mut [f32] {
+    dst.fill(MaybeUninit::new(value));
+    // SAFETY: every element was written just above, and `MaybeUninit<f32>` has the size,
+    // alignment and layout of `f32`.
+    unsafe { &mut *(dst as *mut [MaybeUninit<f32>] as *mut [f32]) }
 }
 
 /// A new vector of `len` zeros, large ones zero-filled by the pool's threads (one thread
@@ -65,17 +86,14 @@ pub(super) fn zeroed(len: usize) -> Vec<f32> {
     if len < 1 << 16 {
         return vec![0.0; len];
     }
-    let mut v: Vec<f32> = Vec::with_capacity(len);
-    v.spare_capacity_mut()
-        .par_chunks_mut(1 << 15)
-        .for_each(|chunk| {
-            for x in chunk {
-                x.write(0.0);
-            }
-        });
-    // SAFETY: the capacity is at least `len` and all `len` values were written above.
-    unsafe { v.set_len(len) };
-    v
+    // SAFETY: the chunks cover all `len` values and each is filled.
+    unsafe {
+        written_by(len, |room| {
+            room.par_chunks_mut(1 << 15).for_each(|chunk| {
+                filled(chunk, 0.0);
+            })
+        })
+    }
 }
 
 #[cfg(test)]
@@ -93,6 +111,28 @@ mod tests {
         assert_eq!(s.get(10).as_ptr(), ptr);
         assert_eq!(s.get(1000)[999], 7.0);
         assert_eq!(s.get(2000).len(), 2000);
+    }
+
+    #[test]
+    fn written_room_is_what_the_writer_wrote_and_nan_under_test_otherwise() {
+        // SAFETY: the closure writes all 9 values.
+        let v = unsafe {
+            written_by(9, |room| {
+                for (i, x) in room.iter_mut().enumerate() {
+                    x.write(i as f32);
+                }
+            })
+        };
+        assert_eq!(v, (0..9).map(|i| i as f32).collect::<Vec<_>>());
+        // The guard itself: this closure writes 8 of the 9 values.
+        // SAFETY: under test the room is NaN-filled before `write` runs, so all 9 values are
+        // initialised all the same.
+        let v = unsafe {
+            written_by(9, |room| {
+                filled(&mut room[..8], 1.0);
+            })
+        };
+        assert!(v[..8].iter().all(|&x| x == 1.0) && v[8].is_nan());
     }
 
     #[test]

@@ -19,7 +19,8 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
-use super::conv::{ConvShape, matmul, pad_to};
+use super::conv::{ConvShape, matmul};
+use super::padded::PaddedImage;
 
 /// Fewest input channels for which [`conv2d`] takes a convolution (measured here: at 64
 /// channels Winograd is 2.3x faster than im2col, 64->64 at 256x256 41 -> 18 ms; at 32 the
@@ -106,12 +107,7 @@ pub(super) fn conv2d(
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     // Tiles of 2x2 outputs; the padded image is extended with zeros to whole 4x4 patches.
     let (th, tw) = (oh.div_ceil(2), ow.div_ceil(2));
-    let (hq, wq) = (2 * th + 2, 2 * tw + 2);
     let u = transform_kernels(weight, c_out, c_in);
-    let padded = pad_to(x, shape, [hq, wq]);
-    // Every value is written by the output transform (not zero-filled first).
-    let len = batch * c_out * oh * ow;
-    let mut out = super::scratch::unwritten(len);
     let small = th * tw < SMALL_TILES;
     // A small image is one band, its 16 gemms side by side; a larger one about 512 tiles per
     // band (gemms wide enough for the widest microkernel), and at least four bands so that
@@ -123,69 +119,68 @@ pub(super) fn conv2d(
     };
     let band_out = rows_per_band * 2 * ow;
     // Each task writes output rows [2 * r0, 2 * r1) of every channel of one image.
-    let tasks = band_tasks(
-        &mut out.spare_capacity_mut()[..len],
-        [c_out, oh * ow],
-        band_out,
-    );
-    tasks.into_par_iter().for_each_init(
-        || std::array::from_fn::<_, 4, _>(|_| super::scratch::scratch()),
-        |[v, m, rows, pair], (b, band, mut planes)| {
-            let r0 = band * rows_per_band;
-            let r1 = (r0 + rows_per_band).min(th);
-            let tiles = (r1 - r0) * tw;
-            let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
-            let v = v.get(16 * c_in * tiles);
-            let m = m.get(16 * c_out * tiles);
-            transform_input(image, c_in, hq, wq, tw, r0, r1, v, rows.get(8 * (tw + 1)));
-            let gemm = |xi: usize, m_xi: &mut [f32]| {
-                // SAFETY: `m_xi` is [c_out, tiles], `u` [16, c_out, c_in], `v` [16, c_in,
-                // tiles], all row-major and sized above; xi < 16.
-                unsafe {
-                    matmul(
-                        [c_out, tiles, c_in],
-                        m_xi.as_mut_ptr(),
-                        tiles,
-                        false,
-                        (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
-                        (v.as_ptr().add(xi * c_in * tiles), tiles, 1),
-                        false,
-                    );
-                }
-            };
-            let output = |co: usize, dst: &mut [MaybeUninit<f32>], m: &[f32], pair: &mut [f32]| {
-                let add = bias.map_or(0.0, |b| b[co]);
-                let out_rows = oh - 2 * r0;
-                transform_output(
+    // Every value is written by the output transform (not zero-filled first).
+    let write = |out: &mut [MaybeUninit<f32>]| {
+        let tasks = band_tasks(out, [c_out, oh * ow], band_out);
+        tasks.into_par_iter().for_each_init(
+            || std::array::from_fn::<_, 4, _>(|_| super::scratch::scratch()),
+            |[v, m, rows, pair], (b, band, mut planes)| {
+                let r0 = band * rows_per_band;
+                let r1 = (r0 + rows_per_band).min(th);
+                let tiles = (r1 - r0) * tw;
+                let image = PaddedImage::of(x, shape, b);
+                let v = v.get(16 * c_in * tiles);
+                let m = m.get(16 * c_out * tiles);
+                transform_input(image, c_in, tw, r0, r1, v, rows.get(16 * (tw + 1)));
+                let gemm = |xi: usize, m_xi: &mut [f32]| {
+                    // SAFETY: `m_xi` is [c_out, tiles], `u` [16, c_out, c_in], `v` [16, c_in,
+                    // tiles], all row-major and sized above; xi < 16.
+                    unsafe {
+                        matmul(
+                            [c_out, tiles, c_in],
+                            m_xi.as_mut_ptr(),
+                            tiles,
+                            false,
+                            (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
+                            (v.as_ptr().add(xi * c_in * tiles), tiles, 1),
+                            false,
+                        );
+                    }
+                };
+                let output =
+                    |co: usize, dst: &mut [MaybeUninit<f32>], m: &[f32], pair: &mut [f32]| {
+                        let add = bias.map_or(0.0, |b| b[co]);
+                        let out_rows = oh - 2 * r0;
+                        transform_output(
+                            m,
+                            co,
+                            c_out,
+                            tiles,
+                            tw,
+                            r1 - r0,
+                            ow,
+                            out_rows,
+                            add,
+                            dst,
+                            pair,
+                        );
+                    };
+                gemms_then_output(
                     m,
-                    co,
-                    c_out,
-                    tiles,
-                    tw,
-                    r1 - r0,
-                    ow,
-                    out_rows,
-                    add,
-                    dst,
+                    c_out * tiles,
+                    small,
+                    gemm,
+                    &mut planes,
                     pair,
+                    8 * tw,
+                    output,
                 );
-            };
-            gemms_then_output(
-                m,
-                c_out * tiles,
-                small,
-                gemm,
-                &mut planes,
-                pair,
-                8 * tw,
-                output,
-            );
-        },
-    );
-    // SAFETY: the capacity is at least `len`; the tasks cover every (image, band) slice of
-    // every channel plane and each output transform wrote all of its slice's rows.
-    unsafe { out.set_len(len) };
-    out
+            },
+        );
+    };
+    // SAFETY: the tasks cover every (image, band) slice of every channel plane, and each
+    // output transform writes all of its slice's rows.
+    unsafe { super::scratch::written_by(batch * c_out * oh * ow, write) }
 }
 
 /// Fewer tiles than this per image (smaller than 64x64) make [`conv2d`] take the image as one
@@ -284,8 +279,6 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     let (th, tw) = (oh.div_ceil(2), ow.div_ceil(2));
-    let (hq, wq) = (2 * th + 2, 2 * tw + 2);
-    let padded = pad_to(x, shape, [hq, wq]);
     // Bands of about 128 tiles (their two transforms stay in a core's L2 with the gemm's
     // panels; measured here 1.2x faster than 512).
     let len = 16 * c_out * c_in;
@@ -293,12 +286,12 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
         super::conv_grad::sum_over_bands(batch, th, 128 / tw, len, |acc, accumulate, b, r0, r1| {
             let [mut v, mut p, mut work] = std::array::from_fn(|_| super::scratch::scratch());
             let tiles = (r1 - r0) * tw;
-            let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
+            let image = PaddedImage::of(x, shape, b);
             let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
             let v = v.get(16 * c_in * tiles);
             let p = p.get(16 * c_out * tiles);
-            let work = work.get(8 * (tw + 1));
-            transform_input(image, c_in, hq, wq, tw, r0, r1, v, work);
+            let work = work.get(16 * (tw + 1));
+            transform_input(image, c_in, tw, r0, r1, v, work);
             transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
             for xi in 0..16 {
                 // SAFETY: `acc` is [16, c_out, c_in], `p` [16, c_out, tiles] and `v`
@@ -342,16 +335,16 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
 }
 
 widest! {
-    /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one padded image `[C_in, hq, wq]`, into
-    /// `v [16, C_in, (r1 - r0) tw]`; `rows` is scratch of `8 (tw + 1)` values.
+    /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
+    /// padded (the patch of tile `(ty, tx)` is padded rows `2 ty .. 2 ty + 3`, columns
+    /// `2 tx .. 2 tx + 3`), into `v [16, C_in, (r1 - r0) tw]`; `rows` is scratch of
+    /// `16 (tw + 1)` values.
     ///
-    /// Every loop runs along a row with unit stride (the even and odd columns are split apart
-    /// first), so that the compiler vectorises all of it.
+    /// Every loop runs along a row with unit stride (the patch rows are copied out padded, the
+    /// even and odd columns split apart), so that the compiler vectorises all of it.
     fn transform_input(
-        image: &[f32],
+        image: PaddedImage<'_>,
         c_in: usize,
-        hq: usize,
-        wq: usize,
         tw: usize,
         r0: usize,
         r1: usize,
@@ -361,10 +354,14 @@ widest! {
         let tiles = (r1 - r0) * tw;
         let chunk = c_in * tiles;
         let half = tw + 1;
+        let (rows, patch_rows) = rows[..16 * half].split_at_mut(8 * half);
         for c in 0..c_in {
-            let plane = &image[c * hq * wq..(c + 1) * hq * wq];
             for ty in r0..r1 {
-                let row = |k: usize| &plane[(2 * ty + k) * wq..(2 * ty + k + 1) * wq];
+                // The tile row's four padded input rows, `2 tw + 2` values each.
+                for (k, dst) in patch_rows.chunks_exact_mut(2 * half).enumerate() {
+                    image.copy_row(c, 2 * ty + k, dst);
+                }
+                let row = |k: usize| &patch_rows[k * 2 * half..(k + 1) * 2 * half];
                 let (d0, d1, d2, d3) = (row(0), row(1), row(2), row(3));
                 // B^T along the columns of the patch: four combinations of the four input rows,
                 // each as its even and its odd columns.

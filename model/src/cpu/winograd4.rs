@@ -20,7 +20,8 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
-use super::conv::{ConvShape, matmul, pad_to};
+use super::conv::{ConvShape, matmul};
+use super::padded::PaddedImage;
 
 /// Fewest input channels for which [`conv2d`] takes a convolution (measured here: 64->64 at
 /// 256x256 as the input gradient 53 -> 39 ms against F(2x2, 3x3), 128->128 184 -> 125 ms; at
@@ -159,14 +160,9 @@ pub(super) fn conv2d(
 ) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
-    // Tiles of 4x4 outputs; the padded image is extended with zeros to whole 6x6 patches.
+    // Tiles of 4x4 outputs, from 6x6 patches of the padded image (zeros past its end).
     let (th, tw) = (oh.div_ceil(4), ow.div_ceil(4));
-    let (hq, wq) = (4 * th + 2, 4 * tw + 2);
     let u = transform_kernels(weight, c_out, c_in);
-    let padded = pad_to(x, shape, [hq, wq]);
-    // Every value is written by the output transform (not zero-filled first).
-    let len = batch * c_out * oh * ow;
-    let mut out = super::scratch::unwritten(len);
     let small = th * tw < SMALL_TILES;
     // A small image is one band, its 36 gemms side by side; a larger one at least four bands
     // so that every core gets work.
@@ -177,58 +173,59 @@ pub(super) fn conv2d(
     };
     let band_out = rows_per_band * 4 * ow;
     // Each task writes output rows [4 * r0, 4 * r1) of every channel of one image.
-    let tasks = super::winograd::band_tasks(
-        &mut out.spare_capacity_mut()[..len],
-        [c_out, oh * ow],
-        band_out,
-    );
-    tasks.into_par_iter().for_each_init(
-        || std::array::from_fn::<_, 3, _>(|_| super::scratch::scratch()),
-        |[v, m, work], (b, band, mut planes)| {
-            let r0 = band * rows_per_band;
-            let r1 = (r0 + rows_per_band).min(th);
-            let tiles = (r1 - r0) * tw;
-            let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
-            let v = v.get(36 * c_in * tiles);
-            let m = m.get(36 * c_out * tiles);
-            let work_len = 48 * (tw + 1);
-            transform_input(image, c_in, hq, wq, tw, r0, r1, v, work.get(work_len));
-            let gemm = |xi: usize, m_xi: &mut [f32]| {
-                // SAFETY: `m_xi` is [c_out, tiles], `u` [36, c_out, c_in], `v` [36, c_in,
-                // tiles], all row-major and sized above; xi < 36.
-                unsafe {
-                    matmul(
-                        [c_out, tiles, c_in],
-                        m_xi.as_mut_ptr(),
-                        tiles,
-                        false,
-                        (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
-                        (v.as_ptr().add(xi * c_in * tiles), tiles, 1),
-                        false,
-                    );
-                }
-            };
-            let rows = (oh - 4 * r0).min(4 * (r1 - r0));
-            let output = |co: usize, dst: &mut [MaybeUninit<f32>], m: &[f32], work: &mut [f32]| {
-                let add = bias.map_or(0.0, |b| b[co]);
-                transform_output(m, co, c_out, tiles, tw, r1 - r0, ow, rows, add, dst, work);
-            };
-            super::winograd::gemms_then_output(
-                m,
-                c_out * tiles,
-                small,
-                gemm,
-                &mut planes,
-                work,
-                work_len,
-                output,
-            );
-        },
-    );
-    // SAFETY: the capacity is at least `len`; the tasks cover every (image, band) slice of
-    // every channel plane and each output transform wrote all of its slice's rows.
-    unsafe { out.set_len(len) };
-    out
+    // Every value is written by the output transform (not zero-filled first).
+    let write = |out: &mut [MaybeUninit<f32>]| {
+        let tasks = super::winograd::band_tasks(out, [c_out, oh * ow], band_out);
+        tasks.into_par_iter().for_each_init(
+            || std::array::from_fn::<_, 3, _>(|_| super::scratch::scratch()),
+            |[v, m, work], (b, band, mut planes)| {
+                let r0 = band * rows_per_band;
+                let r1 = (r0 + rows_per_band).min(th);
+                let tiles = (r1 - r0) * tw;
+                let image = PaddedImage::of(x, shape, b);
+                let v = v.get(36 * c_in * tiles);
+                let m = m.get(36 * c_out * tiles);
+                let work_len = 48 * (tw + 1);
+                transform_input(image, c_in, tw, r0, r1, v, work.get(work_len));
+                let gemm = |xi: usize, m_xi: &mut [f32]| {
+                    // SAFETY: `m_xi` is [c_out, tiles], `u` [36, c_out, c_in], `v` [36, c_in,
+                    // tiles], all row-major and sized above; xi < 36.
+                    unsafe {
+                        matmul(
+                            [c_out, tiles, c_in],
+                            m_xi.as_mut_ptr(),
+                            tiles,
+                            false,
+                            (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
+                            (v.as_ptr().add(xi * c_in * tiles), tiles, 1),
+                            false,
+                        );
+                    }
+                };
+                let rows = (oh - 4 * r0).min(4 * (r1 - r0));
+                let output = |co: usize,
+                              dst: &mut [MaybeUninit<f32>],
+                              m: &[f32],
+                              work: &mut [f32]| {
+                    let add = bias.map_or(0.0, |b| b[co]);
+                    transform_output(m, co, c_out, tiles, tw, r1 - r0, ow, rows, add, dst, work);
+                };
+                super::winograd::gemms_then_output(
+                    m,
+                    c_out * tiles,
+                    small,
+                    gemm,
+                    &mut planes,
+                    work,
+                    work_len,
+                    output,
+                );
+            },
+        );
+    };
+    // SAFETY: the tasks cover every (image, band) slice of every channel plane, and each
+    // output transform writes all of its slice's rows.
+    unsafe { super::scratch::written_by(batch * c_out * oh * ow, write) }
 }
 
 /// Fewer tiles than this per image make [`conv2d`] take the image as one band with its 36
@@ -250,8 +247,6 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     let (th, tw) = (oh.div_ceil(4), ow.div_ceil(4));
-    let (hq, wq) = (4 * th + 2, 4 * tw + 2);
-    let padded = pad_to(x, shape, [hq, wq]);
     let len = 36 * c_out * c_in;
     let m = super::conv_grad::sum_over_bands(
         batch,
@@ -261,12 +256,12 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
         |acc, accumulate, b, r0, r1| {
             let [mut v, mut p, mut work] = std::array::from_fn(|_| super::scratch::scratch());
             let tiles = (r1 - r0) * tw;
-            let image = &padded[b * c_in * hq * wq..(b + 1) * c_in * hq * wq];
+            let image = PaddedImage::of(x, shape, b);
             let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
             let v = v.get(36 * c_in * tiles);
             let p = p.get(36 * c_out * tiles);
             let work = work.get(48 * (tw + 1));
-            transform_input(image, c_in, hq, wq, tw, r0, r1, v, work);
+            transform_input(image, c_in, tw, r0, r1, v, work);
             transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
             for xi in 0..36 {
                 // SAFETY: `acc` is [36, c_out, c_in], `p` [36, c_out, tiles] and `v`
@@ -352,18 +347,17 @@ fn a([y0, y1, y2, y3]: [f32; 4]) -> [f32; 6] {
 }
 
 widest! {
-    /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one padded image `[C_in, hq, wq]`
-    /// (`wq = 4 tw + 2`), into `v [36, C_in, (r1 - r0) tw]`; `work` is scratch of
+    /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
+    /// padded (the patch of tile `(ty, tx)` is padded rows `4 ty .. 4 ty + 5`, columns
+    /// `4 tx .. 4 tx + 5`), into `v [36, C_in, (r1 - r0) tw]`; `work` is scratch of
     /// `48 (tw + 1)` values.
     ///
     /// The six input rows of a tile row are first split into their four column phases
     /// (columns `4 k + r`), so that `B^T` over the rows and `B` over the columns are loops along
     /// a row with unit stride.
     fn transform_input(
-        image: &[f32],
+        image: PaddedImage<'_>,
         c_in: usize,
-        hq: usize,
-        wq: usize,
         tw: usize,
         r0: usize,
         r1: usize,
@@ -375,25 +369,35 @@ widest! {
         let n = tw + 1;
         let (phases, combos) = work[..48 * n].split_at_mut(24 * n);
         for c in 0..c_in {
-            let plane = &image[c * hq * wq..(c + 1) * hq * wq];
             for ty in r0..r1 {
-                // phases[(k * 4 + r) n + j] = row 4 ty + k, column 4 j + r (zero past the end).
+                // phases[(k * 4 + r) n + j] = padded row 4 ty + k, column 4 j + r (columns
+                // 4 tw + 2 and 4 tw + 3 lie past the patches: zero, as any column past the
+                // image's right padding).
                 for k in 0..6 {
-                    let row = &plane[(4 * ty + k) * wq..(4 * ty + k + 1) * wq];
                     let split = &mut phases[k * 4 * n..(k + 1) * 4 * n];
+                    let Some(row) = image.row(c, 4 * ty + k) else {
+                        split.fill(0.0);
+                        continue;
+                    };
                     let (f0, rest) = split.split_at_mut(n);
                     let (f1, rest) = rest.split_at_mut(n);
                     let (f2, f3) = rest.split_at_mut(n);
-                    for (j, quad) in row[..4 * tw].chunks_exact(4).enumerate() {
+                    // Quads wholly inside the image row are split straight from it, the
+                    // others (in the padding or across its edge) column by column.
+                    let (inside, body) = row.inside(4, n);
+                    for (j, quad) in body.chunks_exact(4).enumerate() {
+                        let j = inside.start + j;
                         f0[j] = quad[0];
                         f1[j] = quad[1];
                         f2[j] = quad[2];
                         f3[j] = quad[3];
                     }
-                    f0[tw] = row[4 * tw];
-                    f1[tw] = row[4 * tw + 1];
-                    f2[tw] = 0.0;
-                    f3[tw] = 0.0;
+                    for j in (0..inside.start).chain(inside.end..n) {
+                        f0[j] = row.at(4 * j);
+                        f1[j] = row.at(4 * j + 1);
+                        f2[j] = row.at(4 * j + 2);
+                        f3[j] = row.at(4 * j + 3);
+                    }
                 }
                 // B^T over the rows: combos[(i * 4 + r) n + j].
                 for r in 0..4 {
