@@ -151,9 +151,12 @@ impl MotionField {
             .collect()
     }
 
-    /// Largest speed, pixels per frame.
+    /// Largest speed, pixels per frame; NaN when any vector has a NaN component (`f32::max`
+    /// alone would skip it and report the largest of the others).
     pub fn max_speed(&self) -> f32 {
-        self.speed().into_iter().fold(0.0, f32::max)
+        self.speed()
+            .into_iter()
+            .fold(0.0, |m, s| if s > m || s.is_nan() { s } else { m })
     }
 
     /// Mean speed over the pixels of `mask` (over all pixels when `None`), pixels per frame.
@@ -229,5 +232,18 @@ impl MotionField {
         };
         out.scale(sx, sy);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_largest_speed_is_nan_when_a_vector_is_nan() {
+        let field = |u1: f32| MotionField::from_planar(2, 1, vec![3.0, u1, 4.0, 0.0]).unwrap();
+        assert_eq!(field(1.0).max_speed(), 5.0);
+        assert!(field(f32::NAN).max_speed().is_nan());
+        assert_eq!(field(f32::INFINITY).max_speed(), f32::INFINITY);
     }
 }
