@@ -444,7 +444,9 @@ fn start(opts: &TrainOptions) -> Result<Run> {
 fn resume(opts: &TrainOptions) -> Result<Run> {
     let cfg = &opts.config;
     let device = &opts.device;
-    let loaded = run_dir::load(&opts.out)?;
+    // The run's own latest checkpoint (a folder without one is no run to resume, even if it
+    // holds a checkpoint's files itself).
+    let loaded = run_dir::load(&run_dir::latest(&opts.out)?)?;
     if loaded.state.stage != cfg.stage.name() {
         return Err(Error::Usage(format!(
             "{} holds a '{}' run, not '{}'",

@@ -189,6 +189,16 @@ fn corrupt_checkpoints_are_clear_errors() {
     again.resume = true;
     let msg = train::train(&again).unwrap_err().to_string();
     assert!(msg.contains("generator.safetensors"), "{msg}");
+    // --resume of a folder that holds no run.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let mut nothing = options(config(Stage::Fluid), &root, &empty);
+    nothing.resume = true;
+    let msg = train::train(&nothing).unwrap_err().to_string();
+    assert!(
+        msg.contains("empty") && msg.contains("no checkpoint to resume from"),
+        "{msg}"
+    );
     // A config with an unknown key.
     let toml = dir.path().join("c.toml");
     std::fs::write(&toml, "stage = \"fluid\"\nlearning_rate = 1\n").unwrap();
