@@ -56,12 +56,7 @@ fn full_frame(size: usize) -> Case {
 }
 
 fn example() -> Option<Case> {
-    // The running package's folder (cargo sets it at run time), else the one compiled in.
-    let package = std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
-        || env!("CARGO_MANIFEST_DIR").into(),
-        std::path::PathBuf::from,
-    );
-    let dir = package.join("../examples");
+    let dir = data::repo_root().join("examples");
     let mask = Mask::load(&dir.join("chenonceau_mask.png")).ok()?;
     let obstacles = Mask::load(&dir.join("chenonceau_obstacles.png")).ok()?;
     let hints = Hints::load(&dir.join("chenonceau_hints.json")).ok()?;
