@@ -132,21 +132,8 @@ pub(super) fn conv2d(
                 let v = v.get(16 * c_in * tiles);
                 let m = m.get(16 * c_out * tiles);
                 transform_input(image, c_in, tw, r0, r1, v, rows.get(16 * (tw + 1)));
-                let gemm = |xi: usize, m_xi: &mut [f32]| {
-                    // SAFETY: `m_xi` is [c_out, tiles], `u` [16, c_out, c_in], `v` [16, c_in,
-                    // tiles], all row-major and sized above; xi < 16.
-                    unsafe {
-                        matmul(
-                            [c_out, tiles, c_in],
-                            m_xi.as_mut_ptr(),
-                            tiles,
-                            false,
-                            (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
-                            (v.as_ptr().add(xi * c_in * tiles), tiles, 1),
-                            false,
-                        );
-                    }
-                };
+                let gemm =
+                    |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], &u, v, m_xi);
                 let output =
                     |co: usize, dst: &mut [MaybeUninit<f32>], m: &[f32], pair: &mut [f32]| {
                         let add = bias.map_or(0.0, |b| b[co]);
@@ -201,6 +188,66 @@ pub(super) fn regroup(per_out: &[f32], n: usize, c_out: usize, c_in: usize) -> V
             }
         });
     u
+}
+
+/// `dM_xi (+)= P_xi V_xi^T` for every transform point `xi < points`: `p` is
+/// `[points, c_out, tiles]`, `v` `[points, c_in, tiles]` and `acc` `[points, c_out, c_in]`, all
+/// row-major; `accumulate` adds to `acc` instead of overwriting it. Panics when a slice is
+/// shorter than that.
+pub(super) fn weight_gemms(
+    points: usize,
+    [c_out, c_in, tiles]: [usize; 3],
+    p: &[f32],
+    v: &[f32],
+    acc: &mut [f32],
+    accumulate: bool,
+) {
+    let (p, v) = (&p[..points * c_out * tiles], &v[..points * c_in * tiles]);
+    let acc = &mut acc[..points * c_out * c_in];
+    for xi in 0..points {
+        // SAFETY: the slices above hold the `points` row-major matrices the offsets and
+        // strides address (`v` read transposed: row stride 1, column stride `tiles`), and
+        // `acc`, borrowed mutably, overlaps neither input.
+        unsafe {
+            matmul(
+                [c_out, c_in, tiles],
+                acc.as_mut_ptr().add(xi * c_out * c_in),
+                c_in,
+                accumulate,
+                (p.as_ptr().add(xi * c_out * tiles), tiles, 1),
+                (v.as_ptr().add(xi * c_in * tiles), 1, tiles),
+                false,
+            );
+        }
+    }
+}
+
+/// `M_xi = U_xi V_xi` for transform point `xi`: `u` is `[points, c_out, c_in]`, `v`
+/// `[points, c_in, tiles]` and `m_xi` `[c_out, tiles]`, all row-major. Panics when a slice is
+/// shorter than that.
+pub(super) fn point_gemm(
+    xi: usize,
+    [c_out, c_in, tiles]: [usize; 3],
+    u: &[f32],
+    v: &[f32],
+    m_xi: &mut [f32],
+) {
+    let u = &u[xi * c_out * c_in..][..c_out * c_in];
+    let v = &v[xi * c_in * tiles..][..c_in * tiles];
+    let m_xi = &mut m_xi[..c_out * tiles];
+    // SAFETY: the three slices hold exactly the row-major matrices the strides address, and
+    // `m_xi`, borrowed mutably, overlaps neither input.
+    unsafe {
+        matmul(
+            [c_out, tiles, c_in],
+            m_xi.as_mut_ptr(),
+            tiles,
+            false,
+            (u.as_ptr(), c_in, 1),
+            (v.as_ptr(), tiles, 1),
+            false,
+        );
+    }
 }
 
 /// The second half of a band in both Winograd forwards: `gemm(xi, m_xi)` for each transform
@@ -293,22 +340,7 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
             let work = work.get(16 * (tw + 1));
             transform_input(image, c_in, tw, r0, r1, v, work);
             transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
-            for xi in 0..16 {
-                // SAFETY: `acc` is [16, c_out, c_in], `p` [16, c_out, tiles] and `v`
-                // [16, c_in, tiles] (read transposed: row stride 1, column stride
-                // `tiles`), all row-major and sized above; xi < 16.
-                unsafe {
-                    matmul(
-                        [c_out, c_in, tiles],
-                        acc.as_mut_ptr().add(xi * c_out * c_in),
-                        c_in,
-                        accumulate,
-                        (p.as_ptr().add(xi * c_out * tiles), tiles, 1),
-                        (v.as_ptr().add(xi * c_in * tiles), 1, tiles),
-                        false,
-                    );
-                }
-            }
+            weight_gemms(16, [c_out, c_in, tiles], p, v, acc, accumulate);
         });
     // dW = G^T M G per channel pair, with G^T = [[1, 1/2, 1/2, 0], [0, 1/2, -1/2, 0],
     // [0, 1/2, 1/2, 1]].

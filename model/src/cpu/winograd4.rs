@@ -20,7 +20,7 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
-use super::conv::{ConvShape, matmul};
+use super::conv::ConvShape;
 use super::padded::PaddedImage;
 
 /// Fewest input channels for which [`conv2d`] takes a convolution (measured here: 64->64 at
@@ -188,19 +188,7 @@ pub(super) fn conv2d(
                 let work_len = 48 * (tw + 1);
                 transform_input(image, c_in, tw, r0, r1, v, work.get(work_len));
                 let gemm = |xi: usize, m_xi: &mut [f32]| {
-                    // SAFETY: `m_xi` is [c_out, tiles], `u` [36, c_out, c_in], `v` [36, c_in,
-                    // tiles], all row-major and sized above; xi < 36.
-                    unsafe {
-                        matmul(
-                            [c_out, tiles, c_in],
-                            m_xi.as_mut_ptr(),
-                            tiles,
-                            false,
-                            (u.as_ptr().add(xi * c_out * c_in), c_in, 1),
-                            (v.as_ptr().add(xi * c_in * tiles), tiles, 1),
-                            false,
-                        );
-                    }
+                    super::winograd::point_gemm(xi, [c_out, c_in, tiles], &u, v, m_xi)
                 };
                 let rows = (oh - 4 * r0).min(4 * (r1 - r0));
                 let output = |co: usize,
@@ -263,22 +251,7 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
             let work = work.get(48 * (tw + 1));
             transform_input(image, c_in, tw, r0, r1, v, work);
             transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
-            for xi in 0..36 {
-                // SAFETY: `acc` is [36, c_out, c_in], `p` [36, c_out, tiles] and `v`
-                // [36, c_in, tiles] (read transposed: row stride 1, column stride `tiles`),
-                // all row-major and sized above; xi < 36.
-                unsafe {
-                    matmul(
-                        [c_out, c_in, tiles],
-                        acc.as_mut_ptr().add(xi * c_out * c_in),
-                        c_in,
-                        accumulate,
-                        (p.as_ptr().add(xi * c_out * tiles), tiles, 1),
-                        (v.as_ptr().add(xi * c_in * tiles), 1, tiles),
-                        false,
-                    );
-                }
-            }
+            super::winograd::weight_gemms(36, [c_out, c_in, tiles], p, v, acc, accumulate);
         },
     );
     // dW = G^T M G per channel pair.
