@@ -319,6 +319,41 @@ fn a([y0, y1, y2, y3]: [f32; 4]) -> [f32; 6] {
     [y0, s02 + s13, s02 - s13, q02 + q13, q02 - q13, y3]
 }
 
+/// The `len` values at `off` of each of the first `N` consecutive `stride`-long parts of
+/// `buf`, as slices of exactly `len` (so that loops over them need no bounds checks and
+/// vectorise).
+#[inline(always)]
+fn parts_mut<const N: usize>(
+    buf: &mut [f32],
+    stride: usize,
+    off: usize,
+    len: usize,
+) -> [&mut [f32]; N] {
+    let mut parts = buf.chunks_exact_mut(stride);
+    std::array::from_fn(|_| &mut parts.next().expect("N parts")[off..off + len])
+}
+
+/// Reslices each named slice to exactly `len` values, so that indexing below `len` needs no
+/// bounds check (and the loop vectorises).
+macro_rules! exact {
+    ($len:expr; $($s:ident),+ $(,)?) => { $(let $s = &$s[..$len];)+ };
+    (mut $len:expr; $($s:ident),+ $(,)?) => { $(let $s = &mut $s[..$len];)+ };
+}
+
+/// Splits `quads` (four values per column group) into its four phases:
+/// `phase[r][j] = quads[4 j + r]` for the `quads.len() / 4` groups (each phase at least that
+/// long).
+#[inline(always)]
+fn split_phases(quads: &[f32], [f0, f1, f2, f3]: [&mut [f32]; 4]) {
+    let (quads, _) = quads.as_chunks::<4>();
+    let n = quads.len();
+    exact!(mut n; f0, f1, f2, f3);
+    for j in 0..n {
+        let [a, b, c, d] = quads[j];
+        (f0[j], f1[j], f2[j], f3[j]) = (a, b, c, d);
+    }
+}
+
 widest! {
     /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
     /// padded (the patch of tile `(ty, tx)` is padded rows `4 ty .. 4 ty + 5`, columns
@@ -352,19 +387,15 @@ widest! {
                         split.fill(0.0);
                         continue;
                     };
-                    let (f0, rest) = split.split_at_mut(n);
-                    let (f1, rest) = rest.split_at_mut(n);
-                    let (f2, f3) = rest.split_at_mut(n);
+                    let [f0, f1, f2, f3] = parts_mut(split, n, 0, n);
                     // Quads wholly inside the image row are split straight from it, the
                     // others (in the padding or across its edge) column by column.
                     let (inside, body) = row.inside(4, n);
-                    for (j, quad) in body.chunks_exact(4).enumerate() {
-                        let j = inside.start + j;
-                        f0[j] = quad[0];
-                        f1[j] = quad[1];
-                        f2[j] = quad[2];
-                        f3[j] = quad[3];
-                    }
+                    split_phases(
+                        body,
+                        [f0, f1, f2, f3].map(|f| &mut f[inside.clone()]),
+                    );
+                    let [f0, f1, f2, f3] = parts_mut(split, n, 0, n);
                     for j in (0..inside.start).chain(inside.end..n) {
                         f0[j] = row.at(4 * j);
                         f1[j] = row.at(4 * j + 1);
@@ -376,15 +407,12 @@ widest! {
                 for r in 0..4 {
                     let p = |k: usize| &phases[(k * 4 + r) * n..(k * 4 + r + 1) * n];
                     let (p0, p1, p2, p3, p4, p5) = (p(0), p(1), p(2), p(3), p(4), p(5));
-                    let mut out: [&mut [f32]; 6] = [&mut [], &mut [], &mut [], &mut [], &mut [], &mut []];
-                    for (i, chunk) in combos.chunks_exact_mut(4 * n).enumerate() {
-                        out[i] = &mut chunk[r * n..(r + 1) * n];
-                    }
+                    let [o0, o1, o2, o3, o4, o5] = parts_mut(combos, 4 * n, r * n, n);
+                    exact!(n; p0, p1, p2, p3, p4, p5);
+                    exact!(mut n; o0, o1, o2, o3, o4, o5);
                     for j in 0..n {
                         let t = bt([p0[j], p1[j], p2[j], p3[j], p4[j], p5[j]]);
-                        for i in 0..6 {
-                            out[i][j] = t[i];
-                        }
+                        (o0[j], o1[j], o2[j], o3[j], o4[j], o5[j]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
                     }
                 }
                 // B over the columns: columns 4 tx .. 4 tx + 5 are phases 0..3 at tx and
@@ -394,15 +422,13 @@ widest! {
                     let q = &combos[i * 4 * n..(i + 1) * 4 * n];
                     let (q0, q1, q2, q3) = (&q[..n], &q[n..2 * n], &q[2 * n..3 * n], &q[3 * n..]);
                     let group = &mut v[i * 6 * chunk..(i + 1) * 6 * chunk];
-                    let mut dst: [&mut [f32]; 6] = [&mut [], &mut [], &mut [], &mut [], &mut [], &mut []];
-                    for (j, part) in group.chunks_exact_mut(chunk).enumerate() {
-                        dst[j] = &mut part[off..off + tw];
-                    }
+                    let [d0, d1, d2, d3, d4, d5] = parts_mut(group, chunk, off, tw);
+                    let (q4, q5) = (&q0[1..], &q1[1..]);
+                    exact!(tw; q0, q1, q2, q3, q4, q5);
+                    exact!(mut tw; d0, d1, d2, d3, d4, d5);
                     for tx in 0..tw {
-                        let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q0[tx + 1], q1[tx + 1]]);
-                        for j in 0..6 {
-                            dst[j][tx] = t[j];
-                        }
+                        let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx]]);
+                        (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
                     }
                 }
             }
@@ -438,11 +464,12 @@ widest! {
             let s = &mut work[..24 * tw];
             for j in 0..6 {
                 let (m0, m1, m2, m3, m4, m5) = (g(j), g(6 + j), g(12 + j), g(18 + j), g(24 + j), g(30 + j));
+                let [s0, s1, s2, s3] = parts_mut(s, 6 * tw, j * tw, tw);
+                exact!(tw; m0, m1, m2, m3, m4, m5);
+                exact!(mut tw; s0, s1, s2, s3);
                 for tx in 0..tw {
                     let t = at([m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx]]);
-                    for l in 0..4 {
-                        s[(l * 6 + j) * tw + tx] = t[l];
-                    }
+                    (s0[tx], s1[tx], s2[tx], s3[tx]) = (t[0], t[1], t[2], t[3]);
                 }
             }
             // A over the columns, written out interleaved (columns 4 tx .. 4 tx + 3).
@@ -455,12 +482,13 @@ widest! {
                 let col = |j: usize| &t[j * tw..(j + 1) * tw];
                 let (t0, t1, t2, t3, t4, t5) = (col(0), col(1), col(2), col(3), col(4), col(5));
                 let out = &mut dst[y * ow..(y + 1) * ow];
-                let (quads, rest) = out.split_at_mut(full * 4);
-                for (tx, q) in quads.chunks_exact_mut(4).enumerate() {
-                    let y4 = at([t0[tx], t1[tx], t2[tx], t3[tx], t4[tx], t5[tx]]);
-                    for k in 0..4 {
-                        q[k] = MaybeUninit::new(y4[k] + add);
-                    }
+                let (quads, rest) = out.as_chunks_mut::<4>();
+                let quads = &mut quads[..full];
+                let (c0, c1, c2) = (&t0[..full], &t1[..full], &t2[..full]);
+                let (c3, c4, c5) = (&t3[..full], &t4[..full], &t5[..full]);
+                for tx in 0..full {
+                    let y4 = at([c0[tx], c1[tx], c2[tx], c3[tx], c4[tx], c5[tx]]);
+                    quads[tx] = y4.map(|v| MaybeUninit::new(v + add));
                 }
                 if !rest.is_empty() {
                     let tx = full;
@@ -506,15 +534,8 @@ widest! {
                         continue;
                     }
                     let row = &plane[y * ow..(y + 1) * ow];
-                    let (f0, rest) = split.split_at_mut(tw);
-                    let (f1, rest) = rest.split_at_mut(tw);
-                    let (f2, f3) = rest.split_at_mut(tw);
-                    for (tx, quad) in row[..4 * full].chunks_exact(4).enumerate() {
-                        f0[tx] = quad[0];
-                        f1[tx] = quad[1];
-                        f2[tx] = quad[2];
-                        f3[tx] = quad[3];
-                    }
+                    split_phases(&row[..4 * full], parts_mut(split, tw, 0, full));
+                    let [f0, f1, f2, f3] = parts_mut(split, tw, 0, tw);
                     if full < tw {
                         let tail = &row[4 * full..];
                         for (r, f) in [f0, f1, f2, f3].into_iter().enumerate() {
@@ -526,15 +547,12 @@ widest! {
                 for r in 0..4 {
                     let q = |k: usize| &phases[(k * 4 + r) * tw..(k * 4 + r + 1) * tw];
                     let (q0, q1, q2, q3) = (q(0), q(1), q(2), q(3));
-                    let mut out: [&mut [f32]; 6] = [&mut [], &mut [], &mut [], &mut [], &mut [], &mut []];
-                    for (i, part) in combos.chunks_exact_mut(4 * tw).enumerate() {
-                        out[i] = &mut part[r * tw..(r + 1) * tw];
-                    }
+                    let [o0, o1, o2, o3, o4, o5] = parts_mut(combos, 4 * tw, r * tw, tw);
+                    exact!(tw; q0, q1, q2, q3);
+                    exact!(mut tw; o0, o1, o2, o3, o4, o5);
                     for tx in 0..tw {
                         let t = a([q0[tx], q1[tx], q2[tx], q3[tx]]);
-                        for i in 0..6 {
-                            out[i][tx] = t[i];
-                        }
+                        (o0[tx], o1[tx], o2[tx], o3[tx], o4[tx], o5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
                     }
                 }
                 // A over the columns.
@@ -543,15 +561,12 @@ widest! {
                     let c = &combos[i * 4 * tw..(i + 1) * 4 * tw];
                     let (c0, c1, c2, c3) = (&c[..tw], &c[tw..2 * tw], &c[2 * tw..3 * tw], &c[3 * tw..]);
                     let group = &mut p[i * 6 * chunk..(i + 1) * 6 * chunk];
-                    let mut dst: [&mut [f32]; 6] = [&mut [], &mut [], &mut [], &mut [], &mut [], &mut []];
-                    for (j, part) in group.chunks_exact_mut(chunk).enumerate() {
-                        dst[j] = &mut part[off..off + tw];
-                    }
+                    let [d0, d1, d2, d3, d4, d5] = parts_mut(group, chunk, off, tw);
+                    exact!(tw; c0, c1, c2, c3);
+                    exact!(mut tw; d0, d1, d2, d3, d4, d5);
                     for tx in 0..tw {
                         let t = a([c0[tx], c1[tx], c2[tx], c3[tx]]);
-                        for j in 0..6 {
-                            dst[j][tx] = t[j];
-                        }
+                        (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
                     }
                 }
             }
