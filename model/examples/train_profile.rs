@@ -157,8 +157,7 @@ fn main() {
     let pred = img(9).require_grad();
     let target = img(11);
     time("disc fwd fake+real", repeats, || {
-        let f = disc.forward(pred.clone());
-        let r = disc.forward(target.clone());
+        let (f, r) = disc.discriminate(pred.clone(), target.clone());
         (f.len(), r.len())
     });
     time("disc G loss fwd+bwd", repeats, || {

@@ -70,11 +70,31 @@ impl PatchDiscriminator {
     /// # Shapes
     /// `[B, C, H, W]` (images in [-1, 1] or flows) `-> 5 x [B, C_i, H_i, W_i]`
     pub fn forward(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
+        self.forward_with(x, &self.weights())
+    }
+
+    /// [`Self::forward`] of two inputs through the same effective weights (in training mode one
+    /// power iteration for both, as the official `discriminate` batches fake and real; instance
+    /// norm is per item, so the outputs are those of the batched pass).
+    ///
+    /// # Shapes
+    /// `[B, C, H, W]` each -> as [`Self::forward`], per input
+    pub fn forward_pair(&self, a: Tensor<4>, b: Tensor<4>) -> [Vec<Tensor<4>>; 2] {
+        let weights = self.weights();
+        [a, b].map(|x| self.forward_with(x, &weights))
+    }
+
+    /// Every convolution's effective weight (in training mode: one power iteration each).
+    fn weights(&self) -> Vec<Tensor<4>> {
+        self.convs.iter().map(Conv2d::effective_weight).collect()
+    }
+
+    fn forward_with(&self, x: Tensor<4>, weights: &[Tensor<4>]) -> Vec<Tensor<4>> {
         let last = self.convs.len() - 1;
         let mut outs = Vec::with_capacity(self.convs.len());
         let mut x = x;
-        for (i, conv) in self.convs.iter().enumerate() {
-            x = conv.forward(x);
+        for (i, (conv, w)) in self.convs.iter().zip(weights).enumerate() {
+            x = conv.forward_with(x, w.clone());
             if i > 0 && i < last {
                 x = instance_norm(x);
             }
@@ -124,17 +144,48 @@ impl Discriminator {
         for (i, d) in self.scales.iter().enumerate() {
             out.push(d.forward(x.clone()));
             if i + 1 < self.scales.len() {
-                x = avg_pool2d(
-                    x,
-                    AvgPoolOptions::new([3, 3])
-                        .with_stride([2, 2])
-                        .with_padding([1, 1])
-                        .with_count_include_pad(false),
-                );
+                x = downsample(x);
             }
         }
         out
     }
+
+    /// The official `discriminate(fake, real)`: both through the same weights, in training
+    /// mode with one power iteration per spectral-normed layer for the pair (the official code
+    /// concatenates them into one batch; this runs them one after the other, so that the fake
+    /// alone carries a graph to its input and the real none when the weights are constants).
+    ///
+    /// # Shapes
+    /// `[B, C, H, W]` each -> `(fake, real)`, each as [`Self::forward`]
+    pub fn discriminate(
+        &self,
+        fake: Tensor<4>,
+        real: Tensor<4>,
+    ) -> (Vec<Vec<Tensor<4>>>, Vec<Vec<Tensor<4>>>) {
+        let (mut fake, mut real) = (fake, real);
+        let (mut out_fake, mut out_real) = (Vec::new(), Vec::new());
+        for (i, d) in self.scales.iter().enumerate() {
+            let [f, r] = d.forward_pair(fake.clone(), real.clone());
+            out_fake.push(f);
+            out_real.push(r);
+            if i + 1 < self.scales.len() {
+                fake = downsample(fake);
+                real = downsample(real);
+            }
+        }
+        (out_fake, out_real)
+    }
+}
+
+/// The input of the next scale: `AvgPool2d(3, 2, 1, count_include_pad = False)`.
+fn downsample(x: Tensor<4>) -> Tensor<4> {
+    avg_pool2d(
+        x,
+        AvgPoolOptions::new([3, 3])
+            .with_stride([2, 2])
+            .with_padding([1, 1])
+            .with_count_include_pad(false),
+    )
 }
 
 /// The discriminator's hinge loss: the mean over scales of

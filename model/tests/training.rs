@@ -322,3 +322,43 @@ fn discriminator_hinge_and_feature_matching_losses() {
     let grads = fm.backward();
     assert!(d.scales[0].convs[1].weight.val().grad(&grads).is_some());
 }
+
+/// `discriminate` is the official batched pass (fake and real concatenated, one power iteration
+/// per layer for the pair): the same outputs as `forward` on the concatenation, and the stored
+/// singular vectors advanced once.
+#[test]
+fn discriminate_is_the_batched_pass_with_one_power_iteration() {
+    let device = Device::flex().autodiff();
+    let pair = Discriminator::load(&Checkpoint::fresh(23, None), &device).unwrap();
+    let batched = Discriminator::load(&Checkpoint::fresh(23, None), &device).unwrap();
+    let x = triplet(&device, 64);
+    let (fake, real) = pair.discriminate(x.start.clone(), x.end.clone());
+    let both = batched.forward(Tensor::cat(vec![x.start.clone(), x.end.clone()], 0));
+    let b = x.start.dims()[0];
+    let mut worst = 0.0f32;
+    for (scale, outs) in both.iter().enumerate() {
+        for (layer, out) in outs.iter().enumerate() {
+            for (half, got) in [(0, &fake[scale][layer]), (b, &real[scale][layer])] {
+                let want = tensor_to_vec(out.clone().narrow(0, half, b));
+                let got = tensor_to_vec(got.clone());
+                assert_eq!(got.len(), want.len());
+                let scale_of = want.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+                for (g, w) in got.iter().zip(&want) {
+                    worst = worst.max((g - w).abs() / scale_of);
+                }
+            }
+        }
+    }
+    assert!(worst < 1e-5, "largest relative difference {worst}");
+    // One power iteration each: the same singular vectors afterwards.
+    for (p, q) in pair.scales.iter().zip(&batched.scales) {
+        for (cp, cq) in p.convs.iter().zip(&q.convs) {
+            if let (Some(sp), Some(sq)) = (&cp.spectral, &cq.spectral) {
+                let (up, uq) = (tensor_to_vec(sp.u.value()), tensor_to_vec(sq.u.value()));
+                for (a, c) in up.iter().zip(&uq) {
+                    assert!((a - c).abs() < 1e-6, "u {a} against {c}");
+                }
+            }
+        }
+    }
+}

@@ -620,9 +620,10 @@ fn shard_step(
         // The generator's terms through a copy of the discriminator whose parameters are
         // constants: its backward stops at the prediction (no discriminator weight gradients,
         // which the generator's optimiser would drop) and the real pass records no graph.
+        // Like the official step, one `discriminate` here and one in the discriminator's step
+        // (one power iteration each).
         let frozen = d.clone().no_grad();
-        let fake = frozen.forward(f.pred.clone());
-        let real = frozen.forward(f.target.clone());
+        let (fake, real) = frozen.discriminate(f.pred.clone(), f.target.clone());
         terms.push(("gan", hinge_generator_loss(&fake)));
         terms.push((
             "gan_feat",
@@ -658,8 +659,7 @@ fn shard_step(
     let backward_s = clock.elapsed().as_secs_f64() - forward_s - losses_s;
     let discriminator = match discriminator {
         Some(d) => {
-            let fake = d.forward(f.pred.detach());
-            let real = d.forward(f.target);
+            let (fake, real) = d.discriminate(f.pred.detach(), f.target);
             let loss_d = hinge_discriminator_loss(&fake, &real);
             values.insert(
                 "discriminator".into(),

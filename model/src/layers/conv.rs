@@ -186,13 +186,26 @@ impl Conv2d {
         self.apply(x, true)
     }
 
+    /// The convolution with `weight` in place of [`Self::effective_weight`] (one computed
+    /// for several inputs: the power iteration then runs once for all of them).
+    ///
+    /// # Shapes
+    /// As [`Self::forward`]; `weight` as [`Self::weight`].
+    pub fn forward_with(&self, x: Tensor<4>, weight: Tensor<4>) -> Tensor<4> {
+        self.apply_weight(x, weight, false)
+    }
+
     /// The convolution, followed by a ReLU when `relu`.
     fn apply(&self, x: Tensor<4>, relu: bool) -> Tensor<4> {
+        self.apply_weight(x, self.effective_weight(), relu)
+    }
+
+    fn apply_weight(&self, x: Tensor<4>, weight: Tensor<4>, relu: bool) -> Tensor<4> {
         let (p, s) = (self.padding, self.stride);
         let op = if relu { conv2d_relu } else { conv2d };
         op(
             x,
-            self.effective_weight(),
+            weight,
             self.bias.as_ref().map(|b| b.val()),
             ConvOptions::new([s, s], [p, p], [1, 1], 1),
         )
