@@ -387,14 +387,10 @@ widest! {
                         split.fill(0.0);
                         continue;
                     };
-                    let [f0, f1, f2, f3] = parts_mut(split, n, 0, n);
                     // Quads wholly inside the image row are split straight from it, the
                     // others (in the padding or across its edge) column by column.
                     let (inside, body) = row.inside(4, n);
-                    split_phases(
-                        body,
-                        [f0, f1, f2, f3].map(|f| &mut f[inside.clone()]),
-                    );
+                    split_phases(body, parts_mut(split, n, inside.start, inside.len()));
                     let [f0, f1, f2, f3] = parts_mut(split, n, 0, n);
                     for j in (0..inside.start).chain(inside.end..n) {
                         f0[j] = row.at(4 * j);
