@@ -70,23 +70,19 @@ impl PatchDiscriminator {
     /// # Shapes
     /// `[B, C, H, W]` (images in [-1, 1] or flows) `-> 5 x [B, C_i, H_i, W_i]`
     pub fn forward(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
-        self.forward_with(x, &self.weights())
+        let [out] = self.forward_all([x]);
+        out
     }
 
-    /// [`Self::forward`] of two inputs through the same effective weights (in training mode one
-    /// power iteration for both, as the official `discriminate` batches fake and real; instance
-    /// norm is per item, so the outputs are those of the batched pass).
+    /// [`Self::forward`] of several inputs through the same effective weights (in training
+    /// mode one power iteration for all, as the official `discriminate` batches fake and real;
+    /// instance norm is per item, so the outputs are those of the batched pass).
     ///
     /// # Shapes
     /// `[B, C, H, W]` each -> as [`Self::forward`], per input
-    pub fn forward_pair(&self, a: Tensor<4>, b: Tensor<4>) -> [Vec<Tensor<4>>; 2] {
-        let weights = self.weights();
-        [a, b].map(|x| self.forward_with(x, &weights))
-    }
-
-    /// Every convolution's effective weight (in training mode: one power iteration each).
-    fn weights(&self) -> Vec<Tensor<4>> {
-        self.convs.iter().map(Conv2d::effective_weight).collect()
+    pub fn forward_all<const N: usize>(&self, xs: [Tensor<4>; N]) -> [Vec<Tensor<4>>; N] {
+        let weights: Vec<Tensor<4>> = self.convs.iter().map(Conv2d::effective_weight).collect();
+        xs.map(|x| self.forward_with(x, &weights))
     }
 
     fn forward_with(&self, x: Tensor<4>, weights: &[Tensor<4>]) -> Vec<Tensor<4>> {
@@ -139,14 +135,7 @@ impl Discriminator {
 
     /// Every layer's output at every scale.
     pub fn forward(&self, x: Tensor<4>) -> Vec<Vec<Tensor<4>>> {
-        let mut x = x;
-        let mut out = Vec::with_capacity(self.scales.len());
-        for (i, d) in self.scales.iter().enumerate() {
-            out.push(d.forward(x.clone()));
-            if i + 1 < self.scales.len() {
-                x = downsample(x);
-            }
-        }
+        let [out] = self.forward_all([x]);
         out
     }
 
@@ -162,18 +151,23 @@ impl Discriminator {
         fake: Tensor<4>,
         real: Tensor<4>,
     ) -> (Vec<Vec<Tensor<4>>>, Vec<Vec<Tensor<4>>>) {
-        let (mut fake, mut real) = (fake, real);
-        let (mut out_fake, mut out_real) = (Vec::new(), Vec::new());
+        let [fake, real] = self.forward_all([fake, real]);
+        (fake, real)
+    }
+
+    /// Every scale's outputs for each input, every scale's weights shared by the inputs.
+    fn forward_all<const N: usize>(&self, xs: [Tensor<4>; N]) -> [Vec<Vec<Tensor<4>>>; N] {
+        let mut xs = xs;
+        let mut outs: [Vec<Vec<Tensor<4>>>; N] = std::array::from_fn(|_| Vec::new());
         for (i, d) in self.scales.iter().enumerate() {
-            let [f, r] = d.forward_pair(fake.clone(), real.clone());
-            out_fake.push(f);
-            out_real.push(r);
+            for (out, o) in outs.iter_mut().zip(d.forward_all(xs.clone())) {
+                out.push(o);
+            }
             if i + 1 < self.scales.len() {
-                fake = downsample(fake);
-                real = downsample(real);
+                xs = xs.map(downsample);
             }
         }
-        (out_fake, out_real)
+        outs
     }
 }
 

@@ -479,12 +479,14 @@ widest! {
                 let (t0, t1, t2, t3, t4, t5) = (col(0), col(1), col(2), col(3), col(4), col(5));
                 let out = &mut dst[y * ow..(y + 1) * ow];
                 let (quads, rest) = out.as_chunks_mut::<4>();
-                let quads = &mut quads[..full];
-                let (c0, c1, c2) = (&t0[..full], &t1[..full], &t2[..full]);
-                let (c3, c4, c5) = (&t3[..full], &t4[..full], &t5[..full]);
-                for tx in 0..full {
-                    let y4 = at([c0[tx], c1[tx], c2[tx], c3[tx], c4[tx], c5[tx]]);
-                    quads[tx] = y4.map(|v| MaybeUninit::new(v + add));
+                // The tile partly past the right edge (when ow is no multiple of 4) comes after.
+                {
+                    exact!(full; t0, t1, t2, t3, t4, t5);
+                    exact!(mut full; quads);
+                    for tx in 0..full {
+                        let y4 = at([t0[tx], t1[tx], t2[tx], t3[tx], t4[tx], t5[tx]]);
+                        quads[tx] = y4.map(|v| MaybeUninit::new(v + add));
+                    }
                 }
                 if !rest.is_empty() {
                     let tx = full;
