@@ -1,4 +1,4 @@
-//! Winograd's F(4x4, 3x3) for the 3x3 stride-1 convolutions with 64 or more input channels:
+//! Winograd's F(4x4, 3x3) for the 3x3 stride-1 convolutions with 32 or more input channels:
 //! each 4x4 block of outputs from its 6x6 input patch with 36 multiplications per (input,
 //! output) channel pair instead of 144 (F(2x2, 3x3), [`super::winograd`], needs 64 for the same
 //! outputs). Same scheme as
@@ -13,8 +13,9 @@
 //! Inference and training use it from [`MIN_CHANNELS`] input channels on images of at least
 //! [`MIN_TILES`] tiles (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere). Training
 //! with it converges as with F(2x2, 3x3): on the CPU presets' synthetic clips (seed 0) the
-//! held-out L1 fell by 33% / 28% / 27% (fluid / background / joint) against 35% / 28% / 26%.
-//! (Before small images went to F(2x2, 3x3), the joint preset had reached only -19% with it.)
+//! held-out L1 fell by 33% / 28% / 27% (fluid / background / joint) against 35% / 28% / 26%,
+//! and by 32% / 28% / 29% once it took the 32-channel layers too. (Before small images went
+//! to F(2x2, 3x3), the joint preset had reached only -19% with it.)
 
 use std::mem::MaybeUninit;
 
@@ -23,10 +24,11 @@ use rayon::prelude::*;
 use super::conv::ConvShape;
 use super::padded::PaddedImage;
 
-/// Fewest input channels for which [`conv2d`] takes a convolution (measured here: 64->64 at
-/// 256x256 as the input gradient 53 -> 39 ms against F(2x2, 3x3), 128->128 184 -> 125 ms; at
-/// 32 channels the encoders are no faster).
-pub(super) const MIN_CHANNELS: usize = 64;
+/// Fewest input channels for which [`conv2d`] and [`weight_grad`] take a convolution
+/// (measured here: 64->64 at 256x256 as the input gradient 53 -> 39 ms against F(2x2, 3x3),
+/// 128->128 184 -> 125 ms; 32->32 at 256x256, which went to im2col before, forward 17-21 ->
+/// 8-10 ms, training forward + both gradients 85 -> 48 ms, 32->64 112-134 -> 71-86 ms).
+pub(super) const MIN_CHANNELS: usize = 32;
 
 /// Tiles per band of tile rows (the gemms' width; 128 measured the same, 512 5% slower).
 const BAND_TILES: usize = 256;
