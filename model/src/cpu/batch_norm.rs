@@ -7,7 +7,10 @@
 //! this is six passes over the tensor forward and about ten backward, each with a temporary of
 //! its own; here one task per channel reads its planes twice, back to back while they are in
 //! cache (forward: statistics, then the output; backward: sums, then the input gradient).
-//! Sums are taken in f64 over f32 blocks.
+//! Sums are taken in f64 over blocks summed in 8 lanes of f32 (the same order whatever the
+//! vector width); the per-plane loops are compiled for AVX2 and AVX-512 too (`widest!`), which
+//! took the backward of a `[1, 64, 256, 256]` ReLU batch norm from 12.6-13.6 to 7.0 ms here and
+//! its forward from 4.4-5.3 to 4.2-4.6 ms.
 
 use std::mem::MaybeUninit;
 
@@ -53,26 +56,99 @@ impl Norm {
     }
 }
 
-/// `(sum x, sum x^2)` of a plane, f32 blocks summed in f64.
-fn moments(plane: &[f32]) -> (f64, f64) {
-    let (mut s1, mut s2) = (0.0f64, 0.0f64);
-    for block in plane.chunks(1024) {
-        let (mut a, mut b) = ([0.0f32; 8], [0.0f32; 8]);
-        let mut lanes = block.chunks_exact(8);
-        for l in &mut lanes {
-            for k in 0..8 {
-                a[k] += l[k];
-                b[k] += l[k] * l[k];
+widest! {
+    /// `(sum x, sum x^2)` of a plane: blocks of 1024 values in 8 lanes of f32, summed in f64.
+    fn moments(plane: &[f32]) -> (f64, f64) {
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        for block in plane.chunks(1024) {
+            let (mut a, mut b) = ([0.0f32; 8], [0.0f32; 8]);
+            let (lanes, rest) = block.as_chunks::<8>();
+            for l in lanes {
+                for k in 0..8 {
+                    a[k] += l[k];
+                    b[k] += l[k] * l[k];
+                }
+            }
+            for &v in rest {
+                a[0] += v;
+                b[0] += v * v;
+            }
+            s1 += a.iter().map(|&v| v as f64).sum::<f64>();
+            s2 += b.iter().map(|&v| v as f64).sum::<f64>();
+        }
+        (s1, s2)
+    }
+}
+
+widest! {
+    /// `out = x a + s` of a plane, then `max(0)` when `relu`.
+    fn affine(x: &[f32], a: f32, s: f32, relu: bool, out: &mut [MaybeUninit<f32>]) {
+        let out = &mut out[..x.len()];
+        if relu {
+            for (y, &x) in out.iter_mut().zip(x) {
+                *y = MaybeUninit::new((x * a + s).max(0.0));
+            }
+        } else {
+            for (y, &x) in out.iter_mut().zip(x) {
+                *y = MaybeUninit::new(x * a + s);
             }
         }
-        for &v in lanes.remainder() {
-            a[0] += v;
-            b[0] += v * v;
-        }
-        s1 += a.iter().map(|&v| v as f64).sum::<f64>();
-        s2 += b.iter().map(|&v| v as f64).sum::<f64>();
     }
-    (s1, s2)
+}
+
+widest! {
+    /// `(sum g', sum g' xhat)` of a plane, the gradients of its bias and gain: `g'` is `dy`
+    /// where the pre-activation `x a + s` is positive (everywhere without the ReLU), and
+    /// `xhat = (x - m) r`. Blocks of 1024 values in 8 lanes of f32, summed in f64.
+    fn grad_sums(x: &[f32], dy: &[f32], a: f32, s: f32, m: f32, r: f32, relu: bool) -> (f64, f64) {
+        let dy = &dy[..x.len()];
+        let (mut sg, mut sgx) = (0.0f64, 0.0f64);
+        for (xb, gb) in x.chunks(1024).zip(dy.chunks(1024)) {
+            let (mut u, mut q) = ([0.0f32; 8], [0.0f32; 8]);
+            let (xl, xr) = xb.as_chunks::<8>();
+            let (gl, gr) = gb.as_chunks::<8>();
+            for (xv, gv) in xl.iter().zip(gl) {
+                for k in 0..8 {
+                    let g = if !relu || xv[k] * a + s > 0.0 { gv[k] } else { 0.0 };
+                    u[k] += g;
+                    q[k] += g * ((xv[k] - m) * r);
+                }
+            }
+            for (&x, &g) in xr.iter().zip(gr) {
+                let g = if !relu || x * a + s > 0.0 { g } else { 0.0 };
+                u[0] += g;
+                q[0] += g * ((x - m) * r);
+            }
+            sg += u.iter().map(|&v| v as f64).sum::<f64>();
+            sgx += q.iter().map(|&v| v as f64).sum::<f64>();
+        }
+        (sg, sgx)
+    }
+}
+
+widest! {
+    /// The input gradient of a plane, `r (g' gain - k1 - xhat k2)` (`g'`, `xhat` as in
+    /// [`grad_sums`]; `k1`, `k2` the channel's means of `d xhat` and `d xhat xhat`).
+    fn input_grad(
+        x: &[f32],
+        dy: &[f32],
+        a: f32,
+        s: f32,
+        m: f32,
+        r: f32,
+        gain: f32,
+        k1: f32,
+        k2: f32,
+        relu: bool,
+        out: &mut [MaybeUninit<f32>],
+    ) {
+        let (dy, out) = (&dy[..x.len()], &mut out[..x.len()]);
+        for ((dx, &x), &d) in out.iter_mut().zip(x).zip(dy) {
+            let g = if !relu || x * a + s > 0.0 { d } else { 0.0 };
+            let xhat = (x - m) * r;
+            *dx = MaybeUninit::new(r * (g * gain - k1 - xhat * k2));
+        }
+    }
 }
 
 /// The planes `b C + ch` of channel `ch`, `(b, plane)`.
@@ -128,16 +204,7 @@ fn forward(
                     let a = inv_std * gain[p];
                     let s = bias[p] - mean * a;
                     // SAFETY: plane p belongs to channel ch, which only this task writes.
-                    let out = unsafe { plane_mut(dst, p, hw) };
-                    if relu {
-                        out.iter_mut()
-                            .zip(plane)
-                            .for_each(|(y, &x)| *y = MaybeUninit::new((x * a + s).max(0.0)));
-                    } else {
-                        out.iter_mut()
-                            .zip(plane)
-                            .for_each(|(y, &x)| *y = MaybeUninit::new(x * a + s));
-                    }
+                    affine(plane, a, s, relu, unsafe { plane_mut(dst, p, hw) });
                 }
                 (mean, v as f32, inv_std)
             })
@@ -163,10 +230,6 @@ fn backward(x: &[f32], dy: &[f32], n: &Norm) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let dims = n.dims;
     let [b, c, h, w] = dims;
     let hw = h * w;
-    // The gradient through the ReLU: dy where the pre-activation is positive.
-    let live = |a: f32, s: f32, x: f32, g: f32| {
-        if !n.relu || x * a + s > 0.0 { g } else { 0.0 }
-    };
     let mut sums: Vec<Vec<(f64, f64)>> = Vec::new();
     let write = |dx: &mut [MaybeUninit<f32>]| {
         let dst = SharedMut(dx.as_mut_ptr().cast::<f32>());
@@ -179,19 +242,7 @@ fn backward(x: &[f32], dy: &[f32], n: &Norm) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
                 let sums: Vec<(f64, f64)> = channel_planes(x, dims, ch)
                     .map(|(p, x)| {
                         let (a, s) = n.affine(p);
-                        let g = &dy[p * hw..(p + 1) * hw];
-                        let (mut sg, mut sgx) = (0.0f64, 0.0f64);
-                        for (xb, gb) in x.chunks(1024).zip(g.chunks(1024)) {
-                            let (mut u, mut q) = (0.0f32, 0.0f32);
-                            for (&x, &g) in xb.iter().zip(gb) {
-                                let g = live(a, s, x, g);
-                                u += g;
-                                q += g * ((x - m) * r);
-                            }
-                            sg += u as f64;
-                            sgx += q as f64;
-                        }
-                        (sg, sgx)
+                        grad_sums(x, &dy[p * hw..(p + 1) * hw], a, s, m, r, n.relu)
                     })
                     .collect();
                 let (k1, k2) =
@@ -208,10 +259,7 @@ fn backward(x: &[f32], dy: &[f32], n: &Norm) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
                     let dy = &dy[p * hw..(p + 1) * hw];
                     // SAFETY: plane p belongs to channel ch, which only this task writes.
                     let out = unsafe { plane_mut(dst, p, hw) };
-                    for ((dx, &x), &d) in out.iter_mut().zip(x).zip(dy) {
-                        let xhat = (x - m) * r;
-                        *dx = MaybeUninit::new(r * (live(a, s, x, d) * g - k1 - xhat * k2));
-                    }
+                    input_grad(x, dy, a, s, m, r, g, k1, k2, n.relu, out);
                 }
                 sums
             })
