@@ -7,10 +7,11 @@
 //! this is six passes over the tensor forward and about ten backward, each with a temporary of
 //! its own; here one task per channel reads its planes twice, back to back while they are in
 //! cache (forward: statistics, then the output; backward: sums, then the input gradient).
-//! Sums are taken in f64 over blocks summed in 8 lanes of f32 (the same order whatever the
+//! Sums are taken in f64 over blocks summed in 32 lanes of f32 (the same order whatever the
 //! vector width); the per-plane loops are compiled for AVX2 and AVX-512 too (`widest!`), which
-//! took the backward of a `[1, 64, 256, 256]` ReLU batch norm from 12.6-13.6 to 7.0 ms here and
-//! its forward from 4.4-5.3 to 4.2-4.6 ms.
+//! took the backward of a `[1, 64, 256, 256]` ReLU batch norm from 9.6-11.5 to 4.3-4.4 ms here
+//! and its forward from 3.7-4.2 to 3.3-3.6 ms. (LLVM vectorises a loop along 32 lanes; it left
+//! 8 lanes of one vector's width scalar.)
 
 use std::mem::MaybeUninit;
 
@@ -56,17 +57,22 @@ impl Norm {
     }
 }
 
+/// Lanes of the per-plane sums: lane `j` of a block of 1024 values sums its values `j`,
+/// `j + LANES`, ... in f32 (a loop along the lanes that vectorises; the order is the same
+/// whatever the vector width), and the blocks' lanes are summed in f64.
+const LANES: usize = 32;
+
 widest! {
-    /// `(sum x, sum x^2)` of a plane: blocks of 1024 values in 8 lanes of f32, summed in f64.
+    /// `(sum x, sum x^2)` of a plane, in [`LANES`] lanes per block.
     fn moments(plane: &[f32]) -> (f64, f64) {
         let (mut s1, mut s2) = (0.0f64, 0.0f64);
         for block in plane.chunks(1024) {
-            let (mut a, mut b) = ([0.0f32; 8], [0.0f32; 8]);
-            let (lanes, rest) = block.as_chunks::<8>();
-            for l in lanes {
-                for k in 0..8 {
-                    a[k] += l[k];
-                    b[k] += l[k] * l[k];
+            let (mut a, mut b) = ([0.0f32; LANES], [0.0f32; LANES]);
+            let (rows, rest) = block.as_chunks::<LANES>();
+            for row in rows {
+                for j in 0..LANES {
+                    a[j] += row[j];
+                    b[j] += row[j] * row[j];
                 }
             }
             for &v in rest {
@@ -96,33 +102,71 @@ widest! {
     }
 }
 
+/// The gradient `g` through the ReLU at pre-activation `pre`: `g` where `pre > 0`, else 0
+/// (always `g` without the ReLU); a select by bit mask, so that loops of it vectorise.
+#[inline(always)]
+fn live<const RELU: bool>(pre: f32, g: f32) -> f32 {
+    if RELU {
+        f32::from_bits(g.to_bits() & u32::from(pre > 0.0).wrapping_neg())
+    } else {
+        g
+    }
+}
+
+/// [`grad_sums`] with the ReLU fixed at compile time.
+#[inline(always)]
+fn grad_sums_of<const RELU: bool>(x: &[f32], dy: &[f32], [a, s, m, r]: [f32; 4]) -> (f64, f64) {
+    let dy = &dy[..x.len()];
+    let (mut sg, mut sgx) = (0.0f64, 0.0f64);
+    for (xb, gb) in x.chunks(1024).zip(dy.chunks(1024)) {
+        let (mut u, mut q) = ([0.0f32; LANES], [0.0f32; LANES]);
+        let (xl, xr) = xb.as_chunks::<LANES>();
+        let (gl, gr) = gb.as_chunks::<LANES>();
+        for (xv, gv) in xl.iter().zip(gl) {
+            for j in 0..LANES {
+                let g = live::<RELU>(xv[j] * a + s, gv[j]);
+                u[j] += g;
+                q[j] += g * ((xv[j] - m) * r);
+            }
+        }
+        for (&x, &g) in xr.iter().zip(gr) {
+            let g = live::<RELU>(x * a + s, g);
+            u[0] += g;
+            q[0] += g * ((x - m) * r);
+        }
+        sg += u.iter().map(|&v| v as f64).sum::<f64>();
+        sgx += q.iter().map(|&v| v as f64).sum::<f64>();
+    }
+    (sg, sgx)
+}
+
 widest! {
     /// `(sum g', sum g' xhat)` of a plane, the gradients of its bias and gain: `g'` is `dy`
     /// where the pre-activation `x a + s` is positive (everywhere without the ReLU), and
-    /// `xhat = (x - m) r`. Blocks of 1024 values in 8 lanes of f32, summed in f64.
+    /// `xhat = (x - m) r`; in [`LANES`] lanes per block.
     fn grad_sums(x: &[f32], dy: &[f32], a: f32, s: f32, m: f32, r: f32, relu: bool) -> (f64, f64) {
-        let dy = &dy[..x.len()];
-        let (mut sg, mut sgx) = (0.0f64, 0.0f64);
-        for (xb, gb) in x.chunks(1024).zip(dy.chunks(1024)) {
-            let (mut u, mut q) = ([0.0f32; 8], [0.0f32; 8]);
-            let (xl, xr) = xb.as_chunks::<8>();
-            let (gl, gr) = gb.as_chunks::<8>();
-            for (xv, gv) in xl.iter().zip(gl) {
-                for k in 0..8 {
-                    let g = if !relu || xv[k] * a + s > 0.0 { gv[k] } else { 0.0 };
-                    u[k] += g;
-                    q[k] += g * ((xv[k] - m) * r);
-                }
-            }
-            for (&x, &g) in xr.iter().zip(gr) {
-                let g = if !relu || x * a + s > 0.0 { g } else { 0.0 };
-                u[0] += g;
-                q[0] += g * ((x - m) * r);
-            }
-            sg += u.iter().map(|&v| v as f64).sum::<f64>();
-            sgx += q.iter().map(|&v| v as f64).sum::<f64>();
+        if relu {
+            grad_sums_of::<true>(x, dy, [a, s, m, r])
+        } else {
+            grad_sums_of::<false>(x, dy, [a, s, m, r])
         }
-        (sg, sgx)
+    }
+}
+
+/// [`input_grad`] with the ReLU's mask fixed at compile time.
+#[inline(always)]
+fn input_grad_of<const RELU: bool>(
+    x: &[f32],
+    dy: &[f32],
+    [a, s, m, r]: [f32; 4],
+    [gain, k1, k2]: [f32; 3],
+    out: &mut [MaybeUninit<f32>],
+) {
+    let (dy, out) = (&dy[..x.len()], &mut out[..x.len()]);
+    for ((dx, &x), &d) in out.iter_mut().zip(x).zip(dy) {
+        let g = live::<RELU>(x * a + s, d);
+        let xhat = (x - m) * r;
+        *dx = MaybeUninit::new(r * (g * gain - k1 - xhat * k2));
     }
 }
 
@@ -142,11 +186,10 @@ widest! {
         relu: bool,
         out: &mut [MaybeUninit<f32>],
     ) {
-        let (dy, out) = (&dy[..x.len()], &mut out[..x.len()]);
-        for ((dx, &x), &d) in out.iter_mut().zip(x).zip(dy) {
-            let g = if !relu || x * a + s > 0.0 { d } else { 0.0 };
-            let xhat = (x - m) * r;
-            *dx = MaybeUninit::new(r * (g * gain - k1 - xhat * k2));
+        if relu {
+            input_grad_of::<true>(x, dy, [a, s, m, r], [gain, k1, k2], out);
+        } else {
+            input_grad_of::<false>(x, dy, [a, s, m, r], [gain, k1, k2], out);
         }
     }
 }
