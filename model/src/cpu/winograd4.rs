@@ -323,7 +323,8 @@ fn a([y0, y1, y2, y3]: [f32; 4]) -> [f32; 6] {
 
 /// The `len` values at `off` of each of the first `N` consecutive `stride`-long parts of
 /// `buf`, as slices of exactly `len` (so that loops over them need no bounds checks and
-/// vectorise).
+/// vectorise). Panics when `buf` ends before the last of them. A plain loop, which inlines
+/// (`array::from_fn` here stayed a call per use, ~3% of a training step).
 #[inline(always)]
 fn parts_mut<const N: usize>(
     buf: &mut [f32],
@@ -331,8 +332,15 @@ fn parts_mut<const N: usize>(
     off: usize,
     len: usize,
 ) -> [&mut [f32]; N] {
-    let mut parts = buf.chunks_exact_mut(stride);
-    std::array::from_fn(|_| &mut parts.next().expect("N parts")[off..off + len])
+    let mut parts: [&mut [f32]; N] = std::array::from_fn(|_| <&mut [f32]>::default());
+    let mut rest = buf;
+    for part in &mut parts {
+        let cut = stride.min(rest.len());
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(cut);
+        *part = &mut head[off..off + len];
+        rest = tail;
+    }
+    parts
 }
 
 /// Reslices each named slice to exactly `len` values, so that indexing below `len` needs no
