@@ -62,27 +62,38 @@ impl Norm {
 /// whatever the vector width), and the blocks' lanes are summed in f64.
 const LANES: usize = 32;
 
+/// `(sum f(x, y).0, sum f(x, y).1)` over the pairs of `x` and `y` (as long as `x`): per block
+/// of 1024 pairs in [`LANES`] lanes of f32, the blocks' lanes summed in f64.
+#[inline(always)]
+fn lane_sums(x: &[f32], y: &[f32], f: impl Fn(f32, f32) -> (f32, f32)) -> (f64, f64) {
+    let y = &y[..x.len()];
+    let (mut s1, mut s2) = (0.0f64, 0.0f64);
+    for (xb, yb) in x.chunks(1024).zip(y.chunks(1024)) {
+        let (mut a, mut b) = ([0.0f32; LANES], [0.0f32; LANES]);
+        let (xl, xr) = xb.as_chunks::<LANES>();
+        let (yl, yr) = yb.as_chunks::<LANES>();
+        for (xv, yv) in xl.iter().zip(yl) {
+            for j in 0..LANES {
+                let (u, v) = f(xv[j], yv[j]);
+                a[j] += u;
+                b[j] += v;
+            }
+        }
+        for (&x, &y) in xr.iter().zip(yr) {
+            let (u, v) = f(x, y);
+            a[0] += u;
+            b[0] += v;
+        }
+        s1 += a.iter().map(|&v| v as f64).sum::<f64>();
+        s2 += b.iter().map(|&v| v as f64).sum::<f64>();
+    }
+    (s1, s2)
+}
+
 widest! {
     /// `(sum x, sum x^2)` of a plane, in [`LANES`] lanes per block.
     fn moments(plane: &[f32]) -> (f64, f64) {
-        let (mut s1, mut s2) = (0.0f64, 0.0f64);
-        for block in plane.chunks(1024) {
-            let (mut a, mut b) = ([0.0f32; LANES], [0.0f32; LANES]);
-            let (rows, rest) = block.as_chunks::<LANES>();
-            for row in rows {
-                for j in 0..LANES {
-                    a[j] += row[j];
-                    b[j] += row[j] * row[j];
-                }
-            }
-            for &v in rest {
-                a[0] += v;
-                b[0] += v * v;
-            }
-            s1 += a.iter().map(|&v| v as f64).sum::<f64>();
-            s2 += b.iter().map(|&v| v as f64).sum::<f64>();
-        }
-        (s1, s2)
+        lane_sums(plane, plane, |x, _| (x, x * x))
     }
 }
 
@@ -116,28 +127,10 @@ fn live<const RELU: bool>(pre: f32, g: f32) -> f32 {
 /// [`grad_sums`] with the ReLU fixed at compile time.
 #[inline(always)]
 fn grad_sums_of<const RELU: bool>(x: &[f32], dy: &[f32], [a, s, m, r]: [f32; 4]) -> (f64, f64) {
-    let dy = &dy[..x.len()];
-    let (mut sg, mut sgx) = (0.0f64, 0.0f64);
-    for (xb, gb) in x.chunks(1024).zip(dy.chunks(1024)) {
-        let (mut u, mut q) = ([0.0f32; LANES], [0.0f32; LANES]);
-        let (xl, xr) = xb.as_chunks::<LANES>();
-        let (gl, gr) = gb.as_chunks::<LANES>();
-        for (xv, gv) in xl.iter().zip(gl) {
-            for j in 0..LANES {
-                let g = live::<RELU>(xv[j] * a + s, gv[j]);
-                u[j] += g;
-                q[j] += g * ((xv[j] - m) * r);
-            }
-        }
-        for (&x, &g) in xr.iter().zip(gr) {
-            let g = live::<RELU>(x * a + s, g);
-            u[0] += g;
-            q[0] += g * ((x - m) * r);
-        }
-        sg += u.iter().map(|&v| v as f64).sum::<f64>();
-        sgx += q.iter().map(|&v| v as f64).sum::<f64>();
-    }
-    (sg, sgx)
+    lane_sums(x, dy, |x, g| {
+        let g = live::<RELU>(x * a + s, g);
+        (g, g * ((x - m) * r))
+    })
 }
 
 widest! {
