@@ -13,36 +13,41 @@
 /// the baseline.
 macro_rules! widest {
     ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+        widest! { $(#[$doc])* fn $name[][]($($arg: $ty),*) $(-> $ret)? $body }
+    };
+    // Generic: `fn name[declarations][arguments](...)`, e.g.
+    // `fn f[const N: usize, K: Trait<N>][N, K](...)`.
+    ($(#[$doc:meta])* fn $name:ident[$($gen:tt)*][$($use:tt)*]($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         $(#[$doc])*
         #[allow(clippy::too_many_arguments)]
-        fn $name($($arg: $ty),*) $(-> $ret)? {
+        fn $name<$($gen)*>($($arg: $ty),*) $(-> $ret)? {
             #[inline(always)]
             #[allow(clippy::too_many_arguments)]
-            fn body($($arg: $ty),*) $(-> $ret)? $body
+            fn body<$($gen)*>($($arg: $ty),*) $(-> $ret)? $body
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f,avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
-                fn avx512($($arg: $ty),*) $(-> $ret)? {
-                    body($($arg),*)
+                fn avx512<$($gen)*>($($arg: $ty),*) $(-> $ret)? {
+                    body::<$($use)*>($($arg),*)
                 }
                 #[target_feature(enable = "avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
-                fn avx2($($arg: $ty),*) $(-> $ret)? {
-                    body($($arg),*)
+                fn avx2<$($gen)*>($($arg: $ty),*) $(-> $ret)? {
+                    body::<$($use)*>($($arg),*)
                 }
                 if std::arch::is_x86_feature_detected!("avx512f") {
                     // SAFETY: the CPU has the features `avx512` is compiled for.
-                    return unsafe { avx512($($arg),*) };
+                    return unsafe { avx512::<$($use)*>($($arg),*) };
                 }
                 if std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("fma")
                 {
                     // SAFETY: the CPU has the features `avx2` is compiled for.
-                    return unsafe { avx2($($arg),*) };
+                    return unsafe { avx2::<$($use)*>($($arg),*) };
                 }
             }
-            body($($arg),*)
+            body::<$($use)*>($($arg),*)
         }
     };
 }
@@ -60,6 +65,7 @@ mod splat;
 mod tracked;
 mod winograd;
 mod winograd4;
+mod winograd_tiled;
 
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
@@ -88,7 +94,7 @@ fn winograd_enabled() -> bool {
     *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("im2col"))
 }
 
-/// Whether 3x3 stride-1 convolutions from 64 channels on images of enough tiles use
+/// Whether 3x3 stride-1 convolutions from 32 channels on images of enough tiles use
 /// F(4x4, 3x3), in inference and in training (forward and both gradients):
 /// `SLR_CPU_KERNELS=winograd2` keeps them on F(2x2, 3x3), which rounds ~20x less, to compare.
 fn winograd4_enabled() -> bool {
