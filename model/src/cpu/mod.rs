@@ -10,13 +10,12 @@
 /// Defines `fn $name` over one body compiled three times and picked at run time: for AVX-512
 /// or AVX2 + FMA when the CPU has them (the kernels are plain loops that the compiler
 /// vectorises to the widest registers it may use; the build's baseline is SSE2), otherwise for
-/// the baseline.
+/// the baseline. A generic kernel names its parameters twice, declared and as arguments:
+/// `fn name[const N: usize, K: Trait<N>][N, K](..)`.
 macro_rules! widest {
     ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         widest! { $(#[$doc])* fn $name[][]($($arg: $ty),*) $(-> $ret)? $body }
     };
-    // Generic: `fn name[declarations][arguments](...)`, e.g.
-    // `fn f[const N: usize, K: Trait<N>][N, K](...)`.
     ($(#[$doc:meta])* fn $name:ident[$($gen:tt)*][$($use:tt)*]($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         $(#[$doc])*
         #[allow(clippy::too_many_arguments)]

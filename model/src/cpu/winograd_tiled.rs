@@ -321,9 +321,10 @@ const STEP: usize = 8;
 
 /// `f` applied to each column `j < len` of the `I` slices `src` (each at least `len` long),
 /// its `O` results handed to `store(j0, count, results)` in blocks of [`STEP`] columns
-/// `j0..j0 + count` (`results[o][l]` for column `j0 + l`). The last block overlaps the one before when `len` is
-/// no multiple of [`STEP`] (its columns computed again, the same values stored again), so that
-/// every block is a whole vector whatever the row's width; rows narrower than a block go
+/// `j0..j0 + count` (`results[o][l]` for column `j0 + l`). The last block overlaps the one
+/// before when `len` is no multiple of [`STEP`] (its columns computed again, the same values
+/// stored again), so that every block is a whole vector whatever the row's width (a vector
+/// loop's scalar remainder was most of a row of 11-43 tiles); rows narrower than a block go
 /// column by column. The blocks are copied in and out of local arrays, which lets the compiler
 /// vectorise `f` across the block without alias checks.
 #[inline(always)]
