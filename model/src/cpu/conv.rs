@@ -225,24 +225,6 @@ pub(super) fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col
     }
 }
 
-/// [`conv2d`] as training computes it (the forward of a tracked convolution and the input
-/// gradient): F(6x6, 3x3) where it applies ([`super::winograd6`]), which rounds more than the
-/// F(4x4, 3x3) of inference, far below the noise of a stochastic step.
-///
-/// # Shapes
-/// As [`conv2d`].
-pub(super) fn conv2d_training(
-    x: &[f32],
-    weight: &[f32],
-    bias: Option<&[f32]>,
-    shape: &ConvShape,
-) -> Vec<f32> {
-    if super::winograd6_enabled() && super::winograd6::applies(shape) {
-        return super::winograd6::conv2d(x, weight, bias, shape);
-    }
-    conv2d(x, weight, bias, shape)
-}
-
 /// `out = conv(x, weight) + bias`.
 ///
 /// # Shapes

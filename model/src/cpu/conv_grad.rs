@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-use super::conv::{ConvShape, TILE_FLOATS, conv2d_training, im2col, matmul};
+use super::conv::{ConvShape, TILE_FLOATS, conv2d, im2col, matmul};
 
 /// `d loss / d x` from `d loss / d out`.
 ///
@@ -56,7 +56,10 @@ fn transposed_convolution(
         padding,
         dilation: shape.dilation,
     };
-    conv2d_training(grad, &rotated, None, &transposed)
+    if super::winograd6_enabled() && super::winograd6::applies(&transposed) {
+        return super::winograd6::conv2d(grad, &rotated, None, &transposed);
+    }
+    conv2d(grad, &rotated, None, &transposed)
 }
 
 /// Any stride: for each band of output rows, `cols = W^T grad_band` (`[C_in kh kw, n]`), then

@@ -104,8 +104,8 @@ fn winograd4_enabled() -> bool {
     })
 }
 
-/// Whether training's forward and gradients of those convolutions, on images of enough 6x6
-/// tiles, use F(6x6, 3x3) (`SLR_CPU_KERNELS=winograd4` keeps them on F(4x4, 3x3), to compare).
+/// Whether the gradients of those convolutions, on images of enough 6x6 tiles, use
+/// F(6x6, 3x3) (`SLR_CPU_KERNELS=winograd4` keeps them on F(4x4, 3x3), to compare).
 fn winograd6_enabled() -> bool {
     static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ENABLED.get_or_init(|| {

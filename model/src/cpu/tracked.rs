@@ -1,6 +1,5 @@
 //! The native convolution as an operation of Burn's autodiff graph on flex, so that training
-//! runs the same kernels as inference: the forward is [`conv::conv2d_training`] (inference's
-//! [`conv::conv2d`], with F(6x6, 3x3) on large images), the backward
+//! runs the same kernels as inference: the forward is [`conv::conv2d`], the backward
 //! [`conv_grad::conv2d_input_grad`] and [`conv_grad::conv2d_weight_grad`] (Burn's own flex
 //! backward computes the weight gradient as a convolution whose kernel is the whole output
 //! gradient, a gemm with nine columns).
@@ -109,7 +108,7 @@ pub(super) fn conv2d(
         None => None,
     };
     let dims = shape.output()?;
-    let out = conv::conv2d_training(values(&xv), values(&wv), bv.as_ref().map(values), shape);
+    let out = conv::conv2d(values(&xv), values(&wv), bv.as_ref().map(values), shape);
     let out = flex_tensor(out, dims);
     let saved = Saved {
         x: xv,

@@ -7,9 +7,9 @@
 //! Its transforms multiply by 2, 4, 5, 8 and by 1/6, 1/12, 1/24, so its rounding error is
 //! larger: relative to the largest output ~1e-6..1e-5 where F(2x2, 3x3) gives ~5e-7 (tested
 //! against the definition; the SLR parity intermediates moved from <= 2.9e-6 to <= 3.5e-6).
-//! Inference and training use it from [`MIN_CHANNELS`] input channels on images of at least
-//! [`MIN_TILES`] tiles (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere), except where
-//! training takes F(6x6, 3x3) ([`super::winograd6`], large images). Training with it
+//! Inference and the training forward use it from [`MIN_CHANNELS`] input channels on images of
+//! at least [`MIN_TILES`] tiles (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere); the
+//! gradients take F(6x6, 3x3) ([`super::winograd6`]) where it applies. Training with it
 //! converges as with F(2x2, 3x3): on the CPU presets' synthetic clips (seed 0) the held-out L1
 //! fell by 33% / 28% / 27% (fluid / background / joint) against 35% / 28% / 26%, and by
 //! 32% / 28% / 29% once it took the 32-channel layers too. (Before small images went to

@@ -1,22 +1,22 @@
-//! Winograd's F(6x6, 3x3) for training's 3x3 stride-1 convolutions on large images: each 6x6
-//! block of outputs from its 8x8 input patch with 64 multiplications per (input, output)
-//! channel pair, 1.78 per output against F(4x4, 3x3)'s 2.25 ([`super::winograd4`]), through
-//! the pipeline of [`super::winograd_tiled`], with the interpolation points 0, 1, -1, 2, -2,
-//! 1/2, -1/2 (as NNPACK's F(6x6, 3x3)).
+//! Winograd's F(6x6, 3x3) for the gradients of the 3x3 stride-1 convolutions in training:
+//! each 6x6 block of outputs from its 8x8 input patch with 64 multiplications per (input,
+//! output) channel pair, 1.78 per output against F(4x4, 3x3)'s 2.25 ([`super::winograd4`]),
+//! through the pipeline of [`super::winograd_tiled`], with the interpolation points 0, 1, -1,
+//! 2, -2, 1/2, -1/2 (as NNPACK's F(6x6, 3x3)).
 //!
-//! Its transforms multiply by up to 32 and 21/4, so it rounds more than F(4x4, 3x3): relative
-//! to the largest value ~1e-5 where F(4x4, 3x3) gives ~4e-6 on the same layers (tested against
-//! the definition with a bound of 3e-4). That is why only training takes it, in the forward of
-//! tracked convolutions and in both gradients ([`super::conv::conv2d_training`]), where the
-//! rounding is far below the noise of a stochastic step, while inference keeps F(4x4, 3x3) and
-//! its parity with the official model. `SLR_CPU_KERNELS=winograd4` keeps training on
+//! Its transforms multiply by up to 32 and 21/4, so it rounds about ten times more than
+//! F(4x4, 3x3): relative to the largest value ~1e-5..1e-4 (tested against the definition).
+//! That is why only the gradients take it, the input gradient (a convolution of the output
+//! gradient) and the weight gradient, where the rounding is far below the noise of a
+//! stochastic step, while every forward, in inference and in training, keeps F(4x4, 3x3) and
+//! its parity with the official model. `SLR_CPU_KERNELS=winograd4` keeps the gradients on
 //! F(4x4, 3x3), to compare.
 
 use super::conv::ConvShape;
 use super::winograd_tiled::{self, Tiling};
 
-/// Whether training takes this convolution: one [`super::winograd4`] computes with at least
-/// [`MIN_TILES`] 6x6 output tiles over the batch.
+/// Whether the gradients take this convolution: one [`super::winograd4`] computes with at
+/// least [`MIN_TILES`] 6x6 output tiles over the batch.
 pub(super) fn applies(shape: &ConvShape) -> bool {
     let [batch, ..] = shape.input;
     super::winograd4::fits(shape)
@@ -25,7 +25,7 @@ pub(super) fn applies(shape: &ConvShape) -> bool {
             .is_some_and(|[_, _, oh, ow]| batch * oh.div_ceil(6) * ow.div_ceil(6) >= MIN_TILES)
 }
 
-/// Fewest 6x6 output tiles for which training takes F(6x6, 3x3) (about 192x192 outputs):
+/// Fewest 6x6 output tiles for which the gradients take F(6x6, 3x3) (about 192x192 outputs):
 /// on smaller images its larger transforms, its kernel transform (64 points per channel pair,
 /// per call) and the padding of partial tiles cost more than its gemms save. Measured here
 /// against F(4x4, 3x3), minimum of 12 calls, three runs: 64->64 at 256x256 (1849 tiles) weight
