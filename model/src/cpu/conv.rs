@@ -387,10 +387,6 @@ mod tests {
                     let got = super::super::winograd4::conv2d(&x, &wt, bias, &shape);
                     let err = crate::cpu::tests::max_abs_diff(&got, &want);
                     assert!(err <= 4e-5 * scale, "F(4x4) {shape:?}: {err} ({scale})");
-                    // F(6x6, 3x3), which the input gradients take, on the same shapes.
-                    let got = super::super::winograd6::conv2d(&x, &wt, bias, &shape);
-                    let err = crate::cpu::tests::max_abs_diff(&got, &want);
-                    assert!(err <= 3e-4 * scale, "F(6x6) {shape:?}: {err} ({scale})");
                 }
                 let got = conv2d(&x, &wt, bias, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want);
@@ -461,16 +457,6 @@ mod tests {
             ..shape(128, [3, 3], [1, 1])
         };
         assert!(super::super::winograd4::fits(&tiny) && !four(tiny) && applies(tiny));
-        // The gradients' F(6x6, 3x3) from 1024 tiles of 6x6 (over the batch).
-        let six = |b, c_in, side| {
-            super::super::winograd6::applies(&ConvShape {
-                input: [b, c_in, side, side],
-                ..shape(c_in, [3, 3], [1, 1])
-            })
-        };
-        let min = super::super::winograd4::MIN_CHANNELS;
-        assert!(six(1, min, 256) && six(1, min, 192) && !six(1, min, 186));
-        assert!(!six(1, min - 1, 256) && !six(1, 128, 128) && six(4, 128, 128));
     }
 
     #[test]

@@ -56,9 +56,6 @@ fn transposed_convolution(
         padding,
         dilation: shape.dilation,
     };
-    if super::winograd6_enabled() && super::winograd6::applies(&transposed) {
-        return super::winograd6::conv2d(grad, &rotated, None, &transposed);
-    }
     conv2d(grad, &rotated, None, &transposed)
 }
 
@@ -163,9 +160,6 @@ pub fn conv2d_bias_grad(grad: &[f32], shape: &ConvShape) -> Vec<f32> {
 /// # Shapes
 /// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, kh, kw]`, row-major.
 pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
-    if super::winograd6_enabled() && super::winograd6::applies(shape) {
-        return super::winograd6::weight_grad(x, grad, shape);
-    }
     if super::winograd4_enabled() && super::winograd4::applies(shape) {
         return super::winograd4::weight_grad(x, grad, shape);
     }
@@ -434,9 +428,6 @@ mod tests {
             // padding, the smallest patch, many bands.
             ([1, 64, 13, 7], 6, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([2, 128, 10, 9], 5, [3, 3], [1, 1], [1, 1], [1, 1]),
-            // Sizes not a multiple of 6 (F(6x6, 3x3), checked explicitly below), no padding,
-            // batch 2.
-            ([2, 48, 70, 67], 36, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 64, 4, 4], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([1, 64, 90, 22], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
         ];
@@ -453,29 +444,13 @@ mod tests {
             let err_x = crate::cpu::tests::max_abs_diff(&got_x, &want_x);
             let err_w = crate::cpu::tests::max_abs_diff(&got_w, &want_w);
             let scale = want_w.iter().fold(1.0f32, |m, v| m.max(v.abs()));
-            // F(4x4, 3x3)'s transforms round more, F(6x6, 3x3)'s more still.
-            let transposed = ConvShape {
-                input: out,
-                c_out: input[1],
-                ..shape
-            };
-            let tolerance = if super::super::winograd6::applies(&shape) {
-                3e-4
-            } else if super::super::winograd4::applies(&shape) {
+            // F(4x4, 3x3)'s transforms round more.
+            let tolerance = if super::super::winograd4::applies(&shape) {
                 4e-5
             } else {
                 1e-5
             };
-            let scale_x = want_x.iter().fold(1.0f32, |m, v| m.max(v.abs()));
-            let tolerance_x = if super::super::winograd6::applies(&transposed) {
-                3e-4 * scale_x
-            } else {
-                1e-4
-            };
-            assert!(
-                err_x < tolerance_x,
-                "{shape:?}: input grad max |diff| {err_x} (max |dx| {scale_x})"
-            );
+            assert!(err_x < 1e-4, "{shape:?}: input grad max |diff| {err_x}");
             assert!(
                 err_w < tolerance * scale,
                 "{shape:?}: weight grad max |diff| {err_w} (max |dW| {scale})"
@@ -486,9 +461,6 @@ mod tests {
                 let got = super::super::winograd4::weight_grad(&x, &g, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want_w);
                 assert!(err < 4e-5 * scale, "F(4x4) {shape:?}: weight grad {err}");
-                let got = super::super::winograd6::weight_grad(&x, &g, &shape);
-                let err = crate::cpu::tests::max_abs_diff(&got, &want_w);
-                assert!(err < 3e-4 * scale, "F(6x6) {shape:?}: weight grad {err}");
             }
             // F(2x2, 3x3) too where it applies.
             if super::super::winograd::applies(&shape) {
@@ -547,10 +519,6 @@ mod tests {
                 let first = super::super::winograd4::weight_grad(&x, &g, &shape);
                 for _ in 0..3 {
                     assert_eq!(super::super::winograd4::weight_grad(&x, &g, &shape), first);
-                }
-                let first = super::super::winograd6::weight_grad(&x, &g, &shape);
-                for _ in 0..3 {
-                    assert_eq!(super::super::winograd6::weight_grad(&x, &g, &shape), first);
                 }
             }
         }

@@ -64,7 +64,6 @@ mod splat;
 mod tracked;
 mod winograd;
 mod winograd4;
-mod winograd6;
 mod winograd_tiled;
 
 use burn::backend::Flex;
@@ -101,15 +100,6 @@ fn winograd4_enabled() -> bool {
     static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ENABLED.get_or_init(|| {
         winograd_enabled() && std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("winograd2")
-    })
-}
-
-/// Whether the gradients of those convolutions, on images of enough 6x6 tiles, use
-/// F(6x6, 3x3) (`SLR_CPU_KERNELS=winograd4` keeps them on F(4x4, 3x3), to compare).
-fn winograd6_enabled() -> bool {
-    static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ENABLED.get_or_init(|| {
-        winograd4_enabled() && std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("winograd4")
     })
 }
 

@@ -8,9 +8,8 @@
 //! larger: relative to the largest output ~1e-6..1e-5 where F(2x2, 3x3) gives ~5e-7 (tested
 //! against the definition; the SLR parity intermediates moved from <= 2.9e-6 to <= 3.5e-6).
 //! Inference and the training forward use it from [`MIN_CHANNELS`] input channels on images of
-//! at least [`MIN_TILES`] tiles (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere); the
-//! gradients take F(6x6, 3x3) ([`super::winograd6`]) where it applies. Training with it
-//! converges as with F(2x2, 3x3): on the CPU presets' synthetic clips (seed 0) the held-out L1
+//! at least [`MIN_TILES`] tiles (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere), and
+//! so do the gradients. Training with it converges as with F(2x2, 3x3): on the CPU presets' synthetic clips (seed 0) the held-out L1
 //! fell by 33% / 28% / 27% (fluid / background / joint) against 35% / 28% / 26%, and by
 //! 32% / 28% / 29% once it took the 32-channel layers too. (Before small images went to
 //! F(2x2, 3x3), the joint preset had reached only -19% with it.)

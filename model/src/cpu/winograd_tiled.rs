@@ -1,7 +1,6 @@
 //! Winograd's F(m x m, 3x3) for the 3x3 stride-1 convolutions, for tiles of `M x M` outputs
-//! from `T x T` input patches (`T = M + 2`): the pipeline shared by F(4x4, 3x3)
-//! ([`super::winograd4`]) and F(6x6, 3x3) ([`super::winograd6`]), each a [`Tiling`] (its
-//! transform matrices). Per band of tile rows the input transform `V = B^T d B`, `T^2` gemms
+//! from `T x T` input patches (`T = M + 2`): the pipeline of F(4x4, 3x3) ([`super::winograd4`]),
+//! written for any [`Tiling`] (its transform matrices). Per band of tile rows the input transform `V = B^T d B`, `T^2` gemms
 //! `M_xi = U_xi V_xi` over the channels with `U = G g G^T`, and `Y = A^T M A` (Lavin & Gray,
 //! CVPR 2016); the weight gradient runs the same tiling transposed.
 //!
