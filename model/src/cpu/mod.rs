@@ -10,43 +10,39 @@
 /// Defines `fn $name` over one body compiled three times and picked at run time: for AVX-512
 /// or AVX2 + FMA when the CPU has them (the kernels are plain loops that the compiler
 /// vectorises to the widest registers it may use; the build's baseline is SSE2), otherwise for
-/// the baseline. A generic kernel names its parameters twice, declared and as arguments:
-/// `fn name[const N: usize, K: Trait<N>][N, K](..)`.
+/// the baseline.
 macro_rules! widest {
     ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
-        widest! { $(#[$doc])* fn $name[][]($($arg: $ty),*) $(-> $ret)? $body }
-    };
-    ($(#[$doc:meta])* fn $name:ident[$($gen:tt)*][$($use:tt)*]($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         $(#[$doc])*
         #[allow(clippy::too_many_arguments)]
-        fn $name<$($gen)*>($($arg: $ty),*) $(-> $ret)? {
+        fn $name($($arg: $ty),*) $(-> $ret)? {
             #[inline(always)]
             #[allow(clippy::too_many_arguments)]
-            fn body<$($gen)*>($($arg: $ty),*) $(-> $ret)? $body
+            fn body($($arg: $ty),*) $(-> $ret)? $body
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f,avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
-                fn avx512<$($gen)*>($($arg: $ty),*) $(-> $ret)? {
-                    body::<$($use)*>($($arg),*)
+                fn avx512($($arg: $ty),*) $(-> $ret)? {
+                    body($($arg),*)
                 }
                 #[target_feature(enable = "avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
-                fn avx2<$($gen)*>($($arg: $ty),*) $(-> $ret)? {
-                    body::<$($use)*>($($arg),*)
+                fn avx2($($arg: $ty),*) $(-> $ret)? {
+                    body($($arg),*)
                 }
                 if std::arch::is_x86_feature_detected!("avx512f") {
                     // SAFETY: the CPU has the features `avx512` is compiled for.
-                    return unsafe { avx512::<$($use)*>($($arg),*) };
+                    return unsafe { avx512($($arg),*) };
                 }
                 if std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("fma")
                 {
                     // SAFETY: the CPU has the features `avx2` is compiled for.
-                    return unsafe { avx2::<$($use)*>($($arg),*) };
+                    return unsafe { avx2($($arg),*) };
                 }
             }
-            body::<$($use)*>($($arg),*)
+            body($($arg),*)
         }
     };
 }
@@ -64,7 +60,6 @@ mod splat;
 mod tracked;
 mod winograd;
 mod winograd4;
-mod winograd_tiled;
 
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;

@@ -1,27 +1,37 @@
 //! Winograd's F(4x4, 3x3) for the 3x3 stride-1 convolutions with 32 or more input channels:
 //! each 4x4 block of outputs from its 6x6 input patch with 36 multiplications per (input,
 //! output) channel pair instead of 144 (F(2x2, 3x3), [`super::winograd`], needs 64 for the same
-//! outputs), through the pipeline of [`super::winograd_tiled`], with the interpolation points
-//! 0, 1, -1, 2, -2 (Lavin & Gray, CVPR 2016).
+//! outputs). Same scheme as
+//! F(2x2, 3x3): per band of tile rows the input transform `V = B^T d B`, 36 gemms
+//! `M_xi = U_xi V_xi` over the channels with `U = G g G^T`, and `Y = A^T M A`, with the
+//! interpolation points 0, 1, -1, 2, -2 (Lavin & Gray, CVPR 2016). The weight gradient
+//! ([`weight_grad`]) runs the same tiling transposed.
 //!
 //! Its transforms multiply by 2, 4, 5, 8 and by 1/6, 1/12, 1/24, so its rounding error is
 //! larger: relative to the largest output ~1e-6..1e-5 where F(2x2, 3x3) gives ~5e-7 (tested
 //! against the definition; the SLR parity intermediates moved from <= 2.9e-6 to <= 3.5e-6).
-//! Inference and the training forward use it from [`MIN_CHANNELS`] input channels on images of
-//! at least [`MIN_TILES`] tiles (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere), and
-//! so do the gradients. Training with it converges as with F(2x2, 3x3): on the CPU presets' synthetic clips (seed 0) the held-out L1
-//! fell by 33% / 28% / 27% (fluid / background / joint) against 35% / 28% / 26%, and by
-//! 32% / 28% / 29% once it took the 32-channel layers too. (Before small images went to
-//! F(2x2, 3x3), the joint preset had reached only -19% with it.)
+//! Inference and training use it from [`MIN_CHANNELS`] input channels on images of at least
+//! [`MIN_TILES`] tiles (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere). Training
+//! with it converges as with F(2x2, 3x3): on the CPU presets' synthetic clips (seed 0) the
+//! held-out L1 fell by 33% / 28% / 27% (fluid / background / joint) against 35% / 28% / 26%,
+//! and by 32% / 28% / 29% once it took the 32-channel layers too. (Before small images went
+//! to F(2x2, 3x3), the joint preset had reached only -19% with it.)
+
+use std::mem::MaybeUninit;
+
+use rayon::prelude::*;
 
 use super::conv::ConvShape;
-use super::winograd_tiled::{self, Tiling};
+use super::padded::PaddedImage;
 
 /// Fewest input channels for which [`conv2d`] and [`weight_grad`] take a convolution
 /// (measured here: 64->64 at 256x256 as the input gradient 53 -> 39 ms against F(2x2, 3x3),
 /// 128->128 184 -> 125 ms; 32->32 at 256x256, which went to im2col before, forward 17-21 ->
 /// 8-10 ms, training forward + both gradients 85 -> 48 ms, 32->64 112-134 -> 71-86 ms).
 pub(super) const MIN_CHANNELS: usize = 32;
+
+/// Tiles per band of tile rows (the gemms' width; 128 measured the same, 512 5% slower).
+const BAND_TILES: usize = 256;
 
 /// Whether [`conv2d`] takes this convolution: one it [`fits`] with at least [`MIN_TILES`]
 /// output tiles over the batch.
@@ -50,58 +60,96 @@ pub(super) fn fits(shape: &ConvShape) -> bool {
 /// 19.3 against 13.3.
 const MIN_TILES: usize = 128;
 
-/// The F(4x4, 3x3) tiling, points 0, 1, -1, 2, -2 and infinity.
-pub(super) struct F4;
+/// `G`, `[6, 3]`.
+const G: [[f64; 3]; 6] = [
+    [0.25, 0.0, 0.0],
+    [-1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0],
+    [-1.0 / 6.0, 1.0 / 6.0, -1.0 / 6.0],
+    [1.0 / 24.0, 1.0 / 12.0, 1.0 / 6.0],
+    [1.0 / 24.0, -1.0 / 12.0, 1.0 / 6.0],
+    [0.0, 0.0, 1.0],
+];
 
-impl Tiling<4, 6> for F4 {
-    const G: [[f64; 3]; 6] = [
-        [0.25, 0.0, 0.0],
-        [-1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0],
-        [-1.0 / 6.0, 1.0 / 6.0, -1.0 / 6.0],
-        [1.0 / 24.0, 1.0 / 12.0, 1.0 / 6.0],
-        [1.0 / 24.0, -1.0 / 12.0, 1.0 / 6.0],
-        [0.0, 0.0, 1.0],
-    ];
-    /// 128 measured the same, 512 5% slower.
-    const BAND_TILES: usize = 256;
-    /// Four bands of a few tiles each would pack all of `U` for gemms a few tiles wide.
-    /// Measured here: 256->256 at 32x32 17.3 -> 15.8 ms, at 48x48 21.7 -> 22.6 (noise); at
-    /// 64x64 (256 tiles) the bands are faster, 33 against 36 ms.
-    const SMALL_TILES: usize = 256;
+/// `B^T d` for one column `d` of six values.
+#[inline(always)]
+fn bt([d0, d1, d2, d3, d4, d5]: [f32; 6]) -> [f32; 6] {
+    [
+        4.0 * d0 - 5.0 * d2 + d4,
+        d3 + d4 - 4.0 * (d1 + d2),
+        d4 - d3 + 4.0 * (d1 - d2),
+        d4 - d2 + 2.0 * (d3 - d1),
+        d4 - d2 + 2.0 * (d1 - d3),
+        4.0 * d1 - 5.0 * d3 + d5,
+    ]
+}
 
-    #[inline(always)]
-    fn bt([d0, d1, d2, d3, d4, d5]: [f32; 6]) -> [f32; 6] {
-        [
-            4.0 * d0 - 5.0 * d2 + d4,
-            d3 + d4 - 4.0 * (d1 + d2),
-            d4 - d3 + 4.0 * (d1 - d2),
-            d4 - d2 + 2.0 * (d3 - d1),
-            d4 - d2 + 2.0 * (d1 - d3),
-            4.0 * d1 - 5.0 * d3 + d5,
-        ]
-    }
+/// `A^T m` for one column `m` of six values.
+#[inline(always)]
+fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 4] {
+    let (s12, d12) = (m1 + m2, m1 - m2);
+    let (s34, d34) = (m3 + m4, m3 - m4);
+    [
+        m0 + s12 + s34,
+        d12 + 2.0 * d34,
+        s12 + 4.0 * s34,
+        d12 + 8.0 * d34 + m5,
+    ]
+}
 
-    #[inline(always)]
-    fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 4] {
-        let (s12, d12) = (m1 + m2, m1 - m2);
-        let (s34, d34) = (m3 + m4, m3 - m4);
-        [
-            m0 + s12 + s34,
-            d12 + 2.0 * d34,
-            s12 + 4.0 * s34,
-            d12 + 8.0 * d34 + m5,
-        ]
-    }
+/// `U = G g G^T` for every (output, input) channel pair, as 36 matrices `[C_out, C_in]`
+/// (computed in f64): per output channel `[36, C_in]` (one task each), then copied row by row
+/// into place.
+fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
+    let mut per_out = vec![0.0f32; c_out * 36 * c_in];
+    per_out
+        .par_chunks_mut(36 * c_in)
+        .enumerate()
+        .for_each(|(co, dst)| {
+            kernel_rows(&weight[co * c_in * 9..(co + 1) * c_in * 9], c_in, dst);
+        });
+    super::winograd::regroup(&per_out, 36, c_out, c_in)
+}
 
-    #[inline(always)]
-    fn a([y0, y1, y2, y3]: [f32; 4]) -> [f32; 6] {
-        let (s02, s13) = (y0 + y2, y1 + y3);
-        let (q02, q13) = (y0 + 4.0 * y2, 2.0 * y1 + 8.0 * y3);
-        [y0, s02 + s13, s02 - s13, q02 + q13, q02 - q13, y3]
+/// Input channels per step of [`kernel_rows`] and [`back_transform_rows`] (their working
+/// arrays, on the stack).
+const LANES: usize = 32;
+
+widest! {
+    /// `U = G g G^T` of one output channel's kernels `g [C_in, 3, 3]` into `dst [36, C_in]`,
+    /// along the input channels so that it vectorises.
+    fn kernel_rows(g: &[f32], c_in: usize, dst: &mut [f32]) {
+        for c0 in (0..c_in).step_by(LANES) {
+            let n = LANES.min(c_in - c0);
+            let mut taps = [[0.0f64; LANES]; 9];
+            for (q, plane) in taps.iter_mut().enumerate() {
+                for (l, v) in plane[..n].iter_mut().enumerate() {
+                    *v = g[(c0 + l) * 9 + q] as f64;
+                }
+            }
+            // T = G g: [6, 3] per channel.
+            let mut t = [[[0.0f64; LANES]; 3]; 6];
+            for (i, row) in t.iter_mut().enumerate() {
+                for (c, tc) in row.iter_mut().enumerate() {
+                    let (g0, g1, g2) = (&taps[c], &taps[3 + c], &taps[6 + c]);
+                    for l in 0..LANES {
+                        tc[l] = G[i][0] * g0[l] + G[i][1] * g1[l] + G[i][2] * g2[l];
+                    }
+                }
+            }
+            for i in 0..6 {
+                for j in 0..6 {
+                    let out = &mut dst[(i * 6 + j) * c_in + c0..(i * 6 + j) * c_in + c0 + n];
+                    let [t0, t1, t2] = &t[i];
+                    for (l, o) in out.iter_mut().enumerate() {
+                        *o = (t0[l] * G[j][0] + t1[l] * G[j][1] + t2[l] * G[j][2]) as f32;
+                    }
+                }
+            }
+        }
     }
 }
 
-/// `out = conv(x, weight) + bias` for a convolution that [`fits`].
+/// `out = conv(x, weight) + bias` for a convolution that [`applies`].
 ///
 /// # Shapes
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in, 3, 3]`, `bias [C_out]`, all row-major;
@@ -112,13 +160,424 @@ pub(super) fn conv2d(
     bias: Option<&[f32]>,
     shape: &ConvShape,
 ) -> Vec<f32> {
-    winograd_tiled::conv2d::<4, 6, F4>(x, weight, bias, shape)
+    let [batch, c_in, _, _] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    // Tiles of 4x4 outputs, from 6x6 patches of the padded image (zeros past its end).
+    let (th, tw) = (oh.div_ceil(4), ow.div_ceil(4));
+    let u = transform_kernels(weight, c_out, c_in);
+    let small = th * tw < SMALL_TILES;
+    // A small image is one band, its 36 gemms side by side; a larger one at least four bands
+    // so that every core gets work.
+    let rows_per_band = if small {
+        th
+    } else {
+        (BAND_TILES / tw).clamp(1, th.div_ceil(4))
+    };
+    let band_out = rows_per_band * 4 * ow;
+    // Each task writes output rows [4 * r0, 4 * r1) of every channel of one image.
+    // Every value is written by the output transform (not zero-filled first).
+    let write = |out: &mut [MaybeUninit<f32>]| {
+        let tasks = super::winograd::band_tasks(out, [c_out, oh * ow], band_out);
+        tasks.into_par_iter().for_each_init(
+            || std::array::from_fn::<_, 3, _>(|_| super::scratch::scratch()),
+            |[v, m, work], (b, band, mut planes)| {
+                let r0 = band * rows_per_band;
+                let r1 = (r0 + rows_per_band).min(th);
+                let tiles = (r1 - r0) * tw;
+                let image = PaddedImage::of(x, shape, b);
+                let v = v.get(36 * c_in * tiles);
+                let m = m.get(36 * c_out * tiles);
+                let work_len = 48 * (tw + 1);
+                transform_input(image, c_in, tw, r0, r1, v, work.get(work_len));
+                let gemm = |xi: usize, m_xi: &mut [f32]| {
+                    super::winograd::point_gemm(xi, [c_out, c_in, tiles], &u, v, m_xi)
+                };
+                let rows = (oh - 4 * r0).min(4 * (r1 - r0));
+                let output = |co: usize,
+                              dst: &mut [MaybeUninit<f32>],
+                              m: &[f32],
+                              work: &mut [f32]| {
+                    let add = bias.map_or(0.0, |b| b[co]);
+                    transform_output(m, co, c_out, tiles, tw, r1 - r0, ow, rows, add, dst, work);
+                };
+                super::winograd::gemms_then_output(
+                    m,
+                    c_out * tiles,
+                    small,
+                    gemm,
+                    &mut planes,
+                    work,
+                    work_len,
+                    output,
+                );
+            },
+        );
+    };
+    // SAFETY: the tasks cover every (image, band) slice of every channel plane, and each
+    // output transform writes all of its slice's rows.
+    unsafe { super::scratch::written_by(batch * c_out * oh * ow, write) }
 }
 
-/// `d loss / d weight` of a convolution that [`fits`], from `d loss / d out`.
+/// Fewer tiles than this per image make [`conv2d`] take the image as one band with its 36
+/// gemms in parallel (four bands of a few tiles each would pack all of `U` for gemms a few
+/// tiles wide). Measured here: 256->256 at 32x32 17.3 -> 15.8 ms, at 48x48 21.7 -> 22.6 (noise);
+/// at 64x64 (256 tiles) the bands are faster, 33 against 36 ms.
+const SMALL_TILES: usize = 256;
+
+/// `d loss / d weight` of a convolution that [`applies`], from `d loss / d out`: the tiling
+/// transposed, `dW = G^T (sum over tiles of (A dY A^T) . (B^T d B)) G` (as
+/// [`super::winograd::weight_grad`] for F(2x2, 3x3)): per band of tile rows the forward's input
+/// transform, the output gradient's `P = A dY A^T`, and 36 gemms `M_xi += P_xi V_xi^T` over the
+/// band's tiles; bands summed by [`super::conv_grad::sum_over_bands`] (fixed workers, fixed
+/// order), the back transform in f64.
 ///
 /// # Shapes
 /// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, 3, 3]`, row-major.
 pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
-    winograd_tiled::weight_grad::<4, 6, F4>(x, grad, shape)
+    let [batch, c_in, _, _] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let (th, tw) = (oh.div_ceil(4), ow.div_ceil(4));
+    let len = 36 * c_out * c_in;
+    let m = super::conv_grad::sum_over_bands(
+        batch,
+        th,
+        GRAD_BAND_TILES / tw,
+        len,
+        |acc, accumulate, b, r0, r1| {
+            let [mut v, mut p, mut work] = std::array::from_fn(|_| super::scratch::scratch());
+            let tiles = (r1 - r0) * tw;
+            let image = PaddedImage::of(x, shape, b);
+            let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
+            let v = v.get(36 * c_in * tiles);
+            let p = p.get(36 * c_out * tiles);
+            let work = work.get(48 * (tw + 1));
+            transform_input(image, c_in, tw, r0, r1, v, work);
+            transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
+            super::winograd::weight_gemms(36, [c_out, c_in, tiles], p, v, acc, accumulate);
+        },
+    );
+    // dW = G^T M G per channel pair.
+    let mut out = vec![0.0f32; c_out * c_in * 9];
+    out.par_chunks_mut(c_in * 9)
+        .enumerate()
+        .for_each(|(co, dst)| back_transform_rows(&m, co, c_out, c_in, dst));
+    out
+}
+
+widest! {
+    /// `dW = G^T M G` of output channel `co` from `m [36, C_out, C_in]` into `dst [C_in, 3, 3]`,
+    /// in f64, along the input channels so that it vectorises.
+    fn back_transform_rows(m: &[f32], co: usize, c_out: usize, c_in: usize, dst: &mut [f32]) {
+        for c0 in (0..c_in).step_by(LANES) {
+            let n = LANES.min(c_in - c0);
+            let mut rows = [[0.0f64; LANES]; 36];
+            for (p, row) in rows.iter_mut().enumerate() {
+                let src = &m[(p * c_out + co) * c_in + c0..(p * c_out + co) * c_in + c0 + n];
+                for (r, v) in row.iter_mut().zip(src) {
+                    *r = *v as f64;
+                }
+            }
+            // T = G^T M: [3, 6] per channel.
+            let mut t = [[[0.0f64; LANES]; 6]; 3];
+            for (k, tk) in t.iter_mut().enumerate() {
+                for (j, tkj) in tk.iter_mut().enumerate() {
+                    for l in 0..LANES {
+                        tkj[l] = G[0][k] * rows[j][l]
+                            + G[1][k] * rows[6 + j][l]
+                            + G[2][k] * rows[12 + j][l]
+                            + G[3][k] * rows[18 + j][l]
+                            + G[4][k] * rows[24 + j][l]
+                            + G[5][k] * rows[30 + j][l];
+                    }
+                }
+            }
+            for l in 0..n {
+                let dw = &mut dst[(c0 + l) * 9..(c0 + l + 1) * 9];
+                for k in 0..3 {
+                    for q in 0..3 {
+                        let tk = &t[k];
+                        dw[k * 3 + q] = (tk[0][l] * G[0][q]
+                            + tk[1][l] * G[1][q]
+                            + tk[2][l] * G[2][q]
+                            + tk[3][l] * G[3][q]
+                            + tk[4][l] * G[4][q]
+                            + tk[5][l] * G[5][q]) as f32;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Tiles per band of the weight gradient (the gemms' inner dimension; 128 and 512 measured the
+/// same).
+const GRAD_BAND_TILES: usize = 256;
+
+/// `A y` for one column `y` of four values (`A = (A^T)^T`, `[6, 4]`).
+#[inline(always)]
+fn a([y0, y1, y2, y3]: [f32; 4]) -> [f32; 6] {
+    let (s02, s13) = (y0 + y2, y1 + y3);
+    let (q02, q13) = (y0 + 4.0 * y2, 2.0 * y1 + 8.0 * y3);
+    [y0, s02 + s13, s02 - s13, q02 + q13, q02 - q13, y3]
+}
+
+/// The `len` values at `off` of each of the first `N` consecutive `stride`-long parts of
+/// `buf`, as slices of exactly `len` (so that loops over them need no bounds checks and
+/// vectorise). Panics when `buf` ends before the last of them. A plain loop, which inlines
+/// (`array::from_fn` here stayed a call per use, ~3% of a training step).
+#[inline(always)]
+fn parts_mut<const N: usize>(
+    buf: &mut [f32],
+    stride: usize,
+    off: usize,
+    len: usize,
+) -> [&mut [f32]; N] {
+    let mut parts: [&mut [f32]; N] = std::array::from_fn(|_| <&mut [f32]>::default());
+    let mut rest = buf;
+    for part in &mut parts {
+        let cut = stride.min(rest.len());
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(cut);
+        *part = &mut head[off..off + len];
+        rest = tail;
+    }
+    parts
+}
+
+/// Reslices each named slice to exactly `len` values, so that indexing below `len` needs no
+/// bounds check (and the loop vectorises).
+macro_rules! exact {
+    ($len:expr; $($s:ident),+ $(,)?) => { $(let $s = &$s[..$len];)+ };
+    (mut $len:expr; $($s:ident),+ $(,)?) => { $(let $s = &mut $s[..$len];)+ };
+}
+
+/// Splits `quads` (four values per column group) into its four phases:
+/// `phase[r][j] = quads[4 j + r]` for the `quads.len() / 4` groups (each phase at least that
+/// long).
+#[inline(always)]
+fn split_phases(quads: &[f32], [f0, f1, f2, f3]: [&mut [f32]; 4]) {
+    let (quads, _) = quads.as_chunks::<4>();
+    let n = quads.len();
+    exact!(mut n; f0, f1, f2, f3);
+    for j in 0..n {
+        let [a, b, c, d] = quads[j];
+        (f0[j], f1[j], f2[j], f3[j]) = (a, b, c, d);
+    }
+}
+
+widest! {
+    /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
+    /// padded (the patch of tile `(ty, tx)` is padded rows `4 ty .. 4 ty + 5`, columns
+    /// `4 tx .. 4 tx + 5`), into `v [36, C_in, (r1 - r0) tw]`; `work` is scratch of
+    /// `48 (tw + 1)` values.
+    ///
+    /// The six input rows of a tile row are first split into their four column phases
+    /// (columns `4 k + r`), so that `B^T` over the rows and `B` over the columns are loops along
+    /// a row with unit stride.
+    fn transform_input(
+        image: PaddedImage<'_>,
+        c_in: usize,
+        tw: usize,
+        r0: usize,
+        r1: usize,
+        v: &mut [f32],
+        work: &mut [f32],
+    ) {
+        let tiles = (r1 - r0) * tw;
+        let chunk = c_in * tiles;
+        let n = tw + 1;
+        let (phases, combos) = work[..48 * n].split_at_mut(24 * n);
+        for c in 0..c_in {
+            for ty in r0..r1 {
+                // phases[(k * 4 + r) n + j] = padded row 4 ty + k, column 4 j + r (columns
+                // 4 tw + 2 and 4 tw + 3 lie past the patches: zero, as any column past the
+                // image's right padding).
+                for k in 0..6 {
+                    let split = &mut phases[k * 4 * n..(k + 1) * 4 * n];
+                    let Some(row) = image.row(c, 4 * ty + k) else {
+                        split.fill(0.0);
+                        continue;
+                    };
+                    // Quads wholly inside the image row are split straight from it, the
+                    // others (in the padding or across its edge) column by column.
+                    let (inside, body) = row.inside(4, n);
+                    split_phases(body, parts_mut(split, n, inside.start, inside.len()));
+                    let [f0, f1, f2, f3] = parts_mut(split, n, 0, n);
+                    for j in (0..inside.start).chain(inside.end..n) {
+                        f0[j] = row.at(4 * j);
+                        f1[j] = row.at(4 * j + 1);
+                        f2[j] = row.at(4 * j + 2);
+                        f3[j] = row.at(4 * j + 3);
+                    }
+                }
+                // B^T over the rows: combos[(i * 4 + r) n + j].
+                for r in 0..4 {
+                    let p = |k: usize| &phases[(k * 4 + r) * n..(k * 4 + r + 1) * n];
+                    let (p0, p1, p2, p3, p4, p5) = (p(0), p(1), p(2), p(3), p(4), p(5));
+                    let [o0, o1, o2, o3, o4, o5] = parts_mut(combos, 4 * n, r * n, n);
+                    exact!(n; p0, p1, p2, p3, p4, p5);
+                    exact!(mut n; o0, o1, o2, o3, o4, o5);
+                    for j in 0..n {
+                        let t = bt([p0[j], p1[j], p2[j], p3[j], p4[j], p5[j]]);
+                        (o0[j], o1[j], o2[j], o3[j], o4[j], o5[j]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
+                    }
+                }
+                // B over the columns: columns 4 tx .. 4 tx + 5 are phases 0..3 at tx and
+                // phases 0, 1 at tx + 1.
+                let off = c * tiles + (ty - r0) * tw;
+                for i in 0..6 {
+                    let q = &combos[i * 4 * n..(i + 1) * 4 * n];
+                    let (q0, q1, q2, q3) = (&q[..n], &q[n..2 * n], &q[2 * n..3 * n], &q[3 * n..]);
+                    let group = &mut v[i * 6 * chunk..(i + 1) * 6 * chunk];
+                    let [d0, d1, d2, d3, d4, d5] = parts_mut(group, chunk, off, tw);
+                    let (q4, q5) = (&q0[1..], &q1[1..]);
+                    exact!(tw; q0, q1, q2, q3, q4, q5);
+                    exact!(mut tw; d0, d1, d2, d3, d4, d5);
+                    for tx in 0..tw {
+                        let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx]]);
+                        (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+widest! {
+    /// `Y = A^T M A` for output channel `co` of a band: `m [36, C_out, band_rows tw]` into
+    /// `dst`, the band's `rows` output rows of that channel (of `ow` each), plus `add`; `work`
+    /// is scratch of at least `24 tw` values.
+    fn transform_output(
+        m: &[f32],
+        co: usize,
+        c_out: usize,
+        tiles: usize,
+        tw: usize,
+        band_rows: usize,
+        ow: usize,
+        rows: usize,
+        add: f32,
+        dst: &mut [MaybeUninit<f32>],
+        work: &mut [f32],
+    ) {
+        let full = ow / 4;
+        for r in 0..band_rows {
+            let base = r * tw;
+            let g = |xi: usize| {
+                let start = (xi * c_out + co) * tiles + base;
+                &m[start..start + tw]
+            };
+            // A^T over the rows: s[(l * 6 + j) tw + tx] for output row l of the tile.
+            let s = &mut work[..24 * tw];
+            for j in 0..6 {
+                let (m0, m1, m2, m3, m4, m5) = (g(j), g(6 + j), g(12 + j), g(18 + j), g(24 + j), g(30 + j));
+                let [s0, s1, s2, s3] = parts_mut(s, 6 * tw, j * tw, tw);
+                exact!(tw; m0, m1, m2, m3, m4, m5);
+                exact!(mut tw; s0, s1, s2, s3);
+                for tx in 0..tw {
+                    let t = at([m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx]]);
+                    (s0[tx], s1[tx], s2[tx], s3[tx]) = (t[0], t[1], t[2], t[3]);
+                }
+            }
+            // A over the columns, written out interleaved (columns 4 tx .. 4 tx + 3).
+            for l in 0..4 {
+                let y = 4 * r + l;
+                if y >= rows {
+                    break;
+                }
+                let t = &s[l * 6 * tw..(l + 1) * 6 * tw];
+                let col = |j: usize| &t[j * tw..(j + 1) * tw];
+                let (t0, t1, t2, t3, t4, t5) = (col(0), col(1), col(2), col(3), col(4), col(5));
+                let out = &mut dst[y * ow..(y + 1) * ow];
+                let (quads, rest) = out.as_chunks_mut::<4>();
+                // The tile partly past the right edge (when ow is no multiple of 4) comes after.
+                {
+                    exact!(full; t0, t1, t2, t3, t4, t5);
+                    exact!(mut full; quads);
+                    for tx in 0..full {
+                        let y4 = at([t0[tx], t1[tx], t2[tx], t3[tx], t4[tx], t5[tx]]);
+                        quads[tx] = y4.map(|v| MaybeUninit::new(v + add));
+                    }
+                }
+                if !rest.is_empty() {
+                    let tx = full;
+                    let y4 = at([t0[tx], t1[tx], t2[tx], t3[tx], t4[tx], t5[tx]]);
+                    for (k, o) in rest.iter_mut().enumerate() {
+                        *o = MaybeUninit::new(y4[k] + add);
+                    }
+                }
+            }
+        }
+    }
+}
+
+widest! {
+    /// `P = A dY A^T` for the 4x4 tiles of tile rows `r0..r1` of one image's output gradient
+    /// `[C_out, OH, OW]` (zeros past its edges), into `p [36, C_out, (r1 - r0) tw]`; `work` is
+    /// scratch of at least `40 tw` values.
+    fn transform_grad(
+        grad: &[f32],
+        c_out: usize,
+        oh: usize,
+        ow: usize,
+        tw: usize,
+        r0: usize,
+        r1: usize,
+        p: &mut [f32],
+        work: &mut [f32],
+    ) {
+        let tiles = (r1 - r0) * tw;
+        let chunk = c_out * tiles;
+        let full = ow / 4;
+        let (phases, combos) = work[..40 * tw].split_at_mut(16 * tw);
+        for co in 0..c_out {
+            let plane = &grad[co * oh * ow..(co + 1) * oh * ow];
+            for ty in r0..r1 {
+                // phases[(k * 4 + r) tw + tx] = row 4 ty + k, column 4 tx + r (zero past the
+                // edges).
+                for k in 0..4 {
+                    let y = 4 * ty + k;
+                    let split = &mut phases[k * 4 * tw..(k + 1) * 4 * tw];
+                    if y >= oh {
+                        split.fill(0.0);
+                        continue;
+                    }
+                    let row = &plane[y * ow..(y + 1) * ow];
+                    split_phases(&row[..4 * full], parts_mut(split, tw, 0, full));
+                    let [f0, f1, f2, f3] = parts_mut(split, tw, 0, tw);
+                    if full < tw {
+                        let tail = &row[4 * full..];
+                        for (r, f) in [f0, f1, f2, f3].into_iter().enumerate() {
+                            f[full] = tail.get(r).copied().unwrap_or(0.0);
+                        }
+                    }
+                }
+                // A over the rows: combos[(i * 4 + r) tw + tx].
+                for r in 0..4 {
+                    let q = |k: usize| &phases[(k * 4 + r) * tw..(k * 4 + r + 1) * tw];
+                    let (q0, q1, q2, q3) = (q(0), q(1), q(2), q(3));
+                    let [o0, o1, o2, o3, o4, o5] = parts_mut(combos, 4 * tw, r * tw, tw);
+                    exact!(tw; q0, q1, q2, q3);
+                    exact!(mut tw; o0, o1, o2, o3, o4, o5);
+                    for tx in 0..tw {
+                        let t = a([q0[tx], q1[tx], q2[tx], q3[tx]]);
+                        (o0[tx], o1[tx], o2[tx], o3[tx], o4[tx], o5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
+                    }
+                }
+                // A over the columns.
+                let off = co * tiles + (ty - r0) * tw;
+                for i in 0..6 {
+                    let c = &combos[i * 4 * tw..(i + 1) * 4 * tw];
+                    let (c0, c1, c2, c3) = (&c[..tw], &c[tw..2 * tw], &c[2 * tw..3 * tw], &c[3 * tw..]);
+                    let group = &mut p[i * 6 * chunk..(i + 1) * 6 * chunk];
+                    let [d0, d1, d2, d3, d4, d5] = parts_mut(group, chunk, off, tw);
+                    exact!(tw; c0, c1, c2, c3);
+                    exact!(mut tw; d0, d1, d2, d3, d4, d5);
+                    for tx in 0..tw {
+                        let t = a([c0[tx], c1[tx], c2[tx], c3[tx]]);
+                        (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
+                    }
+                }
+            }
+        }
+    }
 }
