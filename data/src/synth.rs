@@ -126,8 +126,9 @@ impl Texture {
     }
 }
 
+/// Written atomically: a full disk leaves no zero-byte PNG under its final name.
 fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
-    img.save(path).map_err(|e| io(path, e))
+    sim::image_io::save_png(path, img).map_err(|e| io(path, e.reason()))
 }
 
 fn to_u8(v: f32) -> u8 {
@@ -143,6 +144,7 @@ pub fn synthesize(photo: &RgbImage, out: &Path, opts: &SynthOptions) -> Result<V
             "synthetic clips need size >= 16, frames >= 3 and at least one clip",
         ));
     }
+    sim::check_working_size(w, "--size").map_err(|e| io(out, e))?;
     std::fs::create_dir_all(out).map_err(|e| io(out, e))?;
     let mut result = Vec::new();
     for k in 0..opts.clips {
@@ -282,11 +284,14 @@ pub fn synthesize(photo: &RgbImage, out: &Path, opts: &SynthOptions) -> Result<V
                       "background": "background_gt.png", "fluid": "fluid/%06d.png", "alpha": "alpha.npy [1,W,W]",
                       "mask": "mask.png", "rocks": "rocks.png"}
         });
-        std::fs::write(
-            dir.join("meta.json"),
-            serde_json::to_string_pretty(&meta).expect("json"),
+        let meta_path = dir.join("meta.json");
+        sim::write_atomic(
+            &meta_path,
+            serde_json::to_string_pretty(&meta)
+                .expect("json")
+                .as_bytes(),
         )
-        .map_err(|e| io(&dir, e))?;
+        .map_err(|e| io(&meta_path, e.reason()))?;
         result.push(SynthClip {
             dir,
             fluid,

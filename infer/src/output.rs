@@ -69,7 +69,8 @@ pub struct FrameWriter {
     channels: usize,
     frames: usize,
     count: usize,
-    kind: Kind,
+    /// `None` once finished (what is left for `Drop` to clean up).
+    kind: Option<Kind>,
     scaled: Option<(u32, u32)>,
 }
 
@@ -77,10 +78,56 @@ enum Kind {
     Npy(BufWriter<std::fs::File>),
     Png,
     Gif(
-        Box<image::codecs::gif::GifEncoder<BufWriter<std::fs::File>>>,
+        Box<image::codecs::gif::GifEncoder<BufWriter<Recorded>>>,
         u32,
+        Recorded,
     ),
     Mp4(Box<data::VideoWriter>),
+}
+
+/// A file that keeps its first write error: the GIF encoder writes its trailer and flushes in
+/// its `Drop`, where an error (a full disk) would otherwise be lost and a truncated GIF renamed
+/// into place.
+struct Recorded {
+    file: std::fs::File,
+    error: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+}
+
+impl Recorded {
+    fn new(file: std::fs::File) -> std::io::Result<Self> {
+        Ok(Self {
+            file,
+            error: Default::default(),
+        })
+    }
+
+    /// A second handle on the same file and error (to check and sync after the encoder is gone).
+    fn handle(&self) -> std::io::Result<Self> {
+        Ok(Self {
+            file: self.file.try_clone()?,
+            error: self.error.clone(),
+        })
+    }
+
+    fn keep<T>(&self, r: std::io::Result<T>) -> std::io::Result<T> {
+        if let Err(e) = &r {
+            let mut slot = self.error.lock().unwrap_or_else(|p| p.into_inner());
+            slot.get_or_insert_with(|| e.to_string());
+        }
+        r
+    }
+}
+
+impl Write for Recorded {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let r = self.file.write(buf);
+        self.keep(r)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        let r = self.file.flush();
+        self.keep(r)
+    }
 }
 
 fn io_error(path: &Path, e: impl std::fmt::Display) -> Error {
@@ -132,12 +179,16 @@ impl FrameWriter {
                 Kind::Png
             }
             Format::Gif => {
-                let f = BufWriter::new(std::fs::File::create(&tmp).map_err(|e| io_error(path, e))?);
-                let mut enc = image::codecs::gif::GifEncoder::new_with_speed(f, 10);
+                let file =
+                    Recorded::new(std::fs::File::create(&tmp).map_err(|e| io_error(path, e))?)
+                        .map_err(|e| io_error(path, e))?;
+                let check = file.handle().map_err(|e| io_error(path, e))?;
+                let mut enc =
+                    image::codecs::gif::GifEncoder::new_with_speed(BufWriter::new(file), 10);
                 enc.set_repeat(image::codecs::gif::Repeat::Infinite)
                     .map_err(|e| io_error(path, e))?;
                 let delay_ms = (1000.0 / fps).round().max(10.0) as u32;
-                Kind::Gif(Box::new(enc), delay_ms)
+                Kind::Gif(Box::new(enc), delay_ms, check)
             }
             Format::Mp4 => Kind::Mp4(Box::new(
                 data::VideoWriter::create(&tmp, width, height, fps).map_err(|e| match e {
@@ -154,7 +205,7 @@ impl FrameWriter {
             channels,
             frames,
             count: 0,
-            kind,
+            kind: Some(kind),
             scaled: None,
         })
     }
@@ -162,7 +213,7 @@ impl FrameWriter {
     /// GIF only: encode the frames at `width` pixels wide (aspect kept, bilinear), e.g. to keep a
     /// large animation's GIF small.
     pub fn gif_width(mut self, width: u32) -> Self {
-        if matches!(self.kind, Kind::Gif(..)) && (width as usize) < self.width {
+        if matches!(self.kind, Some(Kind::Gif(..))) && (width as usize) < self.width {
             let height =
                 ((self.height as f64 * width as f64 / self.width as f64).round() as u32).max(1);
             self.scaled = Some((width, height));
@@ -178,7 +229,10 @@ impl FrameWriter {
             "frame size"
         );
         let path = self.path.clone();
-        match &mut self.kind {
+        let Some(kind) = &mut self.kind else {
+            return Err(io_error(&path, "the writer has finished"));
+        };
+        match kind {
             Kind::Npy(f) => {
                 let bytes: Vec<u8> = planar.iter().flat_map(|v| v.to_le_bytes()).collect();
                 f.write_all(&bytes).map_err(|e| io_error(&path, e))?;
@@ -186,9 +240,10 @@ impl FrameWriter {
             Kind::Png => {
                 let img = planar_to_image(planar, self.width, self.height);
                 let file = self.tmp.join(format!("{:06}.png", self.count));
+                // Inside the temporary folder, which is swapped in whole when it is complete.
                 img.save(&file).map_err(|e| io_error(&path, e))?;
             }
-            Kind::Gif(enc, delay) => {
+            Kind::Gif(enc, delay, _) => {
                 let mut img = image::DynamicImage::ImageRgb8(planar_to_image(
                     planar,
                     self.width,
@@ -215,8 +270,9 @@ impl FrameWriter {
         Ok(())
     }
 
-    /// Finishes the file and moves it into place.
-    pub fn finish(self) -> Result<PathBuf> {
+    /// Finishes the file, flushes it to the disk and moves it into place (a PNG folder is
+    /// swapped in whole). On any error the temporary output is removed.
+    pub fn finish(mut self) -> Result<PathBuf> {
         if self.count != self.frames {
             return Err(io_error(
                 &self.path,
@@ -224,21 +280,44 @@ impl FrameWriter {
             ));
         }
         let path = self.path.clone();
-        match self.kind {
+        let Some(kind) = self.kind.take() else {
+            return Err(io_error(&path, "the writer has finished"));
+        };
+        // From here on `Drop` removes the temporary output if anything fails.
+        match kind {
             Kind::Npy(mut f) => {
                 f.flush().map_err(|e| io_error(&path, e))?;
                 let file = f.into_inner().map_err(|e| io_error(&path, e))?;
                 file.sync_all().map_err(|e| io_error(&path, e))?;
             }
             Kind::Png => {
-                if path.exists() {
-                    std::fs::remove_dir_all(&path).map_err(|e| io_error(&path, e))?;
-                }
+                sim::atomic::sync_tree(&self.tmp).map_err(|e| io_error(&path, e))?;
+                sim::atomic::replace_dir(&self.tmp, &path)
+                    .map_err(|e| io_error(&path, e.reason()))?;
+                return Ok(path);
             }
-            Kind::Gif(enc, _) => drop(enc),
+            Kind::Gif(enc, _, check) => {
+                drop(enc);
+                if let Some(e) = check.error.lock().unwrap_or_else(|p| p.into_inner()).take() {
+                    return Err(io_error(&path, e));
+                }
+                check.file.sync_all().map_err(|e| io_error(&path, e))?;
+            }
             Kind::Mp4(w) => w.finish().map_err(|e| io_error(&path, e))?,
         }
         std::fs::rename(&self.tmp, &path).map_err(|e| io_error(&path, e))?;
         Ok(path)
+    }
+}
+
+impl Drop for FrameWriter {
+    /// An unfinished or failed output leaves no temporary file or folder behind.
+    fn drop(&mut self) {
+        drop(self.kind.take());
+        if self.tmp.is_dir() {
+            let _ = std::fs::remove_dir_all(&self.tmp);
+        } else if self.tmp.exists() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
     }
 }

@@ -348,19 +348,7 @@ impl Checkpoint {
             meta.insert("opts".into(), o.to_string());
         }
         let data = safetensors::serialize(views, Some(meta)).map_err(|e| bad(e.to_string()))?;
-        let dir = out
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        let tmp = dir.join(format!(
-            ".{}.tmp{}",
-            out.file_name()
-                .map(|n| n.to_string_lossy())
-                .unwrap_or_default(),
-            std::process::id()
-        ));
-        std::fs::write(&tmp, &data).map_err(|e| bad(e.to_string()))?;
-        std::fs::rename(&tmp, out).map_err(|e| bad(e.to_string()))?;
+        sim::write_atomic(out, &data).map_err(|e| bad(e.reason()))?;
         Ok(selected.len())
     }
 

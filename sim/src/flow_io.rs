@@ -27,6 +27,7 @@ pub fn read_flow(path: &Path) -> Result<MotionField> {
 
 /// Writes a flow as `.flo` or `.npy` (`[1, 2, H, W]` f32), chosen by the extension.
 pub fn write_flow(path: &Path, flow: &MotionField) -> Result<()> {
+    flow.check_finite(&path.display().to_string())?;
     match extension(path).as_str() {
         "flo" => write_flo(path, flow),
         "npy" => write_npy(path, &[1, 2, flow.height(), flow.width()], flow.as_planar()),
@@ -100,6 +101,7 @@ pub fn parse_flo(bytes: &[u8]) -> std::result::Result<MotionField, String> {
 
 /// Writes a Middlebury `.flo` file.
 pub fn write_flo(path: &Path, flow: &MotionField) -> Result<()> {
+    flow.check_finite(&path.display().to_string())?;
     let (w, h) = (flow.width(), flow.height());
     let mut out = Vec::with_capacity(12 + 8 * w * h);
     out.extend_from_slice(&FLO_MAGIC.to_le_bytes());

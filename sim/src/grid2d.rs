@@ -511,7 +511,10 @@ impl Grid2dSim {
             .iter()
             .map(|p| p.u.hypot(p.v))
             .fold(0.0, f64::max);
-        let substeps = max_speed.ceil().max(1.0) as usize;
+        // At most a cell per substep, and at most W + H substeps: a particle faster than that
+        // leaves the grid within the frame anyway (the bound keeps a runaway velocity from
+        // turning one step into an endless loop).
+        let substeps = max_speed.ceil().clamp(1.0, (w + h) as f64) as usize;
         let dt = 1.0 / substeps as f64;
         // Advect with RK2 (midpoint) through the grid velocity, in substeps of at most a cell.
         // Solids stop a particle where it is; air (outflow) removes it.

@@ -34,3 +34,16 @@ pub fn open(path: &Path) -> Result<image::DynamicImage> {
 pub fn open_rgb(path: &Path) -> Result<image::RgbImage> {
     Ok(open(path)?.to_rgb8())
 }
+
+/// Writes an image as PNG atomically (see [`crate::atomic`]): a full disk or a kill leaves the
+/// old file or none, never a truncated one under the final name.
+pub fn save_png<P>(path: &Path, img: &image::ImageBuffer<P, Vec<P::Subpixel>>) -> Result<()>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+{
+    crate::write_atomic_with(path, |w| {
+        img.write_with_encoder(image::codecs::png::PngEncoder::new(w))
+            .map_err(std::io::Error::other)
+    })
+}

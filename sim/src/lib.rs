@@ -10,6 +10,7 @@
 //!   [`pickle`] reader that never executes code (numpy arrays, PyTorch checkpoint metadata).
 #![warn(missing_docs)]
 
+pub mod atomic;
 mod camera;
 mod depth;
 mod error;
@@ -30,39 +31,46 @@ mod solver;
 pub mod surface;
 mod viz;
 
+pub use atomic::{write_atomic, write_atomic_with};
 pub use camera::Camera;
 pub use depth::{DepthKind, DepthMap};
 pub use error::{Error, Result};
 pub use euler::{EulerIntegrator, EulerTable, euler_displacement, euler_displacements};
 pub use field::MotionField;
-pub use flow_io::{read_flo, read_flow, read_flow_npy, write_flo, write_flow};
+pub use flow_io::{parse_flo, read_flo, read_flow, read_flow_npy, write_flo, write_flow};
 pub use grid2d::{Grid2d, Grid2dSim, simulate_2d};
 pub use hints::{Hint, Hints};
 pub use mask::Mask;
 pub use options::SimOptions;
 pub use pipeline::{
     MotionInputs, MotionOutput, MotionPaths, MotionRequest, MotionSource, Simulation, build_motion,
+    max_motion_speed,
 };
 pub use region::FluidRegion;
 pub use solver::SpdSolver;
 pub use surface::{SurfaceOptions, simulate_surface};
 pub use viz::{VizOptions, render_flow, save_flow_png};
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, then a rename, so a
-/// reader never sees a half-written file.
-pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(std::path::Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(|e| Error::io(path, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::io(path, e)
-    })
+/// The largest working size (`--size`, square side in pixels) that any slr command takes:
+/// over five times the paper's evaluation size (768). Sizes are checked against it before any
+/// buffer is allocated, so that a typo (`--size 100000`) is one clear error instead of an
+/// allocation that aborts the process.
+pub const MAX_WORKING_SIZE: usize = 4096;
+
+/// Checks a working size `--size` against [`MAX_WORKING_SIZE`] (and zero); `what` names the
+/// option in the error.
+pub fn check_working_size(size: usize, what: &str) -> Result<()> {
+    if size == 0 {
+        return Err(Error::Invalid {
+            what: what.into(),
+            reason: "must be positive".into(),
+        });
+    }
+    if size > MAX_WORKING_SIZE {
+        return Err(Error::Invalid {
+            what: what.into(),
+            reason: format!("{size} is larger than the largest working size, {MAX_WORKING_SIZE}"),
+        });
+    }
+    Ok(())
 }

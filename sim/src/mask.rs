@@ -62,10 +62,7 @@ impl Mask {
             .collect();
         let img = image::GrayImage::from_raw(self.width as u32, self.height as u32, bytes)
             .expect("buffer length equals width * height");
-        img.save(path).map_err(|source| Error::Image {
-            path: path.to_path_buf(),
-            source,
-        })
+        crate::image_io::save_png(path, &img)
     }
 
     /// Width in pixels.

@@ -133,7 +133,8 @@ fn parse_shape(header: &str) -> std::result::Result<Vec<usize>, String> {
         .ok_or("header has no 'shape'")?;
     let rest = &header[pos..];
     let open = rest.find('(').ok_or("malformed shape")?;
-    let close = rest.find(')').ok_or("malformed shape")?;
+    // The first `)` after the `(` (a stray `)` before it must not make an inverted range).
+    let close = rest[open..].find(')').ok_or("malformed shape")? + open;
     rest[open + 1..close]
         .split(',')
         .map(str::trim)
@@ -251,5 +252,18 @@ mod tests {
         bytes.extend_from_slice(&1.5f64.to_be_bytes());
         bytes.extend_from_slice(&(-2.0f64).to_be_bytes());
         assert_eq!(parse_npy(&bytes).unwrap().data, vec![1.5, -2.0]);
+    }
+
+    #[test]
+    fn a_stray_parenthesis_before_the_shape_is_an_error() {
+        // Found by the fuzzer (fuzz/): `)` before `(` made an inverted slice range.
+        let header = "{'descr': '<f4', 'fortran_order': False, 'shape': \\2,),e, 'shape': (2,), }";
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend_from_slice(&[1, 0]);
+        bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        bytes.extend_from_slice(header.as_bytes());
+        bytes.extend_from_slice(&[0; 8]);
+        // The shape is the parenthesised one.
+        assert_eq!(parse_npy(&bytes).unwrap().shape, vec![2]);
     }
 }

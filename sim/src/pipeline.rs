@@ -219,10 +219,18 @@ pub fn build_motion(
     on_step: &mut dyn FnMut(usize),
 ) -> Result<MotionOutput> {
     request.surface.sim.validate()?;
+    if request.surface.stride == Some(0) {
+        return Err(Error::invalid(
+            "--stride",
+            "the mesh vertex spacing must be at least 1 pixel",
+        ));
+    }
     let (w0, h0) = (inputs.width(), inputs.height());
     let (w, h) = match request.size {
-        Some(0) => return Err(Error::invalid("--size", "must be positive")),
-        Some(s) => (s, s),
+        Some(s) => {
+            crate::check_working_size(s, "--size")?;
+            (s, s)
+        }
         None => (w0, h0),
     };
     let resized = (w, h) != (w0, h0);
@@ -286,6 +294,7 @@ pub fn build_motion(
             f
         }
     };
+    check_speed(&initial, &inputs.source, (w, h))?;
     let initial_speed = initial.mean_speed(Some(region.fluid()));
     let mut motion = match request.simulation {
         Simulation::None => initial,
@@ -301,6 +310,33 @@ pub fn build_motion(
         let s = initial_speed / speed;
         tracing::debug!(factor = s, "mean speed kept");
         motion.scale(s, s);
+        motion.check_finite("simulated motion")?;
     }
     Ok(MotionOutput { motion, region })
+}
+
+/// The fastest motion the pipeline takes, pixels per frame: the image's larger side. Water
+/// that crosses the whole picture in one frame is no input a photo animates, and such speeds
+/// (1e20 from a typo) would make the simulation's work unbounded or its numbers overflow.
+pub fn max_motion_speed(width: usize, height: usize) -> f32 {
+    width.max(height) as f32
+}
+
+/// Refuses an initial motion faster than [`max_motion_speed`], naming its source.
+fn check_speed(initial: &MotionField, source: &MotionSource, (w, h): (usize, usize)) -> Result<()> {
+    let (fastest, limit) = (initial.max_speed(), max_motion_speed(w, h));
+    if fastest.is_finite() && fastest <= limit {
+        return Ok(());
+    }
+    let what = match source {
+        MotionSource::Hints(_) => "hints",
+        MotionSource::Flow(_) => "flow",
+    };
+    Err(Error::invalid(
+        what,
+        format!(
+            "the motion reaches {fastest:.4e} px per frame at {w}x{h}, more than the image's \
+             size ({limit} px) per frame"
+        ),
+    ))
 }

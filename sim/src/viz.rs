@@ -134,12 +134,7 @@ pub fn save_flow_png(
             want_h: flow.height(),
         });
     }
-    render_flow(flow, photo, mask, opts)
-        .save(path)
-        .map_err(|source| Error::Image {
-            path: path.to_path_buf(),
-            source,
-        })
+    crate::image_io::save_png(path, &render_flow(flow, photo, mask, opts))
 }
 
 fn draw_arrows(
