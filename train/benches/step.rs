@@ -98,6 +98,7 @@ fn main() {
         root,
         init: Vec::new(),
         resume: false,
+        overwrite: false,
         max_iters: Some(iters),
         out: out.clone(),
         perceptual_weights: None,

@@ -38,6 +38,10 @@ pub struct TrainOptions {
     pub init: Vec<PathBuf>,
     /// Continue the run in `out` from its latest checkpoint.
     pub resume: bool,
+    /// Start afresh in `out` even when it holds a run (which is removed first). Without it
+    /// (and without `resume`) a non-empty `out` is refused: a new run never mixes its logs
+    /// and checkpoints with an old one's.
+    pub overwrite: bool,
     /// Stop at this iteration (counted from the start of the run, resumed ones included).
     pub max_iters: Option<usize>,
     /// The run directory.
@@ -146,7 +150,48 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
             cfg.batch
         )));
     }
+    if opts.resume && opts.overwrite {
+        return Err(Error::Usage(
+            "--resume continues a run and --overwrite replaces it: give one".into(),
+        ));
+    }
+    let holds_something = std::fs::read_dir(&opts.out).is_ok_and(|mut d| d.next().is_some());
+    if !opts.resume && holds_something {
+        if !opts.overwrite {
+            return Err(Error::file(
+                &opts.out,
+                "the folder is not empty (an earlier run?): --resume continues that run, \
+                 --overwrite replaces it, or choose another --out",
+            ));
+        }
+        if !opts.out.join("checkpoints").is_dir() && !opts.out.join("log.jsonl").is_file() {
+            return Err(Error::file(
+                &opts.out,
+                "--overwrite replaces a run directory, and this folder holds no run: \
+                 nothing is removed",
+            ));
+        }
+        std::fs::remove_dir_all(&opts.out).map_err(|e| Error::file(&opts.out, e))?;
+    }
+    let created = !opts.out.exists();
     std::fs::create_dir_all(&opts.out).map_err(|e| Error::file(&opts.out, e))?;
+    let result = run(opts);
+    if result.is_err() && created && !opts.out.join("checkpoints").exists() {
+        // A start that failed before anything worth keeping leaves no run directory behind.
+        let empty = std::fs::read_dir(&opts.out).is_ok_and(|d| {
+            d.flatten()
+                .all(|e| e.file_name() == "config.toml" || e.file_name() == MOTION_FILE)
+        });
+        if empty {
+            let _ = std::fs::remove_dir_all(&opts.out);
+        }
+    }
+    result
+}
+
+/// [`train`] once the run directory exists.
+fn run(opts: &TrainOptions) -> Result<Summary> {
+    let cfg = &opts.config;
     let (train_set, val_set) = datasets(opts)?;
     let mut run = if opts.resume {
         resume(opts)?
@@ -226,6 +271,7 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
             let better = run.state.best_validation.is_none_or(|b| last_val < b);
             if better {
                 run.state.best_validation = Some(last_val);
+                run.state.best_iteration = Some(iteration);
             }
             last_checkpoint = run.save(&opts.out)?;
             if better {
@@ -433,6 +479,7 @@ fn start(opts: &TrainOptions) -> Result<Run> {
             adam_d_step: 0,
             region_weights: (cfg.fluid_region, cfg.rock_region),
             best_validation: None,
+            best_iteration: None,
             stage: cfg.stage.name().into(),
         },
         perceptual,
@@ -446,7 +493,11 @@ fn resume(opts: &TrainOptions) -> Result<Run> {
     let device = &opts.device;
     // The run's own latest checkpoint (a folder without one is no run to resume, even if it
     // holds a checkpoint's files itself).
+    for repaired in run_dir::repair(&opts.out)? {
+        tracing::warn!("{}: {repaired}", opts.out.display());
+    }
     let loaded = run_dir::load(&run_dir::latest(&opts.out)?)?;
+    run_dir::truncate_logs(&opts.out, loaded.state.iteration)?;
     if loaded.state.stage != cfg.stage.name() {
         return Err(Error::Usage(format!(
             "{} holds a '{}' run, not '{}'",

@@ -323,3 +323,44 @@ fn the_motion_stage_trains_the_translator_and_the_finetune_stage_uses_it() {
     let g = Checkpoint::open(&s.checkpoint.join("generator.safetensors")).unwrap();
     assert_eq!(GeneratorKind::of(&g).unwrap(), GeneratorKind::SingleLayer);
 }
+
+#[test]
+fn a_new_run_never_mixes_with_an_old_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = small_clips(dir.path());
+    let run = dir.path().join("run");
+    let mut first = options(config(Stage::Fluid), &root, &run);
+    first.max_iters = Some(2);
+    train::train(&first).unwrap();
+    // Again without --resume: refused, the old run untouched.
+    let err = train::train(&first).unwrap_err().to_string();
+    assert!(
+        err.contains("--resume") && err.contains("--overwrite"),
+        "{err}"
+    );
+    assert_eq!(
+        train::run_dir::latest(&run).unwrap(),
+        train::run_dir::checkpoint_dir(&run, 2)
+    );
+    // --overwrite replaces it: the log holds the new run only.
+    let mut again = options(config(Stage::Fluid), &root, &run);
+    again.max_iters = Some(1);
+    again.overwrite = true;
+    train::train(&again).unwrap();
+    let log = std::fs::read_to_string(run.join("log.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 1, "{log}");
+    assert!(!train::run_dir::checkpoint_dir(&run, 2).exists());
+    // A start that fails leaves no folder behind.
+    let missing = dir.path().join("nowhere");
+    let fresh = dir.path().join("fresh");
+    assert!(train::train(&options(config(Stage::Fluid), &missing, &fresh)).is_err());
+    assert!(!fresh.exists());
+    // A folder that holds something else is not a run to overwrite.
+    let other = dir.path().join("other");
+    std::fs::create_dir(&other).unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
+    let mut o = options(config(Stage::Fluid), &root, &other);
+    o.overwrite = true;
+    assert!(train::train(&o).is_err());
+    assert!(other.join("notes.txt").is_file());
+}

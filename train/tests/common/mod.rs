@@ -30,6 +30,7 @@ pub fn options(cfg: TrainConfig, root: &Path, out: &Path) -> TrainOptions {
         root: root.to_path_buf(),
         init: Vec::new(),
         resume: false,
+        overwrite: false,
         max_iters: None,
         out: out.to_path_buf(),
         perceptual_weights: None,
