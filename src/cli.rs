@@ -264,11 +264,11 @@ pub struct AnimateArgs {
     /// Frames per loop N (frame N equals frame 0).
     #[arg(long, default_value_t = 60)]
     pub frames: usize,
-    /// Frames per second of mp4 and GIF output.
+    /// Frames per second of mp4 and GIF output (at most 240).
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
-    /// Multiplies the motion.
-    #[arg(long, default_value_t = 1.0)]
+    /// Multiplies the motion (negative values reverse it: `--speed -1`).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub speed: f32,
     /// Also write the background, fluid layer and composite alpha sequences next to --out
     /// (<name>_background, <name>_fluid, <name>_alpha).
@@ -550,14 +550,18 @@ pub struct TrainArgs {
     #[arg(long, num_args = 1..)]
     pub init: Vec<PathBuf>,
     /// Continue the run in --out from its latest checkpoint.
-    #[arg(long)]
+    #[arg(long, requires = "out", conflicts_with = "overwrite")]
     pub resume: bool,
+    /// Replace the run in --out (by default a non-empty --out is refused, so that a new run
+    /// never mixes with an old one).
+    #[arg(long, requires = "out")]
+    pub overwrite: bool,
     /// Stop at this iteration, counted from the start of the run (resumed iterations included).
     #[arg(long)]
     pub max_iters: Option<usize>,
-    /// The run directory.
-    #[arg(long, default_value = "runs/slr")]
-    pub out: PathBuf,
+    /// The run directory [default: runs/<stage>-<UTC date>-<time>, a new one per run].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Weights of the perceptual network (VGG19 .pth or official checkpoint; LPIPS AlexNet
     /// safetensors when perceptual_net = "alex").
     #[arg(long)]

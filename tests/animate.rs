@@ -284,7 +284,7 @@ fn bad_inputs_are_one_line_errors() {
         12,
         |x, _| if x == 3 { [f32::NAN, 0.0] } else { [0.0, 0.0] },
     );
-    sim::write_flo(&d.join("nan.flo"), &nan).unwrap();
+    common::write_flo_unchecked(&d.join("nan.flo"), &nan);
     err(
         &[
             "animate", "--image", "p.png", "--flow", "nan.flo", "--out", "a.npy",

@@ -228,7 +228,7 @@ fn bad_inputs_give_one_clear_line_and_exit_code_1() {
     // A flow with NaN.
     let mut bad = MotionField::zeros(1024, 768);
     bad.set(3, 4, [f32::NAN, 0.0]);
-    sim::write_flow(&d.join("nan.flo"), &bad).unwrap();
+    common::write_flo_unchecked(&d.join("nan.flo"), &bad);
     let mut a: Vec<String> = example_args(&out).into_iter().collect();
     let i = a.iter().position(|x| x == "--hints").unwrap();
     a.drain(i..i + 2);

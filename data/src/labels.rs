@@ -19,6 +19,9 @@ pub struct RockLabels {
     pub polygons: Vec<Vec<(f64, f64)>>,
 }
 
+/// The largest labelled frame, pixels (a 256 Mpx photo); the mask is allocated at that size.
+pub const MAX_LABEL_PIXELS: usize = 1 << 28;
+
 impl RockLabels {
     /// Reads the LabelBee JSON: `width`, `height` and `step_1.result[].pointList[].{x, y}`.
     pub fn load(path: &Path) -> Result<Self> {
@@ -38,6 +41,15 @@ impl RockLabels {
                 .ok_or(format!("'{k}' is missing or not a positive integer"))
         };
         let (width, height) = (dim("width")?, dim("height")?);
+        if width
+            .checked_mul(height)
+            .is_none_or(|n| n > MAX_LABEL_PIXELS)
+        {
+            return Err(format!(
+                "{width}x{height} is larger than any photo a label is for ({} Mpx at most)",
+                MAX_LABEL_PIXELS >> 20
+            ));
+        }
         let results = v
             .get("step_1")
             .ok_or("no 'step_1' (not a LabelBee polygon export)")?
@@ -160,7 +172,9 @@ fn fill_polygon(m: &mut Mask, poly: &[(f64, f64)]) {
         ymin = ymin.min(y0.min(y1));
         ymax = ymax.max(y0.max(y1));
         if y0 == y1 {
-            for x in x0.min(x1)..=x0.max(x1) {
+            // Only the part inside the mask is visited (a vertex at x = 1e18 must not mean
+            // 1e18 iterations).
+            for x in x0.min(x1).max(0)..=x0.max(x1).min(m.width() as i64 - 1) {
                 set(m, x, y0);
             }
             continue;
@@ -212,7 +226,8 @@ fn fill_polygon(m: &mut Mask, poly: &[(f64, f64)]) {
         }
         xs.sort_by(f32::total_cmp);
         for pair in xs.chunks_exact(2) {
-            for x in round_up(pair[0])..=round_down(pair[1]) {
+            let (first, last) = (round_up(pair[0]).max(0), round_down(pair[1]));
+            for x in first..=last.min(m.width() as i64 - 1) {
                 set(m, x, y);
             }
         }
@@ -248,4 +263,21 @@ pub fn alpha_labels(motion: &MotionField, rocks: Option<&Mask>) -> Vec<f32> {
             },
         )
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn far_away_vertices_cost_no_more_than_the_mask() {
+        // Found by the fuzzer (fuzz/): a vertex at x = 1e18 made a horizontal edge (and a span)
+        // of 1e18 pixels to visit.
+        let text = r#"{"width": 40, "height": 30, "step_1": {"result": [
+            {"pointList": [{"x": -1e18, "y": 5}, {"x": 1e18, "y": 5}, {"x": 20, "y": 25}]}]}}"#;
+        let t = std::time::Instant::now();
+        let m = RockLabels::parse(text).unwrap().rasterise();
+        assert!(t.elapsed().as_secs_f64() < 1.0);
+        assert!(m.get(20, 5) && m.get(0, 5) && m.get(39, 5));
+    }
 }

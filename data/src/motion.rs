@@ -9,6 +9,10 @@ use sim::MotionField;
 use crate::{Error, Result};
 use sim::pickle::unpickle_array;
 
+/// The most bytes a `_motion.pth` may decompress to: a float64 `[1, 2, 4096, 4096]` array
+/// and its pickle.
+pub const MAX_MOTION_PICKLE: usize = (256 << 20) + (1 << 20);
+
 /// Reads a `_motion.pth`: LZ4 frame (linked or independent blocks, with or without content
 /// size and checksums, all verified), then the numpy pickle. The array must be `[1, 2, H, W]`
 /// (or `[2, H, W]`); float64 is converted to float32; values must be finite.
@@ -28,10 +32,18 @@ pub fn parse_motion_pth(bytes: &[u8]) -> std::result::Result<MotionField, String
                 .into(),
         );
     }
+    // A small frame can claim to decompress to any size: read at most MAX_MOTION_PICKLE.
     let mut pickle = Vec::new();
     lz4_flex::frame::FrameDecoder::new(bytes)
+        .take(MAX_MOTION_PICKLE as u64 + 1)
         .read_to_end(&mut pickle)
         .map_err(|e| format!("LZ4 frame: {e}"))?;
+    if pickle.len() > MAX_MOTION_PICKLE {
+        return Err(format!(
+            "decompresses to more than {} MiB, more than any motion field (float64 at 4096x4096 is 256 MiB)",
+            MAX_MOTION_PICKLE >> 20
+        ));
+    }
     let arr = unpickle_array(&pickle)?;
     let (h, w) = match arr.shape.as_slice() {
         [1, 2, h, w] | [2, h, w] => (*h, *w),

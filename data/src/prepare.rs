@@ -173,6 +173,16 @@ pub fn prepare(
             reason: format!("shard {}/{n} does not exist", i + 1),
         });
     }
+    if !root.is_dir() {
+        return Err(crate::Error::Layout {
+            path: root.to_path_buf(),
+            reason: if root.exists() {
+                "is a file, not a dataset folder".into()
+            } else {
+                "no such folder".into()
+            },
+        });
+    }
     let out = opts.out.clone().unwrap_or_else(|| root.to_path_buf());
     std::fs::create_dir_all(&out).map_err(|e| crate::Error::file(&out, e.to_string()))?;
     let index_file = index_path(&out, opts.shard);

@@ -21,10 +21,10 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("metrics");
     g.sample_size(20);
     g.bench_function("lpips_pair_384x512", |bench| {
-        bench.iter(|| net.lpips(a.clone(), b.clone()))
+        bench.iter(|| net.lpips(a.clone(), b.clone()).unwrap())
     });
     g.bench_function("all_metrics_pair_384x512", |bench| {
-        bench.iter(|| net.evaluate(a.clone(), b.clone()))
+        bench.iter(|| net.evaluate(a.clone(), b.clone()).unwrap())
     });
     g.finish();
 }

@@ -108,15 +108,13 @@ pub fn animate(
     let (ww, wh) = match (renderer, opts.size) {
         (Renderer::Network(_), s) => {
             let s = s.unwrap_or(DEFAULT_NETWORK_SIZE);
-            if s < 8 || !s.is_multiple_of(4) {
-                return Err(Error::Options(format!(
-                    "--size must be a multiple of 4 and at least 8 for the networks, got {s}"
-                )));
-            }
+            check_network_size(s)?;
             (s, s)
         }
-        (Renderer::Pixel, Some(0)) => return Err(Error::Options("--size must be positive".into())),
-        (Renderer::Pixel, Some(s)) => (s, s),
+        (Renderer::Pixel, Some(s)) => {
+            sim::check_working_size(s, "--size").map_err(|e| Error::Options(e.to_string()))?;
+            (s, s)
+        }
         (Renderer::Pixel, None) => (w, h),
     };
     if let Some(m) = mask
@@ -137,6 +135,13 @@ pub fn animate(
         motion.resize_nearest(ww, wh)
     };
     m.scale(opts.speed, opts.speed);
+    let (fastest, limit) = (m.max_speed(), sim::max_motion_speed(ww, wh));
+    if !(fastest <= limit) {
+        return Err(Error::Options(format!(
+            "the motion reaches {fastest:.4e} px per frame at {ww}x{wh}, more than the image's \
+             size ({limit} px) per frame"
+        )));
+    }
     let mut neg = m.clone();
     neg.scale(-1.0, -1.0);
     let mut fwd = EulerTable::new(&m, n);
@@ -239,4 +244,15 @@ fn check_t(t: usize, n: usize) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// Checks a network working size W before any work: a multiple of 4 (the encoders halve the
+/// image twice), at least 8, at most [`sim::MAX_WORKING_SIZE`].
+pub fn check_network_size(size: usize) -> Result<()> {
+    if size < 8 || !size.is_multiple_of(4) {
+        return Err(Error::Options(format!(
+            "--size must be a multiple of 4 and at least 8 for the networks, got {size}"
+        )));
+    }
+    sim::check_working_size(size, "--size").map_err(|e| Error::Options(e.to_string()))
 }

@@ -149,7 +149,8 @@ impl<'a> SequenceEvaluator<'a> {
         width: usize,
         height: usize,
         device: &Device,
-    ) -> Self {
+    ) -> Result<Self> {
+        crate::check_metric_size(width, height, "the evaluated frames")?;
         let u = sim::resample::bilinear_plane(flow.u(), flow.width(), flow.height(), width, height);
         let v = sim::resample::bilinear_plane(flow.v(), flow.width(), flow.height(), width, height);
         let speed: Vec<f32> = u
@@ -163,7 +164,7 @@ impl<'a> SequenceEvaluator<'a> {
             .iter()
             .map(|&s| if s as f64 > threshold { 1.0 } else { 0.0 })
             .collect();
-        Self {
+        Ok(Self {
             net,
             device: device.clone(),
             width,
@@ -171,7 +172,7 @@ impl<'a> SequenceEvaluator<'a> {
             mask,
             input: input.resized(width, height).rgb,
             per_frame: Vec::new(),
-        }
+        })
     }
 
     /// The fluid region at the prediction size, row-major `[H, W]` of 0/1.
@@ -181,13 +182,15 @@ impl<'a> SequenceEvaluator<'a> {
 
     /// Adds one frame: `pred` at the prediction size (8-bit, as written to PNG), `gt` at its own
     /// size (resized to the prediction's, PIL bilinear).
-    pub fn add(&mut self, pred: &image::RgbImage, gt: &image::RgbImage) -> RegionMetrics {
+    pub fn add(&mut self, pred: &image::RgbImage, gt: &image::RgbImage) -> Result<RegionMetrics> {
         let (w, h) = (self.width, self.height);
-        assert_eq!(
-            (pred.width() as usize, pred.height() as usize),
-            (w, h),
-            "prediction size"
-        );
+        if (pred.width() as usize, pred.height() as usize) != (w, h) {
+            return Err(crate::Error::Options(format!(
+                "a predicted frame is {}x{}, the evaluation runs at {w}x{h}",
+                pred.width(),
+                pred.height()
+            )));
+        }
         let p = planar(pred);
         let g = Still::from_image(gt).resized(w, h).rgb;
         let plane = w * h;
@@ -201,13 +204,13 @@ impl<'a> SequenceEvaluator<'a> {
             .collect();
         let preds = tensor_from_vec([p, fluid].concat(), [2, 3, h, w], &self.device);
         let gts = tensor_from_vec([g.clone(), g].concat(), [2, 3, h, w], &self.device);
-        let m = self.net.evaluate(preds, gts);
+        let m = self.net.evaluate(preds, gts)?;
         let r = RegionMetrics {
             all: m[0],
             fluid: m[1],
         };
         self.per_frame.push(r);
-        r
+        Ok(r)
     }
 
     /// The video's report.
@@ -235,14 +238,14 @@ pub fn evaluate_sequence(
         first.width() as usize,
         first.height() as usize,
         device,
-    );
+    )?;
     for (p, g) in preds.iter().zip(gts) {
         if p.dimensions() != first.dimensions() {
             return Err(crate::Error::Options(
                 "predicted frames differ in size".into(),
             ));
         }
-        ev.add(p, g);
+        ev.add(p, g)?;
     }
     Ok(ev.finish())
 }
@@ -289,7 +292,7 @@ pub fn evaluate_scene(
         let k = *a as f32 / n as f32;
         flow.scale(k, k);
     }
-    let mut ev = SequenceEvaluator::new(net, &flow, &still, still.width, still.height, device);
+    let mut ev = SequenceEvaluator::new(net, &flow, &still, still.width, still.height, device)?;
     crate::animate(
         renderer,
         &still,
@@ -300,7 +303,7 @@ pub fn evaluate_scene(
         device,
         |frame| {
             let img = crate::planar_to_image(&frame.image, still.width, still.height);
-            ev.add(&img, &gts[frame.index]);
+            ev.add(&img, &gts[frame.index])?;
             on_frame(frame.index);
             Ok(())
         },

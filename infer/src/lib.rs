@@ -15,14 +15,17 @@ mod render;
 mod still;
 
 pub use animate::{
-    AnimateOptions, DEFAULT_NETWORK_SIZE, Frame, Layers, Renderer, animate, moving_region,
+    AnimateOptions, DEFAULT_NETWORK_SIZE, Frame, Layers, Renderer, animate, check_network_size,
+    moving_region,
 };
 pub use error::{Error, Result};
 pub use eval::{
     EvalReport, RegionMetrics, SceneOptions, SequenceEvaluator, VideoReport, evaluate_scene,
     evaluate_sequence,
 };
-pub use metrics::{MetricNet, Metrics, image_tensor, load_image, psnr, ssim};
+pub use metrics::{
+    LPIPS_MIN_SIDE, MetricNet, Metrics, check_metric_size, image_tensor, load_image, psnr, ssim,
+};
 pub use output::{Format, FrameWriter, planar_to_image};
 pub use refine::refine_motion;
 pub use render::{AnimationJob, OutputSpec, write_animation};

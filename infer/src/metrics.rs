@@ -95,6 +95,23 @@ pub fn ssim(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
     map.reshape([n, c * h * w]).mean_dim(1).reshape([n])
 }
 
+/// The smallest image side LPIPS (AlexNet) is defined on, pixels: conv1 (11x11, stride 4,
+/// padding 2) and the two 3x3 stride-2 max pools must each leave at least one output, which
+/// needs `(side - 7) / 4 + 1 >= 7`. The reference `lpips` package fails below it too.
+pub const LPIPS_MIN_SIDE: usize = 31;
+
+/// Refuses images smaller than [`LPIPS_MIN_SIDE`] on either side (or empty ones); `what` names
+/// the input in the error.
+pub fn check_metric_size(width: usize, height: usize, what: &str) -> Result<()> {
+    if width < LPIPS_MIN_SIDE || height < LPIPS_MIN_SIDE {
+        return Err(Error::Options(format!(
+            "{what}: {width}x{height} is smaller than the {LPIPS_MIN_SIDE}x{LPIPS_MIN_SIDE} \
+             pixels the metrics need (LPIPS's AlexNet)"
+        )));
+    }
+    Ok(())
+}
+
 /// The LPIPS network, loaded once, and the metrics of image batches.
 pub struct MetricNet {
     lpips: LpipsAlex,
@@ -151,25 +168,36 @@ impl MetricNet {
         })
     }
 
-    /// LPIPS (standard convention) of each pair of `[batch, 3, H, W]` images in [0, 1].
-    pub fn lpips(&self, pred: Tensor<4>, gt: Tensor<4>) -> Vec<f32> {
-        tensor_to_vec(self.lpips.forward_unit(pred, gt))
+    /// LPIPS (standard convention) of each pair of `[batch, 3, H, W]` images in [0, 1], at
+    /// least [`LPIPS_MIN_SIDE`] pixels on each side.
+    pub fn lpips(&self, pred: Tensor<4>, gt: Tensor<4>) -> Result<Vec<f32>> {
+        let [_, _, h, w] = pred.dims();
+        check_metric_size(w, h, "the image")?;
+        Ok(tensor_to_vec(self.lpips.forward_unit(pred, gt)))
     }
 
-    /// All four metrics for each pair of `pred` and `gt` (`[batch, 3, H, W]` in [0, 1]).
-    pub fn evaluate(&self, pred: Tensor<4>, gt: Tensor<4>) -> Vec<Metrics> {
-        let lpips = self.lpips(pred.clone(), gt.clone());
+    /// All four metrics for each pair of `pred` and `gt` (`[batch, 3, H, W]` in [0, 1], at
+    /// least [`LPIPS_MIN_SIDE`] pixels on each side).
+    pub fn evaluate(&self, pred: Tensor<4>, gt: Tensor<4>) -> Result<Vec<Metrics>> {
+        if pred.dims() != gt.dims() {
+            return Err(Error::Options(format!(
+                "the predictions are {:?} but the targets {:?}",
+                pred.dims(),
+                gt.dims()
+            )));
+        }
+        let lpips = self.lpips(pred.clone(), gt.clone())?;
         let lpips_slr = tensor_to_vec(self.lpips.forward(pred.clone(), gt.clone()));
         let p = tensor_to_vec(psnr(pred.clone(), gt.clone()));
         let s = tensor_to_vec(ssim(pred, gt));
-        (0..p.len())
+        Ok((0..p.len())
             .map(|i| Metrics {
                 lpips: lpips[i] as f64,
                 lpips_slr: lpips_slr[i] as f64,
                 psnr: p[i] as f64,
                 ssim: s[i] as f64,
             })
-            .collect()
+            .collect())
     }
 
     /// The metrics of two image files of the same size.
@@ -185,6 +213,11 @@ impl MetricNet {
                 bh: b.height(),
             });
         }
-        Ok(self.evaluate(image_tensor(&a, device), image_tensor(&b, device))[0])
+        check_metric_size(
+            a.width() as usize,
+            a.height() as usize,
+            &pred.display().to_string(),
+        )?;
+        Ok(self.evaluate(image_tensor(&a, device), image_tensor(&b, device))?[0])
     }
 }

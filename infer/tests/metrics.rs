@@ -92,5 +92,8 @@ fn the_official_alexnet_and_lpips_heads_give_the_same_values() {
         burn::tensor::Distribution::Uniform(0.0, 1.0),
         &device,
     );
-    assert_eq!(a.evaluate(x.clone(), y.clone()), b.evaluate(x, y));
+    assert_eq!(
+        a.evaluate(x.clone(), y.clone()).unwrap(),
+        b.evaluate(x, y).unwrap()
+    );
 }

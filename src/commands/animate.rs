@@ -25,9 +25,9 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
     if args.frames == 0 {
         anyhow::bail!("--frames must be at least 1");
     }
-    if !(args.fps.is_finite() && args.fps > 0.0) {
-        anyhow::bail!("--fps must be positive, got {}", args.fps);
-    }
+    crate::commands::check_fps(args.fps)?;
+    crate::commands::check_size(args.size)?;
+    crate::commands::check_size(args.translator.motion_size)?;
     let device = model::device_named(&args.device)?;
     let still = Still::load(&args.image)?;
     let mut size = args.size;

@@ -39,6 +39,10 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             args.out_dir.display()
         );
     }
+    crate::commands::check_size(args.size)?;
+    if args.frames == 0 {
+        anyhow::bail!("--frames must be at least 1");
+    }
     let ex = examples_dir()?;
     let device = Device::flex();
     let image = ex.join("chenonceau.jpg");

@@ -46,6 +46,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     if args.frames == 0 {
         anyhow::bail!("--frames must be at least 1");
     }
+    // A bad working size is one error before any work (not a skip per scene).
+    if let Some(s) = args.size {
+        infer::check_network_size(s)?;
+    }
     let device = model::device_named(&args.device)?;
     let net = metric_net(&args.lpips, &device)?;
     if let Some(pred) = &args.pred {

@@ -31,3 +31,22 @@ pub fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Train(args) => train::run(&args),
     }
 }
+
+/// Checks a `--size` before any file is read or any buffer allocated.
+pub fn check_size(size: Option<usize>) -> anyhow::Result<()> {
+    if let Some(s) = size {
+        sim::check_working_size(s, "--size")?;
+    }
+    Ok(())
+}
+
+/// The fastest frame rate mp4 and GIF output take (frames per second).
+pub const MAX_FPS: f64 = 240.0;
+
+/// Checks a `--fps` value: positive and at most [`MAX_FPS`].
+pub fn check_fps(fps: f64) -> anyhow::Result<()> {
+    if !(fps.is_finite() && fps > 0.0 && fps <= MAX_FPS) {
+        anyhow::bail!("--fps must be positive and at most {MAX_FPS}, got {fps}");
+    }
+    Ok(())
+}

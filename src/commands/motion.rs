@@ -11,6 +11,8 @@ use crate::commands::hint_motion;
 /// Converts the options, runs the pipeline and writes the outputs.
 pub fn run(args: &MotionArgs) -> anyhow::Result<ExitCode> {
     check_output(&args.out, &["flo", "npy"], "--out")?;
+    crate::commands::check_size(args.size)?;
+    crate::commands::check_size(args.translator.motion_size)?;
     if let Some(v) = &args.viz {
         check_output(v, &["png"], "--viz")?;
     }

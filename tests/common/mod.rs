@@ -51,3 +51,17 @@ pub fn err(args: &[&str], dir: &Path, needles: &[&str]) {
     }
     assert!(!e.contains("panicked"), "{e}");
 }
+
+/// Writes a `.flo` without the finiteness check of `sim::write_flo` (which refuses NaN): for
+/// tests of what readers do with a broken file.
+pub fn write_flo_unchecked(path: &Path, flow: &sim::MotionField) {
+    let mut out = Vec::new();
+    out.extend_from_slice(&202021.25f32.to_le_bytes());
+    out.extend_from_slice(&(flow.width() as i32).to_le_bytes());
+    out.extend_from_slice(&(flow.height() as i32).to_le_bytes());
+    for (u, v) in flow.u().iter().zip(flow.v()) {
+        out.extend_from_slice(&u.to_le_bytes());
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(path, out).unwrap();
+}

@@ -184,6 +184,17 @@ impl TrainConfig {
     /// Reads a TOML file; unknown keys are errors.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
+        // An empty file would train silently with every default (W = 256, batch 16): that is
+        // almost always a wrong path or a truncated file, not a choice.
+        let table: toml::Table = toml::from_str(&text)
+            .map_err(|e| Error::file(path, format!("not a training config: {}", e.message())))?;
+        if table.is_empty() {
+            return Err(Error::file(
+                path,
+                "the config sets nothing; copy one of configs/*.toml (the official values) \
+                 and change what you need",
+            ));
+        }
         let c: Self = toml::from_str(&text)
             .map_err(|e| Error::file(path, format!("not a training config: {}", e.message())))?;
         c.check().map_err(|e| Error::file(path, e))?;

@@ -211,6 +211,11 @@ pub(super) fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col
                     };
                     out_row[..lo].fill(0.0);
                     out_row[hi..].fill(0.0);
+                    if lo == hi {
+                        // The kernel column lies in the padding for every output (a kernel
+                        // wider than the input): `first` below would be before the row.
+                        continue;
+                    }
                     let first = lo * sw + shift - pw;
                     if sw == 1 {
                         out_row[lo..hi].copy_from_slice(&src[first..first + (hi - lo)]);
@@ -361,6 +366,13 @@ mod tests {
             ([1, 160, 13, 7], 6, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 128, 70, 10], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
             ([1, 256, 16, 16], 20, [3, 3], [1, 1], [1, 1], [1, 1]),
+            // Kernels wider or taller than the input (LPIPS's 5x5 conv on a 1x1 map, 3x3 on
+            // 1xN): kernel columns that only ever read padding.
+            ([1, 3, 1, 1], 4, [5, 5], [1, 1], [2, 2], [1, 1]),
+            ([1, 2, 1, 3], 2, [3, 3], [1, 1], [1, 1], [1, 1]),
+            ([1, 2, 2, 1], 3, [5, 5], [1, 1], [2, 2], [1, 1]),
+            ([1, 2, 1, 2], 2, [3, 3], [2, 2], [1, 1], [1, 1]),
+            ([1, 3, 3, 3], 2, [11, 11], [4, 4], [4, 4], [1, 1]),
             // 32-63 channels (im2col): ragged edges, no padding, many bands.
             ([1, 32, 10, 13], 5, [3, 3], [1, 1], [0, 0], [1, 1]),
             ([1, 40, 70, 9], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
