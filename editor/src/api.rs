@@ -46,6 +46,14 @@ impl ApiError {
         }
     }
 
+    /// HTTP 503: too much work running.
+    fn busy(message: impl Into<String>) -> Self {
+        Self {
+            status: StatusCode::SERVICE_UNAVAILABLE,
+            message: message.into(),
+        }
+    }
+
     fn internal(message: impl Into<String>) -> Self {
         Self {
             status: StatusCode::INTERNAL_SERVER_ERROR,
@@ -231,15 +239,12 @@ fn default_preview_frames() -> usize {
     30
 }
 
-fn renderer(s: &AppState, choice: Option<&str>, device: &Device) -> Result<Renderer, String> {
-    match (choice.unwrap_or("pixel"), &s.checkpoint) {
+/// The renderer a request names: the pixel renderer, or the network loaded (once, at start)
+/// from `--checkpoint`.
+fn renderer(s: &AppState, choice: Option<&str>) -> Result<Renderer, String> {
+    match (choice.unwrap_or("pixel"), &s.generator) {
         ("pixel", _) => Ok(Renderer::Pixel),
-        ("checkpoint", Some(c)) => {
-            let ckpt = model::Checkpoint::open(c).map_err(|e| e.to_string())?;
-            Ok(Renderer::Network(
-                model::Generator::load(&ckpt, device).map_err(|e| e.to_string())?,
-            ))
-        }
+        ("checkpoint", Some(g)) => Ok(Renderer::Network(g.lock().expect("generator lock").clone())),
         ("checkpoint", None) => Err("no checkpoint: start slr edit with --checkpoint".into()),
         (other, _) => Err(format!(
             "renderer must be pixel or checkpoint, got '{other}'"
@@ -272,8 +277,11 @@ async fn preview(
         ((h0 as f64 * k).round() as usize).max(8),
     );
     let device = Device::flex();
-    let r = renderer(&s, req.renderer.as_deref(), &device).map_err(ApiError::bad_request)?;
-    let job = s.jobs.create("preview", req.frames);
+    let r = renderer(&s, req.renderer.as_deref()).map_err(ApiError::bad_request)?;
+    let job = s
+        .jobs
+        .create("preview", req.frames)
+        .map_err(ApiError::busy)?;
     {
         let mut j = job.lock().expect("job lock");
         (j.width, j.height) = (w, h);
@@ -307,13 +315,13 @@ async fn preview(
                 &device,
                 |frame| {
                     let bytes = png(&infer::planar_to_image(&frame.image, w, h));
-                    let mut j = job.lock().expect("job lock");
-                    if j.first_frame_seconds.is_none() {
-                        j.first_frame_seconds = Some(started.elapsed().as_secs_f64());
+                    {
+                        let mut j = job.lock().expect("job lock");
+                        if j.first_frame_seconds.is_none() {
+                            j.first_frame_seconds = Some(started.elapsed().as_secs_f64());
+                        }
                     }
-                    j.pngs.push(bytes);
-                    j.frames = j.pngs.len();
-                    j.done = j.frames;
+                    st.jobs.push_frame(&job, bytes);
                     Ok(())
                 },
             )
@@ -399,19 +407,25 @@ async fn export(
     let (w0, h0) = (s.photo.width() as usize, s.photo.height() as usize);
     let checked = req.scene.check(w0, h0)?;
     let device = Device::flex();
-    let r = renderer(&s, req.renderer.as_deref(), &device).map_err(ApiError::bad_request)?;
-    let job = s.jobs.create("export", req.frames);
+    let r = renderer(&s, req.renderer.as_deref()).map_err(ApiError::bad_request)?;
+    let job = s
+        .jobs
+        .create("export", req.frames)
+        .map_err(ApiError::busy)?;
     let id = job.lock().expect("job lock").id;
     let st = s.clone();
     std::thread::spawn(move || {
         let run = || -> Result<Vec<String>, String> {
-            let out_dir = &st.out_dir;
+            // Each export gets a folder of its own, created here (never one that existed: no
+            // race with a concurrent export, no link planted in advance).
+            let (folder, out_dir) = export_folder(&st.out_dir, &name)?;
+            let out_dir = &out_dir;
             let mut files = Vec::new();
             let mut save = |file: &str,
                             f: &dyn Fn(&std::path::Path) -> Result<(), String>|
              -> Result<(), String> {
                 f(&out_dir.join(file))?;
-                files.push(file.to_string());
+                files.push(format!("{folder}/{file}"));
                 Ok(())
             };
             save("mask.png", &|p| {
@@ -454,7 +468,7 @@ async fn export(
                 job.lock().expect("job lock").done += 1
             })
             .map_err(|e| e.to_string())?;
-            files.push(video);
+            files.push(format!("{folder}/{video}"));
             Ok(files)
         };
         match run() {
@@ -467,6 +481,31 @@ async fn export(
         }
     });
     Ok(Json(serde_json::json!({ "job": id })))
+}
+
+/// Creates the folder of one export inside `out_dir`: `name`, else `name-2`, `name-3`, ...
+/// (the first that does not exist; `create_dir` fails on any existing entry, a link included).
+fn export_folder(
+    out_dir: &std::path::Path,
+    name: &str,
+) -> Result<(String, std::path::PathBuf), String> {
+    for k in 1..=10_000 {
+        let folder = if k == 1 {
+            name.to_string()
+        } else {
+            format!("{name}-{k}")
+        };
+        let path = out_dir.join(&folder);
+        match std::fs::create_dir(&path) {
+            Ok(()) => return Ok((folder, path)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(format!("{}: {e}", path.display())),
+        }
+    }
+    Err(format!(
+        "{}: no free export folder named {name}-<k>",
+        out_dir.display()
+    ))
 }
 
 fn find(s: &AppState, id: &str) -> Result<Arc<Mutex<Job>>, ApiError> {

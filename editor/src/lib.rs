@@ -48,6 +48,9 @@ pub struct AppState {
     pub out_dir: PathBuf,
     /// Checkpoint for the network renderer.
     pub checkpoint: Option<PathBuf>,
+    /// Its network, loaded and checked once at start (cloned into each job: the weights are
+    /// shared, not copied).
+    pub generator: Option<std::sync::Mutex<model::Generator>>,
     /// Running and finished jobs.
     pub jobs: Jobs,
 }
@@ -58,6 +61,9 @@ pub enum EditorError {
     /// The photo cannot be read.
     #[error(transparent)]
     Photo(#[from] sim::Error),
+    /// The checkpoint cannot be loaded.
+    #[error(transparent)]
+    Checkpoint(#[from] model::Error),
     /// Anything about files and sockets.
     #[error("{0}")]
     Io(String),
@@ -79,14 +85,22 @@ pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
         .out_dir
         .canonicalize()
         .map_err(|e| EditorError::Io(format!("{}: {e}", config.out_dir.display())))?;
-    if let Some(c) = &config.checkpoint
-        && !c.is_file()
-    {
-        return Err(EditorError::Io(format!(
-            "{}: no such checkpoint",
-            c.display()
-        )));
-    }
+    let generator = match &config.checkpoint {
+        Some(c) if !c.is_file() => {
+            return Err(EditorError::Io(format!(
+                "{}: no such checkpoint",
+                c.display()
+            )));
+        }
+        Some(c) => {
+            let device = burn::prelude::Device::flex();
+            let ckpt = model::Checkpoint::open(c)?;
+            Some(std::sync::Mutex::new(model::Generator::load(
+                &ckpt, &device,
+            )?))
+        }
+        None => None,
+    };
     let name = config
         .image
         .file_name()
@@ -98,6 +112,7 @@ pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
         name,
         out_dir,
         checkpoint: config.checkpoint.clone(),
+        generator,
         jobs: Jobs::default(),
     }))
 }
@@ -126,9 +141,7 @@ impl Server {
             .local_addr()
             .map_err(|e| EditorError::Io(e.to_string()))?;
         let app = router(state);
-        let handle = runtime.spawn(async move {
-            let _ = axum::serve(listener, app).await;
-        });
+        let handle = runtime.spawn(serve(listener, app));
         Ok(Self {
             addr,
             handle,
@@ -150,6 +163,41 @@ impl Server {
             self.handle.abort();
             rt.shutdown_background();
         }
+    }
+}
+
+/// Seconds a connection may take to send a request's headers, and may stay idle between
+/// requests: a client that opens a connection and sends nothing is dropped after it.
+pub const HEADER_TIMEOUT_SECS: u64 = 20;
+
+/// The accept loop: like `axum::serve`, with hyper's header-read timeout driven by a timer
+/// (`axum::serve` sets none, so half-open connections were never closed).
+async fn serve(listener: tokio::net::TcpListener, app: axum::Router) {
+    use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
+    loop {
+        let stream = match listener.accept().await {
+            Ok((stream, _)) => stream,
+            Err(e) => {
+                // Out of file descriptors and the like: wait a little instead of spinning.
+                tracing::warn!("accept: {e}");
+                tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                continue;
+            }
+        };
+        let service = hyper_util::service::TowerToHyperService::new(app.clone());
+        tokio::spawn(async move {
+            let mut builder = hyper_util::server::conn::auto::Builder::new(TokioExecutor::new());
+            builder
+                .http1()
+                .timer(TokioTimer::new())
+                .header_read_timeout(std::time::Duration::from_secs(HEADER_TIMEOUT_SECS));
+            if let Err(e) = builder
+                .serve_connection(TokioIo::new(stream), service)
+                .await
+            {
+                tracing::debug!("connection: {e}");
+            }
+        });
     }
 }
 

@@ -106,7 +106,48 @@ pub fn decode_mask(data: &str, width: usize, height: usize) -> Result<Mask, ApiE
     }))
 }
 
+/// The most obstacles a scene may hold.
+pub const MAX_OBSTACLES: usize = 256;
+
+/// The most points an obstacle polygon may have (a hand-drawn outline needs far fewer).
+pub const MAX_POLYGON_POINTS: usize = 10_000;
+
+/// Sets the pixels whose centres lie inside the polygon (even-odd rule), one scanline at a
+/// time: `O(H N log N)` for N points instead of a test of every pixel against every edge.
+fn fill_polygon(m: &mut Mask, points: &[[f32; 2]]) {
+    let (width, height) = (m.width(), m.height());
+    let mut crossings = Vec::new();
+    for py in 0..height {
+        let y = py as f32 + 0.5;
+        crossings.clear();
+        for k in 0..points.len() {
+            let (a, b) = (points[k], points[(k + 1) % points.len()]);
+            if (a[1] > y) != (b[1] > y) {
+                crossings.push(a[0] + (y - a[1]) * (b[0] - a[0]) / (b[1] - a[1]));
+            }
+        }
+        crossings.sort_unstable_by(f32::total_cmp);
+        // A pixel centre x is inside when an odd number of crossings lie at or left of it:
+        // x in [c_2j, c_2j+1).
+        for pair in crossings.chunks_exact(2) {
+            let first = (pair[0] - 0.5).ceil().max(0.0);
+            let end = (pair[1] - 0.5).ceil().min(width as f32);
+            if first < end {
+                for px in first as usize..end as usize {
+                    m.set(px, py, true);
+                }
+            }
+        }
+    }
+}
+
 fn rasterise(obstacles: &[Obstacle], width: usize, height: usize) -> Result<Mask, ApiError> {
+    if obstacles.len() > MAX_OBSTACLES {
+        return Err(bad(format!(
+            "{} obstacles: at most {MAX_OBSTACLES} are allowed",
+            obstacles.len()
+        )));
+    }
     let mut m = Mask::filled(width, height, false);
     for (i, o) in obstacles.iter().enumerate() {
         match o {
@@ -121,8 +162,13 @@ fn rasterise(obstacles: &[Obstacle], width: usize, height: usize) -> Result<Mask
                         "obstacle {i}: centre ({x}, {y}) is outside the {width}x{height} photo"
                     )));
                 }
-                for py in 0..height {
-                    for px in 0..width {
+                // Only the disc's bounding box is visited.
+                let rows =
+                    (y - r).floor().max(0.0) as usize..((y + r).ceil() as usize + 1).min(height);
+                let cols =
+                    (x - r).floor().max(0.0) as usize..((x + r).ceil() as usize + 1).min(width);
+                for py in rows {
+                    for px in cols.clone() {
                         if (px as f32 - x).powi(2) + (py as f32 - y).powi(2) <= r * r {
                             m.set(px, py, true);
                         }
@@ -139,23 +185,13 @@ fn rasterise(obstacles: &[Obstacle], width: usize, height: usize) -> Result<Mask
                         "obstacle {i}: a polygon needs at least 3 finite points"
                     )));
                 }
-                for py in 0..height {
-                    for px in 0..width {
-                        let (x, y) = (px as f32 + 0.5, py as f32 + 0.5);
-                        let mut inside = false;
-                        for k in 0..points.len() {
-                            let (a, b) = (points[k], points[(k + 1) % points.len()]);
-                            if (a[1] > y) != (b[1] > y)
-                                && x < a[0] + (y - a[1]) * (b[0] - a[0]) / (b[1] - a[1])
-                            {
-                                inside = !inside;
-                            }
-                        }
-                        if inside {
-                            m.set(px, py, true);
-                        }
-                    }
+                if points.len() > MAX_POLYGON_POINTS {
+                    return Err(bad(format!(
+                        "obstacle {i}: a polygon of {} points; at most {MAX_POLYGON_POINTS} are allowed",
+                        points.len()
+                    )));
                 }
+                fill_polygon(&mut m, points);
             }
         }
     }
@@ -207,5 +243,82 @@ impl Scene {
             simulation,
             options,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The definition: every pixel centre tested against every edge (even-odd rule).
+    fn brute_force(points: &[[f32; 2]], width: usize, height: usize) -> Mask {
+        Mask::from_fn(width, height, |px, py| {
+            let (x, y) = (px as f32 + 0.5, py as f32 + 0.5);
+            let mut inside = false;
+            for k in 0..points.len() {
+                let (a, b) = (points[k], points[(k + 1) % points.len()]);
+                if (a[1] > y) != (b[1] > y) && x < a[0] + (y - a[1]) * (b[0] - a[0]) / (b[1] - a[1])
+                {
+                    inside = !inside;
+                }
+            }
+            inside
+        })
+    }
+
+    #[test]
+    fn scanline_fill_equals_the_per_pixel_test() {
+        let star: Vec<[f32; 2]> = (0..14)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / 14.0;
+                let r = if k % 2 == 0 { 30.0 } else { 11.5 };
+                [33.3 + r * a.cos(), 27.7 + r * a.sin()]
+            })
+            .collect();
+        let shapes: Vec<Vec<[f32; 2]>> = vec![
+            star,
+            // Partly outside the photo, self-intersecting.
+            vec![[-10.0, -5.0], [70.0, 40.0], [70.0, -3.0], [-4.0, 61.0]],
+            vec![[2.5, 2.5], [9.5, 2.5], [9.5, 9.5], [2.5, 9.5]],
+        ];
+        for points in shapes {
+            let mut m = Mask::filled(64, 48, false);
+            fill_polygon(&mut m, &points);
+            let want = brute_force(&points, 64, 48);
+            assert!(m.count() > 0);
+            for y in 0..48 {
+                for x in 0..64 {
+                    assert_eq!(
+                        m.get(x, y),
+                        want.get(x, y),
+                        "pixel ({x}, {y}) of {points:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn polygons_with_too_many_points_are_refused_quickly() {
+        let points: Vec<[f32; 2]> = (0..100_000)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / 100_000.0;
+                [500.0 + 300.0 * a.cos(), 400.0 + 300.0 * a.sin()]
+            })
+            .collect();
+        let t = std::time::Instant::now();
+        let err = rasterise(&[Obstacle::Polygon { points }], 1024, 768).unwrap_err();
+        assert!(err.message.contains("at most"), "{}", err.message);
+        assert!(t.elapsed().as_secs_f64() < 1.0);
+        let ok: Vec<[f32; 2]> = (0..MAX_POLYGON_POINTS)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / MAX_POLYGON_POINTS as f32;
+                [500.0 + 300.0 * a.cos(), 400.0 + 300.0 * a.sin()]
+            })
+            .collect();
+        let t = std::time::Instant::now();
+        let m = rasterise(&[Obstacle::Polygon { points: ok }], 1024, 768).unwrap();
+        assert!(m.count() > 250_000);
+        assert!(t.elapsed().as_secs_f64() < 5.0, "{:?}", t.elapsed());
     }
 }

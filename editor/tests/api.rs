@@ -140,7 +140,13 @@ fn endpoints_work_and_files_stay_in_the_output_folder() {
     assert_eq!(code, 200, "{e}");
     let j = wait(&base, e["job"].as_u64().unwrap());
     assert_eq!(j["state"], "done", "{j}");
-    let mut files: Vec<String> = std::fs::read_dir(&out)
+    // Each export has its own folder, named after it.
+    let folders: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(folders, ["river"]);
+    let mut files: Vec<String> = std::fs::read_dir(out.join("river"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
@@ -155,6 +161,21 @@ fn endpoints_work_and_files_stay_in_the_output_folder() {
             "river.gif"
         ]
     );
+    let mut listed: Vec<String> = j["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_str().unwrap().to_string())
+        .collect();
+    listed.sort();
+    assert_eq!(
+        listed,
+        files
+            .iter()
+            .map(|f| format!("river/{f}"))
+            .collect::<Vec<_>>()
+    );
+    let out = out.join("river");
     let outside: Vec<_> = std::fs::read_dir(tmp.path())
         .unwrap()
         .map(|e| e.unwrap().file_name())
@@ -215,6 +236,32 @@ fn bad_requests_are_400_and_the_server_keeps_serving() {
                 v
             },
             "no hints",
+        ),
+        (
+            // A runaway speed is refused at once instead of simulating forever.
+            "motion",
+            {
+                let mut v = scene();
+                v["hints"] = json!([{"x": 500.0, "y": 600.0, "u": 1e20, "v": 0.0}]);
+                v["sim"] = json!("2d");
+                v
+            },
+            "px per frame",
+        ),
+        (
+            "motion",
+            {
+                let mut v = scene();
+                let points: Vec<[f32; 2]> = (0..100_000)
+                    .map(|k| {
+                        let a = k as f32 * 6.283_185 / 100_000.0;
+                        [500.0 + 100.0 * a.cos(), 400.0 + 100.0 * a.sin()]
+                    })
+                    .collect();
+                v["obstacles"] = json!([{"kind": "polygon", "points": points}]);
+                v
+            },
+            "at most",
         ),
         (
             "motion",
@@ -347,4 +394,72 @@ fn the_loop_preview_can_use_a_checkpoint() {
         ),
         (Some(2), Some(64), Some(48))
     );
+}
+
+#[test]
+fn concurrent_exports_each_get_their_own_folder_and_links_are_not_followed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    // A link planted where an export would write: it must neither be followed nor block.
+    let victim = tmp.path().join("victim.txt");
+    std::fs::write(&victim, b"keep").unwrap();
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(&victim, out.join("clip")).unwrap();
+    let s = server(&out);
+    let base = s.url();
+    let jobs: Vec<u64> = (0..3)
+        .map(|_| {
+            let mut req = scene();
+            req["name"] = json!("clip");
+            req["format"] = json!("gif");
+            req["frames"] = json!(2);
+            req["sim"] = json!("none");
+            let (code, e) = post(&format!("{base}api/export"), &req);
+            assert_eq!(code, 200, "{e}");
+            e["job"].as_u64().unwrap()
+        })
+        .collect();
+    let mut folders = Vec::new();
+    for id in jobs {
+        let j = wait(&base, id);
+        assert_eq!(j["state"], "done", "{j}");
+        let files = j["files"].as_array().unwrap();
+        assert_eq!(files.len(), 5, "{j}");
+        let folder = files[0]
+            .as_str()
+            .unwrap()
+            .split('/')
+            .next()
+            .unwrap()
+            .to_string();
+        assert!(sim::read_flow(&out.join(&folder).join("motion.flo")).is_ok());
+        folders.push(folder);
+    }
+    folders.sort();
+    assert_eq!(folders, ["clip-2", "clip-3", "clip-4"]);
+    assert_eq!(std::fs::read(&victim).unwrap(), b"keep");
+}
+
+#[test]
+fn idle_half_open_connections_are_closed() {
+    use std::io::Read;
+    let tmp = tempfile::tempdir().unwrap();
+    let s = server(tmp.path());
+    let mut idle = std::net::TcpStream::connect(s.addr).unwrap();
+    idle.set_read_timeout(Some(Duration::from_secs(editor::HEADER_TIMEOUT_SECS + 30)))
+        .unwrap();
+    let t = std::time::Instant::now();
+    let mut buf = [0u8; 64];
+    // The server closes the connection (a read of 0 bytes, or a reset) instead of waiting.
+    let n = idle.read(&mut buf).unwrap_or(0);
+    assert!(
+        t.elapsed().as_secs() <= editor::HEADER_TIMEOUT_SECS + 10,
+        "closed after {:?}",
+        t.elapsed()
+    );
+    // hyper may answer 408 before closing; nothing else.
+    assert!(n == 0 || String::from_utf8_lossy(&buf[..n]).contains("408"));
+    let (code, _) = get(&format!("{}api/info", s.url()));
+    assert_eq!(code, 200);
 }

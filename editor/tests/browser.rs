@@ -33,10 +33,13 @@ impl Driver {
         );
         if !chromium.exists() || !chromedriver.exists() {
             assert!(
-                std::env::var_os("CI").is_none(),
-                "chromium and chromedriver are needed in CI (.ci/run installs them)"
+                std::env::var_os("SLR_ALLOW_SKIP").is_some_and(|v| !v.is_empty() && v != "0"),
+                "Debian's chromium and chromium-driver are needed (.ci/run installs them); \
+                 set SLR_ALLOW_SKIP=1 to skip this test"
             );
-            eprintln!("skipping: Debian's chromium and chromium-driver are not installed");
+            eprintln!(
+                "skipping (SLR_ALLOW_SKIP): Debian's chromium and chromium-driver are not installed"
+            );
             return None;
         }
         let port = std::net::TcpListener::bind("127.0.0.1:0")

@@ -6,7 +6,9 @@ use crate::{Checkpoint, Error, Result, SingleLayer, Slr};
 
 /// The image generator of a checkpoint: SLR v1 (two layers with alpha) or the single-layer
 /// baseline (`baseline2`, stage 1).
-#[derive(Debug)]
+///
+/// Cloning shares the weights (Burn tensors are reference-counted), it does not copy them.
+#[derive(Clone, Debug)]
 pub enum Generator {
     /// SLR v1: `encoder`, `projector`, `net_bg`, `net_alpha_encoder`, `net_alpha_decoder`.
     Slr(Box<Slr>),
