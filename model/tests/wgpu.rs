@@ -9,6 +9,19 @@ use model::{Checkpoint, tensor_to_vec};
 mod common;
 use common::{field_tensor, fixture_tensor as load, max_abs_diff, triplet};
 
+/// The wgpu device, or `None` (a skip) when there is no usable adapter and `SLR_ALLOW_SKIP`
+/// is set; without that variable a missing Vulkan driver is a failure, not a pass.
+fn wgpu_device() -> Option<Device> {
+    match model::device_named("wgpu") {
+        Ok(d) => Some(d),
+        Err(e) if data::skips_allowed() => {
+            eprintln!("skipping (SLR_ALLOW_SKIP): {e}");
+            None
+        }
+        Err(e) => panic!("{e} (install mesa-vulkan-drivers, or set SLR_ALLOW_SKIP=1 to skip)"),
+    }
+}
+
 fn max_diff(name: &str, got: Tensor<4>, want: Tensor<4>) -> f32 {
     assert_eq!(got.dims(), want.dims(), "{name}: shape");
     let (g, w) = (tensor_to_vec(got), tensor_to_vec(want));
@@ -24,7 +37,9 @@ fn slr_forward_on_wgpu_matches_the_official_frames_w64() {
         return;
     };
     let dir = official.join("parity");
-    let device = model::device_named("wgpu").unwrap_or_else(|e| panic!("{e}"));
+    let Some(device) = wgpu_device() else {
+        return;
+    };
     let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth")).unwrap();
     let slr = model::Slr::load(&ckpt, &device).unwrap();
     let state = slr.encode(load(&dir, "w64_I0.npy", &device)).unwrap();
@@ -89,7 +104,9 @@ fn training_gradients_on_wgpu_equal_the_cpus() {
     let cpu = run(&Device::flex().autodiff());
     // The wgpu runtime initialises once per process; asking again (this test runs beside the
     // parity test) gives the same device.
-    let wgpu = model::device_named("wgpu").unwrap_or_else(|e| panic!("{e}"));
+    let Some(wgpu) = wgpu_device() else {
+        return;
+    };
     assert_eq!(model::device_named("wgpu").unwrap(), wgpu);
     let gpu = run(&wgpu.autodiff());
     let names = [
