@@ -90,6 +90,11 @@ fn save_failure(reader: &str, k: u64, input: &[u8]) -> PathBuf {
 /// Feeds `iters` mutated inputs (random stream `seed`) to `reader`; input `k` is reproducible
 /// from `(seed, k)` alone.
 pub fn run(reader: &Reader, iters: u64, seed: u64) -> Report {
+    run_until(reader, iters, seed, None)
+}
+
+/// [`run`], stopping early at `deadline` (the report counts the inputs done).
+pub fn run_until(reader: &Reader, iters: u64, seed: u64, deadline: Option<Instant>) -> Report {
     let mut report = Report {
         reader: reader.name,
         ..Default::default()
@@ -101,6 +106,9 @@ pub fn run(reader: &Reader, iters: u64, seed: u64) -> Report {
     let path = scratch.path().join(format!("input.{}", reader.extension));
     let started = Instant::now();
     for k in 0..iters {
+        if k % 256 == 0 && deadline.is_some_and(|d| Instant::now() >= d) {
+            break;
+        }
         let mut rng =
             rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let a = &reader.seeds[rng.random_range(0..reader.seeds.len())];

@@ -1,5 +1,6 @@
-//! `slr-fuzz [--iters N] [--seed S] [--reader NAME]...`: the long fuzzing run (outside CI),
-//! all readers in parallel threads, one report line each; exit 1 when any input failed.
+//! `slr-fuzz [--iters N] [--seed S] [--seconds T] [--reader NAME]...`: the long fuzzing run
+//! (outside CI), all readers in parallel threads, one report line each (`--seconds` stops
+//! every reader after T seconds, with the count it reached); exit 1 when any input failed.
 
 use std::process::ExitCode;
 
@@ -10,6 +11,7 @@ fn main() -> ExitCode {
     let mut iters = 1_000_000u64;
     let mut seed = 0x5EEDu64;
     let mut only: Vec<String> = Vec::new();
+    let mut seconds: Option<u64> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut value = || args.next().unwrap_or_default();
@@ -17,12 +19,16 @@ fn main() -> ExitCode {
             "--iters" => iters = value().parse().unwrap_or(iters),
             "--seed" => seed = value().parse().unwrap_or(seed),
             "--reader" => only.push(value()),
+            "--seconds" => seconds = value().parse().ok(),
             _ => {
-                eprintln!("usage: slr-fuzz [--iters N] [--seed S] [--reader NAME]...");
+                eprintln!(
+                    "usage: slr-fuzz [--iters N] [--seed S] [--seconds T] [--reader NAME]..."
+                );
                 return ExitCode::from(2);
             }
         }
     }
+    let deadline = seconds.map(|t| std::time::Instant::now() + std::time::Duration::from_secs(t));
     fuzz::watchdog();
     fuzz::quiet_panics();
     let readers: Vec<_> = fuzz::readers()
@@ -32,7 +38,7 @@ fn main() -> ExitCode {
     let reports: Vec<fuzz::Report> = std::thread::scope(|s| {
         let handles: Vec<_> = readers
             .iter()
-            .map(|r| s.spawn(move || fuzz::run(r, iters, seed)))
+            .map(|r| s.spawn(move || fuzz::run_until(r, iters, seed, deadline)))
             .collect();
         handles
             .into_iter()
