@@ -229,6 +229,20 @@ impl FrameWriter {
             "frame size"
         );
         let path = self.path.clone();
+        // A NaN would be written as is to npy and as black to the 8-bit formats: never silently.
+        if let Some(i) = planar.iter().position(|v| !v.is_finite()) {
+            let plane = self.width * self.height;
+            return Err(io_error(
+                &path,
+                format!(
+                    "frame {} has a non-finite value {} at pixel ({}, {})",
+                    self.count,
+                    planar[i],
+                    i % plane % self.width,
+                    i % plane / self.width
+                ),
+            ));
+        }
         let Some(kind) = &mut self.kind else {
             return Err(io_error(&path, "the writer has finished"));
         };
@@ -319,5 +333,28 @@ impl Drop for FrameWriter {
         } else if self.tmp.exists() {
             let _ = std::fs::remove_file(&self.tmp);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_non_finite_frame_is_refused_and_a_failed_writer_leaves_nothing() {
+        let dir = std::env::temp_dir().join(format!("slr-output-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for format in [Format::Npy, Format::Png, Format::Gif] {
+            let path = dir.join(format!("out.{}", format.extension()));
+            let mut w = FrameWriter::create(&path, format, 4, 3, 3, 2, 30.0).unwrap();
+            w.write(&[0.5; 36]).unwrap();
+            let mut bad = vec![0.5f32; 36];
+            bad[13] = f32::NAN;
+            let e = w.write(&bad).unwrap_err().to_string();
+            assert!(e.contains("non-finite") && e.contains("frame 1"), "{e}");
+            drop(w);
+            assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "{format:?}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
