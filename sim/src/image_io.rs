@@ -18,16 +18,52 @@ pub fn open(path: &Path) -> Result<image::DynamicImage> {
             ));
         }
     }
+    let reader = image::ImageReader::new(std::io::Cursor::new(&bytes))
+        .with_guessed_format()
+        .map_err(|e| Error::io(path, e))?;
+    let Some(format) = reader.format() else {
+        return Err(Error::format(path, "not a PNG or JPEG image"));
+    };
+    check_not_a_bomb(&bytes, format, path)?;
     let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| Error::io(path, e))?;
-    if reader.format().is_none() {
-        return Err(Error::format(path, "not a PNG or JPEG image"));
-    }
     reader.decode().map_err(|source| Error::Image {
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// The fewest bytes a real image of `pixels` pixels can take: a JPEG codes every 8x8 block
+/// with at least a few bits (one byte per 512 pixels; 1/4096 leaves 8x room), deflate
+/// compresses PNG rows at most ~1032:1.
+fn min_bytes(format: image::ImageFormat, pixels: u64) -> u64 {
+    match format {
+        image::ImageFormat::Jpeg => pixels / 4096,
+        image::ImageFormat::Png => pixels / 1100,
+        _ => 0,
+    }
+}
+
+/// Refuses a file whose header claims far more pixels than its bytes can hold (a 382-byte JPEG
+/// claiming 65304x1279 took 1.5 s and 250 MB to decode into nothing; found by the fuzzer).
+fn check_not_a_bomb(bytes: &[u8], format: image::ImageFormat, path: &Path) -> Result<()> {
+    let reader = image::ImageReader::with_format(std::io::Cursor::new(bytes), format);
+    // A header that cannot be read is left to the decoder's own error.
+    let Ok((w, h)) = reader.into_dimensions() else {
+        return Ok(());
+    };
+    let pixels = w as u64 * h as u64;
+    if (bytes.len() as u64) < min_bytes(format, pixels) {
+        return Err(Error::format(
+            path,
+            format!(
+                "claims {w}x{h} pixels in {} bytes: a damaged header, not an image",
+                bytes.len()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Opens an RGB image and returns it with its size.
@@ -46,4 +82,34 @@ where
         img.write_with_encoder(image::codecs::png::PngEncoder::new(w))
             .map_err(std::io::Error::other)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_header_claiming_more_pixels_than_the_file_holds_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        // A real 64x48 JPEG, its frame header then set to 65304x1279.
+        let img =
+            image::RgbImage::from_fn(64, 48, |x, y| image::Rgb([x as u8 * 4, y as u8 * 5, 9]));
+        let mut bytes = Vec::new();
+        img.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Jpeg,
+        )
+        .unwrap();
+        let ok = dir.path().join("ok.jpg");
+        std::fs::write(&ok, &bytes).unwrap();
+        assert_eq!(open(&ok).unwrap().width(), 64);
+        let sof = bytes.windows(2).position(|w| w == [0xFF, 0xC0]).unwrap();
+        bytes[sof + 5..sof + 9].copy_from_slice(&[0x04, 0xFF, 0xFF, 0x18]);
+        let bomb = dir.path().join("bomb.jpg");
+        std::fs::write(&bomb, &bytes).unwrap();
+        let t = std::time::Instant::now();
+        let e = open(&bomb).unwrap_err().to_string();
+        assert!(e.contains("65304x1279") && e.contains("bomb.jpg"), "{e}");
+        assert!(t.elapsed().as_secs_f64() < 0.5);
+    }
 }
