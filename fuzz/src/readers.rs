@@ -46,6 +46,22 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), String> {
     std::fs::write(path, bytes).map_err(|e| format!("scratch file: {e}"))
 }
 
+/// A checkpoint reader (`.pth`, `.safetensors`, `.bpk` by the scratch file's extension).
+fn open_checkpoint(bytes: &[u8], path: &Path) -> Result<(), String> {
+    write(path, bytes)?;
+    model::Checkpoint::open(path)
+        .map(drop)
+        .map_err(|e| e.to_string())
+}
+
+/// slr's image loader (PNG or JPEG, by content).
+fn open_image(bytes: &[u8], path: &Path) -> Result<(), String> {
+    write(path, bytes)?;
+    sim::image_io::open(path)
+        .map(drop)
+        .map_err(|e| e.to_string())
+}
+
 fn small_flow() -> sim::MotionField {
     let (w, h) = (8, 6);
     let data = (0..2 * w * h)
@@ -179,12 +195,7 @@ pub fn readers() -> Vec<Reader> {
             name: "pth",
             extension: "pth",
             seeds: pth,
-            read: |b, p| {
-                write(p, b)?;
-                model::Checkpoint::open(p)
-                    .map(drop)
-                    .map_err(|e| e.to_string())
-            },
+            read: open_checkpoint,
         },
         Reader {
             name: "pickle",
@@ -254,41 +265,25 @@ pub fn readers() -> Vec<Reader> {
             name: "png",
             extension: "png",
             seeds: png,
-            read: |b, p| {
-                write(p, b)?;
-                sim::image_io::open(p).map(drop).map_err(|e| e.to_string())
-            },
+            read: open_image,
         },
         Reader {
             name: "jpeg",
             extension: "jpg",
             seeds: jpeg,
-            read: |b, p| {
-                write(p, b)?;
-                sim::image_io::open(p).map(drop).map_err(|e| e.to_string())
-            },
+            read: open_image,
         },
         Reader {
             name: "safetensors",
             extension: "safetensors",
             seeds: vec![checkpoint_seed("safetensors")],
-            read: |b, p| {
-                write(p, b)?;
-                model::Checkpoint::open(p)
-                    .map(drop)
-                    .map_err(|e| e.to_string())
-            },
+            read: open_checkpoint,
         },
         Reader {
             name: "burnpack",
             extension: "bpk",
             seeds: vec![checkpoint_seed("bpk")],
-            read: |b, p| {
-                write(p, b)?;
-                model::Checkpoint::open(p)
-                    .map(drop)
-                    .map_err(|e| e.to_string())
-            },
+            read: open_checkpoint,
         },
     ];
     all
