@@ -37,14 +37,15 @@ pub enum Command {
     Demo(DemoArgs),
     /// Validate a dataset (Holynski, CLAW or folders), compute the missing averaged
     /// backgrounds (avr_image/<id>.png) and write an index; bad clips are reported and skipped
-    /// (exit code 2 when any failed).
+    /// (exit code 3 when any failed; 1 on an error that stops the run; 2 is a usage error).
     Prepare(PrepareArgs),
     /// Write synthetic clips with ground truth (background, fluid layer, alpha, flow) in the
     /// folder layout, for tests and training smoke runs.
     Synth(SynthArgs),
     /// Evaluate as the paper does (LPIPS, PSNR, SSIM; all and fluid region): a predicted
     /// sequence against its video, or a checkpoint on a dataset (CLAW, Holynski validation);
-    /// `slr eval merge` joins shards.
+    /// `slr eval merge` joins shards. Exit code 3 when some scenes could not be evaluated
+    /// (each is listed in the report's "failed").
     Eval(EvalArgs),
     /// Convert a checkpoint (official .pth, ours, or a training checkpoint) into a clean
     /// inference checkpoint (safetensors or Burn burnpack) that slr animate loads.
@@ -59,6 +60,16 @@ pub enum Command {
     /// Open the interactive editor in the browser: paint the water, drag motion hints, drop
     /// obstacles, preview the motion and the loop, export everything (local web server).
     Edit(EditArgs),
+    /// Print a shell completion script (e.g. `slr completions bash > ~/.local/share/bash-completion/completions/slr`).
+    Completions(CompletionsArgs),
+}
+
+/// Options of `slr completions`.
+#[derive(Debug, Args)]
+pub struct CompletionsArgs {
+    /// The shell.
+    #[arg(value_enum)]
+    pub shell: clap_complete::Shell,
 }
 
 /// Options of `slr metrics`.
@@ -206,6 +217,8 @@ pub struct MotionArgs {
     /// Also write a picture of the motion (colour wheel and arrows over the photo) as PNG.
     #[arg(long)]
     pub viz: Option<PathBuf>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// Which renderer draws the frames.
@@ -251,14 +264,17 @@ pub struct AnimateArgs {
     pub sim: SimArgs,
     #[command(flatten)]
     pub translator: TranslatorArgs,
-    /// SLR checkpoint (official .pth, .safetensors or ours; SLR v1 or single-layer baseline).
+    /// SLR checkpoint (SLR v1 or the single-layer baseline): a file (official .pth,
+    /// .safetensors, .bpk), a checkpoint folder (RUN/checkpoints/best, .../latest,
+    /// .../iter-K) or a run directory (its best checkpoint).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
     /// Renderer [default: network with --checkpoint, else pixel].
     #[arg(long, value_enum)]
     pub renderer: Option<RendererArg>,
-    /// Working size W (square) [default: 256 for networks; the photo's own size for the pixel
-    /// renderer]. Frames are resized back to the photo's size.
+    /// Working size W (square) [default: the checkpoint's stored W, else 256, for networks (as
+    /// slr eval); the photo's own size for the pixel renderer]. Frames are resized back to the
+    /// photo's size.
     #[arg(long)]
     pub size: Option<usize>,
     /// Frames per loop N (frame N equals frame 0).
@@ -277,29 +293,33 @@ pub struct AnimateArgs {
     /// Output format [default: from the extension of --out: .mp4, .gif, .npy, else a PNG folder].
     #[arg(long, value_enum)]
     pub format: Option<FormatArg>,
-    /// Output file (or folder for png).
+    /// Output file: .mp4, .gif or .npy, or a folder of PNG frames (no extension, or with
+    /// --format png).
     #[arg(long)]
     pub out: PathBuf,
-    /// The backend: cpu (Burn's flex), or wgpu in a build with the `wgpu` feature.
-    #[arg(long, default_value = "cpu")]
-    pub device: String,
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// Options of `slr demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// Animate with this SLR checkpoint instead of the pixel renderer.
+    /// Animate with this SLR checkpoint instead of the pixel renderer (a file, a checkpoint
+    /// folder or a run directory).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
     /// Folder for demo.gif and demo.mp4.
-    #[arg(long, default_value = ".")]
-    pub out_dir: PathBuf,
+    #[arg(long, visible_alias = "out-dir", default_value = ".")]
+    pub out: PathBuf,
     /// Frames per loop.
     #[arg(long, default_value_t = 60)]
     pub frames: usize,
-    /// Working size of the pixel renderer [default: the photo's size, 1024x768].
+    /// Working size [default: the photo's size, 1024x768, for the pixel renderer; the
+    /// checkpoint's stored W, else 256, for a network].
     #[arg(long)]
     pub size: Option<usize>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// Dataset layouts.
@@ -389,9 +409,8 @@ pub enum EvalDatasetArg {
 pub struct EvalArgs {
     #[command(subcommand)]
     pub merge: Option<EvalCommand>,
-    /// The backend: cpu (Burn's flex), or wgpu in a build with the `wgpu` feature.
-    #[arg(long, default_value = "cpu")]
-    pub device: String,
+    #[command(flatten)]
+    pub device: DeviceArgs,
 
     /// Predicted frames: a folder of PNGs (000000.png, ...).
     #[arg(long, conflicts_with_all = ["checkpoint", "dataset"], requires_all = ["gt", "flow"])]
@@ -406,7 +425,8 @@ pub struct EvalArgs {
     /// [default: the first ground-truth frame].
     #[arg(long)]
     pub input: Option<PathBuf>,
-    /// Checkpoint to evaluate on --dataset.
+    /// Checkpoint to evaluate on --dataset: a file, a checkpoint folder or a run directory
+    /// (its best checkpoint).
     #[arg(long, requires_all = ["dataset", "root"])]
     pub checkpoint: Option<PathBuf>,
     /// Dataset of --checkpoint.
@@ -415,7 +435,8 @@ pub struct EvalArgs {
     /// Dataset root.
     #[arg(long)]
     pub root: Option<PathBuf>,
-    /// Working size W of the network [default: 256, as slr animate; the paper uses 768].
+    /// Working size W of the network [default: the checkpoint's stored W, else 256, as slr
+    /// animate; the paper uses 768].
     #[arg(long)]
     pub size: Option<usize>,
     /// Frames per video.
@@ -471,7 +492,8 @@ pub enum ExportPart {
 /// Options of `slr export`.
 #[derive(Debug, Args)]
 pub struct ExportArgs {
-    /// The checkpoint to convert.
+    /// The checkpoint to convert: a file, a checkpoint folder or a run directory (its best
+    /// checkpoint).
     #[arg(long)]
     pub checkpoint: PathBuf,
     /// Output format.
@@ -488,9 +510,12 @@ pub struct ExportArgs {
 /// Options of `slr info`.
 #[derive(Debug, Args)]
 pub struct InfoArgs {
-    /// The checkpoint.
+    /// The checkpoint: a file, a checkpoint folder or a run directory (its best checkpoint).
     #[arg(long)]
     pub checkpoint: PathBuf,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Options of `slr edit`.
@@ -508,9 +533,15 @@ pub struct EditArgs {
     /// Address to bind (the default serves this machine only).
     #[arg(long, default_value = "127.0.0.1")]
     pub host: std::net::IpAddr,
-    /// An SLR checkpoint for previews and exports (else the pixel renderer).
+    /// An SLR checkpoint for previews and exports (else the pixel renderer): a file, a
+    /// checkpoint folder, or a run directory (its best checkpoint).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
+    /// Open the editor in the default browser once it listens.
+    #[arg(long)]
+    pub open: bool,
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// The stage `slr train` runs.
@@ -533,25 +564,32 @@ pub enum StageArg {
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// The stage (overrides the config's `stage`).
-    #[arg(long, value_enum)]
-    pub stage: StageArg,
+    #[arg(long, value_enum, required_unless_present = "resume")]
+    pub stage: Option<StageArg>,
     /// The TOML config (see configs/: official values, and cpu-*.toml presets).
-    #[arg(long)]
-    pub config: PathBuf,
-    /// The dataset layout.
+    #[arg(long, required_unless_present = "resume")]
+    pub config: Option<PathBuf>,
+    /// The dataset layout [default: the config's [inputs] dataset].
     #[arg(long, value_enum)]
-    pub dataset: DatasetArg,
-    /// The dataset root (the background and joint stages need the averaged backgrounds of
-    /// `slr prepare`).
+    pub dataset: Option<DatasetArg>,
+    /// The dataset root [default: the config's [inputs] root].
     #[arg(long)]
-    pub root: PathBuf,
+    pub root: Option<PathBuf>,
+    /// Where `slr prepare --out DIR` wrote its index.json and averaged backgrounds (the
+    /// background and joint stages need them) [default: the dataset root, when it holds an
+    /// index.json]. Clips the index marks as failed are left out, with one warning; clips it
+    /// does not list are checked (headers, frame counts) before the first iteration.
+    #[arg(long)]
+    pub prepared: Option<PathBuf>,
     /// Checkpoints to start from (official .pth or ours; several are merged, e.g. a stage-1
     /// and a stage-2 checkpoint for stage 3; what they lack is initialised freshly).
     #[arg(long, num_args = 1..)]
     pub init: Vec<PathBuf>,
-    /// Continue the run in --out from its latest checkpoint.
-    #[arg(long, requires = "out", conflicts_with = "overwrite")]
-    pub resume: bool,
+    /// Continue run RUN from its latest checkpoint: its config.toml says the stage, config,
+    /// dataset and root, so nothing must be retyped (flags given again must agree with it).
+    /// `--resume` alone continues the run in --out.
+    #[arg(long, value_name = "RUN", num_args = 0..=1, conflicts_with = "overwrite")]
+    pub resume: Option<Option<PathBuf>>,
     /// Replace the run in --out (by default a non-empty --out is refused, so that a new run
     /// never mixes with an old one).
     #[arg(long, requires = "out")]
@@ -566,12 +604,43 @@ pub struct TrainArgs {
     /// safetensors when perceptual_net = "alex").
     #[arg(long)]
     pub perceptual: Option<PathBuf>,
-    /// The device: cpu (Burn's flex backend), or wgpu in a build with the `wgpu` feature.
-    #[arg(long, default_value = "cpu")]
-    pub device: String,
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Number of devices for data-parallel training: every batch is split into equal shards,
     /// one per device (the batch must divide evenly), and the gradients are summed on the
     /// first. With `--device wgpu` the first N discrete GPUs; with `cpu` N shards on the CPU.
     #[arg(long, default_value_t = 1)]
     pub devices: usize,
+    /// Print a plain progress line every this many iterations when stderr is not a terminal
+    /// (nohup, Slurm, `| tee`); on a terminal a progress bar shows instead.
+    #[arg(long, default_value_t = 10)]
+    pub log_every: usize,
+}
+
+/// The compute backend of a command that runs a network.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum DeviceArg {
+    /// Burn's flex backend with slr's native CPU kernels.
+    Cpu,
+    /// wgpu (Vulkan, Metal, DX12): needs a build with the `wgpu` feature.
+    Wgpu,
+}
+
+impl DeviceArg {
+    /// The name `model::device_named` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cpu => "cpu",
+            Self::Wgpu => "wgpu",
+        }
+    }
+}
+
+/// `--device`, shared by every command that runs a network.
+#[derive(Clone, Copy, Debug, Args)]
+pub struct DeviceArgs {
+    /// The backend: cpu (Burn's flex with slr's kernels), or wgpu in a build with the `wgpu`
+    /// feature.
+    #[arg(long = "device", value_enum, default_value_t = DeviceArg::Cpu)]
+    pub kind: DeviceArg,
 }

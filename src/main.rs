@@ -7,7 +7,7 @@ mod progress;
 
 use std::process::ExitCode;
 
-use clap::Parser;
+use clap::{CommandFactory, FromArgMatches};
 
 fn main() -> ExitCode {
     // Writing to a closed pipe (`slr info ... | head`) ends the program quietly, as Unix tools do,
@@ -41,9 +41,10 @@ fn one_line(e: &anyhow::Error) -> String {
 }
 
 fn run() -> anyhow::Result<ExitCode> {
-    let opts = cli::Opts::parse();
+    let matches = cli::Opts::command().get_matches();
+    let opts = cli::Opts::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     init_logging(opts.verbose);
-    commands::dispatch(opts.command)
+    commands::dispatch(opts.command, &matches)
 }
 
 /// Logs go to stderr: warnings by default, `-v` info, `-vv` debug, `-vvv` trace (`RUST_LOG`
@@ -60,6 +61,8 @@ fn init_logging(verbose: u8) {
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        // Colours only on a terminal: a log file or `| tee` gets plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_target(false)
         .init();
 }

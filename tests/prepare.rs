@@ -76,7 +76,8 @@ fn prepare_finishes_the_good_clips_and_reports_the_bad_ones() {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr),
     );
-    assert_eq!(out.status.code(), Some(2), "{stdout}\n{stderr}");
+    // A partial failure: 3, not clap's usage code 2.
+    assert_eq!(out.status.code(), Some(3), "{stdout}\n{stderr}");
     assert!(
         stdout.contains("2 clips prepared") && stdout.contains("4 failed"),
         "{stdout}"

@@ -180,7 +180,7 @@ fn huge_sizes_are_refused_without_allocating() {
     animate.extend(["--size", "100000", "--out", "a.gif"]);
     err(&animate, d, &["--size", "largest working size"]);
     err(
-        &["demo", "--size", "100000", "--out-dir", "."],
+        &["demo", "--size", "100000", "--out", "."],
         d,
         &["--size", "largest working size"],
     );

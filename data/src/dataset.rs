@@ -6,7 +6,7 @@
 //!   `align_max_frame_*.json`. Clip ids are the first 11 characters of every name containing
 //!   "mp4", as the official loaders list them.
 //! - **CLAW** (`CLAW/`): `test/<scene>_input.jpg`, `test/<scene>.flo`, `test/<scene>.mp4`,
-//!   `CLAW_align_*.json` beside `test/`.
+//!   `CLAW_align_*.json` beside `test/`; `avr_image/<scene>.png` once `slr prepare` wrote it.
 //! - **Folder**: `<clip>/frames/*.png|jpg` (or the frames directly in `<clip>/`) and
 //!   `<clip>/flow.npy` (`[2, H, W]` or `[1, 2, H, W]`, pixels per frame, forward); optional
 //!   `avr_image/<clip>.png` (or `<clip>/background.png`) and `<clip>/rocks.png.json` (or a
@@ -307,6 +307,7 @@ fn claw(root: &Path) -> Result<Vec<Clip>> {
         return Err(layout_error(root, "no test/ folder (not a CLAW root)"));
     }
     let align = find_align(root, "CLAW_align")?;
+    let opt = |p: PathBuf| p.is_file().then_some(p);
     Ok(list(&dir)?
         .into_iter()
         .filter_map(|n| n.strip_suffix("_input.jpg").map(str::to_string))
@@ -314,7 +315,7 @@ fn claw(root: &Path) -> Result<Vec<Clip>> {
             frames: Frames::Video(dir.join(format!("{scene}.mp4"))),
             motion: dir.join(format!("{scene}.flo")),
             input: Some(dir.join(format!("{scene}_input.jpg"))),
-            background: None,
+            background: opt(root.join("avr_image").join(format!("{scene}.png"))),
             rocks: None,
             align: align.get(&scene).copied(),
             shallow: false,

@@ -21,6 +21,7 @@ mod loader;
 mod motion;
 mod online_hints;
 mod prepare;
+mod prepared;
 mod sampling;
 mod shared;
 mod synth;
@@ -35,6 +36,9 @@ pub use motion::{parse_motion_pth, read_motion, read_motion_pth};
 pub use online_hints::{MAX_HINTS, MOVING_SPEED, online_hints};
 pub use prepare::{
     ClipOutcome, Index, IndexEntry, PrepareOptions, PrepareSummary, all_clips, index_path, prepare,
+};
+pub use prepared::{
+    ClipCheck, MIN_CLIP_FRAMES, PreparedIndex, check_clip_header, check_clip_quickly,
 };
 pub use sampling::{
     Augment, Sample, SampleOptions, clip_motion, item_rng, make_sample, make_sample_with, triplet,

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::frames::mean_image;
-use crate::{Clip, Dataset, DatasetKind, FrameSource, Result, Split, clip_motion};
+use crate::{Clip, Dataset, DatasetKind, Result, Split, clip_motion};
 
 /// What `prepare` knows about one good clip.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -116,7 +116,7 @@ pub fn all_clips(kind: DatasetKind, root: &Path) -> Result<Vec<Clip>> {
 }
 
 fn check_clip(clip: &Clip, out: &Path) -> Result<IndexEntry> {
-    let source = FrameSource::open(clip)?;
+    let source = crate::check_clip_header(clip)?;
     let (w, h) = source.size();
     clip_motion(clip, w, h)?;
     if let Some(p) = &clip.input {

@@ -10,7 +10,6 @@ use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use base64::Engine;
-use burn::prelude::*;
 use infer::{AnimateOptions, AnimationJob, Format, OutputSpec, Renderer, Still};
 use serde::Deserialize;
 use sim::{MotionField, MotionInputs, MotionOutput, MotionRequest, MotionSource, SurfaceOptions};
@@ -276,7 +275,7 @@ async fn preview(
         ((w0 as f64 * k).round() as usize).max(8),
         ((h0 as f64 * k).round() as usize).max(8),
     );
-    let device = Device::flex();
+    let device = s.device.clone();
     let r = renderer(&s, req.renderer.as_deref()).map_err(ApiError::bad_request)?;
     let job = s
         .jobs
@@ -300,7 +299,7 @@ async fn preview(
                 layers: false,
             };
             let size = if matches!(r, Renderer::Network(_)) {
-                Some(256)
+                Some(st.network_size)
             } else {
                 None
             };
@@ -406,7 +405,7 @@ async fn export(
     }
     let (w0, h0) = (s.photo.width() as usize, s.photo.height() as usize);
     let checked = req.scene.check(w0, h0)?;
-    let device = Device::flex();
+    let device = s.device.clone();
     let r = renderer(&s, req.renderer.as_deref()).map_err(ApiError::bad_request)?;
     let job = s
         .jobs
@@ -451,7 +450,7 @@ async fn export(
                 motion,
                 mask: Some(out.region.fluid().clone()),
                 opts: AnimateOptions {
-                    size: None,
+                    size: matches!(r, Renderer::Network(_)).then_some(st.network_size),
                     frames: req.frames,
                     speed: 1.0,
                     layers: false,

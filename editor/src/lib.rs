@@ -34,6 +34,8 @@ pub struct EditorConfig {
     pub checkpoint: Option<PathBuf>,
     /// Address to listen on (port 0: any free port).
     pub addr: SocketAddr,
+    /// Where the networks run (previews and exports).
+    pub device: burn::prelude::Device,
 }
 
 /// The server's shared state.
@@ -53,6 +55,10 @@ pub struct AppState {
     pub generator: Option<std::sync::Mutex<model::Generator>>,
     /// Running and finished jobs.
     pub jobs: Jobs,
+    /// Where the networks run.
+    pub device: burn::prelude::Device,
+    /// The network's working size W: the checkpoint's stored W, else 256 (as `slr animate`).
+    pub network_size: usize,
 }
 
 /// Errors starting the editor.
@@ -85,6 +91,7 @@ pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
         .out_dir
         .canonicalize()
         .map_err(|e| EditorError::Io(format!("{}: {e}", config.out_dir.display())))?;
+    let mut network_size = infer::DEFAULT_NETWORK_SIZE;
     let generator = match &config.checkpoint {
         Some(c) if !c.is_file() => {
             return Err(EditorError::Io(format!(
@@ -93,10 +100,11 @@ pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
             )));
         }
         Some(c) => {
-            let device = burn::prelude::Device::flex();
             let ckpt = model::Checkpoint::open(c)?;
+            network_size = ckpt.option_usize("W").unwrap_or(network_size);
             Some(std::sync::Mutex::new(model::Generator::load(
-                &ckpt, &device,
+                &ckpt,
+                &config.device,
             )?))
         }
         None => None,
@@ -114,6 +122,8 @@ pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
         checkpoint: config.checkpoint.clone(),
         generator,
         jobs: Jobs::default(),
+        device: config.device.clone(),
+        network_size,
     }))
 }
 

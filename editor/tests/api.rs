@@ -17,6 +17,7 @@ fn server(out: &Path) -> editor::Server {
         out_dir: out.to_path_buf(),
         checkpoint: None,
         addr: "127.0.0.1:0".parse().unwrap(),
+        device: burn::prelude::Device::flex(),
     })
     .unwrap()
 }
@@ -368,6 +369,7 @@ fn the_loop_preview_can_use_a_checkpoint() {
         out_dir: tmp.path().to_path_buf(),
         checkpoint: Some(official.join("slr_v1_random_init.pth")),
         addr: "127.0.0.1:0".parse().unwrap(),
+        device: burn::prelude::Device::flex(),
     })
     .unwrap();
     let base = s.url();

@@ -169,6 +169,7 @@ fn paint_drag_preview_in_headless_chromium() {
         out_dir: tmp.path().join("out"),
         checkpoint: None,
         addr: "127.0.0.1:0".parse().unwrap(),
+        device: burn::prelude::Device::flex(),
     })
     .unwrap();
     d.call("POST", "/url", Some(json!({"url": server.url()})));

@@ -45,6 +45,33 @@ pub struct EvalReport {
     /// Videos that could not be evaluated, with the reason.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub failed: BTreeMap<String, String>,
+    /// How the numbers were made (absent in reports of older versions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub setup: Option<EvalSetup>,
+}
+
+/// What an evaluation ran: enough to tell two reports apart and to repeat one.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EvalSetup {
+    /// The slr version that wrote the report.
+    pub slr_version: String,
+    /// The checkpoint (as given) and the generator file read, when a network was evaluated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkpoint: Option<String>,
+    /// The working size W of the network (pixels; square).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size: Option<usize>,
+    /// Frames per video.
+    pub frames: usize,
+    /// The dataset and its root, for a dataset evaluation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<String>,
+    /// The align file, when the flows were scaled by one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub align: Option<String>,
+    /// The shard `i/n` evaluated (1-based), when not all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<String>,
 }
 
 fn mean(items: impl Iterator<Item = Metrics>) -> Metrics {
@@ -96,6 +123,10 @@ impl EvalReport {
         for p in parts {
             out.videos.extend(p.videos);
             out.failed.extend(p.failed);
+            // The shards of one evaluation share their setup, but for the shard itself.
+            if out.setup.is_none() {
+                out.setup = p.setup.map(|s| EvalSetup { shard: None, ..s });
+            }
         }
         out.failed.retain(|k, _| !out.videos.contains_key(k));
         out.finish();

@@ -20,8 +20,8 @@ pub use animate::{
 };
 pub use error::{Error, Result};
 pub use eval::{
-    EvalReport, RegionMetrics, SceneOptions, SequenceEvaluator, VideoReport, evaluate_scene,
-    evaluate_sequence,
+    EvalReport, EvalSetup, RegionMetrics, SceneOptions, SequenceEvaluator, VideoReport,
+    evaluate_scene, evaluate_sequence,
 };
 pub use metrics::{
     LPIPS_MIN_SIDE, MetricNet, Metrics, check_metric_size, image_tensor, load_image, psnr, ssim,

@@ -9,18 +9,27 @@ pub use infer::{AnimationJob as Job, OutputSpec as Output};
 use sim::{Mask, MotionField};
 
 use crate::cli::{AnimateArgs, FormatArg, RendererArg};
-use crate::commands::{hint_motion, motion::check_folder};
+use crate::commands::{Given, SIM_FLAGS, hint_motion, motion::check_folder};
 use crate::progress;
 
 /// Runs `slr animate`.
-pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
     let format = match args.format {
         Some(FormatArg::Mp4) => Format::Mp4,
         Some(FormatArg::Gif) => Format::Gif,
         Some(FormatArg::Png) => Format::Png,
         Some(FormatArg::Npy) => Format::Npy,
-        None => Format::from_path(&args.out),
+        None => output_format(&args.out)?,
     };
+    if args.flow.is_some() {
+        given.refuse(
+            &SIM_FLAGS,
+            "shape motion made from --hints; with --flow the flow is animated as it is (turn a flow into simulated motion with `slr motion --flow`, then animate its output)",
+        )?;
+    }
+    if args.translator.motion_checkpoint.is_none() {
+        given.refuse(&["motion_size"], "only matters with --motion-checkpoint")?;
+    }
     check_folder(&args.out)?;
     if args.frames == 0 {
         anyhow::bail!("--frames must be at least 1");
@@ -28,7 +37,7 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
     crate::commands::check_fps(args.fps)?;
     crate::commands::check_size(args.size)?;
     crate::commands::check_size(args.translator.motion_size)?;
-    let device = model::device_named(&args.device)?;
+    let device = crate::commands::device(&args.device)?;
     let still = Still::load(&args.image)?;
     let mut size = args.size;
     let renderer = match (args.renderer, &args.checkpoint) {
@@ -39,7 +48,7 @@ pub fn run(args: &AnimateArgs) -> anyhow::Result<ExitCode> {
             anyhow::bail!("--renderer network needs --checkpoint")
         }
         (_, Some(c)) => {
-            let ckpt = model::Checkpoint::open(c)?;
+            let ckpt = crate::commands::locate::open_checkpoint(c)?;
             // The working size the checkpoint was trained at, unless --size says otherwise.
             size = size.or(ckpt.option_usize("W"));
             Renderer::Network(model::Generator::load(&ckpt, &device)?)
@@ -164,6 +173,23 @@ fn translate_flow(
         hint_motion::translate(&args.translator, still, &fluid, &flow, args.size, device)?
             .expect("translator given"),
     )
+}
+
+/// The format `--out`'s extension names: .mp4, .gif, .npy, or none for a folder of PNG frames;
+/// any other extension is an error (not a folder named `a.webm`).
+pub fn output_format(out: &Path) -> anyhow::Result<Format> {
+    match out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+    {
+        None => Ok(Format::Png),
+        Some(e) if ["mp4", "gif", "npy"].contains(&e.as_str()) => Ok(Format::from_path(out)),
+        Some(e) => anyhow::bail!(
+            "{}: unknown output extension .{e} (.mp4, .gif, .npy, or a folder without an extension for PNG frames; --format png names a folder that has one)",
+            out.display()
+        ),
+    }
 }
 
 fn load_mask(path: &Path, still: &Still) -> anyhow::Result<Mask> {

@@ -59,21 +59,76 @@ fn format_of(ckpt: &Checkpoint) -> &'static str {
     }
 }
 
-/// Runs `slr info`.
+/// Runs `slr info`: text, or one JSON object with `--json`.
 pub fn info(args: &InfoArgs) -> anyhow::Result<ExitCode> {
-    let ckpt = Checkpoint::open(&args.checkpoint)?;
-    println!(
-        "checkpoint: {} ({})",
-        args.checkpoint.display(),
-        format_of(&ckpt)
-    );
+    let file = crate::commands::locate::checkpoint_file(&args.checkpoint)?;
+    let ckpt = Checkpoint::open(&file)?;
     let generator = GeneratorKind::of(&ckpt).ok();
     let motion = ckpt.keys().any(|k| k.starts_with("motion_predictor."));
-    let holds: Vec<&str> = generator
+    let mut holds: Vec<&str> = generator
         .map(|g| g.name())
         .into_iter()
         .chain(motion.then_some("motion translator"))
         .collect();
+    let training_only = crate::commands::locate::training_only(&ckpt);
+    if holds.is_empty()
+        && let Some(what) = training_only
+    {
+        holds.push(what);
+    }
+    let options = ckpt.options().cloned();
+    let warning = model::check_options(&ckpt).err().map(|e| e.to_string());
+    let mut rows: BTreeMap<&str, (usize, usize, usize)> = BTreeMap::new();
+    let mut other = (0usize, 0usize, 0usize);
+    for (k, t) in ckpt.tensors() {
+        let n = t.data.len();
+        let slot = PARTS
+            .iter()
+            .find(|(p, _)| k.starts_with(p))
+            .map(|(p, _)| rows.entry(p).or_default())
+            .unwrap_or(&mut other);
+        slot.0 += 1;
+        slot.2 += n;
+        if !is_buffer(k) {
+            slot.1 += n;
+        }
+    }
+    let parts: Vec<serde_json::Value> = PARTS
+        .iter()
+        .filter_map(|(prefix, what)| {
+            rows.get(prefix).map(|(t, p, v)| {
+                serde_json::json!({
+                    "part": prefix.trim_end_matches('.'),
+                    "what": what,
+                    "tensors": t,
+                    "parameters": p,
+                    "values": v,
+                })
+            })
+        })
+        .collect();
+    let parameters: usize = rows.values().map(|r| r.1).sum();
+    let values: usize = rows.values().map(|r| r.2).sum::<usize>() + other.2;
+    if args.json {
+        let json = serde_json::json!({
+            "checkpoint": args.checkpoint.display().to_string(),
+            "file": file.display().to_string(),
+            "format": format_of(&ckpt),
+            "holds": holds,
+            "generator": generator.map(|g| format!("{g:?}")),
+            "motion_translator": motion,
+            "W": ckpt.option_usize("W"),
+            "options": options,
+            "warning": warning,
+            "parts": parts,
+            "other": { "tensors": other.0, "parameters": other.1, "values": other.2 },
+            "parameters": parameters,
+            "values": values,
+        });
+        println!("{}", serde_json::to_string_pretty(&json)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("checkpoint: {} ({})", file.display(), format_of(&ckpt));
     println!(
         "holds: {}",
         if holds.is_empty() {
@@ -82,7 +137,7 @@ pub fn info(args: &InfoArgs) -> anyhow::Result<ExitCode> {
             holds.join(" + ")
         }
     );
-    match ckpt.options() {
+    match &options {
         Some(o) => {
             let get = |k: &str| {
                 o.get(k)
@@ -109,35 +164,19 @@ pub fn info(args: &InfoArgs) -> anyhow::Result<ExitCode> {
         }
         None => println!("options: none stored (W defaults to 256)"),
     }
-    if let Err(e) = model::check_options(&ckpt) {
-        println!("warning: {e}");
-    }
-    let mut rows: BTreeMap<&str, (usize, usize, usize)> = BTreeMap::new();
-    let mut other = (0usize, 0usize, 0usize);
-    for (k, t) in ckpt.tensors() {
-        let n = t.data.len();
-        let slot = PARTS
-            .iter()
-            .find(|(p, _)| k.starts_with(p))
-            .map(|(p, _)| rows.entry(p).or_default())
-            .unwrap_or(&mut other);
-        slot.0 += 1;
-        slot.2 += n;
-        if !is_buffer(k) {
-            slot.1 += n;
-        }
+    if let Some(w) = warning {
+        println!("warning: {w}");
     }
     println!("| part | what | tensors | parameters | values |\n|---|---|---|---|---|");
-    let (mut tp, mut tv) = (0, 0);
-    for (prefix, what) in PARTS {
-        if let Some((t, p, v)) = rows.get(prefix) {
-            println!(
-                "| {} | {what} | {t} | {p} | {v} |",
-                prefix.trim_end_matches('.')
-            );
-            tp += p;
-            tv += v;
-        }
+    for p in &parts {
+        println!(
+            "| {} | {} | {} | {} | {} |",
+            p["part"].as_str().unwrap_or(""),
+            p["what"].as_str().unwrap_or(""),
+            p["tensors"],
+            p["parameters"],
+            p["values"]
+        );
     }
     if other.0 > 0 {
         println!(
@@ -146,8 +185,7 @@ pub fn info(args: &InfoArgs) -> anyhow::Result<ExitCode> {
         );
     }
     println!(
-        "total: {tp} parameters, {} values (parameters exclude spectral-norm u/v and batch-norm statistics)",
-        tv + other.2
+        "total: {parameters} parameters, {values} values (parameters exclude spectral-norm u/v and batch-norm statistics)"
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -159,7 +197,7 @@ pub fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         ExportFormat::Safetensors => "safetensors",
     };
     check_output(&args.out, &[ext], "--out")?;
-    let ckpt = Checkpoint::open(&args.checkpoint)?;
+    let ckpt = crate::commands::locate::open_checkpoint(&args.checkpoint)?;
     let part = args.part;
     let keep = |k: &str| {
         !k.starts_with("optim")

@@ -3,7 +3,6 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use burn::prelude::*;
 use clap::Parser;
 use infer::{AnimateOptions, Format, Renderer, Still};
 
@@ -33,18 +32,15 @@ struct SimOnly {
 /// Runs the demo: surface simulation of the example's hints, then the pixel renderer (or the
 /// checkpoint), written as demo.mp4 (full size) and demo.gif (at most 512 px wide).
 pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
-    if !args.out_dir.is_dir() {
-        anyhow::bail!(
-            "{}: the output folder does not exist",
-            args.out_dir.display()
-        );
+    if !args.out.is_dir() {
+        anyhow::bail!("{}: the output folder does not exist", args.out.display());
     }
     crate::commands::check_size(args.size)?;
     if args.frames == 0 {
         anyhow::bail!("--frames must be at least 1");
     }
     let ex = examples_dir()?;
-    let device = Device::flex();
+    let device = crate::commands::device(&args.device)?;
     let image = ex.join("chenonceau.jpg");
     let photo = sim::image_io::open_rgb(&image)?;
     let still = Still::from_image(&photo);
@@ -59,11 +55,13 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         &sim_args,
     )?;
     let out = hint_motion::build(&inputs, &sim_args, None)?;
+    let mut size = args.size;
     let renderer = match &args.checkpoint {
-        Some(c) => Renderer::Network(model::Generator::load(
-            &model::Checkpoint::open(c)?,
-            &device,
-        )?),
+        Some(c) => {
+            let ckpt = crate::commands::locate::open_checkpoint(c)?;
+            size = size.or(ckpt.option_usize("W"));
+            Renderer::Network(model::Generator::load(&ckpt, &device)?)
+        }
         None => Renderer::Pixel,
     };
     let job = animate::Job {
@@ -72,7 +70,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         mask: Some(out.region.fluid().clone()),
         renderer,
         opts: AnimateOptions {
-            size: args.size,
+            size,
             frames: args.frames,
             speed: 1.0,
             layers: false,
@@ -81,12 +79,12 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     // The GIF at most 512 px wide: a full-size 60-frame GIF of the example is ~30 MB.
     let outputs = [
         animate::Output {
-            path: args.out_dir.join("demo.mp4"),
+            path: args.out.join("demo.mp4"),
             format: Format::Mp4,
             gif_width: None,
         },
         animate::Output {
-            path: args.out_dir.join("demo.gif"),
+            path: args.out.join("demo.gif"),
             format: Format::Gif,
             gif_width: Some(512),
         },

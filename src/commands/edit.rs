@@ -1,4 +1,4 @@
-//! `slr edit`: starts the editor's web server and prints its URL.
+//! `slr edit`: starts the editor's web server and prints its URL (and opens it with `--open`).
 
 use std::process::ExitCode;
 
@@ -6,11 +6,17 @@ use crate::cli::EditArgs;
 
 /// Serves until Ctrl-C.
 pub fn run(args: &EditArgs) -> anyhow::Result<ExitCode> {
+    let checkpoint = args
+        .checkpoint
+        .as_deref()
+        .map(crate::commands::locate::checkpoint_file)
+        .transpose()?;
     let config = editor::EditorConfig {
         image: args.image.clone(),
         out_dir: args.out.clone(),
-        checkpoint: args.checkpoint.clone(),
+        checkpoint,
         addr: std::net::SocketAddr::new(args.host, args.port),
+        device: crate::commands::device(&args.device)?,
     };
     let server = editor::Server::start(&config)?;
     println!(
@@ -18,6 +24,12 @@ pub fn run(args: &EditArgs) -> anyhow::Result<ExitCode> {
         server.url(),
         args.out.display()
     );
+    if args.open
+        && let Err(e) = open::that_detached(server.url())
+    {
+        // The server is up: a missing browser is not a reason to stop it.
+        eprintln!("warning: could not open a browser ({e}); open the address above");
+    }
     server.wait();
     Ok(ExitCode::SUCCESS)
 }

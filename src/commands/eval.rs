@@ -8,6 +8,7 @@ use data::{Dataset, DatasetKind, Frames, Split};
 use infer::{AnimateOptions, EvalReport, MetricNet, Renderer, SceneOptions, Still};
 
 use crate::cli::{EvalArgs, EvalCommand, EvalDatasetArg};
+use crate::commands::Given;
 use crate::commands::metrics::metric_net;
 use crate::commands::motion::check_output;
 use crate::progress;
@@ -25,7 +26,7 @@ fn write_report(report: &EvalReport, out: Option<&Path>) -> anyhow::Result<()> {
 }
 
 /// Runs `slr eval` (sequence, dataset or merge).
-pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: &EvalArgs, given: &Given) -> anyhow::Result<ExitCode> {
     if let Some(EvalCommand::Merge { parts, out }) = &args.merge {
         check_output(out, &["json"], "--out")?;
         let mut reports = Vec::new();
@@ -50,7 +51,13 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     if let Some(s) = args.size {
         infer::check_network_size(s)?;
     }
-    let device = model::device_named(&args.device)?;
+    if args.pred.is_some() {
+        given.refuse(
+            &["size", "align", "shard"],
+            "only matter when a checkpoint is evaluated on a dataset (--checkpoint); --pred frames are compared as they are",
+        )?;
+    }
+    let device = crate::commands::device(&args.device)?;
     let net = metric_net(&args.lpips, &device)?;
     if let Some(pred) = &args.pred {
         return sequence(args, pred, &net, &device);
@@ -61,10 +68,15 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             "give --pred, --gt and --flow (one sequence), or --checkpoint, --dataset and --root"
         );
     };
-    let renderer = Renderer::Network(model::Generator::load(
-        &model::Checkpoint::open(ckpt)?,
-        &device,
-    )?);
+    let file = crate::commands::locate::checkpoint_file(ckpt)?;
+    let checkpoint = crate::commands::locate::open_checkpoint(&file)?;
+    // The same working size as `slr animate`: --size, else the checkpoint's stored W, else 256.
+    let size = args
+        .size
+        .or(checkpoint.option_usize("W"))
+        .unwrap_or(infer::DEFAULT_NETWORK_SIZE);
+    infer::check_network_size(size)?;
+    let renderer = Renderer::Network(model::Generator::load(&checkpoint, &device)?);
     let ds = match dataset {
         EvalDatasetArg::Claw => Dataset::open(DatasetKind::Claw, root, Split::Test)?,
         EvalDatasetArg::HolynskiVal => {
@@ -78,12 +90,32 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         .transpose()?;
     let opts = SceneOptions {
         animate: AnimateOptions {
-            size: args.size,
+            size: Some(size),
             frames: args.frames,
             speed: 1.0,
             layers: false,
         },
         align,
+    };
+    let setup = infer::EvalSetup {
+        slr_version: env!("CARGO_PKG_VERSION").to_string(),
+        checkpoint: Some(if file == *ckpt {
+            file.display().to_string()
+        } else {
+            format!("{} ({})", ckpt.display(), file.display())
+        }),
+        size: Some(size),
+        frames: args.frames,
+        dataset: Some(format!(
+            "{} {}",
+            match dataset {
+                EvalDatasetArg::Claw => "claw",
+                EvalDatasetArg::HolynskiVal => "holynski-val",
+            },
+            root.display()
+        )),
+        align: args.align.as_ref().map(|p| p.display().to_string()),
+        shard: args.shard.map(|s| format!("{}/{}", s.0, s.1)),
     };
     let (i, n) = args.shard.map(|s| (s.0 - 1, s.1)).unwrap_or((0, 1));
     let clips: Vec<_> = ds
@@ -94,7 +126,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         .map(|(_, c)| c)
         .collect();
     let bar = progress::bar((clips.len() * args.frames) as u64, "evaluating");
-    let mut report = EvalReport::default();
+    let mut report = EvalReport {
+        setup: Some(setup),
+        ..EvalReport::default()
+    };
     for clip in clips {
         match infer::evaluate_scene(&renderer, &net, clip, &opts, &device, |_| bar.inc(1)) {
             Ok(v) => {
@@ -112,7 +147,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     Ok(if report.failed.is_empty() {
         ExitCode::SUCCESS
     } else {
-        ExitCode::from(2)
+        ExitCode::from(crate::commands::PARTIAL_FAILURE)
     })
 }
 
@@ -182,7 +217,14 @@ fn sequence(
     };
     let flow = data::read_motion(flow)?;
     let video = infer::evaluate_sequence(net, &preds, &gts, &flow, &input, device)?;
-    let mut report = EvalReport::default();
+    let mut report = EvalReport {
+        setup: Some(infer::EvalSetup {
+            slr_version: env!("CARGO_PKG_VERSION").to_string(),
+            frames: names.len(),
+            ..Default::default()
+        }),
+        ..EvalReport::default()
+    };
     report.videos.insert(
         pred.file_name()
             .map(|n| n.to_string_lossy().into_owned())

@@ -100,7 +100,7 @@ pub fn translate(
         return Ok(None);
     };
     let w = t.motion_size.or(size).unwrap_or(256);
-    let ckpt = model::Checkpoint::open(path)?;
+    let ckpt = crate::commands::locate::open_checkpoint(path)?;
     let net = model::MotionTranslator::load(&ckpt, device)?;
     let refined =
         infer::refine_motion(&net, still, fluid, motion, w, t.official_hint_scale, device)?;

@@ -2,14 +2,19 @@
 
 use std::process::ExitCode;
 
-use burn::prelude::*;
 use sim::VizOptions;
 
 use crate::cli::MotionArgs;
-use crate::commands::hint_motion;
+use crate::commands::{Given, hint_motion};
 
 /// Converts the options, runs the pipeline and writes the outputs.
-pub fn run(args: &MotionArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
+    if args.translator.motion_checkpoint.is_none() {
+        given.refuse(
+            &["motion_size", "device"],
+            "only matter with --motion-checkpoint (the motion translator); without it no network runs",
+        )?;
+    }
     check_output(&args.out, &["flo", "npy"], "--out")?;
     crate::commands::check_size(args.size)?;
     crate::commands::check_size(args.translator.motion_size)?;
@@ -34,7 +39,7 @@ pub fn run(args: &MotionArgs) -> anyhow::Result<ExitCode> {
     let mut motion = out.motion.clone();
     let mut fluid = out.region.fluid().clone();
     if translating {
-        let device = Device::flex();
+        let device = crate::commands::device(&args.device)?;
         let still = infer::Still::from_image(&inputs.image);
         let refined = hint_motion::translate(
             &args.translator,

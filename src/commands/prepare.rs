@@ -16,8 +16,9 @@ pub fn kind(d: DatasetArg) -> DatasetKind {
     }
 }
 
-/// Runs `slr prepare`: exit 0 when every clip is good, 2 when some failed (each reported on
-/// stderr), 1 on an error that stops the run.
+/// Runs `slr prepare`: exit 0 when every clip is good, [`PARTIAL_FAILURE`](crate::commands::PARTIAL_FAILURE)
+/// (3) when some failed (each reported on stderr and in the index), 1 on an error that stops
+/// the run.
 pub fn run(args: &PrepareArgs) -> anyhow::Result<ExitCode> {
     let shard = args.shard.map(|s| (s.0 - 1, s.1)).unwrap_or((0, 1));
     let opts = PrepareOptions {
@@ -50,7 +51,7 @@ pub fn run(args: &PrepareArgs) -> anyhow::Result<ExitCode> {
     Ok(if summary.failed.is_empty() {
         ExitCode::SUCCESS
     } else {
-        ExitCode::from(2)
+        ExitCode::from(crate::commands::PARTIAL_FAILURE)
     })
 }
 

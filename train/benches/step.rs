@@ -96,6 +96,7 @@ fn main() {
         config,
         dataset: DatasetKind::Folder,
         root,
+        prepared: None,
         init: Vec::new(),
         resume: false,
         overwrite: false,
@@ -105,6 +106,7 @@ fn main() {
         device: Device::flex().autodiff(),
         replicas: Vec::new(),
         progress: false,
+        log_every: 10,
     };
     train::train(&opts).expect("the run");
     let log = std::fs::read_to_string(out.join("log.jsonl")).expect("the log");

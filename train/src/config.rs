@@ -1,7 +1,7 @@
 //! The training configuration (one TOML per stage in `configs/`), with the official values as
 //! defaults.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
@@ -137,6 +137,42 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Loader threads.
     pub workers: usize,
+    /// What the run reads (`[inputs]`): a run directory's `config.toml` records it, so that
+    /// `slr train --resume RUN` needs nothing retyped; a config file may set it instead of
+    /// `--dataset` / `--root`.
+    pub inputs: Option<RunInputs>,
+}
+
+/// The data and weights a run reads, as its `config.toml` records them (absolute paths).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunInputs {
+    /// The dataset layout.
+    pub dataset: data::DatasetKind,
+    /// The dataset root.
+    pub root: PathBuf,
+    /// Where `slr prepare` wrote its index and backgrounds, when not in the root.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prepared: Option<PathBuf>,
+    /// The perceptual network's weights, when given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub perceptual_weights: Option<PathBuf>,
+}
+
+impl RunInputs {
+    /// The inputs with every path made absolute (relative to the current folder), so that a
+    /// run resumes from any folder.
+    pub fn absolute(mut self) -> Self {
+        let abs = |p: &Path| {
+            std::fs::canonicalize(p)
+                .or_else(|_| std::path::absolute(p))
+                .unwrap_or_else(|_| p.to_path_buf())
+        };
+        self.root = abs(&self.root);
+        self.prepared = self.prepared.as_deref().map(abs);
+        self.perceptual_weights = self.perceptual_weights.as_deref().map(abs);
+        self
+    }
 }
 
 impl Default for TrainConfig {
@@ -176,8 +212,13 @@ impl Default for TrainConfig {
             standing_stats: 0,
             seed: 0,
             workers: 2,
+            inputs: None,
         }
     }
+}
+
+fn show(v: Option<&toml::Value>) -> String {
+    v.map_or_else(|| "unset".into(), ToString::to_string)
 }
 
 impl TrainConfig {
@@ -204,6 +245,26 @@ impl TrainConfig {
     /// The config as TOML (what a run directory keeps).
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("a config serialises")
+    }
+
+    /// The keys whose values differ between `self` and `other` (`[inputs]` left aside), in
+    /// TOML's names: empty when the two train the same way.
+    pub fn differences(&self, other: &Self) -> Vec<String> {
+        let table = |c: &Self| -> toml::Table {
+            let c = Self {
+                inputs: None,
+                ..c.clone()
+            };
+            toml::from_str(&c.to_toml()).expect("a config serialises")
+        };
+        let (a, b) = (table(self), table(other));
+        a.keys()
+            .chain(b.keys())
+            .filter(|k| a.get(*k) != b.get(*k))
+            .map(|k| format!("{k} ({} vs {})", show(a.get(k)), show(b.get(k))))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect()
     }
 
     /// Checks the values.

@@ -12,11 +12,12 @@ pub mod losses;
 mod memory;
 mod nets;
 pub mod plot;
+mod report;
 pub mod run_dir;
 mod trainer;
 
 pub use adam::Adam;
-pub use config::{PerceptualNet, Stage, TrainConfig};
+pub use config::{PerceptualNet, RunInputs, Stage, TrainConfig};
 pub use error::{Error, Result};
 pub use memory::keep_freed_memory;
 pub use nets::{Generator, merge_checkpoints};

@@ -67,8 +67,11 @@ pub struct Panel {
     pub title: String,
     /// The y axis' label (the x axis is the iteration).
     pub y_label: String,
-    /// A logarithmic y axis (losses); non-positive values are then left out.
+    /// A logarithmic y axis (losses), when every value is positive and they span a decade
+    /// (else linear, so that a negative term, e.g. a hinge GAN's, is shown as it is).
     pub log_y: bool,
+    /// Draw each series raw (faint) with a moving average over it, when it has many points.
+    pub smooth: bool,
     /// `(name, points)`, drawn in order with [`COLOURS`].
     pub series: Vec<(String, Vec<(f64, f64)>)>,
 }
@@ -81,22 +84,27 @@ pub fn chart(path: &Path, panels: &[Panel]) -> Result<()> {
 
 /// [`chart`], with or without text.
 pub fn chart_with(path: &Path, panels: &[Panel], text: bool) -> Result<()> {
-    let keep =
-        |p: &(f64, f64), log_y: bool| p.0.is_finite() && p.1.is_finite() && (!log_y || p.1 > 0.0);
+    let keep = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite();
     let panels: Vec<Panel> = panels
         .iter()
-        .map(|p| Panel {
-            series: p
+        .map(|p| {
+            let series: Vec<(String, Vec<(f64, f64)>)> = p
                 .series
                 .iter()
-                .map(|(n, s)| {
-                    (
-                        n.clone(),
-                        s.iter().copied().filter(|q| keep(q, p.log_y)).collect(),
-                    )
-                })
-                .collect(),
-            ..p.clone()
+                .map(|(n, s)| (n.clone(), s.iter().copied().filter(keep).collect()))
+                .collect();
+            let positive = series.iter().all(|(_, s)| s.iter().all(|q| q.1 > 0.0));
+            let (lo, hi) = series
+                .iter()
+                .flat_map(|(_, s)| s.iter())
+                .fold((f64::MAX, f64::MIN), |(a, b), q| (a.min(q.1), b.max(q.1)));
+            // Within one decade a log axis has no labelled tick: linear reads better there.
+            let spans_a_decade = hi >= 10.0 * lo;
+            Panel {
+                series,
+                log_y: p.log_y && positive && spans_a_decade,
+                ..p.clone()
+            }
         })
         .filter(|p| p.series.iter().any(|(_, s)| !s.is_empty()))
         .collect();
@@ -135,6 +143,8 @@ fn draw_panel(
     let (x0, x1) = points().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
     let (y0, y1) = points().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
     let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+    // Whole iterations only, at most 10 labels: one or two points give no repeated label.
+    let x_labels = ((x1 - x0).round() as usize + 1).clamp(2, 10);
     let mut builder = ChartBuilder::on(area);
     builder.margin(12).margin_right(28);
     if text {
@@ -145,21 +155,42 @@ fn draw_panel(
     }
     // Each series as a line, with its legend entry when there is text.
     macro_rules! draw {
-        ($chart:ident) => {{
+        ($chart:ident, $y_tick:ident) => {{
+            let y_format = |y: &f64| $y_tick(*y);
             let mut mesh = $chart.configure_mesh();
             if text {
                 mesh.x_desc("iteration")
                     .y_desc(panel.y_label.as_str())
-                    .x_label_formatter(&|x| format!("{x:.0}"))
-                    .y_label_formatter(&|y| tick(*y));
+                    .x_labels(x_labels)
+                    .y_labels(6)
+                    .x_label_formatter(&|x| {
+                        if (x - x.round()).abs() < 1e-6 {
+                            format!("{x:.0}")
+                        } else {
+                            String::new()
+                        }
+                    })
+                    .y_label_formatter(&y_format);
             } else {
                 mesh.disable_x_axis().disable_y_axis();
             }
             mesh.light_line_style(RGBColor(235, 235, 235)).draw()?;
             for (i, (name, s)) in panel.series.iter().enumerate() {
                 let colour = COLOURS[i % COLOURS.len()];
-                let line = $chart
-                    .draw_series(LineSeries::new(s.iter().copied(), colour.stroke_width(2)))?;
+                let window = smoothing_window(s.len());
+                let line = if panel.smooth && window > 1 {
+                    $chart.draw_series(LineSeries::new(
+                        s.iter().copied(),
+                        colour.mix(0.25).stroke_width(1),
+                    ))?;
+                    $chart.draw_series(LineSeries::new(
+                        moving_average(s, window),
+                        colour.stroke_width(2),
+                    ))?
+                } else {
+                    $chart
+                        .draw_series(LineSeries::new(s.iter().copied(), colour.stroke_width(2)))?
+                };
                 if text {
                     line.label(name.as_str()).legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
@@ -182,14 +213,57 @@ fn draw_panel(
         } else {
             (y0 * 0.9, y0 * 1.1)
         };
+        let y_tick = |y: f64| tick(y);
         let mut chart = builder.build_cartesian_2d(x0..x1, (lo..hi).log_scale())?;
-        draw!(chart);
+        draw!(chart, y_tick);
     } else {
-        let pad = ((y1 - y0) * 0.05).max(1e-9);
-        let mut chart = builder.build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
-        draw!(chart);
+        // A flat series (one validation point) gets a range around its value, not 1e-9 wide.
+        let pad = if y1 > y0 {
+            (y1 - y0) * 0.05
+        } else {
+            (y0.abs() * 0.1).max(1e-3)
+        };
+        let (lo, hi) = (y0 - pad, y1 + pad);
+        let y_tick = |y: f64| tick_in(y, hi - lo);
+        let mut chart = builder.build_cartesian_2d(x0..x1, lo..hi)?;
+        draw!(chart, y_tick);
     }
     Ok(())
+}
+
+/// The moving-average window of a series of `n` points (1: none): about a twentieth of it.
+fn smoothing_window(n: usize) -> usize {
+    if n < 20 { 1 } else { (n / 20).clamp(2, 200) }
+}
+
+/// The centred moving average of `s` over `window` points (shorter at the ends).
+fn moving_average(s: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
+    let half = window / 2;
+    let mut prefix = vec![0.0];
+    for p in s {
+        prefix.push(prefix.last().copied().unwrap_or(0.0) + p.1);
+    }
+    (0..s.len())
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(half), (i + half + 1).min(s.len()));
+            (s[i].0, (prefix[b] - prefix[a]) / (b - a) as f64)
+        })
+        .collect()
+}
+
+/// A tick label on a linear axis spanning `span`: as many decimals as the tick spacing needs
+/// (about a sixth of the span), so that neighbouring labels differ.
+fn tick_in(v: f64, span: f64) -> String {
+    if !(span > 0.0) {
+        return tick(v);
+    }
+    let step = span / 6.0;
+    if !(1e-6..1e6).contains(&step) {
+        return format!("{v:.1e}");
+    }
+    let decimals = (-step.log10().floor()).max(0.0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s == "-0" { "0".into() } else { s }
 }
 
 /// A tick label: three significant digits, exponent notation for very small or large values.
@@ -230,13 +304,22 @@ fn read_jsonl(path: &Path) -> Vec<serde_json::Value> {
 /// figure that cannot be drawn is skipped with a warning.
 pub fn plot_run(run: &Path) {
     let log = read_jsonl(&run.join("log.jsonl"));
-    let losses = Panel {
-        title: "training losses".into(),
-        y_label: "loss".into(),
-        log_y: true,
-        series: named_series(&log, &["iteration", "seconds", "lr_g", "lr_d"]),
-    };
-    if let Err(e) = chart(&run.join("loss.png"), &[losses]) {
+    let terms = named_series(&log, &["iteration", "seconds", "lr_g", "lr_d"]);
+    let losses: Vec<Panel> = LOSS_GROUPS
+        .iter()
+        .map(|(group, title)| Panel {
+            title: (*title).into(),
+            y_label: "loss".into(),
+            log_y: true,
+            smooth: true,
+            series: terms
+                .iter()
+                .filter(|(name, _)| loss_group(name) == *group)
+                .cloned()
+                .collect(),
+        })
+        .collect();
+    if let Err(e) = chart(&run.join("loss.png"), &losses) {
         tracing::warn!("loss plot: {e}");
     }
     let val = read_jsonl(&run.join("validation.jsonl"));
@@ -246,11 +329,39 @@ pub fn plot_run(run: &Path) {
             title: format!("validation {name}"),
             y_label: name.clone(),
             log_y: false,
+            smooth: false,
             series: vec![(name, points)],
         })
         .collect();
     if let Err(e) = chart(&run.join("validation.png"), &panels) {
         tracing::warn!("validation plot: {e}");
+    }
+}
+
+/// The panels of `loss.png`: the group and its title, in order.
+const LOSS_GROUPS: [(&str, &str); 4] = [
+    ("total", "total loss"),
+    (
+        "image",
+        "image terms (L1, perceptual, end-point error, background)",
+    ),
+    ("alpha", "alpha terms"),
+    (
+        "gan",
+        "GAN terms (generator, feature matching, discriminator)",
+    ),
+];
+
+/// The panel of `loss.png` a loss term of `log.jsonl` goes into.
+fn loss_group(term: &str) -> &'static str {
+    if term == "total" {
+        "total"
+    } else if term.starts_with("gan") || term == "discriminator" {
+        "gan"
+    } else if term.starts_with("alpha") || term.ends_with("_region") {
+        "alpha"
+    } else {
+        "image"
     }
 }
 
@@ -281,25 +392,70 @@ fn named_series(lines: &[serde_json::Value], skip: &[&str]) -> Vec<(String, Vec<
         .collect()
 }
 
-/// Rows of `prediction | target` for every item, images in [-1, 1] `[B, 3, H, W]`.
-pub fn sample_grid(path: &Path, pred: Tensor<4>, target: Tensor<4>) -> Result<()> {
-    let [b, c, h, w] = pred.dims();
-    let p = model::tensor_to_vec(pred);
-    let t = model::tensor_to_vec(target);
-    let mut img = RgbImage::new(2 * w as u32, (b * h) as u32);
-    for i in 0..b {
-        for (col, src) in [&p, &t].into_iter().enumerate() {
-            for y in 0..h {
-                for x in 0..w {
-                    let px: [u8; 3] = std::array::from_fn(|k| {
-                        let ch = k.min(c - 1);
-                        ((src[((i * c + ch) * h + y) * w + x] * 0.5 + 0.5).clamp(0.0, 1.0) * 255.0)
+/// The smallest side of a tile in a sample picture: smaller images are enlarged (nearest
+/// neighbour, by a whole factor) so that a 64 px run is still readable.
+pub const MIN_TILE: usize = 256;
+
+/// Height of the header row that names the columns.
+const HEADER: u32 = 28;
+
+/// One row per item and one named column per image (`input | prediction | target`, and for the
+/// joint stage `background | fluid | alpha`): images in [-1, 1] `[B, C, H, W]` (C = 1 or 3),
+/// each tile enlarged to at least [`MIN_TILE`] pixels, the names in a header row (when a font
+/// is available), a white gap between tiles.
+pub fn sample_grid(path: &Path, columns: &[(&str, Tensor<4>)]) -> Result<()> {
+    let Some((_, first)) = columns.first() else {
+        return Ok(());
+    };
+    let [b, _, h, w] = first.dims();
+    let k = MIN_TILE.div_ceil(w.min(h).max(1)).max(1);
+    let (tw, th) = (w * k, h * k);
+    let gap = 4usize;
+    let text = text_available();
+    let header = if text { HEADER as usize } else { 0 };
+    let n = columns.len();
+    let (iw, ih) = (n * tw + (n - 1) * gap, header + b * th + (b - 1) * gap);
+    let mut img = RgbImage::from_pixel(iw as u32, ih as u32, Rgb([255, 255, 255]));
+    for (col, (_, t)) in columns.iter().enumerate() {
+        let [_, c, _, _] = t.dims();
+        let v = model::tensor_to_vec(t.clone());
+        for i in 0..b {
+            for y in 0..th {
+                for x in 0..tw {
+                    let (sy, sx) = (y / k, x / k);
+                    let px: [u8; 3] = std::array::from_fn(|ch| {
+                        let ch = ch.min(c - 1);
+                        ((v[((i * c + ch) * h + sy) * w + sx] * 0.5 + 0.5).clamp(0.0, 1.0) * 255.0)
                             .round() as u8
                     });
-                    img.put_pixel((col * w + x) as u32, (i * h + y) as u32, Rgb(px));
+                    img.put_pixel(
+                        (col * (tw + gap) + x) as u32,
+                        (header + i * (th + gap) + y) as u32,
+                        Rgb(px),
+                    );
                 }
             }
         }
+    }
+    if text {
+        let (w32, h32) = img.dimensions();
+        let mut buffer = img.into_raw();
+        {
+            let root = BitMapBackend::with_buffer(&mut buffer, (w32, h32)).into_drawing_area();
+            for (col, (name, _)) in columns.iter().enumerate() {
+                let x = (col * (tw + gap) + tw / 2) as i32;
+                let style = ("sans-serif", 20).into_font().color(&BLACK).pos(
+                    plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Center,
+                        plotters::style::text_anchor::VPos::Center,
+                    ),
+                );
+                root.draw_text(name, &style, (x, HEADER as i32 / 2))
+                    .map_err(|e| plot_error(path, e))?;
+            }
+            root.present().map_err(|e| plot_error(path, e))?;
+        }
+        img = RgbImage::from_raw(w32, h32, buffer).expect("buffer of w * h RGB pixels");
     }
     save(&img, path)
 }
@@ -331,7 +487,13 @@ pub fn flow_grid(path: &Path, pred: Tensor<4>, target: Tensor<4>) -> Result<()> 
         }
         model::tensor_from_vec(out, [b, 3, h, w], &device)
     };
-    sample_grid(path, images(&p), images(&t))
+    sample_grid(
+        path,
+        &[
+            ("predicted motion", images(&p)),
+            ("target motion", images(&t)),
+        ],
+    )
 }
 
 #[cfg(test)]
@@ -343,6 +505,7 @@ mod tests {
             title: "losses".into(),
             y_label: "loss".into(),
             log_y,
+            smooth: true,
             series: vec![
                 (
                     "l1".into(),
@@ -350,7 +513,7 @@ mod tests {
                         .map(|i| (i as f64, 1.0 / (1.0 + i as f64)))
                         .collect(),
                 ),
-                // A non-positive and a non-finite value are left out on a log axis.
+                // A non-positive value turns the log axis linear; a non-finite one is left out.
                 (
                     "gan".into(),
                     vec![(0.0, 0.5), (10.0, 0.0), (20.0, f64::NAN), (49.0, 0.3)],
@@ -400,7 +563,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("empty.png");
         let mut empty = panel(true);
-        empty.series = vec![("l1".into(), vec![(0.0, -1.0)])];
+        empty.series = vec![("l1".into(), vec![(0.0, f64::NAN), (f64::INFINITY, 1.0)])];
         chart_with(&path, &[empty], false).unwrap();
         assert!(!path.exists());
     }
@@ -427,5 +590,65 @@ mod tests {
         assert_eq!(val.height(), 3 * PANEL.1);
         let loss = image::open(dir.path().join("loss.png")).unwrap();
         assert_eq!(loss.height(), PANEL.1);
+    }
+    #[test]
+    fn loss_terms_are_grouped_into_panels() {
+        assert_eq!(loss_group("total"), "total");
+        assert_eq!(loss_group("perceptual_bg"), "image");
+        assert_eq!(loss_group("epe"), "image");
+        assert_eq!(loss_group("alpha_tv"), "alpha");
+        assert_eq!(loss_group("rock_region"), "alpha");
+        assert_eq!(loss_group("gan_feat"), "gan");
+        assert_eq!(loss_group("discriminator"), "gan");
+        let dir = tempfile::tempdir().unwrap();
+        let log: String = (1..=60)
+            .map(|i| {
+                format!(
+                    "{{\"iteration\": {i}, \"total\": 2.0, \"l1\": 0.5, \"alpha_tv\": 0.1, \"gan\": -0.{i:02}, \"seconds\": 1.0}}\n"
+                )
+            })
+            .collect();
+        std::fs::write(dir.path().join("log.jsonl"), log).unwrap();
+        plot_run(dir.path());
+        let loss = image::open(dir.path().join("loss.png")).unwrap();
+        assert_eq!(
+            loss.height(),
+            4 * PANEL.1,
+            "total, image, alpha and GAN panels"
+        );
+    }
+
+    #[test]
+    fn smoothing_averages_neighbours() {
+        assert_eq!(smoothing_window(10), 1);
+        assert_eq!(smoothing_window(100), 5);
+        let s: Vec<(f64, f64)> = (0..5)
+            .map(|i| (i as f64, if i % 2 == 0 { 0.0 } else { 3.0 }))
+            .collect();
+        let m = moving_average(&s, 3);
+        assert_eq!(m[2], (2.0, 2.0));
+        assert_eq!(m[0], (0.0, 1.5));
+    }
+
+    #[test]
+    fn flat_and_short_validation_series_get_distinct_ticks() {
+        // One point at 0.385: the axis spans +-10 %, ticks about 0.013 apart.
+        let span = 0.077;
+        let labels: Vec<String> = (0..6)
+            .map(|i| tick_in(0.35 + 0.015 * i as f64, span))
+            .collect();
+        let mut unique = labels.clone();
+        unique.dedup();
+        assert_eq!(labels, unique, "{labels:?}");
+        assert_eq!(tick_in(21.5, 20.0), "22");
+        let dir = tempfile::tempdir().unwrap();
+        for n in [1, 2] {
+            let lines: String = (0..n)
+                .map(|i| format!("{{\"iteration\": {}, \"l1\": 0.385}}\n", i * 5))
+                .collect();
+            std::fs::write(dir.path().join("validation.jsonl"), lines).unwrap();
+            plot_run(dir.path());
+            assert!(dir.path().join("validation.png").is_file());
+        }
     }
 }

@@ -336,6 +336,51 @@ pub fn init_file(path: &Path) -> Result<PathBuf> {
     Ok(path.to_path_buf())
 }
 
+/// The generator file that inference (`slr animate`, `eval`, `export`, `info`) reads for
+/// `path`: a checkpoint file as it is; a checkpoint folder (`.../iter-K`, `.../best`,
+/// `.../latest`) its `generator.safetensors`; a run directory its best checkpoint's generator
+/// (its latest when it has no `best`). The second value says which, for the output, when
+/// `path` named a run directory.
+pub fn inference_generator(path: &Path) -> Result<(PathBuf, Option<String>)> {
+    if path.is_dir() {
+        if path.join("checkpoints").is_dir() {
+            let best = path.join("checkpoints").join("best");
+            let (dir, which) = if best.join("generator.safetensors").is_file() {
+                let iteration = read_state(&best).ok().map(|s| s.iteration);
+                (
+                    best,
+                    match iteration {
+                        Some(i) => format!("its best checkpoint (iteration {i})"),
+                        None => "its best checkpoint".to_string(),
+                    },
+                )
+            } else {
+                (
+                    latest(path)?,
+                    "its latest checkpoint (the run has no best yet)".to_string(),
+                )
+            };
+            let file = dir.join("generator.safetensors");
+            let note = format!(
+                "{} is a run directory: using {}, {}",
+                path.display(),
+                which,
+                file.display()
+            );
+            return Ok((file, Some(note)));
+        }
+        let file = path.join("generator.safetensors");
+        if !file.is_file() {
+            return Err(Error::file(
+                path,
+                "is a folder without generator.safetensors (give a checkpoint file, a checkpoint folder such as RUN/checkpoints/best, or a run directory)",
+            ));
+        }
+        return Ok((file, None));
+    }
+    init_file(path).map(|f| (f, None))
+}
+
 /// Reads checkpoint folder `dir` (or a run directory, meaning its latest checkpoint).
 pub fn load(dir: &Path) -> Result<Loaded> {
     let dir = if dir.join("checkpoints").is_dir() {
@@ -343,10 +388,7 @@ pub fn load(dir: &Path) -> Result<Loaded> {
     } else {
         dir.to_path_buf()
     };
-    let state_path = dir.join("state.json");
-    let text = std::fs::read_to_string(&state_path).map_err(|e| Error::file(&state_path, e))?;
-    let state: TrainState = serde_json::from_str(&text)
-        .map_err(|e| Error::file(&state_path, format!("not a training state: {e}")))?;
+    let state = read_state(&dir)?;
     let generator = Checkpoint::open(&dir.join("generator.safetensors"))?;
     let d = dir.join("discriminator.safetensors");
     let discriminator = if d.exists() {

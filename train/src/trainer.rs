@@ -11,8 +11,8 @@ use burn::module::Module;
 use burn::optim::{GradientsAccumulator, GradientsParams};
 use burn::prelude::*;
 use data::{
-    Batch, ClipCache, Dataset, DatasetKind, Loader, LoaderOptions, SampleOptions, Split, collate,
-    make_item,
+    Batch, ClipCache, Dataset, DatasetKind, Loader, LoaderOptions, PreparedIndex, SampleOptions,
+    Split, collate, make_item,
 };
 use model::{
     Checkpoint, Discriminator, LpipsAlex, MotionTranslator, Triplet, Vgg19, feature_matching_loss,
@@ -22,8 +22,9 @@ use sim::MotionField;
 
 use crate::losses::{Perceptual, end_point_error, l1, smooth_l1, total_variation};
 use crate::nets::{Generator, merge, merge_checkpoints, replica};
+use crate::report::{Reporter, validation_text};
 use crate::run_dir::{self, TrainState};
-use crate::{Adam, Error, PerceptualNet, Result, Stage, TrainConfig};
+use crate::{Adam, Error, PerceptualNet, Result, RunInputs, Stage, TrainConfig};
 
 /// What a run is given besides its config.
 #[derive(Clone, Debug)]
@@ -34,6 +35,9 @@ pub struct TrainOptions {
     pub dataset: DatasetKind,
     /// Dataset root.
     pub root: PathBuf,
+    /// Where `slr prepare` wrote its index and backgrounds (its `--out`). `None`: the dataset
+    /// root, when it holds an `index.json`.
+    pub prepared: Option<PathBuf>,
     /// Checkpoints to start from (merged; keys they lack are initialised freshly).
     pub init: Vec<PathBuf>,
     /// Continue the run in `out` from its latest checkpoint.
@@ -58,8 +62,11 @@ pub struct TrainOptions {
     /// is taken there; the replicas then get its weights and buffers, as PyTorch's DDP
     /// broadcasts them. Empty: one device.
     pub replicas: Vec<Device>,
-    /// Show a progress bar.
+    /// Show progress on stderr: a bar on a terminal, else a plain line every `log_every`
+    /// iterations; validation results either way.
     pub progress: bool,
+    /// Iterations between the plain progress lines (off a terminal).
+    pub log_every: usize,
 }
 
 /// How a run ended.
@@ -206,7 +213,20 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
             perceptual: run.perceptual.clone().map(|p| p.fork(d)),
         })
         .collect();
-    run_dir::write_atomic(&opts.out.join("config.toml"), cfg.to_toml().as_bytes())?;
+    // The config with what the run reads: `--resume RUN` needs nothing retyped.
+    let stored = TrainConfig {
+        inputs: Some(
+            RunInputs {
+                dataset: opts.dataset,
+                root: opts.root.clone(),
+                prepared: opts.prepared.clone(),
+                perceptual_weights: opts.perceptual_weights.clone(),
+            }
+            .absolute(),
+        ),
+        ..cfg.clone()
+    };
+    run_dir::write_atomic(&opts.out.join("config.toml"), stored.to_toml().as_bytes())?;
     let eval_device = opts.device.clone().inner();
     let validation = FixedBatches::validation(&val_set, cfg, &eval_device)?;
     // No items (and no pass) when `standing_stats` is 0.
@@ -215,7 +235,10 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
         // (A resumed run's checkpoint was saved right after its standing pass.)
         run.standing(&standing)?;
     }
-    let first_val = run.validate(&validation, None)?;
+    // A new run logs its iteration-0 validation (the starting point of `validation.png`); a
+    // resumed one has it already.
+    let (first_val, first_line) =
+        run.validate(&validation, (!opts.resume).then_some((&opts.out, 0)))?;
     let total = cfg.max_epochs * cfg.epoch_iters;
     let end = opts.max_iters.map_or(total, |m| m.min(total));
     let start_iter = run.state.iteration;
@@ -228,7 +251,10 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
         },
         &opts.device,
     );
-    let bar = progress(opts.progress, start_iter, end);
+    let mut report = Reporter::new(opts.progress, opts.log_every, start_iter, end);
+    if let Some(line) = &first_line {
+        report.line(&validation_text(line, false));
+    }
     let mut log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -256,19 +282,19 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
         line.insert("seconds".into(), t0.elapsed().as_secs_f64().into());
         writeln!(log, "{}", serde_json::Value::Object(line))
             .map_err(|e| Error::file(&opts.out, e))?;
-        bar.set_message(format!(
-            "loss {:.4}",
-            terms.get("total").copied().unwrap_or(f32::NAN)
-        ));
-        bar.inc(1);
+        report.step(iteration, &terms);
         let epoch_end = iteration.is_multiple_of(cfg.epoch_iters);
         if epoch_end {
             run.end_of_epoch(iteration / cfg.epoch_iters);
         }
         if epoch_end || iteration.is_multiple_of(cfg.checkpoint_every) || iteration == end {
             run.standing(&standing)?;
-            last_val = run.validate(&validation, Some((&opts.out, iteration)))?;
+            let line;
+            (last_val, line) = run.validate(&validation, Some((&opts.out, iteration)))?;
             let better = run.state.best_validation.is_none_or(|b| last_val < b);
+            if let Some(line) = &line {
+                report.line(&validation_text(line, better));
+            }
             if better {
                 run.state.best_validation = Some(last_val);
                 run.state.best_iteration = Some(iteration);
@@ -281,7 +307,7 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
             crate::plot::plot_run(&opts.out);
         }
     }
-    bar.finish_and_clear();
+    report.finish();
     if run.state.iteration < end {
         return Err(Error::Usage(format!(
             "the loader stopped at iteration {} of {end}",
@@ -299,26 +325,20 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
     })
 }
 
-fn progress(show: bool, start: usize, end: usize) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(end as u64);
-    bar.set_position(start as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} it, ETA {eta} {msg}")
-            .expect("a valid template"),
-    );
-    bar
-}
-
 /// The training and validation datasets: Holynski's validation split when it has one, else the
 /// last `holdout` clips.
 fn datasets(opts: &TrainOptions) -> Result<(Dataset, Dataset)> {
     let cfg = &opts.config;
-    let mut train = Dataset::open(opts.dataset, &opts.root, Split::Train)?;
+    let prepared = match &opts.prepared {
+        Some(dir) => Some(PreparedIndex::open(dir)?),
+        None if PreparedIndex::exists(&opts.root) => Some(PreparedIndex::open(&opts.root)?),
+        None => None,
+    };
+    let mut train = open_dataset(opts, Split::Train, prepared.as_ref())?;
     let val = match opts.dataset {
-        DatasetKind::Holynski => Dataset::open(opts.dataset, &opts.root, Split::Validation).ok(),
+        DatasetKind::Holynski if opts.root.join("validation").is_dir() => {
+            Some(open_dataset(opts, Split::Validation, prepared.as_ref())?)
+        }
         _ => None,
     };
     let val = match val {
@@ -338,16 +358,72 @@ fn datasets(opts: &TrainOptions) -> Result<(Dataset, Dataset)> {
     if matches!(cfg.stage, Stage::Background | Stage::Joint) {
         for c in train.clips.iter().chain(&val.clips) {
             if c.background.is_none() {
+                let hint = match &opts.prepared {
+                    Some(dir) => format!(
+                        "{} has none for it: run `slr prepare` again with --out {}",
+                        dir.display(),
+                        dir.display()
+                    ),
+                    None => format!(
+                        "run `slr prepare --root {}` first (with `--out DIR`, then train with `--prepared DIR`)",
+                        opts.root.display()
+                    ),
+                };
                 return Err(Error::Usage(format!(
-                    "clip '{}' has no averaged background (the {} stage trains against it): run `slr prepare` on {} first",
+                    "clip '{}' has no averaged background (the {} stage trains against it): {hint}",
                     c.id,
                     cfg.stage.name(),
-                    opts.root.display()
                 )));
             }
         }
     }
+    if train.clips.iter().any(|c| c.split == Split::Test) {
+        tracing::warn!(
+            "training on {}: the paper uses these scenes as its test set, so an evaluation on them afterwards is not a held-out result",
+            opts.root.display()
+        );
+    }
     Ok((train, val))
+}
+
+/// One split, with what `slr prepare` wrote (backgrounds; the clips it marked as failed left
+/// out) and a quick check (headers, frame counts) of the clips no index lists: a broken clip is
+/// left out with one warning before the first iteration, not met hours into the run.
+fn open_dataset(
+    opts: &TrainOptions,
+    split: Split,
+    prepared: Option<&PreparedIndex>,
+) -> Result<Dataset> {
+    let ds = Dataset::open(opts.dataset, &opts.root, split)?;
+    let (ds, mut left_out) = match prepared {
+        Some(p) => ds.with_prepared(p)?,
+        None => (ds, data::ClipCheck::default()),
+    };
+    let mut bar: Option<indicatif::ProgressBar> = None;
+    let (ds, checked) = ds.check_clips(prepared, |k, total| {
+        if opts.progress && total > 1 {
+            let b = bar.get_or_insert_with(|| {
+                let b = indicatif::ProgressBar::new(total as u64);
+                b.set_message("checking clips");
+                b
+            });
+            b.set_position(k as u64);
+        }
+    });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    left_out.skipped.extend(checked.skipped);
+    if !left_out.skipped.is_empty() {
+        tracing::warn!("{}: {}", opts.root.display(), left_out.summary(5));
+    }
+    if ds.clips.is_empty() {
+        return Err(Error::Data(data::Error::Layout {
+            path: opts.root.clone(),
+            reason: format!("no clip is left to train on: {}", left_out.summary(5)),
+        }));
+    }
+    Ok(ds)
 }
 
 fn perceptual(opts: &TrainOptions, init: Option<&Checkpoint>) -> Result<Option<Perceptual>> {
@@ -1066,10 +1142,18 @@ impl Run {
     /// Mean L1 (EPE for the motion stage) of the eval-mode prediction on the validation items;
     /// when `out` is given, also the image metrics of `infer` (PSNR, SSIM, and LPIPS when the
     /// perceptual network is LPIPS AlexNet) into a line of `validation.jsonl`, and a sample grid.
-    fn validate(&self, v: &FixedBatches, out: Option<(&Path, usize)>) -> Result<f64> {
+    /// The validation loss; with `out`, its line of `validation.jsonl` too (also returned) and
+    /// the sample picture.
+    fn validate(
+        &self,
+        v: &FixedBatches,
+        out: Option<(&Path, usize)>,
+    ) -> Result<(f64, Option<serde_json::Value>)> {
         let g = self.generator.valid();
         let mut sum = 0.0;
-        let mut first: Option<(Tensor<4>, Tensor<4>)> = None;
+        // The first batch's layers besides prediction and target, for the sample picture:
+        // `(name, [B, C, W, W] in [-1, 1])`.
+        let mut first: Option<(Tensor<4>, Tensor<4>, Vec<(&str, Tensor<4>)>)> = None;
         let motion_stage = matches!(g, Generator::Motion(_));
         // Sums over the items of PSNR, SSIM and LPIPS, and the item count.
         let mut quality = ([0.0f64; 3], 0usize);
@@ -1078,6 +1162,7 @@ impl Run {
             _ => None,
         };
         for b in &v.batches {
+            let mut layers = Vec::new();
             let (pred, target) = match &g {
                 Generator::Fluid(net) => (
                     net.forward_train(&self.nets().fluid_triplet(b)?)?,
@@ -1087,7 +1172,17 @@ impl Run {
                     (net.background(b.frames[0].clone()), b.background.clone())
                 }
                 Generator::Joint(net) => {
-                    (net.forward_train(&triplet(b)?)?.image, b.frames[1].clone())
+                    let o = net.forward_train(&triplet(b)?)?;
+                    if first.is_none() {
+                        let alpha =
+                            burn::tensor::activation::sigmoid(o.refined_alpha_logit.clone());
+                        layers = vec![
+                            ("background", o.background.clone()),
+                            ("fluid", o.fluid.clone()),
+                            ("alpha", alpha.repeat_dim(1, 3) * 2.0 - 1.0),
+                        ];
+                    }
+                    (o.image, b.frames[1].clone())
                 }
                 Generator::Motion(net) => (net.forward(motion_input(b))?, b.flow.clone()),
             };
@@ -1114,7 +1209,10 @@ impl Run {
                 quality.1 += pred.dims()[0];
             }
             if first.is_none() {
-                first = Some((pred, target));
+                if !motion_stage {
+                    layers.insert(0, ("input", b.frames[0].clone()));
+                }
+                first = Some((pred, target, layers));
             }
         }
         let l1v = sum / v.batches.len().max(1) as f64;
@@ -1136,16 +1234,24 @@ impl Run {
                 .open(dir.join("validation.jsonl"))
                 .map_err(|e| Error::file(dir, e))?;
             writeln!(f, "{line}").map_err(|e| Error::file(dir, e))?;
-            if let Some((p, t)) = first {
+            if let Some((p, t, mut layers)) = first {
                 let path = dir.join("samples").join(format!("iter-{iteration:07}.png"));
                 if motion_stage {
                     crate::plot::flow_grid(&path, p, t)?;
                 } else {
-                    crate::plot::sample_grid(&path, p, t)?;
+                    // input | prediction | target, then the joint stage's layers.
+                    let rest = layers.split_off(layers.len().min(1));
+                    let columns: Vec<(&str, Tensor<4>)> = layers
+                        .into_iter()
+                        .chain([("prediction", p), ("target", t)])
+                        .chain(rest)
+                        .collect();
+                    crate::plot::sample_grid(&path, &columns)?;
                 }
             }
+            return Ok((l1v, Some(line)));
         }
-        Ok(l1v)
+        Ok((l1v, None))
     }
 
     fn save(&self, out: &Path) -> Result<PathBuf> {

@@ -28,6 +28,7 @@ pub fn options(cfg: TrainConfig, root: &Path, out: &Path) -> TrainOptions {
         config: cfg,
         dataset: DatasetKind::Folder,
         root: root.to_path_buf(),
+        prepared: None,
         init: Vec::new(),
         resume: false,
         overwrite: false,
@@ -37,6 +38,7 @@ pub fn options(cfg: TrainConfig, root: &Path, out: &Path) -> TrainOptions {
         device: Device::flex().autodiff(),
         replicas: Vec::new(),
         progress: false,
+        log_every: 10,
     }
 }
 
