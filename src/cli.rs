@@ -86,6 +86,8 @@ pub struct MetricsArgs {
     pub json: bool,
     #[command(flatten)]
     pub lpips: LpipsArgs,
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// Where the LPIPS AlexNet weights come from (shared by `slr metrics` and `slr eval`).

@@ -594,3 +594,68 @@ fn the_cli_refuses_what_it_would_ignore_or_misread() {
     let demo = slr(&["demo", "--help"], d);
     assert!(String::from_utf8_lossy(&demo.stdout).contains("--out <OUT>"));
 }
+
+/// Peak resident memory (KiB) of `slr args` run to its end (Linux `wait4`).
+#[cfg(target_os = "linux")]
+fn peak_kib(args: &[&str], dir: &Path) -> i64 {
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_slr"))
+        .args(args)
+        .current_dir(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut status = 0;
+    // SAFETY: an all-zero `rusage` is valid; `wait4` fills it for the child it reaps.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let pid = child.id() as libc::pid_t;
+    // SAFETY: waits for our own child, whose `Child` handle is not waited on elsewhere.
+    let r = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    assert_eq!(r, pid);
+    assert_eq!(status, 0, "slr {args:?} failed");
+    usage.ru_maxrss
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn the_standing_pass_does_not_keep_each_batchs_graph() {
+    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let base = std::fs::read_to_string(config(d, "joint")).unwrap();
+    let mut peaks = Vec::new();
+    for n in [1, 8] {
+        let cfg = d.join(format!("joint-{n}.toml"));
+        std::fs::write(&cfg, set_key(&base, "standing_stats", &n.to_string())).unwrap();
+        let out = format!("run-{n}");
+        peaks.push(peak_kib(
+            &[
+                "train",
+                "--stage",
+                "joint",
+                "--config",
+                s(&cfg),
+                "--dataset",
+                "holynski",
+                "--root",
+                s(&root),
+                "--out",
+                &out,
+                "--max-iters",
+                "1",
+            ],
+            d,
+        ));
+    }
+    // Kept graphs cost ~150 MiB per standing batch at W = 32 (430 MiB at W = 64). Measured:
+    // seven more batches added 1057 MiB before the pass ran untracked, 84 MiB after (the
+    // standing items and their decoded clips).
+    assert!(
+        peaks[1] < peaks[0] + 250 * 1024,
+        "peak {} MiB with 8 standing batches, {} MiB with 1",
+        peaks[1] / 1024,
+        peaks[0] / 1024
+    );
+}

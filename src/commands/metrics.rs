@@ -30,7 +30,7 @@ pub fn metric_net(args: &LpipsArgs, device: &Device) -> anyhow::Result<MetricNet
 
 /// Loads the network, computes the metrics and prints them.
 pub fn run(args: &MetricsArgs) -> anyhow::Result<ExitCode> {
-    let device = Device::flex();
+    let device = crate::commands::device(&args.device)?;
     let net = metric_net(&args.lpips, &device)?;
     let m = net.evaluate_files(&args.pred, &args.gt, &device)?;
     if args.json {

@@ -25,3 +25,18 @@ pub fn keep_freed_memory() {
         });
     }
 }
+
+/// The process's resident memory in MiB (Linux: `/proc/self/statm`; elsewhere `None`), for
+/// the memory notes of a run's debug log.
+pub fn resident_mib() -> Option<f64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: f64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * 4096.0 / (1024.0 * 1024.0))
+}
+
+/// Logs the resident memory at a phase of a run (debug level: `slr train -vv`).
+pub fn note(phase: &str) {
+    if let Some(mib) = resident_mib() {
+        tracing::debug!("memory: {phase}: {mib:.0} MiB resident");
+    }
+}

@@ -79,6 +79,16 @@ impl Generator {
         map_net!(self, m => m.valid())
     }
 
+    /// A training-mode copy whose parameters track no gradient, sharing the buffers (running
+    /// statistics, spectral-norm vectors: Burn's `RunningState` cells) with `self`: a forward
+    /// through it updates them without recording an autodiff graph. (Burn frees the graph of a
+    /// forward that no backward consumes only at the next backward, so the standing pass through
+    /// the tracked network kept every batch's activations: ~430 MiB per batch of the joint stage
+    /// at W = 64, batch 2.)
+    pub fn untracked(&self) -> Self {
+        map_net!(self, m => m.clone().no_grad())
+    }
+
     /// The gradients of this generator's parameters in `grads`.
     pub fn gradients(&self, grads: burn::tensor::Gradients) -> GradientsParams {
         each_net!(self, m => GradientsParams::from_grads(grads, m))

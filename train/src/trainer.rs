@@ -200,11 +200,13 @@ pub fn train(opts: &TrainOptions) -> Result<Summary> {
 fn run(opts: &TrainOptions) -> Result<Summary> {
     let cfg = &opts.config;
     let (train_set, val_set) = datasets(opts)?;
+    crate::memory::note("datasets opened");
     let mut run = if opts.resume {
         resume(opts)?
     } else {
         start(opts)?
     };
+    crate::memory::note("networks loaded");
     run.replicas = opts
         .replicas
         .iter()
@@ -229,16 +231,20 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
     run_dir::write_atomic(&opts.out.join("config.toml"), stored.to_toml().as_bytes())?;
     let eval_device = opts.device.clone().inner();
     let validation = FixedBatches::validation(&val_set, cfg, &eval_device)?;
+    crate::memory::note("validation items drawn");
     // No items (and no pass) when `standing_stats` is 0.
     let standing = FixedBatches::standing(&train_set, cfg, &opts.device)?;
+    crate::memory::note("standing items drawn");
     if !opts.resume {
         // (A resumed run's checkpoint was saved right after its standing pass.)
         run.standing(&standing)?;
+        crate::memory::note("standing pass");
     }
     // A new run logs its iteration-0 validation (the starting point of `validation.png`); a
     // resumed one has it already.
     let (first_val, first_line) =
         run.validate(&validation, (!opts.resume).then_some((&opts.out, 0)))?;
+    crate::memory::note("first validation");
     let total = cfg.max_epochs * cfg.epoch_iters;
     let end = opts.max_iters.map_or(total, |m| m.min(total));
     let start_iter = run.state.iteration;
@@ -271,6 +277,7 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
         let t0 = Instant::now();
         let iteration = run.state.iteration + 1;
         let terms = run.step(&batch, iteration)?;
+        crate::memory::note(&format!("iteration {iteration}"));
         run.state.iteration = iteration;
         let mut line = serde_json::Map::new();
         line.insert("iteration".into(), iteration.into());
@@ -994,8 +1001,9 @@ impl Run {
             return Ok(());
         }
         noise::reseed(self.cfg.seed ^ 0x57a7_d1e6, self.cfg.noise);
+        let generator = self.generator.untracked();
         for b in &items.batches {
-            let _ = match &self.generator {
+            let _ = match &generator {
                 Generator::Fluid(net) => net.forward_train(&self.nets().fluid_triplet(b)?)?,
                 Generator::Background(net) => net.background(b.frames[0].clone()),
                 Generator::Joint(net) => net.forward_train(&triplet(b)?)?.image,
