@@ -171,6 +171,40 @@ pub struct SimArgs {
     pub seed: u64,
 }
 
+/// A photo pixel `X,Y`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Point(pub i64, pub i64);
+
+impl std::str::FromStr for Point {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (x, y) = s
+            .split_once(',')
+            .ok_or("expected X,Y in photo pixels, e.g. 120,340")?;
+        Ok(Point(
+            x.trim().parse().map_err(|_| format!("bad X in {s}"))?,
+            y.trim().parse().map_err(|_| format!("bad Y in {s}"))?,
+        ))
+    }
+}
+
+/// Objects inserted into the photo (shared by `slr motion` and `slr animate`).
+#[derive(Debug, Args, Clone, Default)]
+pub struct InsertArgs {
+    /// An object to insert: an image with transparency (RGBA PNG). Where its alpha is at least
+    /// 0.5 it is a solid obstacle for the motion (as --obstacles), and `slr animate`
+    /// composites it over every frame. Repeatable, each with its --at.
+    #[arg(long = "insert", value_name = "OBJ.png")]
+    pub objects: Vec<PathBuf>,
+    /// Where an object's top-left corner goes, photo pixels `X,Y` (one per --insert, in
+    /// order; it must lie in the photo, the object is clipped at the photo's edges).
+    #[arg(long = "at", value_name = "X,Y", allow_hyphen_values = true)]
+    pub at: Vec<Point>,
+    /// Scale of the objects: one value for all, or one per --insert [default: 1].
+    #[arg(long = "insert-scale", value_name = "S")]
+    pub scale: Vec<f32>,
+}
+
 /// The motion translator options (shared by `slr motion` and `slr animate`).
 #[derive(Debug, Args, Clone)]
 pub struct TranslatorArgs {
@@ -209,6 +243,8 @@ pub struct MotionArgs {
     pub sim: SimArgs,
     #[command(flatten)]
     pub translator: TranslatorArgs,
+    #[command(flatten)]
+    pub insert: InsertArgs,
     /// Work and write at SIZE x SIZE (as the networks do) instead of the photo's resolution;
     /// the motion is scaled per axis, in pixels per frame at that size.
     #[arg(long)]
@@ -266,6 +302,33 @@ pub struct AnimateArgs {
     pub sim: SimArgs,
     #[command(flatten)]
     pub translator: TranslatorArgs,
+    #[command(flatten)]
+    pub insert: InsertArgs,
+    /// Replace the background layer with this image or video (frame t mod its length):
+    /// `(1 - M) background + M new` (M = --background-mix), resized to W as the photo is. Needs
+    /// a two-layer checkpoint (SLR v1).
+    #[arg(long, value_name = "IMG|VIDEO")]
+    pub replace_background: Option<PathBuf>,
+    /// M of --replace-background, in [0, 1] (the paper's layer-replacement figure: 0.75).
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 0.75,
+        requires = "replace_background"
+    )]
+    pub background_mix: f32,
+    /// Replace the fluid layer of every frame with this image or looping video:
+    /// `(1 - M) fluid_t + M new_t` (M = --fluid-mix), composited with the network's alphas.
+    #[arg(long, value_name = "IMG|VIDEO")]
+    pub replace_fluid: Option<PathBuf>,
+    /// M of --replace-fluid, in [0, 1] (the paper's figure: 0.5).
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 0.5,
+        requires = "replace_fluid"
+    )]
+    pub fluid_mix: f32,
     /// SLR checkpoint (SLR v1 or the single-layer baseline): a file (official .pth,
     /// .safetensors, .bpk), a checkpoint folder (RUN/checkpoints/best, .../latest,
     /// .../iter-K) or a run directory (its best checkpoint).

@@ -158,6 +158,7 @@ fn build_motion(
         source: MotionSource::Hints(hints),
         depth: None,
         obstacle_depth: None,
+        objects: Vec::new(),
     };
     let request = MotionRequest {
         simulation: scene.simulation,
@@ -297,6 +298,7 @@ async fn preview(
                 frames: req.frames,
                 speed: 1.0,
                 layers: false,
+                ..Default::default()
             };
             let size = if matches!(r, Renderer::Network(_)) {
                 Some(st.network_size)
@@ -454,6 +456,7 @@ async fn export(
                     frames: req.frames,
                     speed: 1.0,
                     layers: false,
+                    ..Default::default()
                 },
                 renderer: r,
             };

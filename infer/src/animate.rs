@@ -9,8 +9,9 @@
 
 use burn::prelude::*;
 use model::{Generator, tensor_from_vec, tensor_to_vec};
-use sim::{EulerTable, Mask, MotionField};
+use sim::{EulerTable, InsertedObject, Mask, MotionField};
 
+use crate::edit::LayerEdits;
 use crate::pixel::render_pixels;
 use crate::{Error, Result, Still};
 
@@ -35,6 +36,11 @@ pub struct AnimateOptions {
     pub speed: f32,
     /// Also produce the layers (background, fluid, composite alpha).
     pub layers: bool,
+    /// Replaced textures of the two layers (a two-layer network only).
+    pub edits: LayerEdits,
+    /// Objects inserted into the photo: solid for the motion (it is zero under them) and
+    /// composited over every frame at the photo's size (not over the layers).
+    pub inserts: Vec<InsertedObject>,
 }
 
 impl Default for AnimateOptions {
@@ -44,6 +50,8 @@ impl Default for AnimateOptions {
             frames: 60,
             speed: 1.0,
             layers: false,
+            edits: LayerEdits::default(),
+            inserts: Vec::new(),
         }
     }
 }
@@ -126,6 +134,21 @@ pub fn animate(
             m.height()
         )));
     }
+    if opts.edits.given() {
+        match renderer {
+            Renderer::Network(Generator::Slr(_)) => {}
+            Renderer::Network(Generator::SingleLayer(_)) => {
+                return Err(Error::Options(
+                    "layer replacement needs a two-layer model (SLR v1); this checkpoint is the single-layer baseline".into(),
+                ));
+            }
+            Renderer::Pixel => {
+                return Err(Error::Options(
+                    "layer replacement needs a two-layer network (--checkpoint of SLR v1): the pixel renderer has no background and fluid layers to replace".into(),
+                ));
+            }
+        }
+    }
     motion
         .check_finite("motion")
         .map_err(|e| Error::Options(e.to_string()))?;
@@ -135,6 +158,11 @@ pub fn animate(
         motion.resize_nearest(ww, wh)
     };
     m.scale(opts.speed, opts.speed);
+    // Inserted objects are solid: no water moves under them (a flow given as it is included).
+    let solid = sim::solid_mask(&opts.inserts, None, w, h).map(|s| s.resize_nearest(ww, wh));
+    if let Some(solid) = &solid {
+        m.restrict_to(&Mask::from_fn(ww, wh, |x, y| !solid.get(x, y)));
+    }
     let (fastest, limit) = (m.max_speed(), sim::max_motion_speed(ww, wh));
     if !(fastest <= limit) {
         return Err(Error::Options(format!(
@@ -147,6 +175,13 @@ pub fn animate(
     let mut fwd = EulerTable::new(&m, n);
     let mut bwd = EulerTable::new(&neg, n);
     let work = still.resized(ww, wh);
+    // The inserted objects over a frame at the photo's size.
+    let overlay = |mut image: Vec<f32>| -> Vec<f32> {
+        for o in &opts.inserts {
+            o.composite(&mut image, w, h);
+        }
+        image
+    };
     let to_output = |planar: Vec<f32>| -> Vec<f32> {
         if (ww, wh) == (w, h) {
             return planar;
@@ -158,10 +193,13 @@ pub fn animate(
     };
     match renderer {
         Renderer::Pixel => {
-            let fluid_mask = match mask {
+            let mut fluid_mask = match mask {
                 Some(mask) => mask.resize_nearest(ww, wh),
                 None => moving_region(&m),
             };
+            if let Some(solid) = &solid {
+                fluid_mask = Mask::from_fn(ww, wh, |x, y| fluid_mask.get(x, y) && !solid.get(x, y));
+            }
             for t in ts {
                 check_t(t, n)?;
                 let f = render_pixels(&work.rgb, &fluid_mask, &fwd.get(t), &bwd.get(n - t), t, n);
@@ -178,7 +216,7 @@ pub fn animate(
                 });
                 on_frame(Frame {
                     index: t,
-                    image: to_output(f.image),
+                    image: overlay(to_output(f.image)),
                     layers,
                 })?;
             }
@@ -190,18 +228,69 @@ pub fn animate(
             match generator {
                 Generator::Slr(slr) => {
                     let state = slr.encode(input)?;
-                    let background = opts.layers.then(|| unit(state.background.clone()));
+                    let edited = opts.edits.any();
+                    // A texture at the working size, as the photo is resized, in [-1, 1].
+                    let texture = |still: &Still| still.resized(ww, wh).tensor(device);
+                    let mix =
+                        |layer: Tensor<4>, new: Tensor<4>, m: f32| layer * (1.0 - m) + new * m;
+                    // An image background is edited once; a video's frame t each frame.
+                    let still_bg = match &opts.edits.background {
+                        Some(r) if r.mix > 0.0 && r.texture.length == 1 => Some(mix(
+                            state.background.clone(),
+                            texture(r.texture.at(0)),
+                            r.mix,
+                        )),
+                        _ => None,
+                    };
+                    let background_at = |t: usize| match (&opts.edits.background, &still_bg) {
+                        (_, Some(bg)) => bg.clone(),
+                        (Some(r), None) if r.mix > 0.0 => {
+                            mix(state.background.clone(), texture(r.texture.at(t)), r.mix)
+                        }
+                        _ => state.background.clone(),
+                    };
+                    let fluid_texture = opts.edits.fluid.as_ref().filter(|r| r.mix > 0.0);
+                    let still_fluid = fluid_texture
+                        .filter(|r| r.texture.length == 1)
+                        .map(|r| texture(r.texture.at(0)));
+                    let plain_bg = (opts.layers && !edited).then(|| unit(state.background.clone()));
                     for t in ts {
                         check_t(t, n)?;
                         let f = slr.render(&state, disp(fwd.get(t)), disp(bwd.get(n - t)), t, n);
-                        let layers = background.as_ref().map(|bg| Layers {
-                            background: bg.clone(),
-                            fluid: unit(f.fluid.clone()),
-                            alpha: to_output(tensor_to_vec(f.composite_alpha.clone())),
+                        let (image, fluid, background, alpha) = if edited {
+                            let bg = background_at(t);
+                            let fluid = match fluid_texture {
+                                Some(r) => {
+                                    let new = match &still_fluid {
+                                        Some(x) => x.clone(),
+                                        None => texture(r.texture.at(t)),
+                                    };
+                                    mix(f.fluid.clone(), new, r.mix)
+                                }
+                                None => f.fluid.clone(),
+                            };
+                            let (image, alpha) = model::composite(
+                                fluid.clone(),
+                                f.alpha_f.clone(),
+                                bg.clone(),
+                                state.alpha_b.clone(),
+                            );
+                            (image, fluid, Some(bg), alpha)
+                        } else {
+                            (f.image, f.fluid, None, f.composite_alpha)
+                        };
+                        let layers = opts.layers.then(|| Layers {
+                            background: match (&plain_bg, background) {
+                                (Some(bg), _) => bg.clone(),
+                                (None, Some(bg)) => unit(bg),
+                                (None, None) => unit(state.background.clone()),
+                            },
+                            fluid: unit(fluid),
+                            alpha: to_output(tensor_to_vec(alpha)),
                         });
                         on_frame(Frame {
                             index: t,
-                            image: unit(f.image),
+                            image: overlay(unit(image)),
                             layers,
                         })?;
                     }
@@ -219,7 +308,7 @@ pub fn animate(
                             net.render(&state, disp(fwd.get(t)), disp(bwd.get(n - t)), t, n);
                         on_frame(Frame {
                             index: t,
-                            image: unit(image),
+                            image: overlay(unit(image)),
                             layers: None,
                         })?;
                     }

@@ -5,6 +5,7 @@
 #![warn(missing_docs)]
 
 mod animate;
+mod edit;
 mod error;
 mod eval;
 mod metrics;
@@ -18,6 +19,7 @@ pub use animate::{
     AnimateOptions, DEFAULT_NETWORK_SIZE, Frame, Layers, Renderer, animate, check_network_size,
     moving_region,
 };
+pub use edit::{LayerEdits, Replacement, Texture};
 pub use error::{Error, Result};
 pub use eval::{
     EvalReport, EvalSetup, RegionMetrics, SceneOptions, SequenceEvaluator, VideoReport,

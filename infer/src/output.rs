@@ -77,9 +77,10 @@ pub struct FrameWriter {
 enum Kind {
     Npy(BufWriter<std::fs::File>),
     Png,
+    /// The encoder, the frame rate, the file.
     Gif(
         Box<image::codecs::gif::GifEncoder<BufWriter<Recorded>>>,
-        u32,
+        f64,
         Recorded,
     ),
     Mp4(Box<data::VideoWriter>),
@@ -187,8 +188,7 @@ impl FrameWriter {
                     image::codecs::gif::GifEncoder::new_with_speed(BufWriter::new(file), 10);
                 enc.set_repeat(image::codecs::gif::Repeat::Infinite)
                     .map_err(|e| io_error(path, e))?;
-                let delay_ms = (1000.0 / fps).round().max(10.0) as u32;
-                Kind::Gif(Box::new(enc), delay_ms, check)
+                Kind::Gif(Box::new(enc), fps, check)
             }
             Format::Mp4 => Kind::Mp4(Box::new(
                 data::VideoWriter::create(&tmp, width, height, fps).map_err(|e| match e {
@@ -257,7 +257,7 @@ impl FrameWriter {
                 // Inside the temporary folder, which is swapped in whole when it is complete.
                 img.save(&file).map_err(|e| io_error(&path, e))?;
             }
-            Kind::Gif(enc, delay, _) => {
+            Kind::Gif(enc, fps, _) => {
                 let mut img = image::DynamicImage::ImageRgb8(planar_to_image(
                     planar,
                     self.width,
@@ -271,7 +271,7 @@ impl FrameWriter {
                     rgba,
                     0,
                     0,
-                    image::Delay::from_numer_denom_ms(*delay, 1),
+                    image::Delay::from_numer_denom_ms(10 * gif_delay_cs(self.count, *fps), 1),
                 );
                 enc.encode_frame(frame).map_err(|e| io_error(&path, e))?;
             }
@@ -356,5 +356,34 @@ mod tests {
             assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "{format:?}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+/// The delay of GIF frame `k` at `fps`, in centiseconds (GIF's unit): the rounding is carried
+/// from frame to frame, so that frame `k` ends at `round((k + 1) 100 / fps)` cs (at 30 fps 3, 4,
+/// 3, 3, 4, 3, ... cs: a 60-frame loop lasts 2.00 s, as the mp4, not 1.80 s). At least 2 cs:
+/// browsers show shorter delays as 10 cs.
+pub fn gif_delay_cs(k: usize, fps: f64) -> u32 {
+    let end = |k: usize| (k as f64 * 100.0 / fps).round() as i64;
+    (end(k + 1) - end(k)).max(2) as u32
+}
+
+#[cfg(test)]
+mod gif_timing {
+    use super::gif_delay_cs;
+
+    #[test]
+    fn gif_delays_keep_the_loop_s_duration() {
+        let total = |n: usize, fps: f64| (0..n).map(|k| gif_delay_cs(k, fps)).sum::<u32>();
+        // 60 frames at 30 fps last 2 s, as the mp4 (3-cs delays made it 1.8 s).
+        assert_eq!(total(60, 30.0), 200);
+        assert_eq!(
+            (0..6).map(|k| gif_delay_cs(k, 30.0)).collect::<Vec<_>>(),
+            [3, 4, 3, 3, 4, 3]
+        );
+        assert_eq!(total(24, 24.0), 100);
+        assert_eq!(total(50, 25.0), 200);
+        // Faster than 50 fps cannot be shown: 2 cs at least (browsers slow 0 and 1 cs to 10).
+        assert!((0..10).all(|k| gif_delay_cs(k, 100.0) == 2));
     }
 }

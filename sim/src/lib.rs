@@ -20,6 +20,7 @@ mod flow_io;
 mod grid2d;
 mod hints;
 pub mod image_io;
+mod insert;
 mod mask;
 pub mod npy;
 mod options;
@@ -40,6 +41,7 @@ pub use field::MotionField;
 pub use flow_io::{parse_flo, read_flo, read_flow, read_flow_npy, write_flo, write_flow};
 pub use grid2d::{Grid2d, Grid2dSim, simulate_2d};
 pub use hints::{Hint, Hints};
+pub use insert::{InsertedObject, MAX_OBJECT_SIDE, SOLID_ALPHA, solid_mask};
 pub use mask::Mask;
 pub use options::SimOptions;
 pub use pipeline::{

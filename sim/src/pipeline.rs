@@ -46,6 +46,9 @@ pub struct MotionInputs {
     /// Depth of the obstacles: where an obstacle lies behind the water surface it is submerged
     /// and does not block the flow. `None` = every obstacle pixel blocks.
     pub obstacle_depth: Option<DepthMap>,
+    /// Inserted objects: solid where their alpha is at least one half, whatever the depth
+    /// (they stand in front of the water; see [`crate::InsertedObject`]).
+    pub objects: Vec<crate::InsertedObject>,
 }
 
 /// File paths of the pipeline's inputs.
@@ -159,6 +162,7 @@ impl MotionInputs {
             source,
             depth,
             obstacle_depth,
+            objects: Vec::new(),
         })
     }
 
@@ -262,6 +266,20 @@ pub fn build_motion(
             }))
         }
         (o, _) => o.clone(),
+    };
+    // Inserted objects block wherever they are solid (placed on the photo, then resized).
+    let blocking = match crate::solid_mask(&inputs.objects, None, w0, h0) {
+        Some(solid) => {
+            let solid = if resized {
+                solid.resize_nearest(w, h)
+            } else {
+                solid
+            };
+            Some(Mask::from_fn(w, h, |x, y| {
+                solid.get(x, y) || blocking.as_ref().is_some_and(|b| b.get(x, y))
+            }))
+        }
+        None => blocking,
     };
     let region = FluidRegion::new(&mask, blocking.as_ref())?;
     let initial = match &inputs.source {

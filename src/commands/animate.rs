@@ -39,6 +39,8 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
     crate::commands::check_size(args.translator.motion_size)?;
     let device = crate::commands::device(&args.device)?;
     let still = Still::load(&args.image)?;
+    let objects = hint_motion::load_inserts(&args.insert, still.width, still.height)?;
+    let edits = layer_edits(args)?;
     let mut size = args.size;
     let renderer = match (args.renderer, &args.checkpoint) {
         (Some(RendererArg::Pixel), Some(_)) => {
@@ -92,7 +94,7 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
                 .as_ref()
                 .expect("clap requires --mask with --hints");
             let photo = still.to_image();
-            let inputs = hint_motion::load_inputs(
+            let mut inputs = hint_motion::load_inputs(
                 &args.image,
                 photo,
                 mask_path,
@@ -100,6 +102,7 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
                 None,
                 &args.sim,
             )?;
+            inputs.objects = objects.clone();
             let out = hint_motion::build(&inputs, &args.sim, None)?;
             let fluid = out.region.fluid().clone();
             let motion = match hint_motion::translate(
@@ -122,6 +125,8 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
         frames: args.frames,
         speed: args.speed,
         layers: args.layers,
+        edits,
+        inserts: objects,
     };
     let job = Job {
         still,
@@ -173,6 +178,53 @@ fn translate_flow(
         hint_motion::translate(&args.translator, still, &fluid, &flow, args.size, device)?
             .expect("translator given"),
     )
+}
+
+/// The layer replacements of `--replace-background` / `--replace-fluid`, their textures loaded
+/// (a video's first `--frames` frames at most).
+fn layer_edits(args: &AnimateArgs) -> anyhow::Result<infer::LayerEdits> {
+    let load = |path: &Option<PathBuf>, mix: f32, flag: &str| -> anyhow::Result<_> {
+        path.as_ref()
+            .map(|p| {
+                Ok(infer::Replacement::new(
+                    infer::Texture::load(p, args.frames)?,
+                    mix,
+                    flag,
+                )?)
+            })
+            .transpose()
+    };
+    if args.replace_background.is_some() || args.replace_fluid.is_some() {
+        if args.checkpoint.is_none() {
+            anyhow::bail!(
+                "--replace-background and --replace-fluid edit the layers of a two-layer network: give --checkpoint (SLR v1); the pixel renderer has no layers to replace"
+            );
+        }
+        for (mix, flag) in [
+            (args.background_mix, "--background-mix"),
+            (args.fluid_mix, "--fluid-mix"),
+        ] {
+            if !(0.0..=1.0).contains(&mix) {
+                anyhow::bail!("{flag} must be in [0, 1], got {mix}");
+            }
+        }
+    }
+    let edits = infer::LayerEdits {
+        background: load(
+            &args.replace_background,
+            args.background_mix,
+            "--background-mix",
+        )?,
+        fluid: load(&args.replace_fluid, args.fluid_mix, "--fluid-mix")?,
+    };
+    for (path, length) in edits.seams(args.frames) {
+        tracing::warn!(
+            "{}: {length} frames do not divide the loop's {} frames: the texture jumps back to its first frame where the loop closes",
+            path.display(),
+            args.frames
+        );
+    }
+    Ok(edits)
 }
 
 /// The format `--out`'s extension names: .mp4, .gif, .npy, or none for a folder of PNG frames;

@@ -74,6 +74,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             frames: args.frames,
             speed: 1.0,
             layers: false,
+            ..Default::default()
         },
     };
     // The GIF at most 512 px wide: a full-size 60-frame GIF of the example is ~30 MB.

@@ -94,6 +94,7 @@ pub fn run(args: &EvalArgs, given: &Given) -> anyhow::Result<ExitCode> {
             frames: args.frames,
             speed: 1.0,
             layers: false,
+            ..Default::default()
         },
         align,
     };

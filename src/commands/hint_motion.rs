@@ -106,3 +106,45 @@ pub fn translate(
         infer::refine_motion(&net, still, fluid, motion, w, t.official_hint_scale, device)?;
     Ok(Some(refined))
 }
+
+/// The objects of `--insert`, `--at` and `--insert-scale`, placed on a `width x height` photo.
+pub fn load_inserts(
+    args: &crate::cli::InsertArgs,
+    width: usize,
+    height: usize,
+) -> anyhow::Result<Vec<sim::InsertedObject>> {
+    let n = args.objects.len();
+    if args.at.len() != n {
+        anyhow::bail!(
+            "--insert and --at go in pairs: {n} --insert, {} --at (each object needs its place, X,Y in photo pixels)",
+            args.at.len()
+        );
+    }
+    if !(args.scale.is_empty() || args.scale.len() == 1 || args.scale.len() == n) {
+        anyhow::bail!(
+            "--insert-scale: give one value for all objects or one per --insert ({n}), not {}",
+            args.scale.len()
+        );
+    }
+    if n == 0 && !args.scale.is_empty() {
+        anyhow::bail!("--insert-scale scales objects of --insert, and none is given");
+    }
+    args.objects
+        .iter()
+        .zip(&args.at)
+        .enumerate()
+        .map(|(k, (path, at))| {
+            let scale = match args.scale.as_slice() {
+                [] => 1.0,
+                [s] => *s,
+                all => all[k],
+            };
+            Ok(sim::InsertedObject::load(
+                path,
+                (at.0, at.1),
+                scale,
+                (width, height),
+            )?)
+        })
+        .collect()
+}

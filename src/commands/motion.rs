@@ -22,7 +22,12 @@ pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
         check_output(v, &["png"], "--viz")?;
     }
     let photo = sim::image_io::open_rgb(&args.image)?;
-    let inputs = hint_motion::load_inputs(
+    let objects = hint_motion::load_inserts(
+        &args.insert,
+        photo.width() as usize,
+        photo.height() as usize,
+    )?;
+    let mut inputs = hint_motion::load_inputs(
         &args.image,
         photo,
         &args.mask,
@@ -30,6 +35,7 @@ pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
         args.flow.as_ref(),
         &args.sim,
     )?;
+    inputs.objects = objects;
     let translating = args.translator.motion_checkpoint.is_some();
     let out = hint_motion::build(
         &inputs,
