@@ -158,7 +158,10 @@ fn build_motion(
         source: MotionSource::Hints(hints),
         depth: None,
         obstacle_depth: None,
-        objects: Vec::new(),
+        objects: scene
+            .layers
+            .objects_at(w as f64 / w0 as f64, w, h)
+            .map_err(ApiError::bad_request)?,
     };
     let request = MotionRequest {
         simulation: scene.simulation,
@@ -278,6 +281,11 @@ async fn preview(
     );
     let device = s.device.clone();
     let r = renderer(&s, req.renderer.as_deref()).map_err(ApiError::bad_request)?;
+    if checked.layers.replaces() && matches!(r, Renderer::Pixel) {
+        return Err(ApiError::bad_request(
+            "a layer texture needs the checkpoint renderer: the pixel renderer has no background and fluid layers",
+        ));
+    }
     let job = s
         .jobs
         .create("preview", req.frames)
@@ -298,7 +306,8 @@ async fn preview(
                 frames: req.frames,
                 speed: 1.0,
                 layers: false,
-                ..Default::default()
+                edits: checked.layers.edits(req.frames)?,
+                inserts: checked.layers.objects_at(w as f64 / w0 as f64, w, h)?,
             };
             let size = if matches!(r, Renderer::Network(_)) {
                 Some(st.network_size)
@@ -409,6 +418,11 @@ async fn export(
     let checked = req.scene.check(w0, h0)?;
     let device = s.device.clone();
     let r = renderer(&s, req.renderer.as_deref()).map_err(ApiError::bad_request)?;
+    if checked.layers.replaces() && matches!(r, Renderer::Pixel) {
+        return Err(ApiError::bad_request(
+            "a layer texture needs the checkpoint renderer: the pixel renderer has no background and fluid layers",
+        ));
+    }
     let job = s
         .jobs
         .create("export", req.frames)
@@ -456,7 +470,8 @@ async fn export(
                     frames: req.frames,
                     speed: 1.0,
                     layers: false,
-                    ..Default::default()
+                    edits: checked.layers.edits(req.frames)?,
+                    inserts: checked.layers.objects_at(1.0, w0, h0)?,
                 },
                 renderer: r,
             };

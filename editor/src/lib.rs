@@ -11,6 +11,7 @@
 
 mod api;
 mod jobs;
+mod layers;
 mod scene;
 
 use std::net::SocketAddr;
@@ -19,6 +20,7 @@ use std::sync::Arc;
 
 pub use api::{ApiError, router};
 pub use jobs::{Job, JobState, Jobs};
+pub use layers::{CheckedLayers, MAX_OBJECTS, SceneObject, SceneTexture};
 pub use scene::{CheckedScene, Obstacle, Scene, SimChoice};
 
 /// Largest request body accepted (a PNG mask of a large photo fits many times over).

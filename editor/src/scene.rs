@@ -5,6 +5,7 @@ use serde::Deserialize;
 use sim::{Hint, Hints, Mask};
 
 use crate::ApiError;
+use crate::layers::{CheckedLayers, SceneObject, SceneTexture};
 
 /// An obstacle drawn in the page, in pixels of the photo.
 #[derive(Clone, Debug, Deserialize)]
@@ -64,6 +65,15 @@ pub struct Scene {
     /// The simulation.
     #[serde(default, flatten)]
     pub sim: SimChoice,
+    /// Objects inserted into the photo (solid for the water, drawn over every frame).
+    #[serde(default)]
+    pub objects: Vec<SceneObject>,
+    /// A replacement texture of the background layer (the checkpoint renderer only).
+    #[serde(default)]
+    pub background_texture: Option<SceneTexture>,
+    /// A replacement texture of the fluid layer (the checkpoint renderer only).
+    #[serde(default)]
+    pub fluid_texture: Option<SceneTexture>,
 }
 
 /// A scene checked and decoded.
@@ -78,6 +88,8 @@ pub struct CheckedScene {
     pub simulation: sim::Simulation,
     /// Its options.
     pub options: sim::SimOptions,
+    /// Inserted objects and layer textures.
+    pub layers: CheckedLayers,
 }
 
 fn bad(msg: impl Into<String>) -> ApiError {
@@ -236,12 +248,19 @@ impl Scene {
             ..Default::default()
         };
         options.validate().map_err(|e| bad(e.to_string()))?;
+        let layers = CheckedLayers::check(
+            &self.objects,
+            self.background_texture.as_ref(),
+            self.fluid_texture.as_ref(),
+            (width, height),
+        )?;
         Ok(CheckedScene {
             mask,
             hints,
             obstacles,
             simulation,
             options,
+            layers,
         })
     }
 }

@@ -465,3 +465,56 @@ fn idle_half_open_connections_are_closed() {
     let (code, _) = get(&format!("{}api/info", s.url()));
     assert_eq!(code, 200);
 }
+
+#[test]
+fn objects_and_textures_are_checked_by_the_api() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = server(tmp.path());
+    let base = s.url();
+    let opaque = image::DynamicImage::ImageRgba8(image::RgbaImage::from_pixel(
+        30,
+        20,
+        image::Rgba([255, 0, 0, 255]),
+    ));
+    let mut with_object = scene();
+    with_object["sim"] = json!("2d");
+    with_object["objects"] = json!([{"image": png_b64(&opaque), "x": 400.0, "y": 600.0}]);
+    // A good object is taken (its solidity is tested through the CLI: tests/edit.rs).
+    let (code, r) = post(&format!("{base}api/motion"), &with_object);
+    assert_eq!(code, 200, "{r}");
+    // Bad input: no alpha, outside the photo, a texture with the pixel renderer, a bad mix.
+    let rgb = image::DynamicImage::ImageRgb8(image::RgbImage::new(8, 8));
+    for (objects, needle) in [
+        (
+            json!([{"image": png_b64(&rgb), "x": 10.0, "y": 10.0}]),
+            "alpha",
+        ),
+        (
+            json!([{"image": png_b64(&opaque), "x": 5000.0, "y": 10.0}]),
+            "outside",
+        ),
+        (
+            json!([{"image": "not base64!", "x": 10.0, "y": 10.0}]),
+            "base64",
+        ),
+    ] {
+        let mut sc = scene();
+        sc["objects"] = objects;
+        let (code, r) = post(&format!("{base}api/motion"), &sc);
+        assert_eq!(code, 400, "{r}");
+        assert!(r["error"].as_str().unwrap().contains(needle), "{r}");
+    }
+    let mut textured = scene();
+    textured["background_texture"] = json!({"data": png_b64(&rgb), "name": "sky.png", "mix": 0.75});
+    textured["frames"] = json!(4);
+    let (code, r) = post(&format!("{base}api/preview"), &textured);
+    assert_eq!(code, 400, "{r}");
+    assert!(
+        r["error"].as_str().unwrap().contains("checkpoint renderer"),
+        "{r}"
+    );
+    textured["background_texture"]["mix"] = json!(1.5);
+    let (code, r) = post(&format!("{base}api/motion"), &textured);
+    assert_eq!(code, 400, "{r}");
+    assert!(r["error"].as_str().unwrap().contains("[0, 1]"), "{r}");
+}

@@ -269,3 +269,155 @@ fn paint_drag_preview_in_headless_chromium() {
         "everything outside the painted water is static"
     );
 }
+
+/// Waits until the loop preview shows all `frames` frames, failing on an error the page shows.
+fn wait_loop(d: &Driver, frames: usize) {
+    let t0 = Instant::now();
+    while d.js("return window.slr.loopFrames") != json!(frames) {
+        let err = d.js("const s = document.getElementById('status'); return s.className === 'error' ? s.textContent : null;");
+        assert!(err.is_null(), "the page reports: {err}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(240),
+            "the preview did not finish"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[test]
+fn insert_an_object_and_replace_the_background_in_headless_chromium() {
+    let Some(official) = data::shared_for_test("fixtures/official") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let Some(d) = Driver::start(&tmp.path().join("profile")) else {
+        return;
+    };
+    let server = editor::Server::start(&editor::EditorConfig {
+        image: example("chenonceau.jpg"),
+        out_dir: tmp.path().join("out"),
+        checkpoint: Some(official.join("slr_v1_random_init.pth")),
+        addr: "127.0.0.1:0".parse().unwrap(),
+        device: burn::prelude::Device::flex(),
+    })
+    .unwrap();
+    d.call("POST", "/url", Some(json!({"url": server.url()})));
+    let t0 = Instant::now();
+    while d.js("return !!(window.slr && window.slr.ready)") != json!(true) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the page did not load"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let rect = d.js("const r = document.getElementById('view').getBoundingClientRect(); return [r.left, r.top, r.width / 1024];");
+    let (left, top, k) = (
+        rect[0].as_f64().unwrap(),
+        rect[1].as_f64().unwrap(),
+        rect[2].as_f64().unwrap(),
+    );
+    let at = |x: f64, y: f64| (left + x * k, top + y * k);
+    d.js("const b = document.getElementById('brush'); b.value = 40; b.dispatchEvent(new Event('input'));");
+    d.drag(&[at(150.0, 620.0), at(500.0, 620.0), at(850.0, 620.0)]);
+    d.click("input[value=arrow]");
+    d.drag(&[at(700.0, 620.0), at(680.0, 625.0), at(655.0, 642.0)]);
+
+    // An object uploaded through its file input (40x30 opaque green, a 2 px transparent border),
+    // then dragged into the river with the Move tool.
+    let obj = tmp.path().join("boat.png");
+    image::RgbaImage::from_fn(44, 34, |x, y| {
+        if (2..42).contains(&x) && (2..32).contains(&y) {
+            image::Rgba([10, 200, 60, 255])
+        } else {
+            image::Rgba([0, 0, 0, 0])
+        }
+    })
+    .save(&obj)
+    .unwrap();
+    let input = d.element("#objfile");
+    d.call(
+        "POST",
+        &format!("/element/{input}/value"),
+        Some(json!({"text": obj.to_str().unwrap()})),
+    );
+    let t0 = Instant::now();
+    while d.js("return window.slr.objects.length") != json!(1) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "the object was not added"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    d.click("input[value=move]");
+    d.drag(&[at(512.0, 384.0), at(420.0, 500.0), at(320.0, 620.0)]);
+    let placed = d.js("const o = window.slr.objects[0]; return [o.x, o.y];");
+    let (ox, oy) = (placed[0].as_f64().unwrap(), placed[1].as_f64().unwrap());
+    assert!(
+        (ox - 298.0).abs() < 4.0 && (oy - 603.0).abs() < 4.0,
+        "the object is at {placed}"
+    );
+
+    // The background texture, all of it (mix 1), and the checkpoint renderer.
+    let tex = tmp.path().join("sky.png");
+    image::RgbImage::from_pixel(64, 64, image::Rgb([250, 0, 250]))
+        .save(&tex)
+        .unwrap();
+    let input = d.element("#bgtex");
+    d.call(
+        "POST",
+        &format!("/element/{input}/value"),
+        Some(json!({"text": tex.to_str().unwrap()})),
+    );
+    let t0 = Instant::now();
+    while d.js("return !!window.slr.textures.background") != json!(true) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "the texture was not read"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    d.js("const m = document.getElementById('bgmix'); m.value = 1; m.dispatchEvent(new Event('input')); document.getElementById('renderer').value = 'checkpoint';");
+    let frame = |job: &Value, k: usize| {
+        let bytes = agent()
+            .get(&format!("{}api/jobs/{job}/frames/{k}", server.url()))
+            .call()
+            .unwrap()
+            .body_mut()
+            .read_to_vec()
+            .unwrap();
+        image::load_from_memory(&bytes).unwrap().to_rgb8()
+    };
+    d.click("#btnloop");
+    wait_loop(&d, 30);
+    let replaced = frame(&d.js("return window.slr.lastJob"), 12);
+    // The object in every frame where it is opaque: the preview is 256x192 (a quarter).
+    let (px, py) = (((ox + 22.0) / 4.0) as u32, ((oy + 17.0) / 4.0) as u32);
+    let job = d.js("return window.slr.lastJob");
+    for k in [0, 12, 29] {
+        assert_eq!(
+            frame(&job, k).get_pixel(px, py).0,
+            [10, 200, 60],
+            "frame {k}"
+        );
+    }
+    // Without the texture the same preview differs (the background layer was replaced).
+    d.click("#cleartex");
+    d.click("#btnloop");
+    wait_loop(&d, 30);
+    let plain = frame(&d.js("return window.slr.lastJob"), 12);
+    let changed: f64 = replaced
+        .pixels()
+        .zip(plain.pixels())
+        .map(|(a, b)| {
+            (0..3)
+                .map(|c| (a[c] as f64 - b[c] as f64).abs())
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / (256.0 * 192.0);
+    assert!(
+        changed > 5.0,
+        "the replacement changed the frames by {changed} on average"
+    );
+    assert_eq!(plain.get_pixel(px, py).0, [10, 200, 60], "the object stays");
+}

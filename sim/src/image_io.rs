@@ -7,6 +7,12 @@ use crate::{Error, Result};
 /// Opens and decodes an image (PNG or JPEG), naming the file in any error.
 pub fn open(path: &Path) -> Result<image::DynamicImage> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    decode(bytes, path)
+}
+
+/// Decodes an image held in memory with the checks of [`open`] (truncated JPEG, a header that
+/// claims more pixels than the bytes can hold); `path` names it in errors (an upload's name).
+pub fn decode(bytes: Vec<u8>, path: &Path) -> Result<image::DynamicImage> {
     // JPEG decoders fill a cut-off file with grey; a complete JPEG ends with EOI (FF D9),
     // possibly followed by a little padding.
     if bytes.starts_with(&[0xFF, 0xD8]) {

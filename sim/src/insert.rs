@@ -37,12 +37,16 @@ impl InsertedObject {
     /// it at `(x, y)` of a `width x height` photo. `(x, y)` must lie in the photo; the parts of
     /// the object outside it are clipped. An image without alpha is refused: as an opaque
     /// rectangle it would only hide the photo.
-    pub fn load(
-        path: &Path,
+    pub fn load(path: &Path, at: (i64, i64), scale: f32, size: (usize, usize)) -> Result<Self> {
+        Self::check_placement(at, scale, size)?;
+        Self::from_image(path, crate::image_io::open(path)?, at, scale, size)
+    }
+
+    fn check_placement(
         (x, y): (i64, i64),
         scale: f32,
         (width, height): (usize, usize),
-    ) -> Result<Self> {
+    ) -> Result<()> {
         if !(x >= 0 && y >= 0 && (x as usize) < width && (y as usize) < height) {
             return Err(Error::invalid(
                 "--at",
@@ -55,7 +59,18 @@ impl InsertedObject {
                 format!("must be a positive number, got {scale}"),
             ));
         }
-        let img = crate::image_io::open(path)?;
+        Ok(())
+    }
+
+    /// [`InsertedObject::load`] of an image already decoded (an upload); `path` names it.
+    pub fn from_image(
+        path: &Path,
+        img: image::DynamicImage,
+        (x, y): (i64, i64),
+        scale: f32,
+        size: (usize, usize),
+    ) -> Result<Self> {
+        Self::check_placement((x, y), scale, size)?;
         if !img.color().has_alpha() {
             return Err(Error::format(
                 path,
