@@ -151,13 +151,13 @@ pub struct SimArgs {
     #[arg(long, requires = "obstacles")]
     pub obstacle_depth: Option<PathBuf>,
     /// Simulation steps (one frame each).
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = sim::SimOptions::default().steps)]
     pub steps: usize,
     /// Weak-incompressibility factor of the pressure projection, in (0, 1] (1 = full).
-    #[arg(long, default_value_t = 0.75)]
+    #[arg(long, default_value_t = sim::SimOptions::default().incompressibility)]
     pub incompressibility: f32,
     /// PIC/FLIP blend of the particle update, in [0, 1] (1 = pure FLIP).
-    #[arg(long, default_value_t = 0.9)]
+    #[arg(long, default_value_t = sim::SimOptions::default().flip)]
     pub flip: f32,
     /// Mesh vertex spacing of the surface simulation, pixels [default: max(3, ceil(max(W, H) / 256))].
     #[arg(long)]
@@ -167,7 +167,7 @@ pub struct SimArgs {
     #[arg(long)]
     pub keep_sim_speed: bool,
     /// Seed of the particle jitter.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = sim::SimOptions::default().seed)]
     pub seed: u64,
 }
 
@@ -313,7 +313,7 @@ pub struct AnimateArgs {
     #[arg(
         long,
         value_name = "M",
-        default_value_t = 0.75,
+        default_value_t = infer::DEFAULT_BACKGROUND_MIX,
         requires = "replace_background"
     )]
     pub background_mix: f32,
@@ -325,7 +325,7 @@ pub struct AnimateArgs {
     #[arg(
         long,
         value_name = "M",
-        default_value_t = 0.5,
+        default_value_t = infer::DEFAULT_FLUID_MIX,
         requires = "replace_fluid"
     )]
     pub fluid_mix: f32,
@@ -343,13 +343,13 @@ pub struct AnimateArgs {
     #[arg(long)]
     pub size: Option<usize>,
     /// Frames per loop N (frame N equals frame 0).
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = infer::AnimateOptions::default().frames)]
     pub frames: usize,
     /// Frames per second of mp4 and GIF output (at most 240).
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
     /// Multiplies the motion (negative values reverse it: `--speed -1`).
-    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = infer::AnimateOptions::default().speed, allow_negative_numbers = true)]
     pub speed: f32,
     /// Also write the background, fluid layer and composite alpha sequences next to --out
     /// (<name>_background, <name>_fluid, <name>_alpha).
@@ -377,7 +377,7 @@ pub struct DemoArgs {
     #[arg(long, visible_alias = "out-dir", default_value = ".")]
     pub out: PathBuf,
     /// Frames per loop.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = infer::AnimateOptions::default().frames)]
     pub frames: usize,
     /// Working size [default: the photo's size, 1024x768, for the pixel renderer; the
     /// checkpoint's stored W, else 256, for a network].
@@ -442,16 +442,16 @@ pub struct SynthArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Number of clips.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = data::SynthOptions::default().clips)]
     pub clips: usize,
     /// Frame size W (square).
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = data::SynthOptions::default().size)]
     pub size: usize,
     /// Frames per clip.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = data::SynthOptions::default().frames)]
     pub frames: usize,
     /// Seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = data::SynthOptions::default().seed)]
     pub seed: u64,
     /// Background photo [default: the bundled example].
     #[arg(long)]
@@ -505,7 +505,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub size: Option<usize>,
     /// Frames per video.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = infer::AnimateOptions::default().frames)]
     pub frames: usize,
     /// Align file: the flow is multiplied by align[scene] / frames (official _align runs).
     #[arg(long)]

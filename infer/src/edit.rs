@@ -70,6 +70,13 @@ impl Texture {
     }
 }
 
+/// The default mix of a replaced background layer (the paper's layer-replacement figure:
+/// 0.25 x the original + 0.75 x the new image).
+pub const DEFAULT_BACKGROUND_MIX: f32 = 0.75;
+
+/// The default mix of a replaced fluid layer (the paper's figure: 0.5 x 0.5).
+pub const DEFAULT_FLUID_MIX: f32 = 0.5;
+
 /// One replaced layer: the texture and how much of it, `M` in [0, 1].
 #[derive(Clone, Debug)]
 pub struct Replacement {
