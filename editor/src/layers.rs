@@ -73,19 +73,12 @@ fn bad(msg: impl Into<String>) -> ApiError {
     ApiError::bad_request(msg)
 }
 
-fn base64_bytes(data: &str, what: &str) -> Result<Vec<u8>, ApiError> {
+/// The bytes of a data URL or plain base64; `what` names it in the error.
+pub(crate) fn base64_bytes(data: &str, what: &str) -> Result<Vec<u8>, ApiError> {
     let b64 = data.split_once(";base64,").map(|(_, b)| b).unwrap_or(data);
     base64::engine::general_purpose::STANDARD
         .decode(b64.trim())
         .map_err(|e| bad(format!("{what}: not base64 ({e})")))
-}
-
-fn is_video(name: &str) -> bool {
-    Path::new(name)
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-        .is_some_and(|e| ["mp4", "mov", "webm", "mkv", "avi", "m4v"].contains(&e.as_str()))
 }
 
 impl CheckedLayers {
@@ -202,14 +195,10 @@ impl CheckedLayers {
 }
 
 fn load_texture(t: &CheckedTexture, frames: usize) -> Result<infer::Texture, String> {
-    if !is_video(&t.name) {
+    if !infer::is_video(Path::new(&t.name)) {
         let img = sim::image_io::decode(t.bytes.clone(), Path::new(&t.name))
             .map_err(|e| e.to_string())?;
-        return Ok(infer::Texture {
-            path: PathBuf::from(&t.name),
-            frames: vec![infer::Still::from_image(&img.to_rgb8())],
-            length: 1,
-        });
+        return Ok(infer::Texture::image(Path::new(&t.name), &img.to_rgb8()));
     }
     // ffmpeg reads files: the upload goes to a private temporary file for the decode.
     static COUNT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);

@@ -1,11 +1,10 @@
 //! What the page sends: the user's mask, hints and obstacles, validated against the photo.
 
-use base64::Engine;
 use serde::Deserialize;
 use sim::{Hint, Hints, Mask};
 
 use crate::ApiError;
-use crate::layers::{CheckedLayers, SceneObject, SceneTexture};
+use crate::layers::{CheckedLayers, SceneObject, SceneTexture, base64_bytes};
 
 /// An obstacle drawn in the page, in pixels of the photo.
 #[derive(Clone, Debug, Deserialize)]
@@ -98,10 +97,7 @@ fn bad(msg: impl Into<String>) -> ApiError {
 
 /// Decodes a PNG mask (data URL or base64) of `width x height`.
 pub fn decode_mask(data: &str, width: usize, height: usize) -> Result<Mask, ApiError> {
-    let b64 = data.split_once(";base64,").map(|(_, b)| b).unwrap_or(data);
-    let bytes = base64::engine::general_purpose::STANDARD
-        .decode(b64.trim())
-        .map_err(|e| bad(format!("mask: not base64 ({e})")))?;
+    let bytes = base64_bytes(data, "mask")?;
     let img =
         image::load_from_memory(&bytes).map_err(|e| bad(format!("mask: not an image ({e})")))?;
     if (img.width() as usize, img.height() as usize) != (width, height) {

@@ -12,7 +12,7 @@ use model::{Generator, tensor_from_vec, tensor_to_vec};
 use sim::{EulerTable, InsertedObject, Mask, MotionField};
 
 use crate::edit::LayerEdits;
-use crate::pixel::render_pixels;
+use crate::pixel::{SOURCE_MARGIN, interior, render_pixels};
 use crate::{Error, Result, Still};
 
 /// What renders the frames.
@@ -200,9 +200,18 @@ pub fn animate(
             if let Some(solid) = &solid {
                 fluid_mask = Mask::from_fn(ww, wh, |x, y| fluid_mask.get(x, y) && !solid.get(x, y));
             }
+            let sources = interior(&fluid_mask, SOURCE_MARGIN);
             for t in ts {
                 check_t(t, n)?;
-                let f = render_pixels(&work.rgb, &fluid_mask, &fwd.get(t), &bwd.get(n - t), t, n);
+                let f = render_pixels(
+                    &work.rgb,
+                    &fluid_mask,
+                    &sources,
+                    &fwd.get(t),
+                    &bwd.get(n - t),
+                    t,
+                    n,
+                );
                 let layers = opts.layers.then(|| Layers {
                     background: to_output(work.rgb.clone()),
                     fluid: to_output(f.fluid.clone()),

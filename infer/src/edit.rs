@@ -24,8 +24,9 @@ pub struct Texture {
     pub length: usize,
 }
 
-/// Whether `path` names a video (by its extension).
-fn is_video(path: &Path) -> bool {
+/// Whether `path` names a video (by its extension): what [`Texture::load`] decodes through
+/// ffmpeg.
+pub fn is_video(path: &Path) -> bool {
     path.extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
@@ -33,6 +34,15 @@ fn is_video(path: &Path) -> bool {
 }
 
 impl Texture {
+    /// A still texture from an image already decoded; `path` names it.
+    pub fn image(path: &Path, image: &image::RgbImage) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            frames: vec![Still::from_image(image)],
+            length: 1,
+        }
+    }
+
     /// Loads an image (PNG, JPEG, or a float `.npy` `[3, H, W]` as `slr animate --image`
     /// takes), or the first `frames` frames of a video (fewer if it is shorter: frame `t` of
     /// the loop uses frame `t mod L`).

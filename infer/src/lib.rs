@@ -19,7 +19,9 @@ pub use animate::{
     AnimateOptions, DEFAULT_NETWORK_SIZE, Frame, Layers, Renderer, animate, check_network_size,
     moving_region,
 };
-pub use edit::{DEFAULT_BACKGROUND_MIX, DEFAULT_FLUID_MIX, LayerEdits, Replacement, Texture};
+pub use edit::{
+    DEFAULT_BACKGROUND_MIX, DEFAULT_FLUID_MIX, LayerEdits, Replacement, Texture, is_video,
+};
 pub use error::{Error, Result};
 pub use eval::{
     EvalReport, EvalSetup, RegionMetrics, SceneOptions, SequenceEvaluator, VideoReport,

@@ -26,7 +26,7 @@ pub const SOURCE_MARGIN: usize = 2;
 
 /// The pixels of `mask` whose `(2 r + 1)^2` neighbourhood lies in the mask (the image's border
 /// counts as inside: water cut by the frame goes on beyond it).
-fn interior(mask: &Mask, r: usize) -> Mask {
+pub fn interior(mask: &Mask, r: usize) -> Mask {
     let (w, h) = (mask.width(), mask.height());
     let rows = Mask::from_fn(w, h, |x, y| {
         (x.saturating_sub(r)..=(x + r).min(w - 1)).all(|xx| mask.get(xx, y))
@@ -70,7 +70,8 @@ fn splat(still: &[f32], mask: &Mask, disp: &MotionField) -> Vec<f32> {
 
 /// Renders one frame from the displacements `D_f = Euler(M, t)` and `D_b = Euler(-M, n - t)`.
 ///
-/// `still`: planar `[3, H, W]` in [0, 1]; `mask`: the fluid (only it moves).
+/// `still`: planar `[3, H, W]` in [0, 1]; `mask`: the fluid (only it moves); `sources`: the
+/// pixels that are splatted, `interior(mask, SOURCE_MARGIN)` (computed once per animation).
 ///
 /// Each direction is splatted and normalised on its own, `F = S_f / S_wf`, `B = S_b / S_wb`,
 /// with a validity `v = min(1, S_w)` (the share of a pixel that received water). The loop blend
@@ -84,6 +85,7 @@ fn splat(still: &[f32], mask: &Mask, disp: &MotionField) -> Vec<f32> {
 pub fn render_pixels(
     still: &[f32],
     mask: &Mask,
+    sources: &Mask,
     disp_fwd: &MotionField,
     disp_bwd: &MotionField,
     t: usize,
@@ -97,9 +99,8 @@ pub fn render_pixels(
         1.0 - t as f32 / n as f32
     };
     // A direction of weight 0 is not splatted: frame 0 and frame n are one exact splat.
-    let sources = interior(mask, SOURCE_MARGIN);
-    let fwd = (a > 0.0).then(|| splat(still, &sources, disp_fwd));
-    let bwd = (a < 1.0).then(|| splat(still, &sources, disp_bwd));
+    let fwd = (a > 0.0).then(|| splat(still, sources, disp_fwd));
+    let bwd = (a < 1.0).then(|| splat(still, sources, disp_bwd));
     let mut fluid = vec![0.0; 3 * plane];
     let mut image = still.to_vec();
     for (j, &inside) in mask.as_slice().iter().enumerate() {
@@ -158,6 +159,7 @@ mod tests {
         let f = render_pixels(
             &still,
             &mask,
+            &interior(&mask, SOURCE_MARGIN),
             &sim::euler_displacement(&m, 2),
             &sim::euler_displacement(&neg, n - 2),
             2,
@@ -182,12 +184,21 @@ mod tests {
         let f0 = render_pixels(
             &still,
             &mask,
+            &interior(&mask, SOURCE_MARGIN),
             &zero,
             &sim::euler_displacement(&neg, n),
             0,
             n,
         );
-        let fn_ = render_pixels(&still, &mask, &sim::euler_displacement(&m, n), &zero, n, n);
+        let fn_ = render_pixels(
+            &still,
+            &mask,
+            &interior(&mask, SOURCE_MARGIN),
+            &sim::euler_displacement(&m, n),
+            &zero,
+            n,
+            n,
+        );
         assert_eq!(f0.image, still);
         assert_eq!(fn_.image, still);
     }
@@ -204,6 +215,7 @@ mod tests {
         let f = render_pixels(
             &still,
             &mask,
+            &interior(&mask, SOURCE_MARGIN),
             &sim::euler_displacement(&m, t),
             &sim::euler_displacement(&neg, n - t),
             t,
