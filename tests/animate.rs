@@ -1,25 +1,11 @@
 //! End-to-end tests of `slr animate` and `slr demo`: parity with the official frames through
 //! the CLI, loop closure, output sizes, layers, formats and bad inputs.
 
-use std::path::{Path, PathBuf};
 
 mod common;
 
-use common::{err, example, ok, s};
-use sim::npy::{read_npy, write_npy};
-
-/// The fixture's I0 (in [-1, 1]) as a [3, W, W] image in [0, 1].
-fn fixture_image(official: &Path, w: usize, dir: &Path) -> PathBuf {
-    let i0 = read_npy(&official.join(format!("parity/w{w}_I0.npy"))).unwrap();
-    let p = dir.join(format!("i{w}.npy"));
-    write_npy(
-        &p,
-        &[3, w, w],
-        &i0.data.iter().map(|v| v * 0.5 + 0.5).collect::<Vec<_>>(),
-    )
-    .unwrap();
-    p
-}
+use common::{composite_error, err, example, fixture_image, ok, s};
+use sim::npy::read_npy;
 
 #[test]
 fn checkpoint_frames_equal_the_official_frames_at_w64() {
@@ -66,18 +52,14 @@ fn checkpoint_frames_equal_the_official_frames_at_w64() {
     let fluid = read_npy(&tmp.path().join("f_fluid.npy")).unwrap();
     let alpha = read_npy(&tmp.path().join("f_alpha.npy")).unwrap();
     assert_eq!(alpha.shape, vec![60, 1, 64, 64]);
-    let px = 64 * 64;
-    let mut max = 0.0f32;
-    for t in 0..60 {
-        for c in 0..3 {
-            for i in 0..px {
-                let a = alpha.data[t * px + i];
-                let k = t * plane + c * px + i;
-                let comp = a * fluid.data[k] + (1.0 - a) * bg.data[k];
-                max = max.max((comp - frames.data[k]).abs());
-            }
-        }
-    }
+    let max = composite_error(
+        &frames.data,
+        &bg.data,
+        &fluid.data,
+        &alpha.data,
+        60,
+        64 * 64,
+    );
     assert!(max < 1e-5, "layers composite to the frames within {max}");
 }
 

@@ -6,21 +6,8 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{err, example, ok, s};
-use sim::npy::{read_npy, write_npy};
-
-/// The fixture's I0 (in [-1, 1]) as a [3, W, W] image in [0, 1].
-fn fixture_image(official: &Path, w: usize, dir: &Path) -> PathBuf {
-    let i0 = read_npy(&official.join(format!("parity/w{w}_I0.npy"))).unwrap();
-    let p = dir.join(format!("i{w}.npy"));
-    write_npy(
-        &p,
-        &[3, w, w],
-        &i0.data.iter().map(|v| v * 0.5 + 0.5).collect::<Vec<_>>(),
-    )
-    .unwrap();
-    p
-}
+use common::{composite_error, err, example, example_scene, fixture_image, ok, s, strs};
+use sim::npy::read_npy;
 
 /// A `w x h` test pattern in [0, 1], planar, and its PNG.
 fn pattern(dir: &Path, name: &str, w: u32, h: u32, phase: u32) -> (PathBuf, Vec<f32>) {
@@ -80,18 +67,7 @@ fn read_layers(out: &Path) -> Layers {
 
 /// Every frame is `A fluid + (1 - A) background` of its written layers.
 fn assert_composites(l: &Layers, n: usize, px: usize) {
-    let plane = 3 * px;
-    let mut max = 0.0f32;
-    for t in 0..n {
-        for c in 0..3 {
-            for i in 0..px {
-                let a = l.alpha[t * px + i];
-                let k = t * plane + c * px + i;
-                let comp = a * l.fluid[k] + (1.0 - a) * l.background[k];
-                max = max.max((comp - l.frames[k]).abs());
-            }
-        }
-    }
+    let max = composite_error(&l.frames, &l.background, &l.fluid, &l.alpha, n, px);
     assert!(max < 1e-5, "frames composite their layers within {max}");
 }
 
@@ -291,28 +267,22 @@ fn an_inserted_object_is_solid_for_the_water_and_drawn_over_every_frame() {
     let obj = object(d, ow as u32, oh as u32);
     let (x, y) = water_window(ow + 4, oh + 4);
     let at = format!("{x},{y}");
-    let motion_args = |out: &str| {
-        vec![
-            "motion".to_string(),
-            "--image".into(),
-            s(&example("chenonceau.jpg")).into(),
-            "--mask".into(),
-            s(&example("chenonceau_mask.png")).into(),
-            "--hints".into(),
-            s(&example("chenonceau_hints.json")).into(),
-            "--sim".into(),
-            "2d".into(),
-            "--steps".into(),
-            "20".into(),
-            "--out".into(),
-            out.into(),
-        ]
+    // `slr motion` of the example (2D simulation), with `extra` flags.
+    let motion_args = |out: &str, extra: &[&str]| {
+        let mut a = vec!["motion".to_string()];
+        a.extend(example_scene());
+        a.extend(["--sim", "2d", "--steps", "20", "--out", out].map(String::from));
+        a.extend(extra.iter().map(|x| x.to_string()));
+        a
     };
-    let run = |args: Vec<String>| ok(&args.iter().map(String::as_str).collect::<Vec<_>>(), d);
-    run(motion_args("free.npy"));
-    let mut with = motion_args("object.npy");
-    with.extend(["--insert".into(), s(&obj).into(), "--at".into(), at.clone()]);
-    run(with);
+    ok(&strs(&motion_args("free.npy", &[])), d);
+    ok(
+        &strs(&motion_args(
+            "object.npy",
+            &["--insert", s(&obj), "--at", &at],
+        )),
+        d,
+    );
     let free = read_npy(&d.join("free.npy")).unwrap();
     let held = read_npy(&d.join("object.npy")).unwrap();
     let (w, h) = (free.shape[3], free.shape[2]);
@@ -358,15 +328,10 @@ fn an_inserted_object_is_solid_for_the_water_and_drawn_over_every_frame() {
     );
 
     // Every frame shows the object exactly where it is opaque (pixel renderer).
-    ok(
-        &[
-            "animate",
-            "--image",
-            s(&example("chenonceau.jpg")),
-            "--mask",
-            s(&example("chenonceau_mask.png")),
-            "--hints",
-            s(&example("chenonceau_hints.json")),
+    let mut animate = vec!["animate".to_string()];
+    animate.extend(example_scene());
+    animate.extend(
+        [
             "--sim",
             "none",
             "--insert",
@@ -379,9 +344,10 @@ fn an_inserted_object_is_solid_for_the_water_and_drawn_over_every_frame() {
             "256",
             "--out",
             "a.npy",
-        ],
-        d,
+        ]
+        .map(String::from),
     );
+    ok(&strs(&animate), d);
     let frames = read_npy(&d.join("a.npy")).unwrap();
     let (fw, fh) = (frames.shape[3], frames.shape[2]);
     assert_eq!((fw, fh), (w, h), "frames at the photo's size");
@@ -404,36 +370,18 @@ fn an_inserted_object_is_solid_for_the_water_and_drawn_over_every_frame() {
     // Bad input: no alpha, outside the photo, --insert without --at.
     let rgb = d.join("rgb.png");
     image::RgbImage::new(8, 8).save(&rgb).unwrap();
-    let mut a = motion_args("x.npy");
-    a.extend([
-        "--insert".into(),
-        s(&rgb).into(),
-        "--at".into(),
-        "10,10".into(),
-    ]);
-    err(
-        &a.iter().map(String::as_str).collect::<Vec<_>>(),
-        d,
-        &["rgb.png", "alpha"],
-    );
-    let mut a = motion_args("x.npy");
-    a.extend([
-        "--insert".into(),
-        s(&obj).into(),
-        "--at".into(),
-        "5000,10".into(),
-    ]);
-    err(
-        &a.iter().map(String::as_str).collect::<Vec<_>>(),
-        d,
-        &["--at", "outside"],
-    );
-    let mut a = motion_args("x.npy");
-    a.extend(["--insert".into(), s(&obj).into()]);
-    err(
-        &a.iter().map(String::as_str).collect::<Vec<_>>(),
-        d,
-        &["--at"],
-    );
+    for (extra, needles) in [
+        (
+            vec!["--insert", s(&rgb), "--at", "10,10"],
+            vec!["rgb.png", "alpha"],
+        ),
+        (
+            vec!["--insert", s(&obj), "--at", "5000,10"],
+            vec!["--at", "outside"],
+        ),
+        (vec!["--insert", s(&obj)], vec!["--at"]),
+    ] {
+        err(&strs(&motion_args("x.npy", &extra)), d, &needles);
+    }
     assert!(!d.join("x.npy").exists());
 }

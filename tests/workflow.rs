@@ -6,7 +6,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{err, example, ok, s, slr};
+use common::{err, example, example_scene, ok, s, slr, strs};
 
 /// A CPU preset at W = 32 with a checkpoint every 2 iterations.
 fn config(dir: &Path, stage: &str) -> PathBuf {
@@ -60,6 +60,26 @@ fn lines(path: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// The `iteration` of every line of a run's JSONL log.
+fn iterations(path: &Path) -> Vec<u64> {
+    lines(path)
+        .iter()
+        .map(|l| l["iteration"].as_u64().unwrap())
+        .collect()
+}
+
+/// `slr train --stage STAGE --config <the W = 32 preset> --dataset DATASET --root ROOT`, then
+/// `extra`.
+fn train_args(d: &Path, stage: &str, dataset: &str, root: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = ["train", "--stage", stage, "--config"]
+        .map(String::from)
+        .to_vec();
+    a.push(s(&config(d, stage)).to_string());
+    a.extend(["--dataset", dataset, "--root", s(root)].map(String::from));
+    a.extend(extra.iter().map(|x| x.to_string()));
+    a
+}
+
 #[test]
 fn claw_is_prepared_trained_through_three_stages_resumed_and_evaluated() {
     let Some(root) = data::shared_for_test("data/datasets/claw_sample") else {
@@ -84,21 +104,13 @@ fn claw_is_prepared_trained_through_three_stages_resumed_and_evaluated() {
 
     // Stage 2 without the prepared folder says how to give it.
     err(
-        &[
-            "train",
-            "--stage",
+        &strs(&train_args(
+            d,
             "background",
-            "--config",
-            s(&config(d, "background")),
-            "--dataset",
             "claw",
-            "--root",
-            s(&root),
-            "--out",
-            "bg-none",
-            "--max-iters",
-            "1",
-        ],
+            &root,
+            &["--out", "bg-none", "--max-iters", "1"],
+        )),
         d,
         &["no averaged background", "--prepared"],
     );
@@ -110,25 +122,22 @@ fn claw_is_prepared_trained_through_three_stages_resumed_and_evaluated() {
     // Stage 1: progress lines off a terminal, the iteration-0 validation logged, one warning
     // that CLAW is the paper's test set.
     let (code, _, stderr) = run(
-        &[
-            "train",
-            "--stage",
+        &strs(&train_args(
+            d,
             "fluid",
-            "--config",
-            s(&config(d, "fluid")),
-            "--dataset",
             "claw",
-            "--root",
-            s(&root),
-            "--prepared",
-            s(&prep),
-            "--out",
-            "fluid",
-            "--max-iters",
-            "3",
-            "--log-every",
-            "1",
-        ],
+            &root,
+            &[
+                "--prepared",
+                s(&prep),
+                "--out",
+                "fluid",
+                "--max-iters",
+                "3",
+                "--log-every",
+                "1",
+            ],
+        )),
         d,
     );
     assert_eq!(code, Some(0), "{stderr}");
@@ -141,12 +150,7 @@ fn claw_is_prepared_trained_through_three_stages_resumed_and_evaluated() {
         !stderr.contains('\u{1b}'),
         "no colours off a terminal: {stderr}"
     );
-    let val = lines(&d.join("fluid/validation.jsonl"));
-    let its: Vec<u64> = val
-        .iter()
-        .map(|l| l["iteration"].as_u64().unwrap())
-        .collect();
-    assert_eq!(its, [0, 2, 3]);
+    assert_eq!(iterations(&d.join("fluid/validation.jsonl")), [0, 2, 3]);
     let sample = image::open(d.join("fluid/samples/iter-0000003.png")).unwrap();
     assert!(
         sample.width() >= 3 * train::plot::MIN_TILE as u32,
@@ -155,46 +159,33 @@ fn claw_is_prepared_trained_through_three_stages_resumed_and_evaluated() {
 
     // Stage 2 and stage 3 with the prepared backgrounds.
     ok(
-        &[
-            "train",
-            "--stage",
+        &strs(&train_args(
+            d,
             "background",
-            "--config",
-            s(&config(d, "background")),
-            "--dataset",
             "claw",
-            "--root",
-            s(&root),
-            "--prepared",
-            s(&prep),
-            "--out",
-            "bg",
-            "--max-iters",
-            "2",
-        ],
+            &root,
+            &["--prepared", s(&prep), "--out", "bg", "--max-iters", "2"],
+        )),
         d,
     );
     ok(
-        &[
-            "train",
-            "--stage",
+        &strs(&train_args(
+            d,
             "joint",
-            "--config",
-            s(&config(d, "joint")),
-            "--dataset",
             "claw",
-            "--root",
-            s(&root),
-            "--prepared",
-            s(&prep),
-            "--init",
-            "fluid",
-            "bg",
-            "--out",
-            "joint",
-            "--max-iters",
-            "2",
-        ],
+            &root,
+            &[
+                "--prepared",
+                s(&prep),
+                "--init",
+                "fluid",
+                "bg",
+                "--out",
+                "joint",
+                "--max-iters",
+                "2",
+            ],
+        )),
         d,
     );
     let joint_sample = image::open(d.join("joint/samples/iter-0000002.png")).unwrap();
@@ -232,17 +223,12 @@ fn claw_is_prepared_trained_through_three_stages_resumed_and_evaluated() {
     );
     let out = ok(&["train", "--resume", "joint", "--max-iters", "4"], d);
     assert!(out.contains("4 iterations"), "{out}");
-    let log = lines(&d.join("joint/log.jsonl"));
-    let its: Vec<u64> = log
-        .iter()
-        .map(|l| l["iteration"].as_u64().unwrap())
-        .collect();
-    assert_eq!(its, [1, 2, 3, 4], "no duplicated iteration");
-    let its: Vec<u64> = lines(&d.join("joint/validation.jsonl"))
-        .iter()
-        .map(|l| l["iteration"].as_u64().unwrap())
-        .collect();
-    assert_eq!(its, [0, 2, 4]);
+    assert_eq!(
+        iterations(&d.join("joint/log.jsonl")),
+        [1, 2, 3, 4],
+        "no duplicated iteration"
+    );
+    assert_eq!(iterations(&d.join("joint/validation.jsonl")), [0, 2, 4]);
 
     // Evaluate the run directory: its best checkpoint, at its stored W, recorded in the JSON.
     let (code, stdout, stderr) = run(
@@ -287,33 +273,21 @@ fn checkpoints_are_accepted_by_the_names_people_use() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
     ok(
-        &[
-            "train",
-            "--stage",
+        &strs(&train_args(
+            d,
             "fluid",
-            "--config",
-            s(&config(d, "fluid")),
-            "--dataset",
             "holynski",
-            "--root",
-            s(&root),
-            "--out",
-            "run",
-            "--max-iters",
-            "2",
-        ],
+            &root,
+            &["--out", "run", "--max-iters", "2"],
+        )),
         d,
     );
-    let animate = |ckpt: &str, out: &str| {
-        run(
-            &[
-                "animate",
-                "--image",
-                s(&example("chenonceau.jpg")),
-                "--mask",
-                s(&example("chenonceau_mask.png")),
-                "--hints",
-                s(&example("chenonceau_hints.json")),
+    // `slr animate` of the example with checkpoint `ckpt`.
+    let animate_args = |ckpt: &str, out: &str| {
+        let mut a = vec!["animate".to_string()];
+        a.extend(example_scene());
+        a.extend(
+            [
                 "--sim",
                 "none",
                 "--checkpoint",
@@ -322,10 +296,12 @@ fn checkpoints_are_accepted_by_the_names_people_use() {
                 "2",
                 "--out",
                 out,
-            ],
-            d,
-        )
+            ]
+            .map(String::from),
+        );
+        a
     };
+    let animate = |ckpt: &str, out: &str| run(&strs(&animate_args(ckpt, out)), d);
     for (i, ckpt) in [
         "run",
         "run/checkpoints/best",
@@ -353,23 +329,7 @@ fn checkpoints_are_accepted_by_the_names_people_use() {
     ] {
         let path = format!("run/checkpoints/best/{file}");
         err(
-            &[
-                "animate",
-                "--image",
-                s(&example("chenonceau.jpg")),
-                "--mask",
-                s(&example("chenonceau_mask.png")),
-                "--hints",
-                s(&example("chenonceau_hints.json")),
-                "--sim",
-                "none",
-                "--checkpoint",
-                &path,
-                "--frames",
-                "2",
-                "--out",
-                "x.gif",
-            ],
+            &strs(&animate_args(&path, "x.gif")),
             d,
             &[what, "generator.safetensors"],
         );
@@ -449,23 +409,14 @@ fn broken_clips_are_left_out_before_the_first_iteration() {
     for f in &frames[2..] {
         std::fs::remove_file(f).unwrap();
     }
-    let cfg = config(d, "fluid");
     let (code, stdout, stderr) = run(
-        &[
-            "train",
-            "--stage",
+        &strs(&train_args(
+            d,
             "fluid",
-            "--config",
-            s(&cfg),
-            "--dataset",
             "folder",
-            "--root",
-            s(&clips),
-            "--out",
-            "run",
-            "--max-iters",
-            "1",
-        ],
+            &clips,
+            &["--out", "run", "--max-iters", "1"],
+        )),
         d,
     );
     assert_eq!(code, Some(0), "{stdout}{stderr}");
@@ -493,23 +444,13 @@ fn broken_clips_are_left_out_before_the_first_iteration() {
     );
     assert_eq!(code, Some(3), "a partial failure: {stderr}");
     let (code, stdout, stderr) = run(
-        &[
-            "train",
-            "--stage",
+        &strs(&train_args(
+            d,
             "fluid",
-            "--config",
-            s(&cfg),
-            "--dataset",
             "folder",
-            "--root",
-            s(&clips),
-            "--prepared",
-            "prep",
-            "--out",
-            "run2",
-            "--max-iters",
-            "1",
-        ],
+            &clips,
+            &["--prepared", "prep", "--out", "run2", "--max-iters", "1"],
+        )),
         d,
     );
     assert_eq!(code, Some(0), "{stdout}{stderr}");
@@ -521,22 +462,10 @@ fn the_cli_refuses_what_it_would_ignore_or_misread() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
     let flow = d.join("f.flo");
-    ok(
-        &[
-            "motion",
-            "--image",
-            s(&example("chenonceau.jpg")),
-            "--mask",
-            s(&example("chenonceau_mask.png")),
-            "--hints",
-            s(&example("chenonceau_hints.json")),
-            "--sim",
-            "none",
-            "--out",
-            s(&flow),
-        ],
-        d,
-    );
+    let mut motion = vec!["motion".to_string()];
+    motion.extend(example_scene());
+    motion.extend(["--sim", "none", "--out", s(&flow)].map(String::from));
+    ok(&strs(&motion), d);
     let photo = example("chenonceau.jpg");
     let animate = |extra: &[&str]| {
         let mut a = vec![

@@ -158,16 +158,17 @@ fn example(name: &str) -> PathBuf {
     data::repo_root().join("examples").join(name)
 }
 
-#[test]
-fn paint_drag_preview_in_headless_chromium() {
-    let tmp = tempfile::tempdir().unwrap();
-    let Some(d) = Driver::start(&tmp.path().join("profile")) else {
-        return;
-    };
+/// Starts the editor on the bundled example (with `checkpoint`, if any) and opens it in `d`;
+/// returns the server and the map from photo pixels to viewport CSS pixels.
+fn open_editor(
+    d: &Driver,
+    dir: &Path,
+    checkpoint: Option<PathBuf>,
+) -> (editor::Server, impl Fn(f64, f64) -> (f64, f64)) {
     let server = editor::Server::start(&editor::EditorConfig {
         image: example("chenonceau.jpg"),
-        out_dir: tmp.path().join("out"),
-        checkpoint: None,
+        out_dir: dir.join("out"),
+        checkpoint,
         addr: "127.0.0.1:0".parse().unwrap(),
         device: burn::prelude::Device::flex(),
     })
@@ -181,14 +182,35 @@ fn paint_drag_preview_in_headless_chromium() {
         );
         std::thread::sleep(Duration::from_millis(100));
     }
-    // Photo pixels -> viewport CSS pixels.
     let rect = d.js("const r = document.getElementById('view').getBoundingClientRect(); return [r.left, r.top, r.width / 1024];");
     let (left, top, k) = (
         rect[0].as_f64().unwrap(),
         rect[1].as_f64().unwrap(),
         rect[2].as_f64().unwrap(),
     );
-    let at = |x: f64, y: f64| (left + x * k, top + y * k);
+    (server, move |x: f64, y: f64| (left + x * k, top + y * k))
+}
+
+/// Waits until the loop preview shows all `frames` frames (at most `limit`), failing on an
+/// error the page shows.
+fn wait_loop(d: &Driver, frames: usize, limit: Duration) {
+    let t0 = Instant::now();
+    while d.js("return window.slr.loopFrames") != json!(frames) {
+        let err = d.js("const s = document.getElementById('status'); return s.className === 'error' ? s.textContent : null;");
+        assert!(err.is_null(), "the page reports: {err}");
+        assert!(t0.elapsed() < limit, "the preview did not finish");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[test]
+fn paint_drag_preview_in_headless_chromium() {
+    let tmp = tempfile::tempdir().unwrap();
+    let Some(d) = Driver::start(&tmp.path().join("profile")) else {
+        return;
+    };
+    // `at`: photo pixels -> viewport CSS pixels.
+    let (server, at) = open_editor(&d, tmp.path(), None);
     // A band of water across the river: y in [580, 660] of the photo, x in [200, 800].
     d.js("const b = document.getElementById('brush'); b.value = 40; b.dispatchEvent(new Event('input'));");
     d.drag(&[
@@ -207,16 +229,7 @@ fn paint_drag_preview_in_headless_chromium() {
     d.drag(&[at(500.0, 620.0), at(480.0, 625.0), at(455.0, 642.0)]);
     assert_eq!(d.js("return window.slr.hints.length"), json!(1));
     d.click("#btnloop");
-    let t0 = Instant::now();
-    while d.js("return window.slr.loopFrames") != json!(30) {
-        let err = d.js("const s = document.getElementById('status'); return s.className === 'error' ? s.textContent : null;");
-        assert!(err.is_null(), "the page reports: {err}");
-        assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "the preview did not finish"
-        );
-        std::thread::sleep(Duration::from_millis(200));
-    }
+    wait_loop(&d, 30, Duration::from_secs(120));
     let first_ms = d.js("return window.slr.firstFrameMs").as_f64().unwrap();
     eprintln!("Preview loop -> first frame shown: {first_ms:.0} ms");
     let shot = d.call("GET", "/screenshot", None);
@@ -270,20 +283,6 @@ fn paint_drag_preview_in_headless_chromium() {
     );
 }
 
-/// Waits until the loop preview shows all `frames` frames, failing on an error the page shows.
-fn wait_loop(d: &Driver, frames: usize) {
-    let t0 = Instant::now();
-    while d.js("return window.slr.loopFrames") != json!(frames) {
-        let err = d.js("const s = document.getElementById('status'); return s.className === 'error' ? s.textContent : null;");
-        assert!(err.is_null(), "the page reports: {err}");
-        assert!(
-            t0.elapsed() < Duration::from_secs(240),
-            "the preview did not finish"
-        );
-        std::thread::sleep(Duration::from_millis(200));
-    }
-}
-
 #[test]
 fn insert_an_object_and_replace_the_background_in_headless_chromium() {
     let Some(official) = data::shared_for_test("fixtures/official") else {
@@ -293,30 +292,11 @@ fn insert_an_object_and_replace_the_background_in_headless_chromium() {
     let Some(d) = Driver::start(&tmp.path().join("profile")) else {
         return;
     };
-    let server = editor::Server::start(&editor::EditorConfig {
-        image: example("chenonceau.jpg"),
-        out_dir: tmp.path().join("out"),
-        checkpoint: Some(official.join("slr_v1_random_init.pth")),
-        addr: "127.0.0.1:0".parse().unwrap(),
-        device: burn::prelude::Device::flex(),
-    })
-    .unwrap();
-    d.call("POST", "/url", Some(json!({"url": server.url()})));
-    let t0 = Instant::now();
-    while d.js("return !!(window.slr && window.slr.ready)") != json!(true) {
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the page did not load"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let rect = d.js("const r = document.getElementById('view').getBoundingClientRect(); return [r.left, r.top, r.width / 1024];");
-    let (left, top, k) = (
-        rect[0].as_f64().unwrap(),
-        rect[1].as_f64().unwrap(),
-        rect[2].as_f64().unwrap(),
+    let (server, at) = open_editor(
+        &d,
+        tmp.path(),
+        Some(official.join("slr_v1_random_init.pth")),
     );
-    let at = |x: f64, y: f64| (left + x * k, top + y * k);
     d.js("const b = document.getElementById('brush'); b.value = 40; b.dispatchEvent(new Event('input'));");
     d.drag(&[at(150.0, 620.0), at(500.0, 620.0), at(850.0, 620.0)]);
     d.click("input[value=arrow]");
@@ -388,7 +368,7 @@ fn insert_an_object_and_replace_the_background_in_headless_chromium() {
         image::load_from_memory(&bytes).unwrap().to_rgb8()
     };
     d.click("#btnloop");
-    wait_loop(&d, 30);
+    wait_loop(&d, 30, Duration::from_secs(240));
     let replaced = frame(&d.js("return window.slr.lastJob"), 12);
     // The object in every frame where it is opaque: the preview is 256x192 (a quarter).
     let (px, py) = (((ox + 22.0) / 4.0) as u32, ((oy + 17.0) / 4.0) as u32);
@@ -403,7 +383,7 @@ fn insert_an_object_and_replace_the_background_in_headless_chromium() {
     // Without the texture the same preview differs (the background layer was replaced).
     d.click("#cleartex");
     d.click("#btnloop");
-    wait_loop(&d, 30);
+    wait_loop(&d, 30, Duration::from_secs(240));
     let plain = frame(&d.js("return window.slr.lastJob"), 12);
     let changed: f64 = replaced
         .pixels()

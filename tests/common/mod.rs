@@ -65,3 +65,57 @@ pub fn write_flo_unchecked(path: &Path, flow: &sim::MotionField) {
     }
     std::fs::write(path, out).unwrap();
 }
+
+/// `--image`, `--mask` and `--hints` of the bundled example (for `slr motion` and `slr animate`).
+pub fn example_scene() -> Vec<String> {
+    [
+        ("--image", "chenonceau.jpg"),
+        ("--mask", "chenonceau_mask.png"),
+        ("--hints", "chenonceau_hints.json"),
+    ]
+    .into_iter()
+    .flat_map(|(flag, file)| [flag.to_string(), s(&example(file)).to_string()])
+    .collect()
+}
+
+/// Owned arguments as the `&str`s [`ok`], [`err`] and [`slr`] take.
+pub fn strs(args: &[String]) -> Vec<&str> {
+    args.iter().map(String::as_str).collect()
+}
+
+/// The official fixture's I0 (in [-1, 1]) as a `[3, W, W]` float image in [0, 1].
+pub fn fixture_image(official: &Path, w: usize, dir: &Path) -> PathBuf {
+    let i0 = sim::npy::read_npy(&official.join(format!("parity/w{w}_I0.npy"))).unwrap();
+    let p = dir.join(format!("i{w}.npy"));
+    sim::npy::write_npy(
+        &p,
+        &[3, w, w],
+        &i0.data.iter().map(|v| v * 0.5 + 0.5).collect::<Vec<_>>(),
+    )
+    .unwrap();
+    p
+}
+
+/// The largest `|A fluid + (1 - A) background - frame|` over `n` frames of `px` pixels: how far
+/// the frames of `slr animate --layers` are from the composite of their written layers.
+pub fn composite_error(
+    frames: &[f32],
+    background: &[f32],
+    fluid: &[f32],
+    alpha: &[f32],
+    n: usize,
+    px: usize,
+) -> f32 {
+    let plane = 3 * px;
+    let mut max = 0.0f32;
+    for t in 0..n {
+        for c in 0..3 {
+            for i in 0..px {
+                let a = alpha[t * px + i];
+                let k = t * plane + c * px + i;
+                max = max.max((a * fluid[k] + (1.0 - a) * background[k] - frames[k]).abs());
+            }
+        }
+    }
+    max
+}
