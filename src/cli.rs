@@ -62,6 +62,62 @@ pub enum Command {
     Edit(EditArgs),
     /// Print a shell completion script (e.g. `slr completions bash > ~/.local/share/bash-completion/completions/slr`).
     Completions(CompletionsArgs),
+    /// Time what a long run costs on this machine: per-video encode and per-frame render at W
+    /// (256 and the paper's 768 unless --size), one stage-3 training step with the official loss
+    /// stack, the motion translator, LPIPS and SSIM of a 384x512 pair; with peak memory.
+    Bench(BenchArgs),
+}
+
+/// The figures of `slr bench`, in the order they run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BenchFigure {
+    /// The SLR per-video part (encoder, Z, background, alpha encoder) at each W.
+    Encode,
+    /// The SLR per-frame part (two splats, fluid decoder, alpha refiner, composite) at each W.
+    Render,
+    /// The motion translator's forward at each W (rounded up to a multiple of 256).
+    Motion,
+    /// LPIPS (AlexNet v0.1) of one 384x512 pair.
+    Lpips,
+    /// SSIM (the official 11x11 Gaussian) of one 384x512 pair.
+    Ssim,
+    /// One stage-3 training iteration with the official loss stack (configs/joint.toml).
+    Train,
+}
+
+/// Options of `slr bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// The working size W of encode, render and the motion translator [default: 256 and the
+    /// paper's evaluation size 768].
+    #[arg(long)]
+    pub size: Option<usize>,
+    /// The training step's batch [default: 16 (the official stage-3 batch) on a GPU, 1 on the CPU].
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// The training step's W (the official stage-3 size).
+    #[arg(long, default_value_t = 256)]
+    pub train_size: usize,
+    /// Timed runs of each figure (after one untimed warm-up); the median is reported.
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Only these figures (comma-separated) [default: all].
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub only: Vec<BenchFigure>,
+    /// VGG19 weights of the training step's perceptual loss [default: random weights: the
+    /// official cost, timing only].
+    #[arg(long)]
+    pub perceptual: Option<PathBuf>,
+    #[command(flatten)]
+    pub lpips: LpipsArgs,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+    /// Devices of the training step (data parallel, as `slr train --devices`).
+    #[arg(long, default_value_t = 1)]
+    pub devices: usize,
+    /// One JSON object instead of one line per figure.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Options of `slr completions`.
@@ -666,14 +722,16 @@ pub struct TrainArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Weights of the perceptual network (VGG19 .pth or official checkpoint; LPIPS AlexNet
-    /// safetensors when perceptual_net = "alex").
+    /// safetensors when perceptual_net = "alex"), or `random`: VGG19 with random weights, the
+    /// official loss's cost without its meaning (timing and smoke runs only).
     #[arg(long)]
     pub perceptual: Option<PathBuf>,
     #[command(flatten)]
     pub device: DeviceArgs,
     /// Number of devices for data-parallel training: every batch is split into equal shards,
     /// one per device (the batch must divide evenly), and the gradients are summed on the
-    /// first. With `--device wgpu` the first N discrete GPUs; with `cpu` N shards on the CPU.
+    /// first. With `--device cuda` the first N CUDA GPUs, whose gradients Burn all-reduces
+    /// (NCCL); with `--device wgpu` the first N discrete GPUs; with `cpu` N shards on the CPU.
     #[arg(long, default_value_t = 1)]
     pub devices: usize,
     /// Print a plain progress line every this many iterations when stderr is not a terminal
@@ -689,6 +747,8 @@ pub enum DeviceArg {
     Cpu,
     /// wgpu (Vulkan, Metal, DX12): needs a build with the `wgpu` feature.
     Wgpu,
+    /// NVIDIA GPUs through CUDA: needs a build with the `cuda` feature and the NVIDIA driver.
+    Cuda,
 }
 
 impl DeviceArg {
@@ -697,6 +757,7 @@ impl DeviceArg {
         match self {
             Self::Cpu => "cpu",
             Self::Wgpu => "wgpu",
+            Self::Cuda => "cuda",
         }
     }
 }
@@ -704,8 +765,8 @@ impl DeviceArg {
 /// `--device`, shared by every command that runs a network.
 #[derive(Clone, Copy, Debug, Args)]
 pub struct DeviceArgs {
-    /// The backend: cpu (Burn's flex with slr's kernels), or wgpu in a build with the `wgpu`
-    /// feature.
+    /// The backend: cpu (Burn's flex with slr's kernels), wgpu in a build with the `wgpu`
+    /// feature, cuda in a build with the `cuda` feature.
     #[arg(long = "device", value_enum, default_value_t = DeviceArg::Cpu)]
     pub kind: DeviceArg,
 }

@@ -127,6 +127,14 @@ impl MetricNet {
         })
     }
 
+    /// LPIPS with random weights (PyTorch's default initialisation from `seed`): the real
+    /// network's cost, values without meaning (`slr bench` where no weights are at hand).
+    pub fn random(seed: u64, device: &Device) -> Result<Self> {
+        Ok(Self {
+            lpips: LpipsAlex::load(&Checkpoint::fresh(seed, None), device)?,
+        })
+    }
+
     /// Loads LPIPS from the files a PyTorch user has: torchvision's ImageNet AlexNet
     /// (`alexnet-owt-7be5be79.pth`, keys `features.{0,3,6,8,10}.*`) and the LPIPS v0.1 heads
     /// (`lpips/weights/v0.1/alex.pth`, keys `lin{0..4}.model.1.weight`). The input scaling

@@ -34,7 +34,7 @@ mod training;
 mod vgg;
 
 pub use checkpoint::{Checkpoint, RawTensor, param_id, state_dict};
-pub use device::{device_named, device_names, devices_named};
+pub use device::{device_named, device_names, devices_named, is_cuda_group};
 pub use discriminator::{
     DISCRIMINATOR_PREFIX, Discriminator, PatchDiscriminator, feature_matching_loss,
     hinge_discriminator_loss, hinge_generator_loss,

@@ -51,6 +51,17 @@ impl Vgg19 {
                 ),
             });
         }
+        Self::from_keys(ckpt, official, device)
+    }
+
+    /// VGG19 with PyTorch's default initialisation (`U(-1/sqrt(fan_in), 1/sqrt(fan_in))`) from
+    /// `seed`: the official perceptual loss's cost without its meaning (timing runs only).
+    pub fn random(seed: u64, device: &Device) -> Result<Self> {
+        Self::from_keys(&Checkpoint::fresh(seed, None), false, device)
+    }
+
+    /// The convolutions under the official (`slice{s}.{i}`) or torchvision (`features.{i}`) keys.
+    fn from_keys(ckpt: &Checkpoint, official: bool, device: &Device) -> Result<Self> {
         let convs = CONVS
             .iter()
             .map(|&(i, c_in, c_out, slice)| {

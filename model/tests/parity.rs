@@ -13,6 +13,10 @@
 //! `S = f + b`, which is what the official `forward_flow` computes, so the unit test checks
 //! `S = f + b` rebuilt from the unit input (`X = input / a`, `a = 1 - 17/60`) and the frame
 //! tests skip the three capture-only tensors.
+//!
+//! `SLR_TEST_DEVICE=wgpu|cuda` runs the whole file on that backend (in a build with its
+//! feature; `scripts/gpu-check.sh` does); there the tolerance is max |diff| <= 1e-3 (GPU
+//! kernels sum in other orders and may use fused multiply-adds and faster transcendentals).
 
 use std::path::{Path, PathBuf};
 
@@ -37,6 +41,17 @@ fn fixture() -> Option<Fixture> {
     })
 }
 
+/// The backend under test: `SLR_TEST_DEVICE` (default `cpu`).
+fn test_device() -> Device {
+    let name = std::env::var("SLR_TEST_DEVICE").unwrap_or_else(|_| "cpu".into());
+    model::device_named(&name).unwrap_or_else(|e| panic!("SLR_TEST_DEVICE={name}: {e}"))
+}
+
+/// Whether the tests run on a GPU backend (the looser tolerance).
+fn on_gpu() -> bool {
+    std::env::var("SLR_TEST_DEVICE").is_ok_and(|d| d != "cpu")
+}
+
 /// Asserts parity and returns (max, mean) absolute difference.
 fn check(name: &str, got: Tensor<4>, want: Tensor<4>) -> (f32, f32) {
     assert_eq!(got.dims(), want.dims(), "{name}: shape");
@@ -49,8 +64,9 @@ fn check(name: &str, got: Tensor<4>, want: Tensor<4>) -> (f32, f32) {
         .sum::<f64>()
         / g.len() as f64;
     println!("{name}: max |diff| {max:.2e}, mean |diff| {mean:.2e}");
+    let (max_tol, mean_tol) = if on_gpu() { (1e-3, 1e-4) } else { (2e-4, 1e-5) };
     assert!(
-        max <= 2e-4 && mean <= 1e-5,
+        max <= max_tol && mean <= mean_tol,
         "{name}: max {max:.3e}, mean {mean:.3e}"
     );
     (max, mean as f32)
@@ -59,7 +75,7 @@ fn check(name: &str, got: Tensor<4>, want: Tensor<4>) -> (f32, f32) {
 #[test]
 fn fluid_encoder_matches_the_official_blocks_w64() {
     let Some(f) = fixture() else { return };
-    let device = Device::flex();
+    let device = test_device();
     let encoder = FluidEncoder::load(&f.ckpt, &device).unwrap();
     let image = load(&f.dir, "w64_I0.npy", &device);
     let blocks = encoder.forward_blocks(image.clone()).unwrap();
@@ -87,7 +103,7 @@ fn fluid_encoder_matches_the_official_blocks_w64() {
 #[test]
 fn splat_matches_the_official_softsplat() {
     let Some(f) = fixture() else { return };
-    let device = Device::flex();
+    let device = test_device();
     // The unit input is a X with a = 1 - t/N at t = 17, N = 60.
     let a = 1.0 - 17.0 / 60.0f32;
     let input = load(&f.dir, "w64_t17_splatunit_input.npy", &device);
@@ -112,7 +128,7 @@ type PerVideo<'a> = (&'a str, fn(&model::SlrState) -> Tensor<4>);
 
 fn check_slr(prefix: &str, per_video: &[PerVideo], frame_names: &[&str]) {
     let Some(f) = fixture() else { return };
-    let device = Device::flex();
+    let device = test_device();
     let slr = model::Slr::load(&f.ckpt, &device).unwrap();
     let state = slr
         .encode(load(&f.dir, &format!("{prefix}_I0.npy"), &device))
@@ -193,7 +209,7 @@ fn slr_forward_matches_the_official_frames_w256() {
 #[test]
 fn every_slr_key_is_used() {
     let Some(f) = fixture() else { return };
-    model::Slr::load(&f.ckpt, &Device::flex()).unwrap();
+    model::Slr::load(&f.ckpt, &test_device()).unwrap();
     let unused: Vec<String> = f
         .ckpt
         .unused("")
@@ -206,7 +222,7 @@ fn every_slr_key_is_used() {
 #[test]
 fn fluid_decoder_matches_the_official_blocks_w64_t17() {
     let Some(f) = fixture() else { return };
-    let device = Device::flex();
+    let device = test_device();
     let decoder = model::PConvDecoder::load_fluid_decoder(&f.ckpt, &device).unwrap();
     let features = load(&f.dir, "w64_t17_splat_features.npy", &device);
     for (i, out) in decoder.forward_blocks(features).into_iter().enumerate() {
@@ -223,7 +239,7 @@ fn bilinear_x2_equals_pytorch_align_corners_false() {
     // Reference values: torch.nn.functional.interpolate(x, scale_factor=2, mode="bilinear",
     // align_corners=False) of x = [[0, 1, 4], [2, 3, 9]] (a 2x3 image), computed by hand from
     // PyTorch's rule src = (dst + 0.5) / 2 - 0.5, clamped at 0 and at the last pixel.
-    let device = Device::flex();
+    let device = test_device();
     let x = tensor_from_vec(vec![0.0, 1.0, 4.0, 2.0, 3.0, 9.0], [1, 1, 2, 3], &device);
     let got = tensor_to_vec(model::layers::bilinear_up2(x));
     // Rows at src y = 0 (clamped), 0.25, 0.75, 1 (clamped); columns at src x = 0, 0.25, 0.75,
@@ -251,7 +267,7 @@ fn motion_translator_matches_the_official_net() {
         return;
     };
     let dir = official.join("parity");
-    let device = Device::flex();
+    let device = test_device();
     let ckpt = Checkpoint::open(&official.join("motion_random_init.pth")).unwrap();
     let net = model::MotionTranslator::load(&ckpt, &device).unwrap();
     assert!(

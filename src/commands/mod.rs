@@ -1,6 +1,7 @@
 //! One handler per subcommand: convert the parsed options, call the library, report.
 
 mod animate;
+mod bench;
 mod checkpoint;
 mod demo;
 mod edit;
@@ -41,6 +42,7 @@ pub fn dispatch(command: Command, matches: &ArgMatches) -> anyhow::Result<ExitCo
         Command::Info(args) => checkpoint::info(&args),
         Command::Edit(args) => edit::run(&args),
         Command::Train(args) => train::run(&args),
+        Command::Bench(args) => bench::run(&args),
     }
 }
 

@@ -1,13 +1,16 @@
-//! Seconds per training iteration of stage 3 (joint, GAN and perceptual terms included),
-//! batch 1, W = 256, on the CPU backend: median of the per-iteration times the run logs
+//! Seconds per training iteration of stage 3 with the official loss stack (L1 + 10 x VGG19
+//! perceptual + hinge GAN with feature matching + the alpha terms, `configs/joint.toml`), batch
+//! 1, W = 256, on the CPU backend; VGG19 with random weights (timing only). A second, labelled
+//! row times the cheaper deviation with LPIPS AlexNet's taps as the perceptual network (when
+//! the shared LPIPS weights are present). Median of the per-iteration times the run logs
 //! (`cargo bench -p train --bench step`; `SLR_BENCH_ITERS` sets the iterations, default 6, at
-//! least 2: the first, with its one-off allocations, is not counted;
-//! `RUST_LOG=train=debug` prints the parts of each step). `SLR_BENCH_CONFIG=configs/cpu-fluid.toml`
-//! times a preset's step instead (its stage, size, batch and loss terms; no validation).
+//! least 2; the first, with its one-off allocations, is not counted; `RUST_LOG=train=debug`
+//! prints the parts of each step). `SLR_BENCH_CONFIG=configs/cpu-fluid.toml` times a preset's
+//! step instead (its stage, size, batch and loss terms; no validation).
 
 use burn::prelude::*;
-use data::{DatasetKind, PrepareOptions, SynthOptions};
-use train::{PerceptualNet, Stage, TrainConfig, TrainOptions};
+use train::bench::{StepBench, time_steps};
+use train::{PerceptualNet, RANDOM_PERCEPTUAL, TrainConfig};
 
 fn main() {
     if let Ok(filter) = tracing_subscriber::EnvFilter::try_from_default_env() {
@@ -16,112 +19,65 @@ fn main() {
             .with_writer(std::io::stderr)
             .init();
     }
-    let iters: usize = std::env::var("SLR_BENCH_ITERS")
+    let iterations: usize = std::env::var("SLR_BENCH_ITERS")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(6)
-        .max(2);
+        .max(2)
+        - 1;
     // A relative path is read from the workspace root (cargo runs benches in `train/`).
-    let preset = std::env::var_os("SLR_BENCH_CONFIG").map(|p| {
-        let path = data::repo_root().join(p);
-        TrainConfig::load(&path).expect("the preset")
-    });
-    let size = preset.as_ref().map_or(256, |c| c.size);
-    let dir = tempfile::tempdir().expect("a temporary folder");
-    let root = dir.path().join("clips");
-    let photo = image::RgbImage::from_fn(3 * size as u32 / 2, size as u32, |x, y| {
-        image::Rgb([(x % 256) as u8, (y % 256) as u8, ((x * y) % 256) as u8])
-    });
-    data::synthesize(
-        &photo,
-        &root,
-        &SynthOptions {
-            clips: 2,
-            size,
-            frames: 12,
-            seed: 0,
-            shallow_alpha: 0.3,
-        },
-    )
-    .expect("synthetic clips");
-    data::prepare(
-        DatasetKind::Folder,
-        &root,
-        &PrepareOptions::default(),
-        |_, _, _, _| {},
-    )
-    .expect("backgrounds");
-    let perceptual_net = if data::shared_path("weights").is_ok() {
-        PerceptualNet::Alex
-    } else {
-        PerceptualNet::None
-    };
-    let base = preset.unwrap_or(TrainConfig {
-        stage: Stage::Joint,
-        size: 256,
-        batch: 1,
-        gan: true,
-        workers: 1,
-        ..TrainConfig::default()
-    });
-    // One long epoch, no validation, checkpoint or standing pass inside the timed iterations.
-    let config = TrainConfig {
-        epoch_iters: 1000,
-        max_epochs: 1,
-        checkpoint_every: 1000,
-        holdout: 1,
-        validation_batches: 1,
-        standing_stats: 0,
-        perceptual_net: if base.perceptual_net == PerceptualNet::None {
-            PerceptualNet::None
-        } else {
-            perceptual_net
-        },
-        ..base
-    };
-    let label = format!(
-        "{:?} W={} batch={}{}{}",
-        config.stage,
-        config.size,
-        config.batch,
-        if config.gan { " GAN" } else { "" },
-        if config.perceptual > 0.0 && config.perceptual_net != PerceptualNet::None {
-            " perceptual"
-        } else {
-            ""
-        }
-    );
-    let out = dir.path().join("run");
-    let opts = TrainOptions {
-        config,
-        dataset: DatasetKind::Folder,
-        root,
-        prepared: None,
-        init: Vec::new(),
-        resume: false,
-        overwrite: false,
-        max_iters: Some(iters),
-        out: out.clone(),
-        perceptual_weights: None,
-        device: Device::flex().autodiff(),
-        replicas: Vec::new(),
-        progress: false,
-        log_every: 10,
-    };
-    train::train(&opts).expect("the run");
-    let log = std::fs::read_to_string(out.join("log.jsonl")).expect("the log");
-    // The first iteration includes one-off allocations: leave it out.
-    let mut secs: Vec<f64> = log
-        .lines()
-        .skip(1)
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["seconds"].as_f64())
-        .collect();
-    secs.sort_by(|a, b| a.total_cmp(b));
-    let median = secs[secs.len() / 2];
-    println!(
-        "train_step {label}: median {median:.2} s over {} iterations (min {:.2}, max {:.2})",
-        secs.len(),
-        secs[0],
-        secs[secs.len() - 1]
-    );
+    let load = |p: &std::path::Path| TrainConfig::load(&data::repo_root().join(p)).expect("the preset");
+    let rows: Vec<(String, TrainConfig, Option<std::path::PathBuf>)> =
+        match std::env::var_os("SLR_BENCH_CONFIG") {
+            Some(p) => {
+                let c = load(p.as_ref());
+                let weights = match c.perceptual_net {
+                    PerceptualNet::Vgg19 => Some(RANDOM_PERCEPTUAL.into()),
+                    PerceptualNet::Alex => data::shared_path("weights/lpips_alex_v0.1.safetensors").ok(),
+                    PerceptualNet::None => None,
+                };
+                let c = if weights.is_none() && c.perceptual_net == PerceptualNet::Alex {
+                    TrainConfig { perceptual_net: PerceptualNet::None, ..c }
+                } else {
+                    c
+                };
+                vec![(p.to_string_lossy().into_owned(), c, weights)]
+            }
+            None => {
+                let official = TrainConfig { batch: 1, ..load("configs/joint.toml".as_ref()) };
+                let mut rows = vec![(
+                    "official stack (VGG19, random weights)".to_string(),
+                    official.clone(),
+                    Some(RANDOM_PERCEPTUAL.into()),
+                )];
+                if let Ok(alex) = data::shared_path("weights/lpips_alex_v0.1.safetensors") {
+                    rows.push((
+                        "deviation: LPIPS AlexNet taps instead of VGG19".into(),
+                        TrainConfig { perceptual_net: PerceptualNet::Alex, ..official },
+                        Some(alex),
+                    ));
+                }
+                rows
+            }
+        };
+    for (label, config, perceptual_weights) in rows {
+        let mut secs = time_steps(&StepBench {
+            config: config.clone(),
+            perceptual_weights,
+            devices: vec![Device::flex().autodiff()],
+            iterations,
+        })
+        .expect("the run");
+        secs.sort_by(|a, b| a.total_cmp(b));
+        let median = secs[secs.len() / 2];
+        println!(
+            "train_step {:?} W={} batch={} [{label}]: median {median:.2} s over {} iterations (min {:.2}, max {:.2})",
+            config.stage,
+            config.size,
+            config.batch,
+            secs.len(),
+            secs[0],
+            secs[secs.len() - 1]
+        );
+    }
 }

@@ -154,7 +154,7 @@ pub struct RunInputs {
     /// Where `slr prepare` wrote its index and backgrounds, when not in the root.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prepared: Option<PathBuf>,
-    /// The perceptual network's weights, when given.
+    /// The perceptual network's weights, when given (or [`RANDOM_PERCEPTUAL`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub perceptual_weights: Option<PathBuf>,
 }
@@ -170,9 +170,22 @@ impl RunInputs {
         };
         self.root = abs(&self.root);
         self.prepared = self.prepared.as_deref().map(abs);
-        self.perceptual_weights = self.perceptual_weights.as_deref().map(abs);
+        self.perceptual_weights = self
+            .perceptual_weights
+            .as_deref()
+            .map(|p| if is_random(p) { p.to_path_buf() } else { abs(p) });
         self
     }
+}
+
+/// What `--perceptual` takes instead of a file for VGG19 with random weights (PyTorch's default
+/// initialisation, seeded by the config's seed): the official loss stack's cost without its
+/// meaning, for timing and smoke runs only. A file of that name in the current folder wins.
+pub const RANDOM_PERCEPTUAL: &str = "random";
+
+/// Whether `path` asks for [`RANDOM_PERCEPTUAL`] weights.
+pub fn is_random(path: &Path) -> bool {
+    path.as_os_str() == RANDOM_PERCEPTUAL && !path.exists()
 }
 
 impl Default for TrainConfig {

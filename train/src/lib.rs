@@ -6,6 +6,8 @@
 #![warn(missing_docs)]
 
 mod adam;
+pub mod bench;
+mod collective;
 mod config;
 mod error;
 pub mod losses;
@@ -17,8 +19,9 @@ pub mod run_dir;
 mod trainer;
 
 pub use adam::Adam;
-pub use config::{PerceptualNet, RunInputs, Stage, TrainConfig};
+pub use collective::{GradientSum, all_reduce};
+pub use config::{PerceptualNet, RANDOM_PERCEPTUAL, RunInputs, Stage, TrainConfig};
 pub use error::{Error, Result};
 pub use memory::keep_freed_memory;
 pub use nets::{Generator, merge_checkpoints};
-pub use trainer::{Summary, TrainOptions, all_reduce, train};
+pub use trainer::{Summary, TrainOptions, train};

@@ -7,6 +7,7 @@ use burn::module::Module;
 use burn::prelude::*;
 use model::{BackgroundNet, Checkpoint, MotionTranslator, RawTensor, SingleLayer, Slr, state_dict};
 
+use crate::collective::GradientSum;
 use crate::{Adam, Result, Stage};
 use burn::optim::GradientsParams;
 
@@ -100,9 +101,9 @@ impl Generator {
         map_net!(self, m => replica(m, device))
     }
 
-    /// The shards' gradients summed on `device` ([`crate::trainer::all_reduce`]).
-    pub fn all_reduce(&self, grads: Vec<GradientsParams>, device: &Device) -> GradientsParams {
-        each_net!(self, m => crate::trainer::all_reduce(m, grads, device))
+    /// The shards' gradients summed on the main device ([`GradientSum`]).
+    pub fn all_reduce(&self, grads: Vec<GradientsParams>, sum: &GradientSum) -> GradientsParams {
+        each_net!(self, m => sum.sum(m, grads))
     }
 }
 

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{GradientsAccumulator, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use data::{
     Batch, ClipCache, Dataset, DatasetKind, Loader, LoaderOptions, PreparedIndex, SampleOptions,
@@ -24,6 +24,7 @@ use crate::losses::{Perceptual, end_point_error, l1, smooth_l1, total_variation}
 use crate::nets::{Generator, merge, merge_checkpoints, replica};
 use crate::report::{Reporter, validation_text};
 use crate::run_dir::{self, TrainState};
+use crate::collective::GradientSum;
 use crate::{Adam, Error, PerceptualNet, Result, RunInputs, Stage, TrainConfig};
 
 /// What a run is given besides its config.
@@ -106,6 +107,8 @@ struct Run {
     device: Device,
     /// The other devices of a data-parallel run.
     replicas: Vec<Replica>,
+    /// How a data-parallel step sums its shards' gradients.
+    gradient_sum: GradientSum,
 }
 
 /// A device of a data-parallel run besides the main one, with its copy of the frozen
@@ -215,6 +218,12 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
             perceptual: run.perceptual.clone().map(|p| p.fork(d)),
         })
         .collect();
+    if !opts.replicas.is_empty() {
+        let devices: Vec<Device> = std::iter::once(opts.device.clone())
+            .chain(opts.replicas.iter().cloned())
+            .collect();
+        run.gradient_sum = GradientSum::for_devices(&devices);
+    }
     // The config with what the run reads: `--resume RUN` needs nothing retyped.
     let stored = TrainConfig {
         inputs: Some(
@@ -439,6 +448,12 @@ fn perceptual(opts: &TrainOptions, init: Option<&Checkpoint>) -> Result<Option<P
         PerceptualNet::None => None,
         PerceptualNet::Vgg19 => {
             let vgg = match (&opts.perceptual_weights, init) {
+                (Some(p), _) if crate::config::is_random(p) => {
+                    tracing::warn!(
+                        "the perceptual loss runs on a VGG19 with random weights: its cost is the official one, its values mean nothing (timing and smoke runs only)"
+                    );
+                    Vgg19::random(opts.config.seed, device)?
+                }
                 (Some(p), _) => Vgg19::load(&Checkpoint::open(p)?, device)?,
                 (None, Some(c)) if c.keys().any(|k| k.starts_with(model::VGG_PREFIX)) => {
                     Vgg19::load(c, device)?
@@ -566,6 +581,7 @@ fn start(opts: &TrainOptions) -> Result<Run> {
             stage: cfg.stage.name().into(),
         },
         perceptual,
+        gradient_sum: GradientSum::Gather(device.clone().inner()),
         device: device.clone(),
         replicas: Vec::new(),
     })
@@ -641,6 +657,7 @@ fn resume(opts: &TrainOptions) -> Result<Run> {
         state: loaded.state,
         perceptual,
         motion,
+        gradient_sum: GradientSum::Gather(device.clone().inner()),
         device: device.clone(),
         replicas: Vec::new(),
     })
@@ -813,20 +830,6 @@ fn shard_step(
         generator,
         discriminator,
     })
-}
-
-/// The all-reduce of a data-parallel step: the shards' gradients of `module`'s parameters
-/// moved to `device` and summed in shard order (Burn's [`GradientsAccumulator`]).
-pub fn all_reduce<M: Module>(
-    module: &M,
-    grads: Vec<GradientsParams>,
-    device: &Device,
-) -> GradientsParams {
-    let mut acc = GradientsAccumulator::<M>::new();
-    for g in grads {
-        acc.accumulate(module, g.to_device(device, module));
-    }
-    acc.grads()
 }
 
 fn scalar(t: &Tensor<1>) -> f32 {
@@ -1107,7 +1110,6 @@ impl Run {
                 }))
                 .collect()
         });
-        let plain = self.device.clone().inner();
         let mut values = BTreeMap::new();
         let mut grads_g = Vec::with_capacity(parts);
         let mut grads_d = Vec::with_capacity(parts);
@@ -1121,11 +1123,11 @@ impl Run {
         }
         Ok(ShardGrads {
             values,
-            generator: self.generator.all_reduce(grads_g, &plain),
+            generator: self.generator.all_reduce(grads_g, &self.gradient_sum),
             discriminator: self
                 .discriminator
                 .as_ref()
-                .map(|d| all_reduce(d, grads_d, &plain)),
+                .map(|d| self.gradient_sum.sum(d, grads_d)),
         })
     }
 

@@ -27,13 +27,23 @@ fn the_all_reduced_shard_gradients_are_the_whole_batchs() {
     let loss = |x: Tensor<4>| conv.forward(x).powi_scalar(2).mean();
     let whole = GradientsParams::from_grads(loss(x.clone()).backward(), &conv);
     // Two shards of two items, each loss halved; one shard computed on a second replica.
-    let shards: Vec<GradientsParams> = (0..2)
-        .map(|i| {
-            let part = x.clone().narrow(0, 2 * i, 2);
-            GradientsParams::from_grads((loss(part) / 2.0).backward(), &conv)
-        })
-        .collect();
-    let reduced = train::all_reduce(&conv, shards, &device.clone().inner());
+    let shards = || -> Vec<GradientsParams> {
+        (0..2)
+            .map(|i| {
+                let part = x.clone().narrow(0, 2 * i, 2);
+                GradientsParams::from_grads((loss(part) / 2.0).backward(), &conv)
+            })
+            .collect()
+    };
+    let reduced = train::all_reduce(&conv, shards(), &device.clone().inner());
+    // On CPU devices the sum is a gather (flex has no collectives), the same as `all_reduce`.
+    let sum = train::GradientSum::for_devices(&[device.clone(), device.clone()]);
+    assert!(!sum.is_collective());
+    let gathered = sum.sum(&conv, shards());
+    assert_eq!(
+        tensor_to_vec(gathered.get::<4>(conv.weight.id).unwrap()),
+        tensor_to_vec(reduced.get::<4>(conv.weight.id).unwrap())
+    );
     let max_diff = |a: Vec<f32>, b: Vec<f32>| {
         assert_eq!(a.len(), b.len());
         a.iter()
