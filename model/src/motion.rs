@@ -138,7 +138,12 @@ impl MotionTranslator {
         let mut d = up(relu(e[7].clone()));
         for k in 0..7 {
             let dk = self.dec_spade[k].forward(self.dconvs[k].forward(d), &x);
-            d = relu(Tensor::cat(vec![up(dk), up(e[6 - k].clone())], 1));
+            let skip = e[6 - k].clone();
+            // On the CPU in one pass (bit-identical); elsewhere Burn's operators.
+            d = match crate::cpu::up_cat_relu(&[dk.clone(), skip.clone()]) {
+                Some(d) => d,
+                None => relu(Tensor::cat(vec![up(dk), up(skip)], 1)),
+            };
         }
         Ok((self.dconvs[7].forward(d), e))
     }

@@ -390,7 +390,7 @@ mod tests {
                 let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
                 // Both Winograd forms on every shape they compute (the dispatch below picks
                 // one by channels and size).
-                if super::super::winograd::applies(&shape) {
+                if super::super::winograd::fits(&shape) {
                     let got = super::super::winograd::conv2d(&x, &wt, bias, &shape);
                     let err = crate::cpu::tests::max_abs_diff(&got, &want);
                     assert!(err <= 1e-5 * scale, "F(2x2) {shape:?}: {err} ({scale})");
@@ -427,7 +427,7 @@ mod tests {
             padding: [1, 1],
             dilation: [1, 1],
         };
-        let applies = |s| super::super::winograd::applies(&s);
+        let applies = |s| super::super::winograd::fits(&s);
         assert!(applies(shape(
             super::super::winograd::MIN_CHANNELS,
             [3, 3],
@@ -463,12 +463,19 @@ mod tests {
             ..shape(128, [3, 3], [1, 1])
         };
         assert!(!four(batch(1)) && applies(batch(1)) && four(batch(2)));
+        // F(2x2, 3x3) from 256 tiles of 2x2: im2col below (32x32 is 256, 30x30 225).
+        let two = |s| super::super::winograd::applies(&s);
+        let side = |n| ConvShape {
+            input: [1, 128, n, n],
+            ..shape(128, [3, 3], [1, 1])
+        };
+        assert!(two(side(32)) && !two(side(30)) && !two(shape(128, [3, 3], [1, 1])));
         // The kernels themselves take any size, down to a padded input smaller than a patch.
         let tiny = ConvShape {
             input: [1, 128, 3, 3],
             ..shape(128, [3, 3], [1, 1])
         };
-        assert!(super::super::winograd4::fits(&tiny) && !four(tiny) && applies(tiny));
+        assert!(super::super::winograd4::fits(&tiny) && !four(tiny) && applies(tiny) && !two(tiny));
     }
 
     #[test]

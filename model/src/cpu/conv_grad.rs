@@ -467,8 +467,8 @@ mod tests {
                 let err = crate::cpu::tests::max_abs_diff(&got, &want_w);
                 assert!(err < 4e-5 * scale, "F(4x4) {shape:?}: weight grad {err}");
             }
-            // F(2x2, 3x3) too where it applies.
-            if super::super::winograd::applies(&shape) {
+            // F(2x2, 3x3) too, on every shape it computes.
+            if super::super::winograd::fits(&shape) {
                 let got = super::super::winograd::weight_grad(&x, &g, &shape);
                 let err = crate::cpu::tests::max_abs_diff(&got, &want_w);
                 assert!(err < 1e-5 * scale, "F(2x2) {shape:?}: weight grad {err}");

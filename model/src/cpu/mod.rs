@@ -52,6 +52,7 @@ mod batch_norm;
 mod conv;
 mod conv_grad;
 mod lpips;
+mod motion;
 mod padded;
 mod pool;
 mod resample;
@@ -269,6 +270,52 @@ pub(crate) fn bilinear_up2(x: &Tensor<4>) -> Option<Tensor<4>> {
     ))
 }
 
+/// The motion translator's decoder step `relu(cat[up(p) for p in parts])` (the official
+/// upsampling: bilinear x2 on every channel but channel 3 of each part, nearest on it) in one
+/// pass, bit-identical to those operators, on the plain flex device; `None` elsewhere.
+///
+/// # Shapes
+/// `parts [B, C_i, H, W] -> [B, sum C_i, 2H, 2W]`
+pub(crate) fn up_cat_relu(parts: &[Tensor<4>]) -> Option<Tensor<4>> {
+    let [b, _, h, w] = parts.first()?.dims();
+    if parts
+        .iter()
+        .any(|p| !native(p) || p.dims()[0] != b || p.dims()[2..] != [h, w])
+    {
+        return None;
+    }
+    let flex: Vec<FlexTensor> = parts.iter().map(|p| flex_values(p.clone())).collect();
+    let slices: Vec<(&[f32], usize)> = flex
+        .iter()
+        .zip(parts)
+        .map(|(f, p)| (values(f), p.dims()[1]))
+        .collect();
+    let channels = slices.iter().map(|s| s.1).sum();
+    let out = motion::up_cat_relu(&slices, [b, h, w]);
+    Some(Tensor::from_data(
+        TensorData::new(out, [b, channels, 2 * h, 2 * w]),
+        &parts[0].device(),
+    ))
+}
+
+/// SPADE's `instance_norm(h) * (1 + gamma) + beta` in one pass per plane, from the fused
+/// gamma/beta convolution's output, on the plain flex device; `None` elsewhere.
+///
+/// # Shapes
+/// `h [B, C, H, W]`, `gamma_beta [B, 2C, H, W]` (gamma first) `-> [B, C, H, W]`
+pub(crate) fn modulate(h: &Tensor<4>, gamma_beta: &Tensor<4>) -> Option<Tensor<4>> {
+    let [b, c, hh, ww] = h.dims();
+    if !native(h) || !native(gamma_beta) || gamma_beta.dims() != [b, 2 * c, hh, ww] {
+        return None;
+    }
+    let out = motion::modulate(
+        values(&flex_values(h.clone())),
+        values(&flex_values(gamma_beta.clone())),
+        [b, c, hh, ww],
+    );
+    Some(Tensor::from_data(TensorData::new(out, [b, c, hh, ww]), &h.device()))
+}
+
 /// The partial convolution's rescaling, `(raw * ratio + bias) * update`, in one pass (in place
 /// when `raw` owns its values) on the plain flex device.
 ///
@@ -468,6 +515,43 @@ pub(crate) mod tests {
         let a = a.into_data().try_to_vec::<f32>().unwrap();
         let b = b.into_data().try_to_vec::<f32>().unwrap();
         max_abs_diff(&a, &b)
+    }
+
+    #[test]
+    fn the_motion_translators_fused_passes_equal_burns_operators() {
+        use crate::layers::{bilinear_up2_tensor, instance_norm, nearest_up2};
+        let device = Device::flex();
+        // The official upsampling of one part: bilinear but for channel 3, nearest there.
+        let up = |x: Tensor<4>| {
+            let c = x.dims()[1];
+            let mut parts = vec![bilinear_up2_tensor(x.clone().narrow(1, 0, 3.min(c)))];
+            if c > 3 {
+                parts.push(nearest_up2(x.clone().narrow(1, 3, 1)));
+            }
+            if c > 4 {
+                parts.push(bilinear_up2_tensor(x.narrow(1, 4, c - 4)));
+            }
+            Tensor::cat(parts, 1)
+        };
+        for ([b, h, w], ca, cb) in [([1, 5, 7], 6, 5), ([2, 1, 1], 3, 8), ([1, 4, 4], 2, 4)] {
+            let a = Tensor::<4>::random([b, ca, h, w], Distribution::Default, &device) - 0.5;
+            let c = Tensor::<4>::random([b, cb, h, w], Distribution::Default, &device) - 0.5;
+            let ours = up_cat_relu(&[a.clone(), c.clone()]).expect("native");
+            let burns = burn::tensor::activation::relu(Tensor::cat(vec![up(a), up(c)], 1));
+            assert_eq!(ours.dims(), burns.dims());
+            // Bit-identical: the same float operations in the same order.
+            assert_eq!(max_diff(ours, burns), 0.0, "{b}x{h}x{w}, {ca} + {cb} channels");
+        }
+        for dims in [[1, 3, 6, 5], [2, 4, 1, 3]] {
+            let h = Tensor::<4>::random(dims, Distribution::Default, &device) * 3.0;
+            let [b, c, hh, ww] = dims;
+            let gb = Tensor::<4>::random([b, 2 * c, hh, ww], Distribution::Default, &device);
+            let ours = modulate(&h, &gb).expect("native");
+            let (gamma, beta) = (gb.clone().narrow(1, 0, c), gb.narrow(1, c, c));
+            let burns = instance_norm(h) * (gamma + 1.0) + beta;
+            let err = max_diff(ours, burns);
+            assert!(err < 1e-5, "{dims:?}: {err}");
+        }
     }
 
     #[test]

@@ -27,9 +27,26 @@ use super::padded::PaddedImage;
 /// encoders are no faster).
 pub(super) const MIN_CHANNELS: usize = 64;
 
-/// Whether [`conv2d`] takes this convolution: 3x3, stride 1, no dilation, enough input
-/// channels for the transforms to pay.
+/// Fewest 2x2 output tiles (over the batch) for which the dispatch takes a convolution: the
+/// kernel transform (per call) and 16 narrow gemms cost more than im2col saves on small images
+/// of many channels. Measured here (the motion translator's 512 -> 256 layers, medians of 11):
+/// at 4x4 0.75 ms with im2col against 3.6-6.2 with F(2x2, 3x3), 8x8 1.7 against 4.1-7.7, 16x16
+/// (64 tiles) 4.5 against 6.9-8.1, 32x32 (256 tiles) 9.2 against 7.6-9.5.
+pub(super) const MIN_TILES: usize = 256;
+
+/// Whether the dispatch ([`super::conv`], the gradients) takes this convolution: one it
+/// [`fits`] with at least [`MIN_TILES`] output tiles over the batch.
 pub(super) fn applies(shape: &ConvShape) -> bool {
+    let [batch, ..] = shape.input;
+    fits(shape)
+        && shape
+            .output()
+            .is_some_and(|[_, _, oh, ow]| batch * oh.div_ceil(2) * ow.div_ceil(2) >= MIN_TILES)
+}
+
+/// Whether [`conv2d`] and [`weight_grad`] compute this convolution: 3x3, stride 1, no
+/// dilation, enough input channels for the transforms to pay.
+pub(super) fn fits(shape: &ConvShape) -> bool {
     let [_, c_in, h, w] = shape.input;
     shape.kernel == [3, 3]
         && shape.stride == [1, 1]

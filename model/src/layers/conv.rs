@@ -37,6 +37,19 @@ impl SpectralNorm {
         })
     }
 
+    /// `sigma = u . (W v)` of `w` with the stored vectors (eval), `[1]`.
+    pub fn sigma<const D: usize>(&self, w: Tensor<D>) -> Tensor<1> {
+        let dims = w.dims();
+        let rows = dims[0];
+        let cols = dims.iter().skip(1).product::<usize>();
+        let mat = w.reshape([rows, cols]);
+        let (u, v) = (
+            self.u.value().reshape([rows, 1]),
+            self.v.value().reshape([cols, 1]),
+        );
+        u.transpose().matmul(mat.matmul(v)).reshape([1])
+    }
+
     /// `w / sigma`.
     pub fn normalize<const D: usize>(&self, w: Tensor<D>) -> Tensor<D> {
         let dims = w.dims();
@@ -196,7 +209,33 @@ impl Conv2d {
     }
 
     /// The convolution, followed by a ReLU when `relu`.
+    ///
+    /// Spectral norm in inference on the CPU, where the output is smaller than the weight (the
+    /// deep layers on small images): `conv(x, W) / sigma + b` in one pass over the output
+    /// instead of `W / sigma` written anew at every call (the same value up to rounding).
     fn apply(&self, x: Tensor<4>, relu: bool) -> Tensor<4> {
+        if let Some(sn) = &self.spectral
+            && crate::cpu::native(&x)
+        {
+            let [b, _, h, w] = x.dims();
+            let [c_out, c_in, kh, kw] = self.weight.dims();
+            let (p, s) = (self.padding, self.stride);
+            let out = |n: usize, k: usize| (n + 2 * p).saturating_sub(k) / s + 1;
+            if b * c_out * out(h, kh) * out(w, kw) < c_out * c_in * kh * kw {
+                let inv = sn.sigma(self.weight.val()).recip().repeat_dim(0, c_out);
+                let shift = match &self.bias {
+                    Some(bias) => bias.val(),
+                    None => Tensor::zeros([c_out], &x.device()),
+                };
+                let y = conv2d(
+                    x,
+                    self.weight.val(),
+                    None,
+                    ConvOptions::new([s, s], [p, p], [1, 1], 1),
+                );
+                return crate::cpu::channel_affine(y, inv, shift, relu);
+            }
+        }
         self.apply_weight(x, self.effective_weight(), relu)
     }
 

@@ -1,7 +1,6 @@
 //! SPADE (Park et al., CVPR 2019) as the official motion net uses it (`networks.py: SPADE`).
 
 use burn::prelude::*;
-use burn::tensor::activation::relu;
 
 use super::{Conv2d, resize_bilinear, resize_nearest};
 use crate::{Checkpoint, Result};
@@ -64,7 +63,40 @@ impl Spade {
             ],
             1,
         );
-        let actv = relu(self.mlp_shared.forward(cond));
+        let actv = self.mlp_shared.forward_relu(cond);
+        if crate::cpu::native(&actv) {
+            // Inference on the CPU: gamma and beta feed one fused normalisation pass. Where
+            // the image is larger than a filter (`128 x 3 x 3` values), they are one convolution
+            // (one input transform, one wider gemm) of the concatenated filters; on small images,
+            // where the filters are most of the work, two convolutions and their outputs joined.
+            let [c_out, c_in, kh, kw] = self.mlp_gamma.weight.dims();
+            let gamma_beta = if hh * ww > c_in * kh * kw {
+                let weight =
+                    Tensor::cat(vec![self.mlp_gamma.weight.val(), self.mlp_beta.weight.val()], 0);
+                let bias = match (&self.mlp_gamma.bias, &self.mlp_beta.bias) {
+                    (Some(g), Some(b)) => Some(Tensor::cat(vec![g.val(), b.val()], 0)),
+                    _ => None,
+                };
+                let (p, st) = (self.mlp_gamma.padding, self.mlp_gamma.stride);
+                crate::cpu::conv2d(
+                    actv,
+                    weight,
+                    bias,
+                    burn::tensor::ops::ConvOptions::new([st, st], [p, p], [1, 1], 1),
+                )
+            } else {
+                Tensor::cat(
+                    vec![self.mlp_gamma.forward(actv.clone()), self.mlp_beta.forward(actv)],
+                    1,
+                )
+            };
+            if let Some(out) = crate::cpu::modulate(&h, &gamma_beta) {
+                return out;
+            }
+            let gamma = gamma_beta.clone().narrow(1, 0, c_out);
+            let beta = gamma_beta.narrow(1, c_out, c_out);
+            return instance_norm(h) * (gamma + 1.0) + beta;
+        }
         let gamma = self.mlp_gamma.forward(actv.clone());
         let beta = self.mlp_beta.forward(actv);
         instance_norm(h) * (gamma + 1.0) + beta

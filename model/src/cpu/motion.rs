@@ -1,0 +1,100 @@
+//! Fused eval passes of the motion translator (SPADE U-Net) on the CPU, one channel plane per
+//! task:
+//! - [`up_cat_relu`]: the decoder's `relu(cat[up(a), up(b)])` (the official upsampling: bilinear
+//!   x2 with `align_corners = False` on every channel but channel 3 of each part, nearest on it)
+//!   written once, instead of four narrowed copies, two upsamplings, two concatenations and a
+//!   ReLU pass; bit-identical to those (the same float operations in the same order).
+//! - [`modulate`]: SPADE's `instance_norm(h) * (1 + gamma) + beta` from the fused gamma/beta
+//!   convolution's `[B, 2C, H, W]` output: statistics and output in two passes over each plane
+//!   while it is in cache, instead of Burn's nine broadcast passes.
+
+use std::mem::MaybeUninit;
+
+use rayon::prelude::*;
+
+/// `relu(cat[up(p) for p in parts])` along the channels: each part `[B, C_i, H, W]` row-major
+/// (the same B, H, W), output `[B, sum C_i, 2H, 2W]` row-major.
+pub fn up_cat_relu(parts: &[(&[f32], usize)], [b, h, w]: [usize; 3]) -> Vec<f32> {
+    let channels: usize = parts.iter().map(|p| p.1).sum();
+    let plane = h * w;
+    // The source plane and whether it is upsampled nearest, for output plane `k`.
+    let source = |k: usize| {
+        let (batch, mut c) = (k / channels, k % channels);
+        for &(values, ci) in parts {
+            if c < ci {
+                let start = (batch * ci + c) * plane;
+                return (&values[start..start + plane], c == 3);
+            }
+            c -= ci;
+        }
+        unreachable!("the output has as many planes as the parts")
+    };
+    let write = |out: &mut [MaybeUninit<f32>]| {
+        out.par_chunks_mut((4 * plane).max(1))
+            .enumerate()
+            .for_each_init(super::scratch::scratch, |rows, (k, dst)| {
+                let (src, nearest) = source(k);
+                if nearest {
+                    for i in 0..h {
+                        let row = &src[i * w..(i + 1) * w];
+                        for half in 0..2 {
+                            let o = &mut dst[(2 * i + half) * 2 * w..(2 * i + half + 1) * 2 * w];
+                            for j in 0..w {
+                                let v = row[j].max(0.0);
+                                o[2 * j] = MaybeUninit::new(v);
+                                o[2 * j + 1] = MaybeUninit::new(v);
+                            }
+                        }
+                    }
+                    return;
+                }
+                // As `resample::bilinear_up2`: horizontal, then vertical, then the ReLU.
+                let rows = rows.get(2 * plane);
+                for (s, row) in src.chunks_exact(w).zip(rows.chunks_exact_mut(2 * w)) {
+                    for j in 0..w {
+                        let (prev, next) = (s[j.saturating_sub(1)], s[(j + 1).min(w - 1)]);
+                        row[2 * j] = prev * 0.25 + s[j] * 0.75;
+                        row[2 * j + 1] = s[j] * 0.75 + next * 0.25;
+                    }
+                }
+                let row = |i: usize| &rows[i * 2 * w..(i + 1) * 2 * w];
+                for i in 0..h {
+                    let (prev, cur, next) =
+                        (row(i.saturating_sub(1)), row(i), row((i + 1).min(h - 1)));
+                    let (even, odd) = dst[2 * i * 2 * w..(2 * i + 2) * 2 * w].split_at_mut(2 * w);
+                    for k in 0..2 * w {
+                        even[k] = MaybeUninit::new((prev[k] * 0.25 + cur[k] * 0.75).max(0.0));
+                        odd[k] = MaybeUninit::new((cur[k] * 0.75 + next[k] * 0.25).max(0.0));
+                    }
+                }
+            })
+    };
+    // SAFETY: every output plane's 2H rows of 2W values are written (both branches).
+    unsafe { super::scratch::written_by(b * channels * 4 * plane, write) }
+}
+
+/// `instance_norm(h) * (1 + gamma) + beta` (eps 1e-5, biased variance, as
+/// `torch.nn.InstanceNorm2d(affine=False)`): `h [B, C, H, W]`, `gamma_beta [B, 2C, H, W]`
+/// (gamma in channels `0..C`, beta in `C..2C`), row-major; output `[B, C, H, W]`.
+pub fn modulate(h: &[f32], gamma_beta: &[f32], [_, c, hh, ww]: [usize; 4]) -> Vec<f32> {
+    let plane = hh * ww;
+    let write = |out: &mut [MaybeUninit<f32>]| {
+        out.par_chunks_mut(plane.max(1))
+            .zip(h.par_chunks(plane.max(1)))
+            .enumerate()
+            .for_each(|(k, (dst, x))| {
+                let (batch, ch) = (k / c, k % c);
+                let g = &gamma_beta[(batch * 2 * c + ch) * plane..][..plane];
+                let bt = &gamma_beta[(batch * 2 * c + c + ch) * plane..][..plane];
+                let n = plane as f64;
+                let mean = (x.iter().map(|&v| v as f64).sum::<f64>() / n) as f32;
+                let var = (x.iter().map(|&v| ((v - mean) as f64).powi(2)).sum::<f64>() / n) as f32;
+                let inv = 1.0 / (var + 1e-5).sqrt();
+                for i in 0..plane {
+                    dst[i] = MaybeUninit::new((x[i] - mean) * inv * (g[i] + 1.0) + bt[i]);
+                }
+            })
+    };
+    // SAFETY: every output plane is written in full.
+    unsafe { super::scratch::written_by(h.len(), write) }
+}
