@@ -31,6 +31,23 @@ pub enum Error {
         /// Its value.
         value: f32,
     },
+    /// A motion field problem.
+    #[error(transparent)]
+    Sim(#[from] sim::Error),
+    /// The loader ended before the run did (its workers stopped).
+    #[error("the loader stopped at iteration {iteration} of {end}")]
+    LoaderStopped {
+        /// The last iteration done.
+        iteration: usize,
+        /// The iteration the run was to reach.
+        end: usize,
+    },
+    /// A data-parallel worker thread panicked (a bug, reported instead of propagated).
+    #[error("iteration {iteration}: a data-parallel worker panicked")]
+    WorkerPanicked {
+        /// The iteration (1-based).
+        iteration: usize,
+    },
     /// The options do not fit together.
     #[error("{0}")]
     Usage(String),

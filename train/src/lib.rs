@@ -23,5 +23,5 @@ pub use collective::{GradientSum, all_reduce};
 pub use config::{PerceptualNet, RANDOM_PERCEPTUAL, RunInputs, Stage, TrainConfig};
 pub use error::{Error, Result};
 pub use memory::keep_freed_memory;
-pub use nets::{Generator, merge_checkpoints};
+pub use nets::{StageGenerator, merge_checkpoints};
 pub use trainer::{Summary, TrainOptions, train};

@@ -11,14 +11,14 @@ use crate::collective::GradientSum;
 use crate::{Adam, Result, Stage};
 use burn::optim::GradientsParams;
 
-/// `$body` with `$m` bound to the network of whichever [`Generator`] `$g` is.
+/// `$body` with `$m` bound to the network of whichever [`StageGenerator`] `$g` is.
 macro_rules! each_net {
     ($g:expr, $m:ident => $body:expr) => {
         match $g {
-            Generator::Fluid($m) => $body,
-            Generator::Background($m) => $body,
-            Generator::Joint($m) => $body,
-            Generator::Motion($m) => $body,
+            StageGenerator::Fluid($m) => $body,
+            StageGenerator::Background($m) => $body,
+            StageGenerator::Joint($m) => $body,
+            StageGenerator::Motion($m) => $body,
         }
     };
 }
@@ -27,17 +27,17 @@ macro_rules! each_net {
 macro_rules! map_net {
     ($g:expr, $m:ident => $body:expr) => {
         match $g {
-            Generator::Fluid($m) => Generator::Fluid($body),
-            Generator::Background($m) => Generator::Background($body),
-            Generator::Joint($m) => Generator::Joint($body),
-            Generator::Motion($m) => Generator::Motion($body),
+            StageGenerator::Fluid($m) => StageGenerator::Fluid($body),
+            StageGenerator::Background($m) => StageGenerator::Background($body),
+            StageGenerator::Joint($m) => StageGenerator::Joint($body),
+            StageGenerator::Motion($m) => StageGenerator::Motion($body),
         }
     };
 }
 
 /// The generator of a stage.
 #[derive(Debug, Clone)]
-pub enum Generator {
+pub enum StageGenerator {
     /// Stage 1: encoder + Z + pconv decoder.
     Fluid(SingleLayer),
     /// Stage 2: the background network.
@@ -48,7 +48,7 @@ pub enum Generator {
     Motion(MotionTranslator),
 }
 
-impl Generator {
+impl StageGenerator {
     /// Builds the stage's generator from `ckpt` (keys it lacks are an error unless the checkpoint
     /// creates them, see [`Checkpoint::or_fresh`]).
     pub fn load(stage: Stage, ckpt: &Checkpoint, device: &Device) -> model::Result<Self> {

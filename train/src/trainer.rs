@@ -21,7 +21,7 @@ use model::{
 use sim::MotionField;
 
 use crate::losses::{Perceptual, end_point_error, l1, smooth_l1, total_variation};
-use crate::nets::{Generator, merge, merge_checkpoints, replica};
+use crate::nets::{StageGenerator, merge, merge_checkpoints, replica};
 use crate::report::{Reporter, validation_text};
 use crate::run_dir::{self, TrainState};
 use crate::collective::GradientSum;
@@ -93,7 +93,7 @@ struct FixedBatches {
 /// Everything that changes during a run.
 struct Run {
     cfg: TrainConfig,
-    generator: Generator,
+    generator: StageGenerator,
     keys_g: Vec<String>,
     discriminator: Option<Discriminator>,
     keys_d: Vec<String>,
@@ -122,7 +122,7 @@ struct Replica {
 struct Nets<'a> {
     cfg: &'a TrainConfig,
     region_weights: (f32, f32),
-    generator: &'a Generator,
+    generator: &'a StageGenerator,
     perceptual: Option<&'a Perceptual>,
     motion: Option<&'a MotionTranslator>,
 }
@@ -325,10 +325,10 @@ fn run(opts: &TrainOptions) -> Result<Summary> {
     }
     report.finish();
     if run.state.iteration < end {
-        return Err(Error::Usage(format!(
-            "the loader stopped at iteration {} of {end}",
-            run.state.iteration
-        )));
+        return Err(Error::LoaderStopped {
+            iteration: run.state.iteration,
+            end,
+        });
     }
     if last_checkpoint.as_os_str().is_empty() {
         last_checkpoint = run.save(&opts.out)?;
@@ -530,7 +530,7 @@ fn start(opts: &TrainOptions) -> Result<Run> {
         Some(c) => c.or_fresh(cfg.seed),
         None => Checkpoint::fresh(cfg.seed, None),
     };
-    let generator = Generator::load(cfg.stage, &ckpt, device)?;
+    let generator = StageGenerator::load(cfg.stage, &ckpt, device)?;
     let fresh: Vec<String> = ckpt.generated_keys();
     if initialised && !fresh.is_empty() {
         let mut nets: Vec<&str> = fresh
@@ -606,7 +606,7 @@ fn resume(opts: &TrainOptions) -> Result<Run> {
         )));
     }
     let perceptual = perceptual(opts, None)?;
-    let generator = Generator::load(cfg.stage, &loaded.generator, device)?;
+    let generator = StageGenerator::load(cfg.stage, &loaded.generator, device)?;
     let keys_g = loaded.generator.used_keys();
     let (discriminator, keys_d) = match (
         &loaded.discriminator,
@@ -621,10 +621,10 @@ fn resume(opts: &TrainOptions) -> Result<Run> {
             dc.used_keys(),
         ),
         (None, true) => {
-            return Err(Error::Usage(format!(
-                "{}: the checkpoint has no discriminator but the config trains with the GAN",
-                opts.out.display()
-            )));
+            return Err(Error::file(
+                &opts.out,
+                "the checkpoint has no discriminator but the config trains with the GAN",
+            ));
         }
         _ => (None, Vec::new()),
     };
@@ -716,10 +716,8 @@ fn triplet_with(batch: &Batch, flow: Vec<f32>) -> Result<Triplet> {
     );
     for (i, &[s, t, e]) in batch.index.iter().enumerate() {
         let planar = flow[i * 2 * h * w..(i + 1) * 2 * h * w].to_vec();
-        let m = MotionField::from_planar(w, h, planar.clone())
-            .map_err(|e| Error::Usage(e.to_string()))?;
-        let neg = MotionField::from_planar(w, h, planar.iter().map(|v| -v).collect())
-            .map_err(|e| Error::Usage(e.to_string()))?;
+        let m = MotionField::from_planar(w, h, planar.clone())?;
+        let neg = MotionField::from_planar(w, h, planar.iter().map(|v| -v).collect())?;
         fwd.extend_from_slice(sim::euler_displacement(&m, t - s).as_planar());
         bwd.extend_from_slice(sim::euler_displacement(&neg, e + 1 - t).as_planar());
     }
@@ -868,7 +866,7 @@ impl Nets<'_> {
         let [start, middle, _] = batch.frames.clone();
         let mut terms = Vec::new();
         let (pred, target) = match &self.generator {
-            Generator::Fluid(net) => {
+            StageGenerator::Fluid(net) => {
                 let x = self.fluid_triplet(batch)?;
                 let pred = net.forward_train(&x)?;
                 self.image_terms(
@@ -880,7 +878,7 @@ impl Nets<'_> {
                 );
                 (pred, middle)
             }
-            Generator::Background(net) => {
+            StageGenerator::Background(net) => {
                 let pred = net.background(start);
                 self.image_terms(
                     pred.clone(),
@@ -891,7 +889,7 @@ impl Nets<'_> {
                 );
                 (pred, batch.background.clone())
             }
-            Generator::Joint(net) => {
+            StageGenerator::Joint(net) => {
                 let x = triplet(batch)?;
                 let out = net.forward_train(&x)?;
                 let c = &self.cfg;
@@ -949,7 +947,7 @@ impl Nets<'_> {
                 }
                 (out.image, middle)
             }
-            Generator::Motion(net) => {
+            StageGenerator::Motion(net) => {
                 let pred = net.forward(motion_input(batch))?;
                 terms.push((
                     "epe",
@@ -1007,10 +1005,10 @@ impl Run {
         let generator = self.generator.untracked();
         for b in &items.batches {
             let _ = match &generator {
-                Generator::Fluid(net) => net.forward_train(&self.nets().fluid_triplet(b)?)?,
-                Generator::Background(net) => net.background(b.frames[0].clone()),
-                Generator::Joint(net) => net.forward_train(&triplet(b)?)?.image,
-                Generator::Motion(net) => net.forward(motion_input(b))?,
+                StageGenerator::Fluid(net) => net.forward_train(&self.nets().fluid_triplet(b)?)?,
+                StageGenerator::Background(net) => net.background(b.frames[0].clone()),
+                StageGenerator::Joint(net) => net.forward_train(&triplet(b)?)?.image,
+                StageGenerator::Motion(net) => net.forward(motion_input(b))?,
             };
         }
         Ok(())
@@ -1067,7 +1065,7 @@ impl Run {
             ))
         })?;
         // This step's replicas: the current weights and buffers, in cells of their own.
-        let generators: Vec<Generator> = self
+        let generators: Vec<StageGenerator> = self
             .replicas
             .iter()
             .map(|r| self.generator.replica(&r.device))
@@ -1102,11 +1100,8 @@ impl Run {
             );
             std::iter::once(first)
                 .chain(workers.into_iter().map(|w| {
-                    w.join().unwrap_or_else(|_| {
-                        Err(Error::Usage(format!(
-                            "iteration {iteration}: a data-parallel worker panicked"
-                        )))
-                    })
+                    w.join()
+                        .unwrap_or(Err(Error::WorkerPanicked { iteration }))
                 }))
                 .collect()
         });
@@ -1164,7 +1159,7 @@ impl Run {
         // The first batch's layers besides prediction and target, for the sample picture:
         // `(name, [B, C, W, W] in [-1, 1])`.
         let mut first: Option<(Tensor<4>, Tensor<4>, Vec<(&str, Tensor<4>)>)> = None;
-        let motion_stage = matches!(g, Generator::Motion(_));
+        let motion_stage = matches!(g, StageGenerator::Motion(_));
         // Sums over the items of PSNR, SSIM and LPIPS, and the item count.
         let mut quality = ([0.0f64; 3], 0usize);
         let lpips = match &self.perceptual {
@@ -1174,14 +1169,14 @@ impl Run {
         for b in &v.batches {
             let mut layers = Vec::new();
             let (pred, target) = match &g {
-                Generator::Fluid(net) => (
+                StageGenerator::Fluid(net) => (
                     net.forward_train(&self.nets().fluid_triplet(b)?)?,
                     b.frames[1].clone(),
                 ),
-                Generator::Background(net) => {
+                StageGenerator::Background(net) => {
                     (net.background(b.frames[0].clone()), b.background.clone())
                 }
-                Generator::Joint(net) => {
+                StageGenerator::Joint(net) => {
                     let o = net.forward_train(&triplet(b)?)?;
                     if first.is_none() {
                         let alpha =
@@ -1194,7 +1189,7 @@ impl Run {
                     }
                     (o.image, b.frames[1].clone())
                 }
-                Generator::Motion(net) => (net.forward(motion_input(b))?, b.flow.clone()),
+                StageGenerator::Motion(net) => (net.forward(motion_input(b))?, b.flow.clone()),
             };
             let err = if motion_stage {
                 end_point_error(pred.clone(), target.clone())
