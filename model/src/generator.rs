@@ -93,16 +93,51 @@ pub fn check_options(ckpt: &Checkpoint) -> Result<()> {
     Ok(())
 }
 
+/// Key families of official and training checkpoints that an inference generator leaves alone:
+/// the discriminator, the perceptual loss's VGG19, the motion translator, the Z statistics.
+const NOT_GENERATOR: [&str; 6] = [
+    "netD.",
+    "loss_function.",
+    "motion_predictor.",
+    "min_z",
+    "max_z",
+    "discretized_zs",
+];
+
+/// The keys of `ckpt` that no network read since it was opened, outside [`NOT_GENERATOR`].
+pub fn unexpected_keys(ckpt: &Checkpoint) -> Vec<String> {
+    ckpt.unused("")
+        .into_iter()
+        .filter(|k| !NOT_GENERATOR.iter().any(|p| k.starts_with(p)))
+        .collect()
+}
+
 impl Generator {
     /// Loads whichever generator the checkpoint holds (after [`check_options`]).
+    ///
+    /// A missing key is an error (naming it); keys the network does not read, beyond the
+    /// training parts official checkpoints also hold ([`unexpected_keys`]), are reported in
+    /// one warning: a checkpoint of another architecture or version would load half-used.
     pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
         check_options(ckpt)?;
-        Ok(match GeneratorKind::of(ckpt)? {
+        let generator = match GeneratorKind::of(ckpt)? {
             GeneratorKind::Slr => Self::Slr(Box::new(Slr::load(ckpt, device)?)),
             GeneratorKind::SingleLayer => {
                 Self::SingleLayer(Box::new(SingleLayer::load(ckpt, device)?))
             }
-        })
+        };
+        let unexpected = unexpected_keys(ckpt);
+        if !unexpected.is_empty() {
+            tracing::warn!(
+                "{}: {} key{} the {} network does not use (e.g. {}): a checkpoint of another architecture or version?",
+                ckpt.path().display(),
+                unexpected.len(),
+                if unexpected.len() == 1 { "" } else { "s" },
+                generator.kind().name(),
+                unexpected.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
+            );
+        }
+        Ok(generator)
     }
 
     /// Which kind it is.

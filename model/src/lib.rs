@@ -41,7 +41,7 @@ pub use discriminator::{
 };
 pub use encoder::{FluidEncoder, FluidEncoding};
 pub use error::{Error, Result};
-pub use generator::{Generator, GeneratorKind, check_options};
+pub use generator::{Generator, GeneratorKind, check_options, unexpected_keys};
 pub use lpips::LpipsAlex;
 pub use motion::MotionTranslator;
 pub use nets::{AlphaEncoder, BackgroundNet, PConvDecoder};

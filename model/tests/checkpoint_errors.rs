@@ -54,3 +54,23 @@ fn shape_mismatches_name_the_key() {
         "{err}"
     );
 }
+
+#[test]
+fn keys_the_generator_does_not_read_are_reported() {
+    let Some(official) = data::shared_for_test("fixtures/official") else {
+        return;
+    };
+    let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth")).unwrap();
+    model::Generator::load(&ckpt, &Device::flex()).unwrap();
+    // Every key of the official checkpoint is read (or a known training-only family).
+    assert_eq!(model::unexpected_keys(&ckpt), Vec::<String>::new());
+    // A key of another architecture is reported; the training families are not.
+    let mut tensors = ckpt.tensors().clone();
+    let any = tensors.values().next().unwrap().clone();
+    for key in ["encoder.extra_block.weight", "netD.model.0.weight", "loss_function.losses.1.model.slice1.0.weight"] {
+        tensors.insert(key.into(), any.clone());
+    }
+    let grown = Checkpoint::from_tensors(ckpt.path(), tensors, ckpt.options().cloned());
+    model::Generator::load(&grown, &Device::flex()).unwrap();
+    assert_eq!(model::unexpected_keys(&grown), vec!["encoder.extra_block.weight".to_string()]);
+}
