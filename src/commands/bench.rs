@@ -137,16 +137,14 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
                 )
             }
         };
-        let (a, b) = (test_image(3, 384, 512, &device), test_image(3, 384, 512, &device).flip([3]));
-        let (a, b) = ((a + 1.0) * 0.5, (b + 1.0) * 0.5);
+        let (a, b) = metric_pair(&device);
         bench.time("lpips", "384x512".into(), note, || {
             let _ = net.lpips(a.clone(), b.clone())?;
             Ok(())
         })?;
     }
     if wants(BenchFigure::Ssim) {
-        let (a, b) = (test_image(3, 384, 512, &device), test_image(3, 384, 512, &device).flip([3]));
-        let (a, b) = ((a + 1.0) * 0.5, (b + 1.0) * 0.5);
+        let (a, b) = metric_pair(&device);
         bench.time("ssim", "384x512".into(), None, || {
             let _ = infer::ssim(a.clone(), b.clone());
             Ok(())
@@ -309,6 +307,13 @@ fn test_image(c: usize, h: usize, w: usize, device: &Device) -> Tensor<4> {
         .map(|i| ((i * 7919) % 2001) as f32 / 1000.0 - 1.0)
         .collect();
     tensor_from_vec(data, [1, c, h, w], device)
+}
+
+/// Two different 384x512 images in [0, 1] (the metrics' pair).
+fn metric_pair(device: &Device) -> (Tensor<4>, Tensor<4>) {
+    let a = test_image(3, 384, 512, device);
+    let b = a.clone().flip([3]);
+    ((a + 1.0) * 0.5, (b + 1.0) * 0.5)
 }
 
 /// The forward and backward Euler displacements of frame `t` of `n` for a smooth swirl of a few

@@ -521,7 +521,9 @@ pub(crate) mod tests {
     fn the_motion_translators_fused_passes_equal_burns_operators() {
         use crate::layers::{bilinear_up2_tensor, instance_norm, nearest_up2};
         let device = Device::flex();
-        // The official upsampling of one part: bilinear but for channel 3, nearest there.
+        // The official upsampling of one part (bilinear but for channel 3, nearest there), as
+        // `motion::up` does, but on Burn's operators: `up` itself runs the native bilinear
+        // kernel, which shares its plane routine with `up_cat_relu`.
         let up = |x: Tensor<4>| {
             let c = x.dims()[1];
             let mut parts = vec![bilinear_up2_tensor(x.clone().narrow(1, 0, 3.min(c)))];

@@ -48,25 +48,9 @@ pub fn up_cat_relu(parts: &[(&[f32], usize)], [b, h, w]: [usize; 3]) -> Vec<f32>
                     }
                     return;
                 }
-                // As `resample::bilinear_up2`: horizontal, then vertical, then the ReLU.
-                let rows = rows.get(2 * plane);
-                for (s, row) in src.chunks_exact(w).zip(rows.chunks_exact_mut(2 * w)) {
-                    for j in 0..w {
-                        let (prev, next) = (s[j.saturating_sub(1)], s[(j + 1).min(w - 1)]);
-                        row[2 * j] = prev * 0.25 + s[j] * 0.75;
-                        row[2 * j + 1] = s[j] * 0.75 + next * 0.25;
-                    }
-                }
-                let row = |i: usize| &rows[i * 2 * w..(i + 1) * 2 * w];
-                for i in 0..h {
-                    let (prev, cur, next) =
-                        (row(i.saturating_sub(1)), row(i), row((i + 1).min(h - 1)));
-                    let (even, odd) = dst[2 * i * 2 * w..(2 * i + 2) * 2 * w].split_at_mut(2 * w);
-                    for k in 0..2 * w {
-                        even[k] = MaybeUninit::new((prev[k] * 0.25 + cur[k] * 0.75).max(0.0));
-                        odd[k] = MaybeUninit::new((cur[k] * 0.75 + next[k] * 0.25).max(0.0));
-                    }
-                }
+                // As `resample::bilinear_up2`, each value then through the ReLU.
+                let relu = |v: f32| v.max(0.0);
+                super::resample::bilinear_up2_plane(src, [h, w], rows.get(2 * plane), dst, relu);
             })
     };
     // SAFETY: every output plane's 2H rows of 2W values are written (both branches).

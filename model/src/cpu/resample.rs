@@ -13,31 +13,42 @@ pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
         out.par_chunks_mut((4 * h * w).max(1))
             .zip(x.par_chunks((h * w).max(1)))
             .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
-                // Horizontal: rows [H, 2W] (every value is written).
-                let rows = rows.get(2 * h * w);
-                for (src, row) in plane.chunks_exact(w).zip(rows.chunks_exact_mut(2 * w)) {
-                    for j in 0..w {
-                        let (prev, next) = (src[j.saturating_sub(1)], src[(j + 1).min(w - 1)]);
-                        row[2 * j] = prev * 0.25 + src[j] * 0.75;
-                        row[2 * j + 1] = src[j] * 0.75 + next * 0.25;
-                    }
-                }
-                // Vertical: output rows 2i and 2i + 1 from rows i - 1, i, i + 1 (clamped).
-                let row = |i: usize| &rows[i * 2 * w..(i + 1) * 2 * w];
-                for i in 0..h {
-                    let (prev, cur, next) =
-                        (row(i.saturating_sub(1)), row(i), row((i + 1).min(h - 1)));
-                    let (even, odd) = dst[2 * i * 2 * w..(2 * i + 2) * 2 * w].split_at_mut(2 * w);
-                    for k in 0..2 * w {
-                        even[k] = MaybeUninit::new(prev[k] * 0.25 + cur[k] * 0.75);
-                        odd[k] = MaybeUninit::new(cur[k] * 0.75 + next[k] * 0.25);
-                    }
-                }
+                bilinear_up2_plane(plane, [h, w], rows.get(2 * h * w), dst, |v| v)
             })
     };
     // SAFETY: each plane's `2H` rows of `2W` are written, and the planes pair up one to one
     // with those of `x`.
     unsafe { super::scratch::written_by(x.len() * 4, write) }
+}
+
+/// One plane `[H, W]` upsampled into `dst [2H, 2W]` (every value written), each output value
+/// passed through `then` (the identity, or a fused ReLU); `rows` is scratch of `2 H W` values.
+#[inline(always)]
+pub(super) fn bilinear_up2_plane(
+    plane: &[f32],
+    [h, w]: [usize; 2],
+    rows: &mut [f32],
+    dst: &mut [MaybeUninit<f32>],
+    then: impl Fn(f32) -> f32,
+) {
+    // Horizontal: rows [H, 2W].
+    for (src, row) in plane.chunks_exact(w).zip(rows.chunks_exact_mut(2 * w)) {
+        for j in 0..w {
+            let (prev, next) = (src[j.saturating_sub(1)], src[(j + 1).min(w - 1)]);
+            row[2 * j] = prev * 0.25 + src[j] * 0.75;
+            row[2 * j + 1] = src[j] * 0.75 + next * 0.25;
+        }
+    }
+    // Vertical: output rows 2i and 2i + 1 from rows i - 1, i, i + 1 (clamped).
+    let row = |i: usize| &rows[i * 2 * w..(i + 1) * 2 * w];
+    for i in 0..h {
+        let (prev, cur, next) = (row(i.saturating_sub(1)), row(i), row((i + 1).min(h - 1)));
+        let (even, odd) = dst[2 * i * 2 * w..(2 * i + 2) * 2 * w].split_at_mut(2 * w);
+        for k in 0..2 * w {
+            even[k] = MaybeUninit::new(then(prev[k] * 0.25 + cur[k] * 0.75));
+            odd[k] = MaybeUninit::new(then(cur[k] * 0.75 + next[k] * 0.25));
+        }
+    }
 }
 
 /// The gradient of [`bilinear_up2`] with respect to its input: the adjoints of its two passes
