@@ -1,7 +1,6 @@
 //! End-to-end tests of `slr animate` and `slr demo`: parity with the official frames through
 //! the CLI, loop closure, output sizes, layers, formats and bad inputs.
 
-
 mod common;
 
 use common::{composite_error, err, example, fixture_image, ok, s};

@@ -17,7 +17,16 @@ fn bench_reports_every_inference_figure() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let json = ok(
-        &["bench", "--size", "64", "--repeats", "1", "--only", "encode,render,motion,lpips,ssim", "--json"],
+        &[
+            "bench",
+            "--size",
+            "64",
+            "--repeats",
+            "1",
+            "--only",
+            "encode,render,motion,lpips,ssim",
+            "--json",
+        ],
         d,
     );
     let figs = figures(&json);
@@ -44,12 +53,30 @@ fn bench_reports_every_inference_figure() {
         }
     }
     // The translator needs multiples of 256: the report says it rounded up.
-    assert!(figs[2]["note"].as_str().unwrap().contains("rounded up"), "{}", figs[2]);
+    assert!(
+        figs[2]["note"].as_str().unwrap().contains("rounded up"),
+        "{}",
+        figs[2]
+    );
     // The plain report: one line per figure.
-    let plain = ok(&["bench", "--size", "64", "--repeats", "1", "--only", "ssim,encode"], d);
+    let plain = ok(
+        &[
+            "bench",
+            "--size",
+            "64",
+            "--repeats",
+            "1",
+            "--only",
+            "ssim,encode",
+        ],
+        d,
+    );
     let lines: Vec<&str> = plain.lines().collect();
     assert_eq!(lines.len(), 2, "{plain}");
-    assert!(lines[0].starts_with("encode") && lines[0].contains("median"), "{plain}");
+    assert!(
+        lines[0].starts_with("encode") && lines[0].contains("median"),
+        "{plain}"
+    );
     assert!(lines[1].starts_with("ssim"), "{plain}");
 }
 
@@ -57,7 +84,16 @@ fn bench_reports_every_inference_figure() {
 fn bench_times_the_official_training_step() {
     let dir = tempfile::tempdir().unwrap();
     let json = ok(
-        &["bench", "--only", "train", "--train-size", "32", "--repeats", "1", "--json"],
+        &[
+            "bench",
+            "--only",
+            "train",
+            "--train-size",
+            "32",
+            "--repeats",
+            "1",
+            "--json",
+        ],
         dir.path(),
     );
     let figs = figures(&json);
@@ -66,7 +102,13 @@ fn bench_times_the_official_training_step() {
     assert_eq!(f["name"], "train_step");
     assert_eq!(f["size"], "W=32 batch=1");
     assert!(f["median_s"].as_f64().unwrap() > 0.0);
-    assert!(f["note"].as_str().unwrap().contains("VGG19 with random weights"), "{f}");
+    assert!(
+        f["note"]
+            .as_str()
+            .unwrap()
+            .contains("VGG19 with random weights"),
+        "{f}"
+    );
 }
 
 #[test]
@@ -74,9 +116,27 @@ fn bench_and_train_refuse_devices_they_cannot_have() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     if !model::device_names().contains(&"cuda") {
-        err(&["bench", "--device", "cuda", "--only", "ssim"], d, &["cuda", "--features cuda"]);
         err(
-            &["train", "--device", "cuda", "--devices", "2", "--stage", "fluid", "--config", "configs/fluid.toml", "--dataset", "folder", "--root", "."],
+            &["bench", "--device", "cuda", "--only", "ssim"],
+            d,
+            &["cuda", "--features cuda"],
+        );
+        err(
+            &[
+                "train",
+                "--device",
+                "cuda",
+                "--devices",
+                "2",
+                "--stage",
+                "fluid",
+                "--config",
+                "configs/fluid.toml",
+                "--dataset",
+                "folder",
+                "--root",
+                ".",
+            ],
             d,
             &["cuda", "--features cuda"],
         );

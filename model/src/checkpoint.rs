@@ -77,6 +77,10 @@ impl Checkpoint {
             let data: Vec<f32> = match t.dtype() {
                 DType::F32 => f32s(&bytes),
                 DType::F64 => f64s(&bytes),
+                DType::F16 => f16s(&bytes, |b| half::f16::from_bits(b).to_f32()),
+                DType::BF16 => f16s(&bytes, |b| half::bf16::from_bits(b).to_f32()),
+                // Counters such as batch norm's `num_batches_tracked`.
+                DType::I64 => i64s(&bytes),
                 other => {
                     return Err(bad(format!(
                         "tensor '{name}' has unsupported type {other:?}"
@@ -142,6 +146,9 @@ impl Checkpoint {
             let data: Vec<f32> = match view.dtype() {
                 safetensors::Dtype::F32 => f32s(raw),
                 safetensors::Dtype::F64 => f64s(raw),
+                safetensors::Dtype::F16 => f16s(raw, |b| half::f16::from_bits(b).to_f32()),
+                safetensors::Dtype::BF16 => f16s(raw, |b| half::bf16::from_bits(b).to_f32()),
+                safetensors::Dtype::I64 => i64s(raw),
                 other => {
                     return Err(bad(format!(
                         "tensor '{name}' has unsupported type {other:?}"
@@ -605,6 +612,22 @@ fn f64s(bytes: &[u8]) -> Vec<f32> {
     bytes
         .chunks_exact(8)
         .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+        .collect()
+}
+
+/// Little-endian 16-bit floats (`f16` or `bf16`, decoded by `to_f32`), as f32.
+fn f16s(bytes: &[u8], to_f32: fn(u16) -> f32) -> Vec<f32> {
+    bytes
+        .chunks_exact(2)
+        .map(|c| to_f32(u16::from_le_bytes([c[0], c[1]])))
+        .collect()
+}
+
+/// Little-endian i64 values (counters), as f32.
+fn i64s(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(8)
+        .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
         .collect()
 }
 

@@ -179,7 +179,8 @@ mod cuda {
             for lib in [c"libcuda.so.1", c"libcuda.so"] {
                 // SAFETY: dlopen/dlclose with a NUL-terminated name; the handle is closed at once
                 // (CubeCL opens the library again itself).
-                let handle = unsafe { libc::dlopen(lib.as_ptr(), libc::RTLD_LAZY | libc::RTLD_LOCAL) };
+                let handle =
+                    unsafe { libc::dlopen(lib.as_ptr(), libc::RTLD_LAZY | libc::RTLD_LOCAL) };
                 if !handle.is_null() {
                     unsafe { libc::dlclose(handle) };
                     return Ok(());

@@ -13,6 +13,14 @@ pub enum Error {
         /// What is wrong with it.
         reason: String,
     },
+    /// A network's configuration file is missing or describes something else.
+    #[error("{}: {reason}", path.display())]
+    Config {
+        /// The file (or folder).
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// A key the network needs is not in the checkpoint.
     #[error("{}: missing key '{key}'", path.display())]
     MissingKey {

@@ -134,7 +134,12 @@ impl Generator {
                 unexpected.len(),
                 if unexpected.len() == 1 { "" } else { "s" },
                 generator.kind().name(),
-                unexpected.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
+                unexpected
+                    .iter()
+                    .take(3)
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
         Ok(generator)

@@ -16,10 +16,12 @@
 
 mod checkpoint;
 pub mod cpu;
+pub mod depth;
 mod device;
 mod discriminator;
 mod encoder;
 mod error;
+pub mod flow;
 mod generator;
 pub mod layers;
 mod lpips;

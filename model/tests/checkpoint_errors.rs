@@ -67,10 +67,17 @@ fn keys_the_generator_does_not_read_are_reported() {
     // A key of another architecture is reported; the training families are not.
     let mut tensors = ckpt.tensors().clone();
     let any = tensors.values().next().unwrap().clone();
-    for key in ["encoder.extra_block.weight", "netD.model.0.weight", "loss_function.losses.1.model.slice1.0.weight"] {
+    for key in [
+        "encoder.extra_block.weight",
+        "netD.model.0.weight",
+        "loss_function.losses.1.model.slice1.0.weight",
+    ] {
         tensors.insert(key.into(), any.clone());
     }
     let grown = Checkpoint::from_tensors(ckpt.path(), tensors, ckpt.options().cloned());
     model::Generator::load(&grown, &Device::flex()).unwrap();
-    assert_eq!(model::unexpected_keys(&grown), vec!["encoder.extra_block.weight".to_string()]);
+    assert_eq!(
+        model::unexpected_keys(&grown),
+        vec!["encoder.extra_block.weight".to_string()]
+    );
 }

@@ -119,7 +119,8 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         for &w in &sizes {
             let m = w.div_ceil(256) * 256;
             let x = test_image(6, m, m, &device);
-            let note = (m != w).then(|| format!("W={w} rounded up to {m}: the translator needs multiples of 256"));
+            let note = (m != w)
+                .then(|| format!("W={w} rounded up to {m}: the translator needs multiples of 256"));
             bench.time("motion_translator", format!("W={m}"), note, || {
                 let _ = net.forward(x.clone())?;
                 Ok(())
@@ -204,8 +205,8 @@ impl Bench {
 
     /// One stage-3 iteration with the official loss stack, timed from a short training run.
     fn train_step(&mut self, args: &BenchArgs, batch: usize) -> anyhow::Result<()> {
-        let official: TrainConfig = toml::from_str(OFFICIAL_JOINT)
-            .context("the official stage-3 config built into slr")?;
+        let official: TrainConfig =
+            toml::from_str(OFFICIAL_JOINT).context("the official stage-3 config built into slr")?;
         let config = TrainConfig {
             size: args.train_size,
             batch,
@@ -326,7 +327,8 @@ fn displacements(w: usize, t: usize, n: usize, device: &Device) -> (Tensor<4>, T
     });
     let mut back = motion.clone();
     back.scale(-1.0, -1.0);
-    let field = |m: &sim::MotionField| tensor_from_vec(m.as_planar().to_vec(), [1, 2, w, w], device);
+    let field =
+        |m: &sim::MotionField| tensor_from_vec(m.as_planar().to_vec(), [1, 2, w, w], device);
     (
         field(&sim::euler_displacement(&motion, t)),
         field(&sim::euler_displacement(&back, n - t)),

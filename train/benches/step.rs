@@ -26,25 +26,34 @@ fn main() {
         .max(2)
         - 1;
     // A relative path is read from the workspace root (cargo runs benches in `train/`).
-    let load = |p: &std::path::Path| TrainConfig::load(&data::repo_root().join(p)).expect("the preset");
+    let load =
+        |p: &std::path::Path| TrainConfig::load(&data::repo_root().join(p)).expect("the preset");
     let rows: Vec<(String, TrainConfig, Option<std::path::PathBuf>)> =
         match std::env::var_os("SLR_BENCH_CONFIG") {
             Some(p) => {
                 let c = load(p.as_ref());
                 let weights = match c.perceptual_net {
                     PerceptualNet::Vgg19 => Some(RANDOM_PERCEPTUAL.into()),
-                    PerceptualNet::Alex => data::shared_path("weights/lpips_alex_v0.1.safetensors").ok(),
+                    PerceptualNet::Alex => {
+                        data::shared_path("weights/lpips_alex_v0.1.safetensors").ok()
+                    }
                     PerceptualNet::None => None,
                 };
                 let c = if weights.is_none() && c.perceptual_net == PerceptualNet::Alex {
-                    TrainConfig { perceptual_net: PerceptualNet::None, ..c }
+                    TrainConfig {
+                        perceptual_net: PerceptualNet::None,
+                        ..c
+                    }
                 } else {
                     c
                 };
                 vec![(p.to_string_lossy().into_owned(), c, weights)]
             }
             None => {
-                let official = TrainConfig { batch: 1, ..load("configs/joint.toml".as_ref()) };
+                let official = TrainConfig {
+                    batch: 1,
+                    ..load("configs/joint.toml".as_ref())
+                };
                 let mut rows = vec![(
                     "official stack (VGG19, random weights)".to_string(),
                     official.clone(),
@@ -53,7 +62,10 @@ fn main() {
                 if let Ok(alex) = data::shared_path("weights/lpips_alex_v0.1.safetensors") {
                     rows.push((
                         "deviation: LPIPS AlexNet taps instead of VGG19".into(),
-                        TrainConfig { perceptual_net: PerceptualNet::Alex, ..official },
+                        TrainConfig {
+                            perceptual_net: PerceptualNet::Alex,
+                            ..official
+                        },
                         Some(alex),
                     ));
                 }

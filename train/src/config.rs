@@ -170,10 +170,13 @@ impl RunInputs {
         };
         self.root = abs(&self.root);
         self.prepared = self.prepared.as_deref().map(abs);
-        self.perceptual_weights = self
-            .perceptual_weights
-            .as_deref()
-            .map(|p| if is_random(p) { p.to_path_buf() } else { abs(p) });
+        self.perceptual_weights = self.perceptual_weights.as_deref().map(|p| {
+            if is_random(p) {
+                p.to_path_buf()
+            } else {
+                abs(p)
+            }
+        });
         self
     }
 }

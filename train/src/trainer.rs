@@ -20,11 +20,11 @@ use model::{
 };
 use sim::MotionField;
 
+use crate::collective::GradientSum;
 use crate::losses::{Perceptual, end_point_error, l1, smooth_l1, total_variation};
 use crate::nets::{StageGenerator, merge, merge_checkpoints, replica};
 use crate::report::{Reporter, validation_text};
 use crate::run_dir::{self, TrainState};
-use crate::collective::GradientSum;
 use crate::{Adam, Error, PerceptualNet, Result, RunInputs, Stage, TrainConfig};
 
 /// What a run is given besides its config.
@@ -1099,10 +1099,11 @@ impl Run {
                 seed,
             );
             std::iter::once(first)
-                .chain(workers.into_iter().map(|w| {
-                    w.join()
-                        .unwrap_or(Err(Error::WorkerPanicked { iteration }))
-                }))
+                .chain(
+                    workers
+                        .into_iter()
+                        .map(|w| w.join().unwrap_or(Err(Error::WorkerPanicked { iteration }))),
+                )
                 .collect()
         });
         let mut values = BTreeMap::new();

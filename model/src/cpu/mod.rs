@@ -313,7 +313,10 @@ pub(crate) fn modulate(h: &Tensor<4>, gamma_beta: &Tensor<4>) -> Option<Tensor<4
         values(&flex_values(gamma_beta.clone())),
         [b, c, hh, ww],
     );
-    Some(Tensor::from_data(TensorData::new(out, [b, c, hh, ww]), &h.device()))
+    Some(Tensor::from_data(
+        TensorData::new(out, [b, c, hh, ww]),
+        &h.device(),
+    ))
 }
 
 /// The partial convolution's rescaling, `(raw * ratio + bias) * update`, in one pass (in place
@@ -542,7 +545,11 @@ pub(crate) mod tests {
             let burns = burn::tensor::activation::relu(Tensor::cat(vec![up(a), up(c)], 1));
             assert_eq!(ours.dims(), burns.dims());
             // Bit-identical: the same float operations in the same order.
-            assert_eq!(max_diff(ours, burns), 0.0, "{b}x{h}x{w}, {ca} + {cb} channels");
+            assert_eq!(
+                max_diff(ours, burns),
+                0.0,
+                "{b}x{h}x{w}, {ca} + {cb} channels"
+            );
         }
         for dims in [[1, 3, 6, 5], [2, 4, 1, 3]] {
             let h = Tensor::<4>::random(dims, Distribution::Default, &device) * 3.0;

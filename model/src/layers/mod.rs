@@ -4,18 +4,22 @@
 //! z = 0, stored spectral-norm vectors), as PyTorch's `train()` / `eval()`.
 
 mod conv;
+mod interpolate;
 mod noise_bn;
 mod pconv;
 mod pconv_block;
+mod plain;
 mod resample;
 mod resize;
 mod resnet_block;
 mod spade;
 
 pub use conv::{Conv2d, SpectralNorm};
+pub use interpolate::{Interpolation, interpolate};
 pub use noise_bn::{NOISE_SIZE, NoiseBn, NoiseLinear};
 pub use pconv::{PMask, PartialConv};
 pub use pconv_block::PConvBlock;
+pub use plain::{Conv, ConvSpec, ConvTranspose, LayerNorm, Linear};
 #[cfg(test)]
 pub(crate) use resample::bilinear_up2_tensor;
 pub use resample::{Resample, avg_pool_down, bilinear_up2, max_pool_down, nearest_up2};

@@ -71,8 +71,10 @@ impl Spade {
             // where the filters are most of the work, two convolutions and their outputs joined.
             let [c_out, c_in, kh, kw] = self.mlp_gamma.weight.dims();
             let gamma_beta = if hh * ww > c_in * kh * kw {
-                let weight =
-                    Tensor::cat(vec![self.mlp_gamma.weight.val(), self.mlp_beta.weight.val()], 0);
+                let weight = Tensor::cat(
+                    vec![self.mlp_gamma.weight.val(), self.mlp_beta.weight.val()],
+                    0,
+                );
                 let bias = match (&self.mlp_gamma.bias, &self.mlp_beta.bias) {
                     (Some(g), Some(b)) => Some(Tensor::cat(vec![g.val(), b.val()], 0)),
                     _ => None,
@@ -86,7 +88,10 @@ impl Spade {
                 )
             } else {
                 Tensor::cat(
-                    vec![self.mlp_gamma.forward(actv.clone()), self.mlp_beta.forward(actv)],
+                    vec![
+                        self.mlp_gamma.forward(actv.clone()),
+                        self.mlp_beta.forward(actv),
+                    ],
                     1,
                 )
             };

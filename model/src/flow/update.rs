@@ -1,0 +1,178 @@
+//! RAFT's update block (motion encoder, separable ConvGRU, flow head), the mask predictor and
+//! the convex upsampling, as torchvision's `raft_large` builds them.
+
+use burn::prelude::*;
+use burn::tensor::activation::{relu, sigmoid, softmax, tanh};
+
+use crate::layers::{Conv, ConvSpec};
+use crate::{Checkpoint, Result};
+
+/// `MotionEncoder`: correlation and flow features, concatenated with the flow.
+#[derive(Module, Debug)]
+struct MotionEncoder {
+    convcorr1: Conv,
+    convcorr2: Conv,
+    convflow1: Conv,
+    convflow2: Conv,
+    conv: Conv,
+}
+
+/// A `ConvGRU` with one kernel shape.
+#[derive(Module, Debug)]
+struct ConvGru {
+    convz: Conv,
+    convr: Conv,
+    convq: Conv,
+}
+
+impl ConvGru {
+    fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        [c_in, hidden]: [usize; 2],
+        kernel: [usize; 2],
+        device: &Device,
+    ) -> Result<Self> {
+        let spec = ConvSpec::same(hidden + c_in, hidden, 1)
+            .kernel(kernel)
+            .padding([kernel[0] / 2, kernel[1] / 2]);
+        let conv = |name: &str| Conv::load(ckpt, &format!("{prefix}.{name}"), spec, device);
+        Ok(Self {
+            convz: conv("convz")?,
+            convr: conv("convr")?,
+            convq: conv("convq")?,
+        })
+    }
+
+    /// # Shapes
+    /// `h [B, hidden, h, w]`, `x [B, in, h, w] -> [B, hidden, h, w]`
+    fn forward(&self, h: Tensor<4>, x: Tensor<4>) -> Tensor<4> {
+        let hx = Tensor::cat(vec![h.clone(), x.clone()], 1);
+        let z = sigmoid(self.convz.forward(hx.clone()));
+        let r = sigmoid(self.convr.forward(hx));
+        let q = tanh(self.convq.forward(Tensor::cat(vec![r * h.clone(), x], 1)));
+        h.clone() + z * (q - h)
+    }
+}
+
+/// The update block and the mask predictor of `raft_large`.
+#[derive(Module, Debug)]
+pub struct UpdateBlock {
+    motion: MotionEncoder,
+    gru1: ConvGru,
+    gru2: ConvGru,
+    head1: Conv,
+    head2: Conv,
+    mask1: Conv,
+    mask2: Conv,
+}
+
+/// The hidden state's channels (`recurrent_block_hidden_state_size`).
+pub const HIDDEN: usize = 128;
+
+impl UpdateBlock {
+    /// Loads `update_block.` and `mask_predictor.` for correlation features of
+    /// `corr_channels` and a context of `context` channels.
+    pub fn load(
+        ckpt: &Checkpoint,
+        corr_channels: usize,
+        context: usize,
+        device: &Device,
+    ) -> Result<Self> {
+        let m = "update_block.motion_encoder";
+        let conv = |name: &str, spec: ConvSpec| Conv::load(ckpt, name, spec, device);
+        let motion = MotionEncoder {
+            convcorr1: conv(
+                &format!("{m}.convcorr1.0"),
+                ConvSpec::same(corr_channels, 256, 1),
+            )?,
+            convcorr2: conv(&format!("{m}.convcorr2.0"), ConvSpec::same(256, 192, 3))?,
+            convflow1: conv(&format!("{m}.convflow1.0"), ConvSpec::same(2, 128, 7))?,
+            convflow2: conv(&format!("{m}.convflow2.0"), ConvSpec::same(128, 64, 3))?,
+            conv: conv(&format!("{m}.conv.0"), ConvSpec::same(192 + 64, 128 - 2, 3))?,
+        };
+        let g = "update_block.recurrent_block";
+        let input = 128 + context;
+        Ok(Self {
+            motion,
+            gru1: ConvGru::load(
+                ckpt,
+                &format!("{g}.convgru1"),
+                [input, HIDDEN],
+                [1, 5],
+                device,
+            )?,
+            gru2: ConvGru::load(
+                ckpt,
+                &format!("{g}.convgru2"),
+                [input, HIDDEN],
+                [5, 1],
+                device,
+            )?,
+            head1: conv(
+                "update_block.flow_head.conv1",
+                ConvSpec::same(HIDDEN, 256, 3),
+            )?,
+            head2: conv("update_block.flow_head.conv2", ConvSpec::same(256, 2, 3))?,
+            mask1: conv("mask_predictor.convrelu.0", ConvSpec::same(HIDDEN, 256, 3))?,
+            mask2: conv("mask_predictor.conv", ConvSpec::same(256, 8 * 8 * 9, 1))?,
+        })
+    }
+
+    /// One update: the new hidden state and the flow's increment.
+    ///
+    /// # Shapes
+    /// `hidden [B, 128, h, w]`, `context [B, C, h, w]`, `corr [B, K, h, w]`,
+    /// `flow [B, 2, h, w]` `-> ([B, 128, h, w], [B, 2, h, w])`
+    pub fn forward(
+        &self,
+        hidden: Tensor<4>,
+        context: Tensor<4>,
+        corr: Tensor<4>,
+        flow: Tensor<4>,
+    ) -> (Tensor<4>, Tensor<4>) {
+        let m = &self.motion;
+        let c = m.convcorr2.forward_relu(m.convcorr1.forward_relu(corr));
+        let f = m
+            .convflow2
+            .forward_relu(m.convflow1.forward_relu(flow.clone()));
+        let cf = m.conv.forward_relu(Tensor::cat(vec![c, f], 1));
+        let motion = Tensor::cat(vec![cf, flow], 1);
+        let x = Tensor::cat(vec![context, motion], 1);
+        let hidden = self.gru1.forward(hidden, x.clone());
+        let hidden = self.gru2.forward(hidden, x);
+        let delta = self.head2.forward(relu(self.head1.forward(hidden.clone())));
+        (hidden, delta)
+    }
+
+    /// The convex upsampling weights (`0.25 x` the predictor's output, as torchvision).
+    ///
+    /// # Shapes
+    /// `[B, 128, h, w] -> [B, 576, h, w]`
+    pub fn mask(&self, hidden: Tensor<4>) -> Tensor<4> {
+        self.mask2.forward(self.mask1.forward_relu(hidden)) * 0.25
+    }
+}
+
+/// The learned convex upsampling by 8: each fine pixel is a softmax-weighted mean of the
+/// coarse flow's 3x3 neighbourhood (zeros beyond the border), times 8.
+///
+/// # Shapes
+/// `flow [B, 2, h, w]`, `mask [B, 576, h, w] -> [B, 2, 8h, 8w]`
+pub fn upsample_convex(flow: Tensor<4>, mask: Tensor<4>) -> Tensor<4> {
+    let [b, c, h, w] = flow.dims();
+    let f = 8;
+    let mask = softmax(mask.reshape([b, 1, 9, f, f, h, w]), 2);
+    let padded = Tensor::zeros([b, c, h + 2, w + 2], &flow.device())
+        .slice_assign([0..b, 0..c, 1..h + 1, 1..w + 1], flow * f as f64);
+    let taps: Vec<Tensor<4>> = (0..9)
+        .map(|k| {
+            padded
+                .clone()
+                .slice([0..b, 0..c, k / 3..k / 3 + h, k % 3..k % 3 + w])
+        })
+        .collect();
+    let taps = Tensor::stack::<5>(taps, 2).reshape([b, c, 9, 1, 1, h, w]);
+    let up = (mask * taps).sum_dim(2).reshape([b, c, f, f, h, w]);
+    up.permute([0, 1, 4, 2, 5, 3]).reshape([b, c, h * f, w * f])
+}

@@ -1,0 +1,251 @@
+//! Plain layers of the perception networks (Depth Anything, RAFT) as PyTorch defines them:
+//! `nn.Linear`, `nn.LayerNorm`, `nn.Conv2d` with any kernel, stride and padding, and
+//! `nn.ConvTranspose2d` with kernel = stride. Loaded from a [`Checkpoint`] under the
+//! module's own key names (`prefix.weight`, `prefix.bias`).
+
+use burn::module::Param;
+use burn::prelude::*;
+use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
+
+use crate::{Checkpoint, Result};
+
+/// `nn.Linear(in, out)`: `y = x W^T + b`.
+#[derive(Module, Debug)]
+pub struct Linear {
+    /// `[in, out]` (the checkpoint's `[out, in]`, transposed once at load).
+    pub weight_t: Param<Tensor<2>>,
+    /// `[out]`.
+    pub bias: Option<Param<Tensor<1>>>,
+}
+
+impl Linear {
+    /// Loads `prefix.weight [out, in]` and, when `bias`, `prefix.bias [out]`.
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        [c_in, c_out]: [usize; 2],
+        bias: bool,
+        device: &Device,
+    ) -> Result<Self> {
+        let w = ckpt.param(&format!("{prefix}.weight"), [c_out, c_in], device)?;
+        let bias = if bias {
+            Some(ckpt.param(&format!("{prefix}.bias"), [c_out], device)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            weight_t: Param::from_tensor(w.val().transpose()),
+            bias,
+        })
+    }
+
+    /// # Shapes
+    /// `[B, N, in] -> [B, N, out]`
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        let [b, n, c] = x.dims();
+        let w = self.weight_t.val();
+        let out = w.dims()[1];
+        let y = x.reshape([b * n, c]).matmul(w);
+        let y = match &self.bias {
+            Some(bias) => y + bias.val().reshape([1, out]),
+            None => y,
+        };
+        y.reshape([b, n, out])
+    }
+}
+
+/// `nn.LayerNorm(C, eps)` over the last dimension (biased variance).
+#[derive(Module, Debug)]
+pub struct LayerNorm {
+    /// `[C]`.
+    pub weight: Param<Tensor<1>>,
+    /// `[C]`.
+    pub bias: Param<Tensor<1>>,
+    /// Added to the variance.
+    #[module(skip)]
+    pub eps: f64,
+}
+
+impl LayerNorm {
+    /// Loads `prefix.weight` and `prefix.bias`, both `[channels]`.
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        channels: usize,
+        eps: f64,
+        device: &Device,
+    ) -> Result<Self> {
+        Ok(Self {
+            weight: ckpt.param(&format!("{prefix}.weight"), [channels], device)?,
+            bias: ckpt.param(&format!("{prefix}.bias"), [channels], device)?,
+            eps,
+        })
+    }
+
+    /// # Shapes
+    /// `[B, N, C] -> [B, N, C]`
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        let c = x.dims()[2];
+        let mean = x.clone().mean_dim(2);
+        let centred = x - mean;
+        let var = centred.clone().powi_scalar(2).mean_dim(2);
+        let y = centred / (var + self.eps).sqrt();
+        y * self.weight.val().reshape([1, 1, c]) + self.bias.val().reshape([1, 1, c])
+    }
+}
+
+/// `nn.Conv2d` with a `[kh, kw]` kernel, per-axis stride and symmetric per-axis padding; on
+/// the flex CPU device it runs as the native convolution ([`crate::cpu::conv2d`]).
+#[derive(Module, Debug)]
+pub struct Conv {
+    /// `[out, in, kh, kw]`.
+    pub weight: Param<Tensor<4>>,
+    /// `[out]`.
+    pub bias: Option<Param<Tensor<1>>>,
+    /// `[rows, columns]`.
+    #[module(skip)]
+    pub stride: [usize; 2],
+    /// Zeros added on both sides, `[rows, columns]`.
+    #[module(skip)]
+    pub padding: [usize; 2],
+}
+
+/// The geometry of a [`Conv`]: `[in, out]` channels, `[kh, kw]` kernel, stride, padding.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvSpec {
+    /// Input channels.
+    pub c_in: usize,
+    /// Output channels.
+    pub c_out: usize,
+    /// `[kh, kw]`.
+    pub kernel: [usize; 2],
+    /// `[rows, columns]`.
+    pub stride: [usize; 2],
+    /// `[rows, columns]`.
+    pub padding: [usize; 2],
+    /// Whether the layer has a bias.
+    pub bias: bool,
+}
+
+impl ConvSpec {
+    /// A `k x k` convolution with stride 1 and PyTorch's "same" padding `k / 2`, with a bias.
+    pub fn same(c_in: usize, c_out: usize, k: usize) -> Self {
+        Self {
+            c_in,
+            c_out,
+            kernel: [k, k],
+            stride: [1, 1],
+            padding: [k / 2, k / 2],
+            bias: true,
+        }
+    }
+
+    /// The same with stride `s` on both axes.
+    pub fn stride(mut self, s: usize) -> Self {
+        self.stride = [s, s];
+        self
+    }
+
+    /// The same with `[rows, columns]` padding.
+    pub fn padding(mut self, padding: [usize; 2]) -> Self {
+        self.padding = padding;
+        self
+    }
+
+    /// The same with a `[kh, kw]` kernel (padding unchanged).
+    pub fn kernel(mut self, kernel: [usize; 2]) -> Self {
+        self.kernel = kernel;
+        self
+    }
+
+    /// The same without a bias.
+    pub fn no_bias(mut self) -> Self {
+        self.bias = false;
+        self
+    }
+}
+
+impl Conv {
+    /// Loads `prefix.weight [out, in, kh, kw]` (and `prefix.bias [out]`) for `spec`.
+    pub fn load(ckpt: &Checkpoint, prefix: &str, spec: ConvSpec, device: &Device) -> Result<Self> {
+        let [kh, kw] = spec.kernel;
+        let weight = ckpt.param(
+            &format!("{prefix}.weight"),
+            [spec.c_out, spec.c_in, kh, kw],
+            device,
+        )?;
+        let bias = if spec.bias {
+            Some(ckpt.param(&format!("{prefix}.bias"), [spec.c_out], device)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            weight,
+            bias,
+            stride: spec.stride,
+            padding: spec.padding,
+        })
+    }
+
+    fn options(&self) -> ConvOptions<2> {
+        ConvOptions::new(self.stride, self.padding, [1, 1], 1)
+    }
+
+    /// # Shapes
+    /// `[B, in, H, W] -> [B, out, (H + 2 p_h - kh) / s_h + 1, ...]`
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        crate::cpu::conv2d(
+            x,
+            self.weight.val(),
+            self.bias.as_ref().map(|b| b.val()),
+            self.options(),
+        )
+    }
+
+    /// `relu(self.forward(x))`, fused on the CPU.
+    pub fn forward_relu(&self, x: Tensor<4>) -> Tensor<4> {
+        crate::cpu::conv2d_relu(
+            x,
+            self.weight.val(),
+            self.bias.as_ref().map(|b| b.val()),
+            self.options(),
+        )
+    }
+}
+
+/// `nn.ConvTranspose2d(c, c, kernel_size = f, stride = f, padding = 0)`: each input pixel
+/// becomes an `f x f` block.
+#[derive(Module, Debug)]
+pub struct ConvTranspose {
+    /// `[in, out, f, f]` (PyTorch's layout).
+    pub weight: Param<Tensor<4>>,
+    /// `[out]`.
+    pub bias: Param<Tensor<1>>,
+}
+
+impl ConvTranspose {
+    /// Loads `prefix.weight [in, out, f, f]` and `prefix.bias [out]`.
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        [c_in, c_out, f]: [usize; 3],
+        device: &Device,
+    ) -> Result<Self> {
+        Ok(Self {
+            weight: ckpt.param(&format!("{prefix}.weight"), [c_in, c_out, f, f], device)?,
+            bias: ckpt.param(&format!("{prefix}.bias"), [c_out], device)?,
+        })
+    }
+
+    /// # Shapes
+    /// `[B, in, H, W] -> [B, out, f H, f W]`
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let f = self.weight.dims()[2];
+        burn::tensor::module::conv_transpose2d(
+            x,
+            self.weight.val(),
+            Some(self.bias.val()),
+            ConvTransposeOptions::new([f, f], [0, 0], [0, 0], [1, 1], 1),
+        )
+    }
+}

@@ -1,0 +1,48 @@
+//! RAFT against torchvision's `raft_large` on the fixture (random weights,
+//! `../shared/fixtures/flow`): the encoders and the flow after each update.
+
+use std::path::Path;
+
+use burn::prelude::*;
+use model::flow::Raft;
+use model::{tensor_from_vec, tensor_to_vec};
+
+fn npy(dir: &Path, name: &str) -> sim::npy::NpyArray {
+    sim::npy::read_npy(&dir.join(name)).unwrap()
+}
+
+fn rel(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    let scale = b.iter().fold(0f32, |m, v| m.max(v.abs()));
+    a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
+}
+
+#[test]
+fn the_forward_matches_torchvision() {
+    let Some(dir) = data::shared_for_test("fixtures/flow") else {
+        return;
+    };
+    let device = Device::flex();
+    let raft = Raft::open(&dir.join("raft_large_random_init.pth"), &device).unwrap();
+    let load = |name: &str| {
+        let a = npy(&dir, name);
+        let [b, c, h, w] = a.shape[..] else { panic!() };
+        tensor_from_vec(a.data, [b, c, h, w], &device)
+    };
+    let (image1, image2) = (load("image1.npy"), load("image2.npy"));
+    let (fmap1, _, context) = raft.encode(image1.clone(), image2.clone());
+    for (t, name) in [(fmap1, "feature_map1.npy"), (context, "context.npy")] {
+        let r = npy(&dir, name);
+        assert_eq!(t.dims().to_vec(), r.shape);
+        let e = rel(&tensor_to_vec(t), &r.data);
+        assert!(e <= 1e-4, "{name}: {e}");
+    }
+    let flows = raft.forward(image1, image2, 4, true);
+    for (i, f) in flows.into_iter().enumerate() {
+        let r = npy(&dir, &format!("flow_update{}.npy", i + 1));
+        assert_eq!(f.dims().to_vec(), r.shape);
+        let e = rel(&tensor_to_vec(f), &r.data);
+        eprintln!("flow after update {}: {e}", i + 1);
+        assert!(e <= 1e-3, "flow after update {}: {e}", i + 1);
+    }
+}
