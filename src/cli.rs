@@ -62,6 +62,12 @@ pub enum Command {
     Edit(EditArgs),
     /// Print a shell completion script (e.g. `slr completions bash > ~/.local/share/bash-completion/completions/slr`).
     Completions(CompletionsArgs),
+    /// Estimate a photo's relative inverse depth (larger = nearer) with Depth Anything (V1/V2,
+    /// a transformers model folder: config.json + model.safetensors); for --sim surface.
+    Depth(DepthArgs),
+    /// Estimate the forward optical flow between two frames with RAFT (torchvision's
+    /// raft_large .pth), in pixels: u (right), v (down).
+    Flow(FlowArgs),
     /// Time what a long run costs on this machine: per-video encode and per-frame render at W
     /// (256 and the paper's 768 unless --size), one stage-3 training step with the official loss
     /// stack, the motion translator, LPIPS and SSIM of a 384x512 pair; with peak memory.
@@ -200,6 +206,13 @@ pub struct SimArgs {
     /// What the values of --depth (and --obstacle-depth) mean.
     #[arg(long, value_enum, default_value_t = DepthKindArg::Depth)]
     pub depth_kind: DepthKindArg,
+    /// Instead of --depth: estimate the surface's depth from the photo with this Depth
+    /// Anything model folder (config.json + model.safetensors; see `slr depth`).
+    #[arg(long, conflicts_with = "depth")]
+    pub depth_model: Option<PathBuf>,
+    /// The depth network's processor size (the side closer to it becomes a multiple of 14).
+    #[arg(long, default_value_t = model::depth::DEFAULT_SIZE)]
+    pub depth_size: usize,
     /// Obstacles (rocks, piers, inserted objects): a PNG mask, white where a solid boundary is.
     #[arg(long)]
     pub obstacles: Option<PathBuf>,
@@ -476,19 +489,53 @@ impl std::str::FromStr for Shard {
 /// Options of `slr prepare`.
 #[derive(Debug, Args)]
 pub struct PrepareArgs {
-    /// The dataset layout.
+    /// The dataset layout; `videos`: a folder of videos that become a `folder` dataset at
+    /// --out (frames + flow.npy from RAFT, see --flow-model).
     #[arg(long, value_enum)]
-    pub dataset: DatasetArg,
-    /// The dataset root.
+    pub dataset: PrepareDatasetArg,
+    /// The dataset root (for `videos`: the folder of video files).
     #[arg(long)]
     pub root: PathBuf,
-    /// Where avr_image/ and the index go [default: the root].
-    #[arg(long)]
+    /// Where avr_image/ and the index go [default: the root]; for `videos` (required): the
+    /// new dataset's folder.
+    #[arg(long, required_if_eq("dataset", "videos"))]
     pub out: Option<PathBuf>,
     /// Process every n-th clip only (i/n, 1-based), for cluster schedulers; the index is then
     /// index-<i>-of-<n>.json.
     #[arg(long)]
     pub shard: Option<Shard>,
+    /// `videos`: torchvision's raft_large weights (.pth) that estimate each video's flow.
+    #[arg(long, required_if_eq("dataset", "videos"))]
+    pub flow_model: Option<PathBuf>,
+    /// `videos`: resize the frames so the shorter side is SIZE pixels (aspect kept) [default:
+    /// the video's size; RAFT's memory grows with the square of the pixel count].
+    #[arg(long)]
+    pub size: Option<usize>,
+    /// `videos`: the frame pairs whose forward flows are averaged into flow.npy (the paper's
+    /// window).
+    #[arg(long, default_value_t = infer::DEFAULT_FLOW_WINDOW)]
+    pub flow_window: usize,
+    /// `videos`: RAFT's flow updates.
+    #[arg(long, default_value_t = model::flow::DEFAULT_ITERS)]
+    pub iters: usize,
+    /// `videos`: write only the first N frames of each video [default: all].
+    #[arg(long)]
+    pub max_frames: Option<usize>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+}
+
+/// What `slr prepare` reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PrepareDatasetArg {
+    /// Holynski's eulerian_data.
+    Holynski,
+    /// CLAW.
+    Claw,
+    /// Plain folders of frames with a flow.npy.
+    Folder,
+    /// A folder of videos (any format ffmpeg reads), made into a `folder` dataset.
+    Videos,
 }
 
 /// Options of `slr synth`.
@@ -639,6 +686,54 @@ pub struct InfoArgs {
     pub json: bool,
 }
 
+/// Options of `slr depth`.
+#[derive(Debug, Args)]
+pub struct DepthArgs {
+    /// The photo (PNG or JPEG).
+    #[arg(long)]
+    pub image: PathBuf,
+    /// The Depth Anything model folder: config.json + model.safetensors, as released
+    /// (e.g. Depth-Anything-V2-Small-hf; Small, Base and Large load).
+    #[arg(long)]
+    pub depth_model: PathBuf,
+    /// The processor's target size: the photo is resized (aspect kept, scaling as little as
+    /// possible) so each side is a multiple of 14 near it.
+    #[arg(long, default_value_t = model::depth::DEFAULT_SIZE)]
+    pub size: usize,
+    /// Output: .npy (float32 [H, W] at the photo's size, as predicted) or .png (16-bit,
+    /// normalised: nearest white). Both are relative inverse depth: read them with
+    /// --depth-kind disparity.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write a coloured picture of the depth (PNG; yellow near, dark far).
+    #[arg(long)]
+    pub viz: Option<PathBuf>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+}
+
+/// Options of `slr flow`.
+#[derive(Debug, Args)]
+pub struct FlowArgs {
+    /// The two frames A B (PNG or JPEG, the same size): the flow goes from A to B.
+    #[arg(long, num_args = 2, value_names = ["A", "B"], required = true)]
+    pub frames: Vec<PathBuf>,
+    /// torchvision's raft_large weights (.pth state dict, e.g. raft_large_C_T_SKHT_V2-ff5fadd5.pth).
+    #[arg(long)]
+    pub flow_model: PathBuf,
+    /// Flow updates (RAFT's recurrent iterations; torchvision's default).
+    #[arg(long, default_value_t = model::flow::DEFAULT_ITERS)]
+    pub iters: usize,
+    /// Output: .flo or .npy ([1, 2, H, W] float32), pixels, u then v.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write a picture of the flow (colour wheel and arrows over frame A) as PNG.
+    #[arg(long)]
+    pub viz: Option<PathBuf>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+}
+
 /// Options of `slr edit`.
 #[derive(Debug, Args)]
 pub struct EditArgs {
@@ -658,6 +753,13 @@ pub struct EditArgs {
     /// checkpoint folder, or a run directory (its best checkpoint).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
+    /// Estimate the water surface's depth for the surface simulation with this Depth Anything
+    /// model folder (config.json + model.safetensors), once, at start.
+    #[arg(long)]
+    pub depth_model: Option<PathBuf>,
+    /// The depth network's processor size.
+    #[arg(long, default_value_t = model::depth::DEFAULT_SIZE)]
+    pub depth_size: usize,
     /// Open the editor in the default browser once it listens.
     #[arg(long)]
     pub open: bool,

@@ -117,6 +117,7 @@ async fn photo(State(s): State<Arc<AppState>>) -> Response {
 /// same pipeline as `slr motion`.
 fn build_motion(
     photo: &image::RgbImage,
+    depth: Option<&sim::DepthMap>,
     scene: &CheckedScene,
     size: Option<(usize, usize)>,
 ) -> Result<(image::RgbImage, MotionOutput), ApiError> {
@@ -156,7 +157,7 @@ fn build_motion(
             }
         }),
         source: MotionSource::Hints(hints),
-        depth: None,
+        depth: depth.cloned(),
         obstacle_depth: None,
         objects: scene
             .layers
@@ -195,7 +196,7 @@ async fn motion(
     let st = s.clone();
     tokio::task::spawn_blocking(move || {
         let checked = scene.check(st.photo.width() as usize, st.photo.height() as usize)?;
-        let (image, out) = build_motion(&st.photo, &checked, None)?;
+        let (image, out) = build_motion(&st.photo, st.depth.as_ref(), &checked, None)?;
         let m = &out.motion;
         let spacing = (m.width().max(m.height()) / 24).max(12);
         let viz = sim::render_flow(
@@ -298,8 +299,8 @@ async fn preview(
     let st = s.clone();
     std::thread::spawn(move || {
         let run = || -> Result<(), String> {
-            let (image, out) =
-                build_motion(&st.photo, &checked, Some((w, h))).map_err(|e| e.message)?;
+            let (image, out) = build_motion(&st.photo, st.depth.as_ref(), &checked, Some((w, h)))
+                .map_err(|e| e.message)?;
             let still = Still::from_image(&image);
             let opts = AnimateOptions {
                 size: None,
@@ -456,7 +457,8 @@ async fn export(
                     o.save_png(p).map_err(|e| e.to_string())
                 })?;
             }
-            let (image, out) = build_motion(&st.photo, &checked, None).map_err(|e| e.message)?;
+            let (image, out) = build_motion(&st.photo, st.depth.as_ref(), &checked, None)
+                .map_err(|e| e.message)?;
             save("motion.flo", &|p| {
                 sim::write_flow(p, &out.motion).map_err(|e| e.to_string())
             })?;

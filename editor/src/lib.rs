@@ -38,6 +38,10 @@ pub struct EditorConfig {
     pub addr: SocketAddr,
     /// Where the networks run (previews and exports).
     pub device: burn::prelude::Device,
+    /// The water surface's depth for the surface simulation (`slr edit --depth-model`
+    /// estimates it once), any size: resized to the working size; `None` = the ground-plane
+    /// prior.
+    pub depth: Option<sim::DepthMap>,
 }
 
 /// The server's shared state.
@@ -61,6 +65,8 @@ pub struct AppState {
     pub device: burn::prelude::Device,
     /// The network's working size W: the checkpoint's stored W, else 256 (as `slr animate`).
     pub network_size: usize,
+    /// The surface's depth ([`EditorConfig::depth`]).
+    pub depth: Option<sim::DepthMap>,
 }
 
 /// Errors starting the editor.
@@ -126,6 +132,7 @@ pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
         jobs: Jobs::default(),
         device: config.device.clone(),
         network_size,
+        depth: config.depth.clone(),
     }))
 }
 

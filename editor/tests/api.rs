@@ -18,6 +18,7 @@ fn server(out: &Path) -> editor::Server {
         checkpoint: None,
         addr: "127.0.0.1:0".parse().unwrap(),
         device: burn::prelude::Device::flex(),
+        depth: None,
     })
     .unwrap()
 }
@@ -370,6 +371,7 @@ fn the_loop_preview_can_use_a_checkpoint() {
         checkpoint: Some(official.join("slr_v1_random_init.pth")),
         addr: "127.0.0.1:0".parse().unwrap(),
         device: burn::prelude::Device::flex(),
+        depth: None,
     })
     .unwrap();
     let base = s.url();

@@ -171,6 +171,7 @@ fn open_editor(
         checkpoint,
         addr: "127.0.0.1:0".parse().unwrap(),
         device: burn::prelude::Device::flex(),
+        depth: None,
     })
     .unwrap();
     d.call("POST", "/url", Some(json!({"url": server.url()})));

@@ -5,20 +5,24 @@
 #![warn(missing_docs)]
 
 mod animate;
+mod depth;
 mod edit;
 mod error;
 mod eval;
+mod flow;
 mod metrics;
 mod output;
 pub mod pixel;
 mod refine;
 mod render;
 mod still;
+mod videos;
 
 pub use animate::{
     AnimateOptions, DEFAULT_NETWORK_SIZE, Frame, Layers, Renderer, animate, check_network_size,
     moving_region,
 };
+pub use depth::{DISPARITY_FLOOR, Disparity};
 pub use edit::{
     DEFAULT_BACKGROUND_MIX, DEFAULT_FLUID_MIX, LayerEdits, Replacement, Texture, is_video,
 };
@@ -27,6 +31,7 @@ pub use eval::{
     EvalReport, EvalSetup, RegionMetrics, SceneOptions, SequenceEvaluator, VideoReport,
     evaluate_scene, evaluate_sequence,
 };
+pub use flow::estimate_flow;
 pub use metrics::{
     LPIPS_MIN_SIDE, MetricNet, Metrics, check_metric_size, image_tensor, load_image, psnr, ssim,
 };
@@ -34,3 +39,7 @@ pub use output::{Format, FrameWriter, planar_to_image};
 pub use refine::refine_motion;
 pub use render::{AnimationJob, OutputSpec, write_animation};
 pub use still::Still;
+pub use videos::{
+    DEFAULT_FLOW_WINDOW, VIDEO_EXTENSIONS, VideoEvent, VideoOptions, VideoOutcome, list_videos,
+    prepare_videos,
+};

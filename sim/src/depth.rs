@@ -150,13 +150,22 @@ impl DepthMap {
                 want_h: height,
             });
         }
+        Ok(self.resampled_to(width, height))
+    }
+
+    /// Resamples to `width x height` (bilinear, pixel centres aligned) whatever the aspect
+    /// ratio (for a working size that stretches the photo as well).
+    pub fn resampled_to(&self, width: usize, height: usize) -> Self {
+        if self.width == width && self.height == height {
+            return self.clone();
+        }
         let data =
             crate::resample::bilinear_plane(&self.data, self.width, self.height, width, height);
-        Ok(Self {
+        Self {
             width,
             height,
             data,
-        })
+        }
     }
 
     /// The ground-plane prior used when no depth is given: the fluid is a horizontal plane below a

@@ -250,7 +250,10 @@ pub fn build_motion(
             o.clone()
         }
     });
-    let resize_depth = |d: &DepthMap| d.resized_to(w, h, "depth");
+    // A depth must fit the photo (aspect within 2%); the working size may stretch both alike.
+    let (pw, ph) = (inputs.width(), inputs.height());
+    let resize_depth =
+        |d: &DepthMap| Ok::<_, crate::Error>(d.resized_to(pw, ph, "depth")?.resampled_to(w, h));
     let depth = inputs.depth.as_ref().map(resize_depth).transpose()?;
     let camera = crate::Camera::for_image(w, h);
     let surface_depth = match &depth {

@@ -103,6 +103,7 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
                 &args.sim,
             )?;
             inputs.objects = objects.clone();
+            hint_motion::estimate_depth(&mut inputs, &args.sim, &device)?;
             let out = hint_motion::build(&inputs, &args.sim, None)?;
             let fluid = out.region.fluid().clone();
             let motion = match hint_motion::translate(

@@ -11,12 +11,22 @@ pub fn run(args: &EditArgs) -> anyhow::Result<ExitCode> {
         .as_deref()
         .map(crate::commands::locate::checkpoint_file)
         .transpose()?;
+    let device = crate::commands::device(&args.device)?;
+    let depth = match &args.depth_model {
+        Some(dir) => {
+            let photo = sim::image_io::open_rgb(&args.image)?;
+            let d = crate::commands::depth::estimate(dir, &photo, args.depth_size, &device)?;
+            Some(d.to_depth()?)
+        }
+        None => None,
+    };
     let config = editor::EditorConfig {
         image: args.image.clone(),
         out_dir: args.out.clone(),
         checkpoint,
         addr: std::net::SocketAddr::new(args.host, args.port),
-        device: crate::commands::device(&args.device)?,
+        device,
+        depth,
     };
     let server = editor::Server::start(&config)?;
     println!(

@@ -45,6 +45,21 @@ pub fn load_inputs(
     Ok(inputs)
 }
 
+/// With `--depth-model`: the surface's depth estimated from the photo (in place of a
+/// `--depth` file).
+pub fn estimate_depth(
+    inputs: &mut MotionInputs,
+    sim: &SimArgs,
+    device: &burn::prelude::Device,
+) -> anyhow::Result<()> {
+    if let Some(dir) = &sim.depth_model {
+        let disparity =
+            crate::commands::depth::estimate(dir, &inputs.image, sim.depth_size, device)?;
+        inputs.depth = Some(disparity.to_depth()?);
+    }
+    Ok(())
+}
+
 /// Runs the pipeline (densify, simulate) with a progress bar.
 pub fn build(
     inputs: &MotionInputs,

@@ -4,8 +4,10 @@ mod animate;
 mod bench;
 mod checkpoint;
 mod demo;
+mod depth;
 mod edit;
 mod eval;
+mod flow;
 mod hint_motion;
 mod locate;
 mod metrics;
@@ -35,7 +37,7 @@ pub fn dispatch(command: Command, matches: &ArgMatches) -> anyhow::Result<ExitCo
         Command::Animate(args) => animate::run(&args, &given),
         Command::Completions(args) => completions(&args),
         Command::Demo(args) => demo::run(&args),
-        Command::Prepare(args) => prepare::run(&args),
+        Command::Prepare(args) => prepare::run(&args, &given),
         Command::Synth(args) => prepare::synth(&args),
         Command::Eval(args) => eval::run(&args, &given),
         Command::Export(args) => checkpoint::export(&args),
@@ -43,6 +45,8 @@ pub fn dispatch(command: Command, matches: &ArgMatches) -> anyhow::Result<ExitCo
         Command::Edit(args) => edit::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Bench(args) => bench::run(&args),
+        Command::Depth(args) => depth::run(&args),
+        Command::Flow(args) => flow::run(&args),
     }
 }
 
@@ -92,11 +96,13 @@ impl Given<'_> {
 }
 
 /// The flags of the simulation (`SimArgs`), by id.
-pub const SIM_FLAGS: [&str; 12] = [
+pub const SIM_FLAGS: [&str; 14] = [
     "sigma",
     "sim",
     "depth",
     "depth_kind",
+    "depth_model",
+    "depth_size",
     "obstacles",
     "obstacle_depth",
     "steps",

@@ -11,9 +11,15 @@ use crate::commands::{Given, hint_motion};
 pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
     if args.translator.motion_checkpoint.is_none() {
         given.refuse(
-            &["motion_size", "device"],
-            "only matter with --motion-checkpoint (the motion translator); without it no network runs",
+            &["motion_size"],
+            "only matters with --motion-checkpoint (the motion translator)",
         )?;
+        if args.sim.depth_model.is_none() {
+            given.refuse(
+                &["device"],
+                "only matters with --motion-checkpoint or --depth-model; without them no network runs",
+            )?;
+        }
     }
     check_output(&args.out, &["flo", "npy"], "--out")?;
     crate::commands::check_size(args.size)?;
@@ -36,6 +42,8 @@ pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
         &args.sim,
     )?;
     inputs.objects = objects;
+    let device = crate::commands::device(&args.device)?;
+    hint_motion::estimate_depth(&mut inputs, &args.sim, &device)?;
     let translating = args.translator.motion_checkpoint.is_some();
     let out = hint_motion::build(
         &inputs,
@@ -45,7 +53,6 @@ pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
     let mut motion = out.motion.clone();
     let mut fluid = out.region.fluid().clone();
     if translating {
-        let device = crate::commands::device(&args.device)?;
         let still = infer::Still::from_image(&inputs.image);
         let refined = hint_motion::translate(
             &args.translator,
