@@ -89,6 +89,10 @@ pub enum BenchFigure {
     Ssim,
     /// One stage-3 training iteration with the official loss stack (configs/joint.toml).
     Train,
+    /// Depth Anything V2 Small (random weights) on a 518x518 input.
+    Depth,
+    /// RAFT (raft_large, random weights) on a 256x448 pair with 12 flow updates.
+    Flow,
 }
 
 /// Options of `slr bench`.

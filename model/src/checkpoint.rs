@@ -507,8 +507,8 @@ impl Fresh {
         let n: usize = shape.iter().product();
         let leaf = key.rsplit('.').next().unwrap_or(key);
         let data: Vec<f32> = match leaf {
-            "stored_mean" | "accumulation_counter" => vec![0.0; n],
-            "stored_var" => vec![1.0; n],
+            "stored_mean" | "accumulation_counter" | "running_mean" => vec![0.0; n],
+            "stored_var" | "running_var" => vec![1.0; n],
             "weight_u" | "weight_v" => {
                 // From the sibling weight: 15 power iterations from a random direction (what
                 // `torch.nn.utils.parametrizations.spectral_norm` does at construction), so that

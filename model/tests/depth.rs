@@ -93,6 +93,13 @@ fn every_size_comes_from_the_config() {
     assert_eq!(small.fusion_hidden_size, 64);
     assert_eq!(small.head_hidden_size, 32);
     assert_eq!(small.mlp_hidden(), 1536);
+    assert_eq!(small, DepthAnythingConfig::small_v2());
+    // The released Small architecture with fresh weights has the README's 24,785,089 values
+    // (the mask token, unused at inference and not built, is the C = 384 that is missing).
+    let net =
+        DepthAnything::load(&model::Checkpoint::fresh(0, None), &small, &Device::flex()).unwrap();
+    use burn::module::Module;
+    assert_eq!(net.num_params() + 384, 24_785_089);
     // The released Small architecture, fresh weights: 24,785,089 values as the README says
     // (the 1370-position grid and the mask token included).
     let fixture = DepthAnythingConfig::open(&dir.join("config.json")).unwrap();

@@ -151,6 +151,26 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             Ok(())
         })?;
     }
+    if wants(BenchFigure::Depth) {
+        let config = model::depth::DepthAnythingConfig::small_v2();
+        let net = model::depth::DepthAnything::load(&Checkpoint::fresh(3, None), &config, &device)?;
+        let x = test_image(3, 518, 518, &device);
+        bench.time("depth_anything_v2_small", "518x518".into(), None, || {
+            let _ = net.forward(x.clone());
+            Ok(())
+        })?;
+    }
+    if wants(BenchFigure::Flow) {
+        let raft = model::flow::Raft::load(&Checkpoint::fresh(4, None), &device)?;
+        let (a, b) = (
+            test_image(3, 256, 448, &device),
+            test_image(3, 256, 448, &device).flip([3]),
+        );
+        bench.time("raft_large_12_updates", "256x448".into(), None, || {
+            let _ = raft.forward(a.clone(), b.clone(), model::flow::DEFAULT_ITERS, false);
+            Ok(())
+        })?;
+    }
     // Last: a training run keeps its peak memory in the heap (`train::keep_freed_memory`).
     if wants(BenchFigure::Train) {
         bench.train_step(args, batch)?;

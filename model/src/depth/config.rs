@@ -21,6 +21,9 @@ pub struct Dinov2Config {
     pub mlp_ratio: f64,
     /// Patch side, pixels.
     pub patch_size: usize,
+    /// The pre-training image side, pixels: the stored position grid is
+    /// `image_size / patch_size` on a side (when the file does not say otherwise).
+    pub image_size: usize,
     /// LayerNorm epsilon.
     pub layer_norm_eps: f64,
     /// Whether q, k, v have biases.
@@ -59,6 +62,36 @@ pub struct DepthAnythingConfig {
 }
 
 impl DepthAnythingConfig {
+    /// The released Depth-Anything-V2-Small architecture (24.8 M parameters), as its
+    /// `config.json` gives it: for benchmarks with fresh weights; a model folder's own
+    /// `config.json` is what [`super::DepthAnything::open`] reads.
+    pub fn small_v2() -> Self {
+        Self {
+            backbone: Dinov2Config {
+                hidden_size: 384,
+                num_heads: 6,
+                num_layers: 12,
+                mlp_ratio: 4.0,
+                patch_size: 14,
+                image_size: 518,
+                layer_norm_eps: 1e-6,
+                qkv_bias: true,
+                use_swiglu_ffn: false,
+                apply_layernorm: true,
+                out_indices: vec![3, 6, 9, 12],
+            },
+            patch_size: 14,
+            reassemble_hidden_size: 384,
+            neck_hidden_sizes: vec![48, 96, 192, 384],
+            reassemble_factors: vec![4.0, 2.0, 1.0, 0.5],
+            fusion_hidden_size: 64,
+            head_hidden_size: 32,
+            head_in_index: -1,
+            metric: false,
+            max_depth: 1.0,
+        }
+    }
+
     /// Reads `config.json`.
     pub fn open(path: &Path) -> Result<Self> {
         let bad = |reason: String| Error::Config {
@@ -136,6 +169,7 @@ impl DepthAnythingConfig {
             num_layers,
             mlp_ratio: r.f64_or(b, "mlp_ratio", 4.0)?,
             patch_size: r.usize_or(b, "patch_size", 14)?,
+            image_size: r.usize_or(b, "image_size", 518)?,
             layer_norm_eps: r.f64_or(b, "layer_norm_eps", 1e-6)?,
             qkv_bias: r.bool_or(b, "qkv_bias", true)?,
             use_swiglu_ffn: r.bool_or(b, "use_swiglu_ffn", false)?,

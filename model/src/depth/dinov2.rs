@@ -31,22 +31,11 @@ impl Embeddings {
     fn load(ckpt: &Checkpoint, c: &Dinov2Config, device: &Device) -> Result<Self> {
         let p = "backbone.embeddings";
         let key = format!("{p}.position_embeddings");
+        // The stored grid: the file's own, else `image_size / patch` on a side.
+        let side = c.image_size / c.patch_size;
         let n = match ckpt.tensors().get(&key) {
-            Some(t) if t.shape.len() == 3 && t.shape[0] == 1 => t.shape[1],
-            Some(t) => {
-                return Err(Error::Shape {
-                    path: ckpt.path().into(),
-                    key,
-                    got: t.shape.clone(),
-                    expected: vec![1, 1 + 37 * 37, c.hidden_size],
-                });
-            }
-            None => {
-                return Err(Error::MissingKey {
-                    path: ckpt.path().into(),
-                    key,
-                });
-            }
+            Some(t) if t.shape.len() == 3 => t.shape[1],
+            _ => 1 + side * side,
         };
         let g = ((n.saturating_sub(1)) as f64).sqrt().round() as usize;
         if g * g + 1 != n {
