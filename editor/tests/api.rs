@@ -520,3 +520,25 @@ fn objects_and_textures_are_checked_by_the_api() {
     assert_eq!(code, 400, "{r}");
     assert!(r["error"].as_str().unwrap().contains("[0, 1]"), "{r}");
 }
+
+#[test]
+fn a_depth_given_at_start_shapes_the_surface_simulation() {
+    let out = tempfile::tempdir().unwrap();
+    let plain = server(out.path());
+    // Depth growing fast to the right (as `slr edit --depth-model` would give one).
+    let tilted = editor::Server::start(&editor::EditorConfig {
+        image: example("chenonceau.jpg"),
+        out_dir: out.path().to_path_buf(),
+        checkpoint: None,
+        addr: "127.0.0.1:0".parse().unwrap(),
+        device: burn::prelude::Device::flex(),
+        depth: Some(sim::DepthMap::from_fn(512, 384, |x, _| {
+            1.0 + x as f32 / 20.0
+        })),
+    })
+    .unwrap();
+    let (a, ma) = post(&format!("{}api/motion", plain.url()), &scene());
+    let (b, mb) = post(&format!("{}api/motion", tilted.url()), &scene());
+    assert_eq!((a, b), (200, 200), "{ma} {mb}");
+    assert_ne!(ma["viz"], mb["viz"], "the depth changed nothing");
+}
