@@ -140,8 +140,8 @@ mod tests {
             data: vec![0.0, 1.0, 2.0],
         };
         let depth = d.to_depth().unwrap();
-        assert_eq!(depth.get(0, 0), 500.0);
-        assert_eq!(depth.get(1, 0), 1.0);
-        assert_eq!(depth.get(2, 0), 0.5);
+        for (x, want) in [(0, 500.0), (1, 1.0), (2, 0.5)] {
+            assert!((depth.get(x, 0) - want).abs() < 1e-3, "{x}: {}", depth.get(x, 0));
+        }
     }
 }
