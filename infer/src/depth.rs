@@ -141,7 +141,11 @@ mod tests {
         };
         let depth = d.to_depth().unwrap();
         for (x, want) in [(0, 500.0), (1, 1.0), (2, 0.5)] {
-            assert!((depth.get(x, 0) - want).abs() < 1e-3, "{x}: {}", depth.get(x, 0));
+            assert!(
+                (depth.get(x, 0) - want).abs() < 1e-3,
+                "{x}: {}",
+                depth.get(x, 0)
+            );
         }
     }
 }

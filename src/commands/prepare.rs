@@ -131,6 +131,21 @@ fn videos(args: &PrepareArgs, shard: (usize, usize)) -> anyhow::Result<ExitCode>
     if outcomes.len() == failed {
         anyhow::bail!("{}: no video could be used", args.root.display());
     }
+    let partial = if failed > 0 {
+        ExitCode::from(crate::commands::PARTIAL_FAILURE)
+    } else {
+        ExitCode::SUCCESS
+    };
+    if shard != (0, 1) {
+        // Shards run side by side: one index of the whole dataset, once they are all done.
+        println!(
+            "shard {}/{}: once every shard is done, `slr prepare --dataset folder --root {}` computes the averaged backgrounds and the index",
+            shard.0 + 1,
+            shard.1,
+            out.display()
+        );
+        return Ok(partial);
+    }
     let opts = PrepareOptions {
         out: None,
         shard: (0, 1),

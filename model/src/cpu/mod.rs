@@ -47,6 +47,7 @@ macro_rules! widest {
     };
 }
 
+mod attention;
 mod autodiff;
 mod batch_norm;
 mod conv;
@@ -353,6 +354,31 @@ pub fn partial_rescale(
             }
         });
     })
+}
+
+/// Scaled dot-product attention `softmax(q k^T scale) v` over the last two dimensions,
+/// natively on the plain flex device (blocked over query rows, the scores never whole);
+/// elsewhere Burn's operators.
+///
+/// # Shapes
+/// `q, k, v [B, heads, N, d] -> [B, heads, N, d]`
+pub fn attention(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, scale: f64) -> Tensor<4> {
+    let dims = q.dims();
+    if native(&q) && native(&k) && native(&v) && k.dims() == dims && v.dims() == dims {
+        let [b, h, n, d] = dims;
+        let device = q.device();
+        let (q, k, v) = (flex_values(q), flex_values(k), flex_values(v));
+        let out = attention::attention(
+            values(&q),
+            values(&k),
+            values(&v),
+            [b * h, n, d],
+            scale as f32,
+        );
+        return Tensor::from_data(TensorData::new(out, dims), &device);
+    }
+    let scores = q.matmul(k.swap_dims(2, 3)) * scale;
+    burn::tensor::activation::softmax(scores, 3).matmul(v)
 }
 
 /// `x * scale + shift` with one scale and one shift per channel, then a ReLU when `relu`

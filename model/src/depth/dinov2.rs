@@ -10,7 +10,7 @@
 
 use burn::module::Param;
 use burn::prelude::*;
-use burn::tensor::activation::{gelu, silu, softmax};
+use burn::tensor::activation::{gelu, silu};
 
 use super::config::Dinov2Config;
 use crate::layers::{Conv, ConvSpec, Interpolation, LayerNorm, Linear, interpolate};
@@ -221,9 +221,7 @@ impl Layer {
         let q = split(self.q.forward(h.clone()));
         let k = split(self.k.forward(h.clone()));
         let v = split(self.v.forward(h));
-        let scores = q.matmul(k.swap_dims(2, 3)) * (1.0 / (d as f64).sqrt());
-        let ctx = softmax(scores, 3)
-            .matmul(v)
+        let ctx = crate::cpu::attention(q, k, v, 1.0 / (d as f64).sqrt())
             .swap_dims(1, 2)
             .reshape([b, n, c]);
         let x = x + self.o.forward(ctx) * self.scale1.val().reshape([1, 1, c]);
