@@ -37,7 +37,10 @@ fn the_forward_matches_torchvision() {
         let e = rel(&tensor_to_vec(t), &r.data);
         assert!(e <= 1e-4, "{name}: {e}");
     }
-    let flows = raft.forward(image1, image2, 4, true);
+    let flows = raft.forward(image1.clone(), image2.clone(), 4);
+    // Only the last upsampled: the same values.
+    let last = tensor_to_vec(raft.flow(image1, image2, 4));
+    assert_eq!(last, tensor_to_vec(flows[3].clone()));
     for (i, f) in flows.into_iter().enumerate() {
         let r = npy(&dir, &format!("flow_update{}.npy", i + 1));
         assert_eq!(f.dims().to_vec(), r.shape);

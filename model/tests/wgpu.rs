@@ -161,7 +161,7 @@ fn depth_and_flow_on_wgpu_match_the_references() {
     let raft = model::flow::Raft::open(&flow.join("raft_large_random_init.pth"), &device).unwrap();
     let image =
         |name: &str| model::tensor_from_vec(npy(flow.join(name)).data, [1, 3, 176, 320], &device);
-    let flows = raft.forward(image("image1.npy"), image("image2.npy"), 2, true);
+    let flows = raft.forward(image("image1.npy"), image("image2.npy"), 2);
     let got = tensor_to_vec(flows[1].clone());
     let e = rel(&got, &npy(flow.join("flow_update2.npy")).data);
     println!("wgpu flow after 2 updates: {e:.2e} of the largest value");

@@ -167,7 +167,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             test_image(3, 256, 448, &device).flip([3]),
         );
         bench.time("raft_large_12_updates", "256x448".into(), None, || {
-            let _ = raft.forward(a.clone(), b.clone(), model::flow::DEFAULT_ITERS, false);
+            let _ = raft.flow(a.clone(), b.clone(), model::flow::DEFAULT_ITERS);
             Ok(())
         })?;
     }

@@ -83,11 +83,11 @@ impl Raft {
         })
     }
 
-    /// The encoders' outputs for the reference checks: the first frame's features and its
-    /// context (before the split into hidden state and context).
+    /// The encoders' outputs: both frames' features and the first frame's context (before
+    /// its split into hidden state and context).
     ///
     /// # Shapes
-    /// `[B, 3, H, W] x 2 -> ([B, 256, H / 8, W / 8], [B, 256, H / 8, W / 8])`
+    /// `[B, 3, H, W] x 2 -> 3 x [B, 256, H / 8, W / 8]`
     pub fn encode(
         &self,
         image1: Tensor<4>,
@@ -103,19 +103,27 @@ impl Raft {
     }
 
     /// The flow after each of `iters` updates, upsampled (what torchvision's forward returns).
-    /// With `all = false` only the last is upsampled (the others are empty in the list's
-    /// place: the mask predictor does not run for them).
     ///
     /// # Shapes
     /// `image1, image2 [B, 3, H, W]` in `[-1, 1]`, `H, W` multiples of 8
     /// `-> iters x [B, 2, H, W]`
-    pub fn forward(
-        &self,
-        image1: Tensor<4>,
-        image2: Tensor<4>,
-        iters: usize,
-        all: bool,
-    ) -> Vec<Tensor<4>> {
+    pub fn forward(&self, image1: Tensor<4>, image2: Tensor<4>, iters: usize) -> Vec<Tensor<4>> {
+        self.run(image1, image2, iters, true)
+    }
+
+    /// The flow after `iters` updates: the last of [`Self::forward`]'s list, with the mask
+    /// predictor and the upsampling run once instead of at every update.
+    ///
+    /// # Shapes
+    /// As [`Self::forward`], `-> [B, 2, H, W]`
+    pub fn flow(&self, image1: Tensor<4>, image2: Tensor<4>, iters: usize) -> Tensor<4> {
+        self.run(image1, image2, iters.max(1), false)
+            .pop()
+            .expect("at least one update")
+    }
+
+    /// The updates; every one upsampled when `all`, else only the last.
+    fn run(&self, image1: Tensor<4>, image2: Tensor<4>, iters: usize, all: bool) -> Vec<Tensor<4>> {
         let device = image1.device();
         let (fmap1, fmap2, context) = self.encode(image1, image2);
         let [b, _, h, w] = fmap1.dims();
@@ -127,7 +135,7 @@ impl Raft {
             burn::tensor::activation::relu(context.narrow(1, update::HIDDEN, c - update::HIDDEN));
         let coords0 = coords_grid(b, h, w, &device);
         let mut coords1 = coords0.clone();
-        let mut out = Vec::with_capacity(iters);
+        let mut out = Vec::with_capacity(if all { iters } else { 1 });
         for i in 0..iters {
             let corr = pyramid.lookup(coords1.clone());
             let flow = coords1.clone() - coords0.clone();
@@ -137,8 +145,6 @@ impl Raft {
             if all || i + 1 == iters {
                 let mask = self.update.mask(hidden.clone());
                 out.push(upsample_convex(coords1.clone() - coords0.clone(), mask));
-            } else {
-                out.push(Tensor::empty([0, 2, 0, 0], &device));
             }
         }
         out
@@ -196,10 +202,7 @@ impl Raft {
             }
             tensor_from_vec(planar, [1, 3, ph, pw], device)
         };
-        let flow = self
-            .forward(prepare(frame1), prepare(frame2), iters, false)
-            .pop()
-            .expect("iters >= 1");
+        let flow = self.flow(prepare(frame1), prepare(frame2), iters);
         let flow = flow.slice([0..1, 0..2, top..top + height, left..left + width]);
         Ok(tensor_to_vec(flow))
     }
