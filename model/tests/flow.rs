@@ -49,3 +49,26 @@ fn the_forward_matches_torchvision() {
         assert!(e <= 1e-3, "flow after update {}: {e}", i + 1);
     }
 }
+
+#[test]
+fn frames_too_large_or_too_small_are_refused_before_any_work() {
+    let Some(dir) = data::shared_for_test("fixtures/flow") else {
+        return;
+    };
+    let device = Device::flex();
+    let raft = Raft::open(&dir.join("raft_large_random_init.pth"), &device).unwrap();
+    // 4K frames: a 67 GB correlation volume.
+    let (h, w) = (2160, 3840);
+    let frame = vec![0u8; h * w * 3];
+    let err = raft
+        .predict(&frame, &frame, [h, w], 1, &device)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("GB"), "{err}");
+    let small = vec![0u8; 40 * 40 * 3];
+    let err = raft
+        .predict(&small, &small, [40, 40], 1, &device)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("64 pixels"), "{err}");
+}

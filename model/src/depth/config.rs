@@ -245,6 +245,22 @@ impl DepthAnythingConfig {
                 c.reassemble_hidden_size, c.backbone.hidden_size
             )));
         }
+        if c.patch_size == 0
+            || c.backbone.patch_size == 0
+            || c.backbone.image_size < c.backbone.patch_size
+            || c.fusion_hidden_size < 2
+            || c.head_hidden_size == 0
+            || c.mlp_hidden() == 0
+        {
+            return Err(r.bad(format!(
+                "sizes out of range: patch_size {}, image_size {}, fusion_hidden_size {}, head_hidden_size {}, MLP width {}",
+                c.patch_size,
+                c.backbone.image_size,
+                c.fusion_hidden_size,
+                c.head_hidden_size,
+                c.mlp_hidden()
+            )));
+        }
         let n = c.neck_hidden_sizes.len() as i64;
         if !(-n..n).contains(&c.head_in_index) {
             return Err(r.bad(format!("head_in_index {} is out of range", c.head_in_index)));

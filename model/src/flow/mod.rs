@@ -33,6 +33,10 @@ pub const CORR_RADIUS: usize = 4;
 /// one pixel.
 pub const MIN_SIDE: usize = 8 << (CORR_LEVELS - 1);
 
+/// The largest correlation pyramid [`Raft::predict`] builds, bytes (1920x1080 frames need
+/// 5.6 GB).
+pub const MAX_CORRELATION_BYTES: f64 = 8e9;
+
 /// `raft_large` in eval mode.
 #[derive(Module, Debug)]
 pub struct Raft {
@@ -185,6 +189,21 @@ impl Raft {
                 what: "the frames".into(),
                 got: vec![height, width],
                 expected: format!("frames at least {MIN_SIDE} pixels on each side"),
+            });
+        }
+        // The correlation pyramid holds (h w / 64)^2 values, and a third more for its
+        // coarser levels: refuse what cannot fit rather than abort on allocation.
+        let cells = (ph / 8) as f64 * (pw / 8) as f64;
+        let bytes = cells * cells * 4.0 * (4.0 / 3.0);
+        if bytes > MAX_CORRELATION_BYTES {
+            return Err(Error::Input {
+                what: "the frames".into(),
+                got: vec![height, width],
+                expected: format!(
+                    "frames whose correlation volume fits in {:.0} GB (this size needs {:.1} GB: resize the frames)",
+                    MAX_CORRELATION_BYTES / 1e9,
+                    bytes / 1e9
+                ),
             });
         }
         let (top, left) = ((ph - height) / 2, (pw - width) / 2);
