@@ -198,15 +198,11 @@ async fn motion(
         let checked = scene.check(st.photo.width() as usize, st.photo.height() as usize)?;
         let (image, out) = build_motion(&st.photo, st.depth.as_ref(), &checked, None)?;
         let m = &out.motion;
-        let spacing = (m.width().max(m.height()) / 24).max(12);
         let viz = sim::render_flow(
             m,
             Some(&image),
             Some(out.region.fluid()),
-            &sim::VizOptions {
-                arrow_spacing: Some(spacing),
-                ..Default::default()
-            },
+            &sim::VizOptions::arrows_for(m.width(), m.height()),
         );
         let b64 = base64::engine::general_purpose::STANDARD.encode(png(&viz));
         Ok(Json(serde_json::json!({

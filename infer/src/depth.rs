@@ -111,7 +111,8 @@ impl Disparity {
         img
     }
 
-    fn range(&self) -> (f32, f32) {
+    /// The smallest and the largest value.
+    pub fn range(&self) -> (f32, f32) {
         self.data
             .iter()
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {

@@ -436,6 +436,19 @@ impl Checkpoint {
         }
     }
 
+    /// Logs one warning when some keys were not read by the network `what` loaded from this
+    /// file (a sign of another architecture or a renamed layer; missing keys are errors).
+    pub fn warn_unused(&self, what: &str) {
+        let unused = self.unused("");
+        if let Some(first) = unused.first() {
+            tracing::warn!(
+                "{}: {} key(s) {what} does not read, e.g. '{first}'",
+                self.path.display(),
+                unused.len()
+            );
+        }
+    }
+
     /// Keys under `prefix` that no layer used.
     pub fn unused(&self, prefix: &str) -> Vec<String> {
         let used = self.used.borrow();

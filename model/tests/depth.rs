@@ -2,22 +2,12 @@
 //! `../shared/fixtures/depth`): the processor's resize, the backbone's selected hidden
 //! states, the neck's fused maps, the prediction and the post-processed depth.
 
-use std::path::Path;
-
 use burn::prelude::*;
 use model::depth::{self, DepthAnything, DepthAnythingConfig};
 use model::{Error, tensor_from_vec, tensor_to_vec};
 
-fn npy(dir: &Path, name: &str) -> sim::npy::NpyArray {
-    sim::npy::read_npy(&dir.join(name)).unwrap()
-}
-
-/// `max |a - b| / max |b|`.
-fn rel(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    let scale = b.iter().fold(0f32, |m, v| m.max(v.abs()));
-    a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
-}
+mod common;
+use common::{npy, rel};
 
 #[test]
 fn the_forward_matches_transformers() {

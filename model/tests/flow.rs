@@ -1,21 +1,12 @@
 //! RAFT against torchvision's `raft_large` on the fixture (random weights,
 //! `../shared/fixtures/flow`): the encoders and the flow after each update.
 
-use std::path::Path;
-
 use burn::prelude::*;
 use model::flow::Raft;
 use model::{tensor_from_vec, tensor_to_vec};
 
-fn npy(dir: &Path, name: &str) -> sim::npy::NpyArray {
-    sim::npy::read_npy(&dir.join(name)).unwrap()
-}
-
-fn rel(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    let scale = b.iter().fold(0f32, |m, v| m.max(v.abs()));
-    a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
-}
+mod common;
+use common::{npy, rel};
 
 #[test]
 fn the_forward_matches_torchvision() {

@@ -7,7 +7,7 @@ use burn::prelude::*;
 use model::{Checkpoint, tensor_to_vec};
 
 mod common;
-use common::{field_tensor, fixture_tensor as load, max_abs_diff, triplet};
+use common::{field_tensor, fixture_tensor as load, max_abs_diff, rel, triplet};
 
 /// The wgpu device, or `None` (a skip) when there is no usable adapter and `SLR_ALLOW_SKIP`
 /// is set; without that variable a missing Vulkan driver is a failure, not a pass.
@@ -133,12 +133,6 @@ fn training_gradients_on_wgpu_equal_the_cpus() {
     }
 }
 
-/// `max |a - b| / max |b|`.
-fn rel(a: &[f32], b: &[f32]) -> f32 {
-    let scale = b.iter().fold(0f32, |m, v| m.max(v.abs()));
-    max_abs_diff(a, b) / scale
-}
-
 #[test]
 fn depth_and_flow_on_wgpu_match_the_references() {
     let (Some(depth), Some(flow)) = (
@@ -150,20 +144,20 @@ fn depth_and_flow_on_wgpu_match_the_references() {
     let Some(device) = wgpu_device() else {
         return;
     };
-    let npy = |p: std::path::PathBuf| sim::npy::read_npy(&p).unwrap();
     let net = model::depth::DepthAnything::open(&depth, &device).unwrap();
-    let pixels = npy(depth.join("pixel_values.npy"));
+    let pixels = common::npy(&depth, "pixel_values.npy");
     let x = model::tensor_from_vec(pixels.data, [1, 3, 182, 238], &device);
     let got = tensor_to_vec(net.forward(x));
-    let e = rel(&got, &npy(depth.join("predicted_depth.npy")).data);
+    let e = rel(&got, &common::npy(&depth, "predicted_depth.npy").data);
     println!("wgpu depth: {e:.2e} of the largest value");
     assert!(e <= 1e-4, "depth: {e}");
     let raft = model::flow::Raft::open(&flow.join("raft_large_random_init.pth"), &device).unwrap();
-    let image =
-        |name: &str| model::tensor_from_vec(npy(flow.join(name)).data, [1, 3, 176, 320], &device);
+    let image = |name: &str| {
+        model::tensor_from_vec(common::npy(&flow, name).data, [1, 3, 176, 320], &device)
+    };
     let flows = raft.forward(image("image1.npy"), image("image2.npy"), 2);
     let got = tensor_to_vec(flows[1].clone());
-    let e = rel(&got, &npy(flow.join("flow_update2.npy")).data);
+    let e = rel(&got, &common::npy(&flow, "flow_update2.npy").data);
     println!("wgpu flow after 2 updates: {e:.2e} of the largest value");
     assert!(e <= 1e-3, "flow: {e}");
 }

@@ -18,6 +18,17 @@ pub struct VizOptions {
     pub arrow_scale: Option<f32>,
 }
 
+impl VizOptions {
+    /// The default colours with arrows about every 1/24 of a `width x height` field's larger
+    /// side (at least 12 pixels apart): the pictures of `slr motion`, `slr flow` and the editor.
+    pub fn arrows_for(width: usize, height: usize) -> Self {
+        Self {
+            arrow_spacing: Some((width.max(height) / 24).max(12)),
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for VizOptions {
     fn default() -> Self {
         Self {

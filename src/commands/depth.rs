@@ -22,12 +22,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<ExitCode> {
     if let Some(v) = &args.viz {
         sim::image_io::save_png(v, &disparity.picture())?;
     }
-    let (lo, hi) = disparity
-        .data
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
-            (a.min(*v), b.max(*v))
-        });
+    let (lo, hi) = disparity.range();
     println!(
         "wrote {} ({}x{}, relative inverse depth {lo:.4} .. {hi:.4}: read it with --depth-kind disparity){}",
         args.out.display(),

@@ -39,11 +39,7 @@ pub fn run(args: &FlowArgs) -> anyhow::Result<ExitCode> {
     spinner.finish_and_clear();
     sim::write_flow(&args.out, &flow)?;
     if let Some(viz) = &args.viz {
-        let spacing = (flow.width().max(flow.height()) / 24).max(12);
-        let opts = VizOptions {
-            arrow_spacing: Some(spacing),
-            ..VizOptions::default()
-        };
+        let opts = VizOptions::arrows_for(flow.width(), flow.height());
         sim::save_flow_png(viz, &flow, Some(&a), None, &opts)?;
     }
     println!(

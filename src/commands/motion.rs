@@ -86,11 +86,7 @@ pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
                 image::imageops::FilterType::Triangle,
             )
         };
-        let spacing = (motion.width().max(motion.height()) / 24).max(12);
-        let opts = VizOptions {
-            arrow_spacing: Some(spacing),
-            ..VizOptions::default()
-        };
+        let opts = VizOptions::arrows_for(motion.width(), motion.height());
         sim::save_flow_png(viz, &motion, Some(&photo), Some(&fluid), &opts)?;
     }
     println!(

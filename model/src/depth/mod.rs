@@ -68,15 +68,7 @@ impl DepthAnything {
         let config = DepthAnythingConfig::open(&config_path)?;
         let ckpt = Checkpoint::open(&dir.join("model.safetensors"))?;
         let model = Self::load(&ckpt, &config, device)?;
-        let unused = ckpt.unused("");
-        if !unused.is_empty() {
-            tracing::warn!(
-                "{}: {} key(s) the network does not read, e.g. '{}'",
-                ckpt.path().display(),
-                unused.len(),
-                unused[0]
-            );
-        }
+        ckpt.warn_unused("Depth Anything");
         Ok(model)
     }
 

@@ -54,15 +54,7 @@ impl Raft {
     pub fn open(path: &Path, device: &Device) -> Result<Self> {
         let ckpt = Checkpoint::open(path)?;
         let model = Self::load(&ckpt, device)?;
-        let unused = ckpt.unused("");
-        if !unused.is_empty() {
-            tracing::warn!(
-                "{}: {} key(s) RAFT does not read, e.g. '{}'",
-                path.display(),
-                unused.len(),
-                unused[0]
-            );
-        }
+        ckpt.warn_unused("RAFT");
         Ok(model)
     }
 

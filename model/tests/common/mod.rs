@@ -35,6 +35,17 @@ pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
         .fold(0.0, |m: f32, d| if d > m || d.is_nan() { d } else { m })
 }
 
+/// A `.npy` fixture as it is stored.
+pub fn npy(dir: &Path, name: &str) -> sim::npy::NpyArray {
+    sim::npy::read_npy(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `max |a - b| / max |b|`: the error as a share of the reference's largest value.
+pub fn rel(a: &[f32], b: &[f32]) -> f32 {
+    let scale = b.iter().fold(0f32, |m, v| m.max(v.abs()));
+    max_abs_diff(a, b) / scale
+}
+
 /// A training triplet of two `[2, 3, w, w]` images in [-1, 1] and two displacement fields
 /// (pixels) with frame indices, the same on every device.
 pub fn triplet(device: &Device, w: usize) -> Triplet {
