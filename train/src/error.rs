@@ -48,6 +48,42 @@ pub enum Error {
         /// The iteration (1-based).
         iteration: usize,
     },
+    /// The config is invalid (see [`crate::TrainConfig::check`]).
+    #[error("{0}")]
+    Config(String),
+    /// Training was given a device without autodiff.
+    #[error("training needs autodiff devices (e.g. Device::flex().autodiff())")]
+    NotAutodiff,
+    /// A stage that trains against the averaged background met a clip without one.
+    #[error(
+        "clip '{clip}' has no averaged background (the {stage} stage trains against it): {hint}"
+    )]
+    NoBackground {
+        /// The clip.
+        clip: String,
+        /// The stage's name.
+        stage: &'static str,
+        /// How to make the backgrounds.
+        hint: String,
+    },
+    /// The finetune stage was started without a trained motion translator.
+    #[error(
+        "the finetune stage needs a trained motion translator: pass its checkpoint (official motion .pth or an `slr train --stage motion` generator.safetensors) in --init, beside the stage-1 checkpoint"
+    )]
+    NoMotionTranslator,
+    /// `--resume` met a run of another stage.
+    #[error("{} holds a '{found}' run, not '{expected}'", path.display())]
+    StageMismatch {
+        /// The run directory.
+        path: PathBuf,
+        /// The stage of the run it holds.
+        found: String,
+        /// The stage of the config.
+        expected: &'static str,
+    },
+    /// A stage gave no loss term (a bug).
+    #[error("the stage gave no loss term")]
+    NoLossTerm,
     /// The options do not fit together.
     #[error("{0}")]
     Usage(String),

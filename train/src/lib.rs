@@ -6,22 +6,31 @@
 #![warn(missing_docs)]
 
 mod adam;
+mod batches;
 pub mod bench;
 mod collective;
 mod config;
 mod error;
+mod init;
+mod logs;
 pub mod losses;
 mod memory;
-mod nets;
+mod options;
 pub mod plot;
 mod report;
+mod run;
 pub mod run_dir;
+mod setup;
+mod stage;
+mod step;
 mod trainer;
+mod validation;
 
 pub use adam::Adam;
 pub use collective::{GradientSum, all_reduce};
 pub use config::{PerceptualNet, RANDOM_PERCEPTUAL, RunInputs, Stage, TrainConfig};
 pub use error::{Error, Result};
+pub use init::merge_checkpoints;
 pub use memory::keep_freed_memory;
-pub use nets::{StageGenerator, merge_checkpoints};
-pub use trainer::{Summary, TrainOptions, train};
+pub use options::{Summary, TrainOptions};
+pub use trainer::train;
