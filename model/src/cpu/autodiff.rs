@@ -15,10 +15,10 @@ use burn::backend::flex::FlexTensor;
 use burn::prelude::*;
 use rayon::prelude::*;
 
-use super::pool::{self, PoolKind, PoolShape};
-use super::resample;
-use super::splat;
 use super::tracked::{Tracked, contiguous, flex_tensor, values};
+use kernels::pool::{self, PoolKind, PoolShape};
+use kernels::resample;
+use kernels::splat;
 
 /// A linear map of one tensor whose adjoint needs only the geometry.
 #[derive(Clone, Copy, Debug)]
@@ -153,7 +153,7 @@ impl Backward<Flex, 2> for RescaleBackward {
             };
             // SAFETY: the planes of `d` and of `g` pair up one to one (same length), and
             // each value of every plane is written.
-            let d = unsafe { super::scratch::written_by(g.len(), write) };
+            let d = unsafe { kernels::scratch::written_by(g.len(), write) };
             grads.register::<Flex>(node.id, flex_tensor(d, dims));
         }
         if let Some(node) = node_bias {
@@ -221,7 +221,7 @@ pub(super) fn partial_rescale(
     };
     // SAFETY: `raw` has the `len` values of `dims`, so its planes pair up one to one with
     // those of the output, and each value of every plane is written.
-    let out = unsafe { super::scratch::written_by(len, write) };
+    let out = unsafe { kernels::scratch::written_by(len, write) };
     let out = flex_tensor(out, dims);
     let out = match RescaleBackward
         .prepare::<NoCheckpointing>([raw.node(), bias.node()])

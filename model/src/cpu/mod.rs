@@ -7,61 +7,9 @@
 //! `SLR_CPU_KERNELS=burn` in the environment turns the native kernels off (to compare, or to
 //! rule them out).
 
-/// Defines `fn $name` over one body compiled three times and picked at run time: for AVX-512
-/// or AVX2 + FMA when the CPU has them (the kernels are plain loops that the compiler
-/// vectorises to the widest registers it may use; the build's baseline is SSE2), otherwise for
-/// the baseline.
-macro_rules! widest {
-    ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
-        $(#[$doc])*
-        #[allow(clippy::too_many_arguments)]
-        fn $name($($arg: $ty),*) $(-> $ret)? {
-            #[inline(always)]
-            #[allow(clippy::too_many_arguments)]
-            fn body($($arg: $ty),*) $(-> $ret)? $body
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f,avx2,fma")]
-                #[allow(clippy::too_many_arguments)]
-                fn avx512($($arg: $ty),*) $(-> $ret)? {
-                    body($($arg),*)
-                }
-                #[target_feature(enable = "avx2,fma")]
-                #[allow(clippy::too_many_arguments)]
-                fn avx2($($arg: $ty),*) $(-> $ret)? {
-                    body($($arg),*)
-                }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the CPU has the features `avx512` is compiled for.
-                    return unsafe { avx512($($arg),*) };
-                }
-                if std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-                {
-                    // SAFETY: the CPU has the features `avx2` is compiled for.
-                    return unsafe { avx2($($arg),*) };
-                }
-            }
-            body($($arg),*)
-        }
-    };
-}
-
-mod attention;
 mod autodiff;
 mod batch_norm;
-mod conv;
-mod conv_grad;
-mod lpips;
-mod motion;
-mod padded;
-mod pool;
-mod resample;
-mod scratch;
-mod splat;
 mod tracked;
-mod winograd;
-mod winograd4;
 
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
@@ -73,31 +21,14 @@ use burn::tensor::{DType, TensorData};
 use tracked::values;
 
 pub(crate) use batch_norm::noise_bn;
-pub use conv::ConvShape;
-pub use conv_grad::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
-pub use pool::{PoolKind, PoolShape};
+pub use kernels::{ConvShape, PoolKind, PoolShape};
+use kernels::{attention, lpips, motion, pool, resample, splat};
+pub use kernels::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 
 /// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).
 fn enabled() -> bool {
     static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("burn"))
-}
-
-/// Whether 3x3 stride-1 convolutions use Winograd's F(2x2, 3x3) and F(4x4, 3x3)
-/// (`SLR_CPU_KERNELS=im2col` keeps them on im2col + gemm).
-fn winograd_enabled() -> bool {
-    static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ENABLED.get_or_init(|| std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("im2col"))
-}
-
-/// Whether 3x3 stride-1 convolutions from 32 channels on images of enough tiles use
-/// F(4x4, 3x3), in inference and in training (forward and both gradients):
-/// `SLR_CPU_KERNELS=winograd2` keeps them on F(2x2, 3x3), which rounds ~20x less, to compare.
-fn winograd4_enabled() -> bool {
-    static ENABLED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ENABLED.get_or_init(|| {
-        winograd_enabled() && std::env::var("SLR_CPU_KERNELS").as_deref() != Ok("winograd2")
-    })
 }
 
 /// Whether `t` lives on the plain flex device as f32 (the inference kernels' domain) and the
@@ -172,7 +103,7 @@ fn conv2d_then(
     if fits && native(&x) && native(&weight) && bias.as_ref().is_none_or(native) {
         let device = x.device();
         let bias = bias.map(flex_values);
-        let mut out = conv::conv2d(
+        let mut out = kernels::conv2d(
             values(&flex_values(x)),
             values(&flex_values(weight)),
             bias.as_ref().map(values),
@@ -492,42 +423,6 @@ pub(crate) mod tests {
         (0..n)
             .map(|i| (((i * 7919 + seed * 104729) % 2003) as f32 / 1001.5) - 1.0)
             .collect()
-    }
-
-    /// `(input, c_out, kernel, stride, padding, dilation)` of a test convolution.
-    pub(super) type Case = (
-        [usize; 4],
-        usize,
-        [usize; 2],
-        [usize; 2],
-        [usize; 2],
-        [usize; 2],
-    );
-
-    /// Geometries the networks use, for the kernels' tests against the definition: 3x3/p1,
-    /// 11x11/s4/p2 (AlexNet), 5x5/p2, 1x1, 4x4/s2 (the discriminator), a non-square strided
-    /// dilated kernel, a tall image, no padding.
-    pub(super) const NETWORK_CASES: [Case; 8] = [
-        ([2, 5, 9, 11], 7, [3, 3], [1, 1], [1, 1], [1, 1]),
-        ([1, 3, 23, 19], 4, [11, 11], [4, 4], [2, 2], [1, 1]),
-        ([1, 4, 12, 12], 6, [5, 5], [1, 1], [2, 2], [1, 1]),
-        ([2, 6, 8, 10], 3, [1, 1], [1, 1], [0, 0], [1, 1]),
-        ([1, 3, 16, 16], 5, [4, 4], [2, 2], [1, 1], [1, 1]),
-        ([1, 2, 10, 9], 3, [3, 2], [2, 1], [0, 1], [2, 1]),
-        ([1, 8, 300, 7], 2, [3, 3], [1, 1], [1, 1], [1, 1]),
-        ([1, 16, 12, 7], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
-    ];
-
-    /// The geometry of a [`Case`].
-    pub(super) fn shape((input, c_out, kernel, stride, padding, dilation): Case) -> ConvShape {
-        ConvShape {
-            input,
-            c_out,
-            kernel,
-            stride,
-            padding,
-            dilation,
-        }
     }
 
     /// `max |a - b|` over two value lists of the same length; NaN if any difference is NaN

@@ -1,6 +1,6 @@
 //! The native convolution as an operation of Burn's autodiff graph on flex, so that training
-//! runs the same kernels as inference: the forward is [`conv::conv2d`], the backward
-//! [`conv_grad::conv2d_input_grad`] and [`conv_grad::conv2d_weight_grad`] (Burn's own flex
+//! runs the same kernels as inference: the forward is [`kernels::conv2d`], the backward
+//! [`kernels::conv2d_input_grad`] and [`kernels::conv2d_weight_grad`] (Burn's own flex
 //! backward computes the weight gradient as a convolution whose kernel is the whole output
 //! gradient, a gemm with nine columns).
 
@@ -13,8 +13,7 @@ use burn::backend::{Autodiff, Flex};
 use burn::prelude::*;
 use burn::tensor::{DType, TensorData};
 
-use super::conv::{self, ConvShape};
-use super::conv_grad;
+use kernels::ConvShape;
 
 /// Flex under autodiff without gradient checkpointing (what `Device::flex().autodiff()` is).
 pub(super) type Tracked = Autodiff<Flex>;
@@ -73,15 +72,15 @@ impl<const N: usize> Backward<Flex, N> for NativeConv2d<N> {
         ];
         let mut parents = ops.parents.into_iter();
         if let Some(node) = parents.next().flatten() {
-            let gx = conv_grad::conv2d_input_grad(values(&grad), values(&weight), &shape);
+            let gx = kernels::conv2d_input_grad(values(&grad), values(&weight), &shape);
             grads.register::<Flex>(node.id, flex_tensor(gx, shape.input));
         }
         if let Some(node) = parents.next().flatten() {
-            let gw = conv_grad::conv2d_weight_grad(values(&x), values(&grad), &shape);
+            let gw = kernels::conv2d_weight_grad(values(&x), values(&grad), &shape);
             grads.register::<Flex>(node.id, flex_tensor(gw, [c_out, c_in, kh, kw]));
         }
         if let Some(node) = parents.next().flatten() {
-            let gb = conv_grad::conv2d_bias_grad(values(&grad), &shape);
+            let gb = kernels::conv2d_bias_grad(values(&grad), &shape);
             grads.register::<Flex>(node.id, flex_tensor(gb, [c_out]));
         }
     }
@@ -108,7 +107,7 @@ pub(super) fn conv2d(
         None => None,
     };
     let dims = shape.output()?;
-    let out = conv::conv2d(values(&xv), values(&wv), bv.as_ref().map(values), shape);
+    let out = kernels::conv2d(values(&xv), values(&wv), bv.as_ref().map(values), shape);
     let out = flex_tensor(out, dims);
     let saved = Saved {
         x: xv,

@@ -5,20 +5,14 @@
 
 use rayon::prelude::*;
 
-use super::conv::{SharedMut, matmul};
+use crate::gemm::{SharedMut, matmul};
 
 /// Query rows per block.
 const BLOCK: usize = 64;
 
 /// `out [bh, n, d] = softmax(q k^T scale) v` for `bh` independent heads; `q, k, v` are
 /// `[bh, n, d]` row-major.
-pub(super) fn attention(
-    q: &[f32],
-    k: &[f32],
-    v: &[f32],
-    [bh, n, d]: [usize; 3],
-    scale: f32,
-) -> Vec<f32> {
+pub fn attention(q: &[f32], k: &[f32], v: &[f32], [bh, n, d]: [usize; 3], scale: f32) -> Vec<f32> {
     let mut out = vec![0f32; bh * n * d];
     let dst = SharedMut(out.as_mut_ptr());
     let blocks = n.div_ceil(BLOCK);

@@ -1,6 +1,6 @@
 //! Winograd's F(4x4, 3x3) for the 3x3 stride-1 convolutions with 32 or more input channels:
 //! each 4x4 block of outputs from its 6x6 input patch with 36 multiplications per (input,
-//! output) channel pair instead of 144 (F(2x2, 3x3), [`super::winograd`], needs 64 for the same
+//! output) channel pair instead of 144 (F(2x2, 3x3), [`super::f2`], needs 64 for the same
 //! outputs). Same scheme as
 //! F(2x2, 3x3): per band of tile rows the input transform `V = B^T d B`, 36 gemms
 //! `M_xi = U_xi V_xi` over the channels with `U = G g G^T`, and `Y = A^T M A`, with the
@@ -21,21 +21,24 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
-use super::conv::ConvShape;
-use super::padded::PaddedImage;
+use super::{gemms_then_output, point_gemm, regroup, weight_gemms};
+use crate::bands::{band_tasks, sum_over_bands};
+use crate::padding::PaddedImage;
+use crate::scratch;
+use crate::shape::ConvShape;
 
 /// Fewest input channels for which [`conv2d`] and [`weight_grad`] take a convolution
 /// (measured here: 64->64 at 256x256 as the input gradient 53 -> 39 ms against F(2x2, 3x3),
 /// 128->128 184 -> 125 ms; 32->32 at 256x256, which went to im2col before, forward 17-21 ->
 /// 8-10 ms, training forward + both gradients 85 -> 48 ms, 32->64 112-134 -> 71-86 ms).
-pub(super) const MIN_CHANNELS: usize = 32;
+pub const MIN_CHANNELS: usize = 32;
 
 /// Tiles per band of tile rows (the gemms' width; 128 measured the same, 512 5% slower).
 const BAND_TILES: usize = 256;
 
 /// Whether [`conv2d`] takes this convolution: one it [`fits`] with at least [`MIN_TILES`]
 /// output tiles over the batch.
-pub(super) fn applies(shape: &ConvShape) -> bool {
+pub fn applies(shape: &ConvShape) -> bool {
     let [batch, ..] = shape.input;
     fits(shape)
         && shape
@@ -45,7 +48,7 @@ pub(super) fn applies(shape: &ConvShape) -> bool {
 
 /// Whether [`conv2d`] and [`weight_grad`] compute this convolution: 3x3, stride 1, no
 /// dilation, at least [`MIN_CHANNELS`] input channels, an output.
-pub(super) fn fits(shape: &ConvShape) -> bool {
+pub fn fits(shape: &ConvShape) -> bool {
     shape.kernel == [3, 3]
         && shape.stride == [1, 1]
         && shape.dilation == [1, 1]
@@ -107,7 +110,7 @@ fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
         .for_each(|(co, dst)| {
             kernel_rows(&weight[co * c_in * 9..(co + 1) * c_in * 9], c_in, dst);
         });
-    super::winograd::regroup(&per_out, 36, c_out, c_in)
+    regroup(&per_out, 36, c_out, c_in)
 }
 
 /// Input channels per step of [`kernel_rows`] and [`back_transform_rows`] (their working
@@ -154,12 +157,7 @@ widest! {
 /// # Shapes
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in, 3, 3]`, `bias [C_out]`, all row-major;
 /// returns `[B, C_out, OH, OW]` row-major.
-pub(super) fn conv2d(
-    x: &[f32],
-    weight: &[f32],
-    bias: Option<&[f32]>,
-    shape: &ConvShape,
-) -> Vec<f32> {
+pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     // Tiles of 4x4 outputs, from 6x6 patches of the padded image (zeros past its end).
@@ -177,9 +175,9 @@ pub(super) fn conv2d(
     // Each task writes output rows [4 * r0, 4 * r1) of every channel of one image.
     // Every value is written by the output transform (not zero-filled first).
     let write = |out: &mut [MaybeUninit<f32>]| {
-        let tasks = super::winograd::band_tasks(out, [c_out, oh * ow], band_out);
+        let tasks = band_tasks(out, [c_out, oh * ow], band_out);
         tasks.into_par_iter().for_each_init(
-            || std::array::from_fn::<_, 3, _>(|_| super::scratch::scratch()),
+            || std::array::from_fn::<_, 3, _>(|_| scratch::scratch()),
             |[v, m, work], (b, band, mut planes)| {
                 let r0 = band * rows_per_band;
                 let r1 = (r0 + rows_per_band).min(th);
@@ -189,9 +187,8 @@ pub(super) fn conv2d(
                 let m = m.get(36 * c_out * tiles);
                 let work_len = 48 * (tw + 1);
                 transform_input(image, c_in, tw, r0, r1, v, work.get(work_len));
-                let gemm = |xi: usize, m_xi: &mut [f32]| {
-                    super::winograd::point_gemm(xi, [c_out, c_in, tiles], &u, v, m_xi)
-                };
+                let gemm =
+                    |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], &u, v, m_xi);
                 let rows = (oh - 4 * r0).min(4 * (r1 - r0));
                 let output = |co: usize,
                               dst: &mut [MaybeUninit<f32>],
@@ -200,7 +197,7 @@ pub(super) fn conv2d(
                     let add = bias.map_or(0.0, |b| b[co]);
                     transform_output(m, co, c_out, tiles, tw, r1 - r0, ow, rows, add, dst, work);
                 };
-                super::winograd::gemms_then_output(
+                gemms_then_output(
                     m,
                     c_out * tiles,
                     small,
@@ -215,7 +212,7 @@ pub(super) fn conv2d(
     };
     // SAFETY: the tasks cover every (image, band) slice of every channel plane, and each
     // output transform writes all of its slice's rows.
-    unsafe { super::scratch::written_by(batch * c_out * oh * ow, write) }
+    unsafe { scratch::written_by(batch * c_out * oh * ow, write) }
 }
 
 /// Fewer tiles than this per image make [`conv2d`] take the image as one band with its 36
@@ -226,25 +223,25 @@ const SMALL_TILES: usize = 256;
 
 /// `d loss / d weight` of a convolution that [`applies`], from `d loss / d out`: the tiling
 /// transposed, `dW = G^T (sum over tiles of (A dY A^T) . (B^T d B)) G` (as
-/// [`super::winograd::weight_grad`] for F(2x2, 3x3)): per band of tile rows the forward's input
+/// [`super::f2::weight_grad`] for F(2x2, 3x3)): per band of tile rows the forward's input
 /// transform, the output gradient's `P = A dY A^T`, and 36 gemms `M_xi += P_xi V_xi^T` over the
-/// band's tiles; bands summed by [`super::conv_grad::sum_over_bands`] (fixed workers, fixed
+/// band's tiles; bands summed by [`sum_over_bands`] (fixed workers, fixed
 /// order), the back transform in f64.
 ///
 /// # Shapes
 /// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, 3, 3]`, row-major.
-pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
+pub fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     let (th, tw) = (oh.div_ceil(4), ow.div_ceil(4));
     let len = 36 * c_out * c_in;
-    let m = super::conv_grad::sum_over_bands(
+    let m = sum_over_bands(
         batch,
         th,
         GRAD_BAND_TILES / tw,
         len,
         |acc, accumulate, b, r0, r1| {
-            let [mut v, mut p, mut work] = std::array::from_fn(|_| super::scratch::scratch());
+            let [mut v, mut p, mut work] = std::array::from_fn(|_| scratch::scratch());
             let tiles = (r1 - r0) * tw;
             let image = PaddedImage::of(x, shape, b);
             let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
@@ -253,7 +250,7 @@ pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
             let work = work.get(48 * (tw + 1));
             transform_input(image, c_in, tw, r0, r1, v, work);
             transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
-            super::winograd::weight_gemms(36, [c_out, c_in, tiles], p, v, acc, accumulate);
+            weight_gemms(36, [c_out, c_in, tiles], p, v, acc, accumulate);
         },
     );
     // dW = G^T M G per channel pair.

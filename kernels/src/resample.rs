@@ -12,19 +12,19 @@ pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
     let write = |out: &mut [MaybeUninit<f32>]| {
         out.par_chunks_mut((4 * h * w).max(1))
             .zip(x.par_chunks((h * w).max(1)))
-            .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
+            .for_each_init(crate::scratch::scratch, |rows, (dst, plane)| {
                 bilinear_up2_plane(plane, [h, w], rows.get(2 * h * w), dst, |v| v)
             })
     };
     // SAFETY: each plane's `2H` rows of `2W` are written, and the planes pair up one to one
     // with those of `x`.
-    unsafe { super::scratch::written_by(x.len() * 4, write) }
+    unsafe { crate::scratch::written_by(x.len() * 4, write) }
 }
 
 /// One plane `[H, W]` upsampled into `dst [2H, 2W]` (every value written), each output value
 /// passed through `then` (the identity, or a fused ReLU); `rows` is scratch of `2 H W` values.
 #[inline(always)]
-pub(super) fn bilinear_up2_plane(
+pub fn bilinear_up2_plane(
     plane: &[f32],
     [h, w]: [usize; 2],
     rows: &mut [f32],
@@ -59,7 +59,7 @@ pub fn bilinear_up2_backward(grad: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32>
     let write = |gx: &mut [MaybeUninit<f32>]| {
         gx.par_chunks_mut((h * w).max(1))
             .zip(grad.par_chunks((4 * h * w).max(1)))
-            .for_each_init(super::scratch::scratch, |rows, (dst, g)| {
+            .for_each_init(crate::scratch::scratch, |rows, (dst, g)| {
                 // Vertical: rows [H, 2W].
                 let rows = rows.get(2 * h * w);
                 rows.fill(0.0);
@@ -78,7 +78,7 @@ pub fn bilinear_up2_backward(grad: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32>
                 }
                 // Horizontal.
                 for (row, out) in rows.chunks_exact(w2).zip(dst.chunks_exact_mut(w)) {
-                    let out = super::scratch::filled(out, 0.0);
+                    let out = crate::scratch::filled(out, 0.0);
                     for j in 0..w {
                         let (even, odd) = (row[2 * j], row[2 * j + 1]);
                         out[j] += (even + odd) * 0.75;
@@ -90,5 +90,5 @@ pub fn bilinear_up2_backward(grad: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32>
     };
     // SAFETY: every row of every plane is filled before it is added into, and the planes pair
     // up one to one with those of `grad`.
-    unsafe { super::scratch::written_by(grad.len() / 4, write) }
+    unsafe { crate::scratch::written_by(grad.len() / 4, write) }
 }

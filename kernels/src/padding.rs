@@ -4,12 +4,12 @@
 
 use std::ops::Range;
 
-use super::conv::ConvShape;
+use crate::shape::ConvShape;
 
 /// One image `[C, H, W]` read as if it had `padding` zeros before each row and column and
 /// zeros past its end, in every direction as far as a reader asks.
 #[derive(Clone, Copy)]
-pub(super) struct PaddedImage<'a> {
+pub struct PaddedImage<'a> {
     data: &'a [f32],
     /// `[H, W]`.
     size: [usize; 2],
@@ -19,7 +19,7 @@ pub(super) struct PaddedImage<'a> {
 
 impl<'a> PaddedImage<'a> {
     /// Image `b` of `x [B, C, H, W]`, with the input size and padding of `shape`.
-    pub(super) fn of(x: &'a [f32], shape: &ConvShape, b: usize) -> Self {
+    pub fn of(x: &'a [f32], shape: &ConvShape, b: usize) -> Self {
         let [_, c, h, w] = shape.input;
         Self {
             data: &x[b * c * h * w..(b + 1) * c * h * w],
@@ -30,7 +30,7 @@ impl<'a> PaddedImage<'a> {
 
     /// Padded row `py` of channel `c`, or `None` where that row is all padding.
     #[inline]
-    pub(super) fn row(&self, c: usize, py: usize) -> Option<PaddedRow<'a>> {
+    pub fn row(&self, c: usize, py: usize) -> Option<PaddedRow<'a>> {
         let [h, w] = self.size;
         let y = py.checked_sub(self.padding[0]).filter(|&y| y < h)?;
         Some(PaddedRow {
@@ -41,7 +41,7 @@ impl<'a> PaddedImage<'a> {
 
     /// The first `dst.len()` values of padded row `py` of channel `c`.
     #[inline]
-    pub(super) fn copy_row(&self, c: usize, py: usize, dst: &mut [f32]) {
+    pub fn copy_row(&self, c: usize, py: usize, dst: &mut [f32]) {
         match self.row(c, py) {
             Some(row) => row.copy_to(dst),
             None => dst.fill(0.0),
@@ -51,7 +51,7 @@ impl<'a> PaddedImage<'a> {
 
 /// A padded row that holds an image row: `left` zeros, the row, then zeros.
 #[derive(Clone, Copy)]
-pub(super) struct PaddedRow<'a> {
+pub struct PaddedRow<'a> {
     src: &'a [f32],
     left: usize,
 }
@@ -59,7 +59,7 @@ pub(super) struct PaddedRow<'a> {
 impl<'a> PaddedRow<'a> {
     /// The value in padded column `col`.
     #[inline(always)]
-    pub(super) fn at(&self, col: usize) -> f32 {
+    pub fn at(&self, col: usize) -> f32 {
         col.checked_sub(self.left)
             .and_then(|x| self.src.get(x))
             .copied()
@@ -69,7 +69,7 @@ impl<'a> PaddedRow<'a> {
     /// The groups `j` in `0..groups` whose columns `group j .. group (j + 1)` all lie in the
     /// image row, and those groups' values (`group` per group, in order).
     #[inline]
-    pub(super) fn inside(&self, group: usize, groups: usize) -> (Range<usize>, &'a [f32]) {
+    pub fn inside(&self, group: usize, groups: usize) -> (Range<usize>, &'a [f32]) {
         let lo = self.left.div_ceil(group).min(groups);
         let hi = ((self.left + self.src.len()) / group).clamp(lo, groups);
         if hi == lo {
@@ -83,7 +83,7 @@ impl<'a> PaddedRow<'a> {
 
     /// The first `dst.len()` values of the padded row.
     #[inline]
-    pub(super) fn copy_to(&self, dst: &mut [f32]) {
+    pub fn copy_to(&self, dst: &mut [f32]) {
         let left = self.left.min(dst.len());
         let (zeros, rest) = dst.split_at_mut(left);
         zeros.fill(0.0);

@@ -14,10 +14,10 @@ thread_local! {
 }
 
 /// A working array of this thread; its memory returns to the thread's free list on drop.
-pub(super) struct Scratch(Vec<f32>);
+pub struct Scratch(Vec<f32>);
 
 /// A scratch buffer from this thread's free list (or a new, empty one).
-pub(super) fn scratch() -> Scratch {
+pub fn scratch() -> Scratch {
     Scratch(
         FREE.with(|free| free.borrow_mut().pop())
             .unwrap_or_default(),
@@ -27,7 +27,7 @@ pub(super) fn scratch() -> Scratch {
 impl Scratch {
     /// The first `len` values (their contents are whatever an earlier user left; the buffer
     /// only grows, zero-filling what it adds).
-    pub(super) fn get(&mut self, len: usize) -> &mut [f32] {
+    pub fn get(&mut self, len: usize) -> &mut [f32] {
         if self.0.len() < len {
             self.0.resize(len, 0.0);
         }
@@ -56,13 +56,10 @@ impl Drop for Scratch {
 /// # Safety
 /// `write` must initialise all `len` values of the slice it is given (the vector's length is
 /// set to `len` after it returns).
-pub(super) unsafe fn written_by(
-    len: usize,
-    write: impl FnOnce(&mut [MaybeUninit<f32>]),
-) -> Vec<f32> {
+pub unsafe fn written_by(len: usize, write: impl FnOnce(&mut [MaybeUninit<f32>])) -> Vec<f32> {
     let mut v = Vec::with_capacity(len);
     let room = &mut v.spare_capacity_mut()[..len];
-    #[cfg(test)]
+    #[cfg(any(test, feature = "poison"))]
     room.fill(MaybeUninit::new(f32::NAN));
     write(room);
     // SAFETY: the capacity is at least `len`, and the caller guarantees that `write`
@@ -73,7 +70,7 @@ pub(super) unsafe fn written_by(
 
 /// `dst` filled with `value`, as the initialised values it now holds (for a kernel that adds
 /// into part of its [`written_by`] room).
-pub(super) fn filled(dst: &mut [MaybeUninit<f32>], value: f32) -> &mut [f32] {
+pub fn filled(dst: &mut [MaybeUninit<f32>], value: f32) -> &mut [f32] {
     dst.fill(MaybeUninit::new(value));
     // SAFETY: every element was written just above, and `MaybeUninit<f32>` has the size,
     // alignment and layout of `f32`.
@@ -82,7 +79,7 @@ pub(super) fn filled(dst: &mut [MaybeUninit<f32>], value: f32) -> &mut [f32] {
 
 /// A new vector of `len` zeros, large ones zero-filled by the pool's threads (one thread
 /// alone fills a few tens of MiB in milliseconds while the other cores wait).
-pub(super) fn zeroed(len: usize) -> Vec<f32> {
+pub fn zeroed(len: usize) -> Vec<f32> {
     if len < 1 << 16 {
         return vec![0.0; len];
     }

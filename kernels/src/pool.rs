@@ -75,10 +75,10 @@ fn separable(
         let start = (i * s) as isize - p as isize;
         (start.max(0) as usize)..((start + k as isize) as usize).min(n)
     };
-    let mut out = super::scratch::zeroed(x.len() / (h * w) * oh * ow);
+    let mut out = crate::scratch::zeroed(x.len() / (h * w) * oh * ow);
     out.par_chunks_mut(oh * ow)
         .zip(x.par_chunks(h * w))
-        .for_each_init(super::scratch::scratch, |rows, (dst, plane)| {
+        .for_each_init(crate::scratch::scratch, |rows, (dst, plane)| {
             // Horizontal pass: `rows[y][ox]` combines the window of output column ox in row y
             // (every value is written).
             let rows = rows.get(h * ow);
@@ -119,10 +119,10 @@ pub fn avg_pool2d_backward(grad: &[f32], shape: &PoolShape) -> Vec<f32> {
         let start = (i * s) as isize - p as isize;
         (start.max(0) as usize)..((start + k as isize) as usize).min(n)
     };
-    let mut gx = super::scratch::zeroed(b * c * h * w);
+    let mut gx = crate::scratch::zeroed(b * c * h * w);
     gx.par_chunks_mut(h * w)
         .zip(grad.par_chunks(oh * ow))
-        .for_each_init(super::scratch::scratch, |rows, (dst, g)| {
+        .for_each_init(crate::scratch::scratch, |rows, (dst, g)| {
             // Vertical adjoint: `rows[y]` sums the gradient rows whose windows cover row y.
             let rows = rows.get(h * ow);
             rows.fill(0.0);
@@ -147,7 +147,7 @@ pub fn avg_pool2d_backward(grad: &[f32], shape: &PoolShape) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cpu::tests::{max_abs_diff, values};
+    use crate::testing::{max_abs_diff, values};
 
     /// The definition: every window element by index.
     fn reference(x: &[f32], shape: &PoolShape, kind: PoolKind) -> Vec<f32> {

@@ -32,7 +32,7 @@ pub fn up_cat_relu(parts: &[(&[f32], usize)], [b, h, w]: [usize; 3]) -> Vec<f32>
     let write = |out: &mut [MaybeUninit<f32>]| {
         out.par_chunks_mut((4 * plane).max(1))
             .enumerate()
-            .for_each_init(super::scratch::scratch, |rows, (k, dst)| {
+            .for_each_init(crate::scratch::scratch, |rows, (k, dst)| {
                 let (src, nearest) = source(k);
                 if nearest {
                     for i in 0..h {
@@ -50,11 +50,11 @@ pub fn up_cat_relu(parts: &[(&[f32], usize)], [b, h, w]: [usize; 3]) -> Vec<f32>
                 }
                 // As `resample::bilinear_up2`, each value then through the ReLU.
                 let relu = |v: f32| v.max(0.0);
-                super::resample::bilinear_up2_plane(src, [h, w], rows.get(2 * plane), dst, relu);
+                crate::resample::bilinear_up2_plane(src, [h, w], rows.get(2 * plane), dst, relu);
             })
     };
     // SAFETY: every output plane's 2H rows of 2W values are written (both branches).
-    unsafe { super::scratch::written_by(b * channels * 4 * plane, write) }
+    unsafe { crate::scratch::written_by(b * channels * 4 * plane, write) }
 }
 
 /// `instance_norm(h) * (1 + gamma) + beta` (eps 1e-5, biased variance, as
@@ -80,5 +80,5 @@ pub fn modulate(h: &[f32], gamma_beta: &[f32], [_, c, hh, ww]: [usize; 4]) -> Ve
             })
     };
     // SAFETY: every output plane is written in full.
-    unsafe { super::scratch::written_by(h.len(), write) }
+    unsafe { crate::scratch::written_by(h.len(), write) }
 }

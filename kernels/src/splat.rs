@@ -22,7 +22,7 @@ fn taps(flow: &[f32], h: usize, w: usize) -> Vec<Taps> {
 /// `values [B, C, H, W]` splatted by `flow [B, 2, H, W]` (pixels), row-major in and out.
 pub fn splat_sum(values: &[f32], flow: &[f32], [b, c, h, w]: [usize; 4]) -> Vec<f32> {
     let plane = h * w;
-    let mut out = super::scratch::zeroed(b * c * plane);
+    let mut out = crate::scratch::zeroed(b * c * plane);
     for (batch, out) in out.chunks_mut(c * plane).enumerate() {
         let taps = taps(&flow[batch * 2 * plane..(batch + 1) * 2 * plane], h, w);
         let src = &values[batch * c * plane..(batch + 1) * c * plane];
@@ -87,8 +87,8 @@ pub fn splat_sum_backward(
     flow_grad: bool,
 ) -> (Vec<f32>, Vec<f32>) {
     let plane = h * w;
-    let mut d_values = super::scratch::zeroed(if values_grad { b * c * plane } else { 0 });
-    let mut d_flow = super::scratch::zeroed(if flow_grad { b * 2 * plane } else { 0 });
+    let mut d_values = crate::scratch::zeroed(if values_grad { b * c * plane } else { 0 });
+    let mut d_flow = crate::scratch::zeroed(if flow_grad { b * 2 * plane } else { 0 });
     for batch in 0..b {
         let taps = sloped_taps(&flow[batch * 2 * plane..(batch + 1) * 2 * plane], h, w);
         let src = &values[batch * c * plane..(batch + 1) * c * plane];

@@ -6,7 +6,7 @@
 //! The numbers equal the direct convolution up to float rounding (the transforms only add and
 //! halve). The weight gradient ([`weight_grad`]) runs the same tiling transposed.
 //!
-//! F(4x4, 3x3) ([`super::winograd4`]) takes these convolutions on images of at least 128 of
+//! F(4x4, 3x3) ([`super::f4`]) takes these convolutions on images of at least 128 of
 //! its 4x4 tiles (it needs 36 multiplications per channel pair for 16 outputs where this needs
 //! 64, but its kernel and tile transforms cost more, which small images do not repay); this
 //! one stays for smaller images and as the comparison (`SLR_CPU_KERNELS=winograd2`). A small image (fewer than
@@ -19,24 +19,27 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
-use super::conv::{ConvShape, matmul};
-use super::padded::PaddedImage;
+use super::{gemms_then_output, point_gemm, regroup, weight_gemms};
+use crate::bands::{band_tasks, sum_over_bands};
+use crate::padding::PaddedImage;
+use crate::scratch;
+use crate::shape::ConvShape;
 
 /// Fewest input channels for which [`conv2d`] takes a convolution (measured here: at 64
 /// channels Winograd is 2.3x faster than im2col, 64->64 at 256x256 41 -> 18 ms; at 32 the
 /// encoders are no faster).
-pub(super) const MIN_CHANNELS: usize = 64;
+pub const MIN_CHANNELS: usize = 64;
 
 /// Fewest 2x2 output tiles (over the batch) for which the dispatch takes a convolution: the
 /// kernel transform (per call) and 16 narrow gemms cost more than im2col saves on small images
 /// of many channels. Measured here (the motion translator's 512 -> 256 layers, medians of 11):
 /// at 4x4 0.75 ms with im2col against 3.6-6.2 with F(2x2, 3x3), 8x8 1.7 against 4.1-7.7, 16x16
 /// (64 tiles) 4.5 against 6.9-8.1, 32x32 (256 tiles) 9.2 against 7.6-9.5.
-pub(super) const MIN_TILES: usize = 256;
+pub const MIN_TILES: usize = 256;
 
-/// Whether the dispatch ([`super::conv`], the gradients) takes this convolution: one it
+/// Whether the dispatch ([`crate::dispatch`], the gradients) takes this convolution: one it
 /// [`fits`] with at least [`MIN_TILES`] output tiles over the batch.
-pub(super) fn applies(shape: &ConvShape) -> bool {
+pub fn applies(shape: &ConvShape) -> bool {
     let [batch, ..] = shape.input;
     fits(shape)
         && shape
@@ -46,7 +49,7 @@ pub(super) fn applies(shape: &ConvShape) -> bool {
 
 /// Whether [`conv2d`] and [`weight_grad`] compute this convolution: 3x3, stride 1, no
 /// dilation, enough input channels for the transforms to pay.
-pub(super) fn fits(shape: &ConvShape) -> bool {
+pub fn fits(shape: &ConvShape) -> bool {
     let [_, c_in, h, w] = shape.input;
     shape.kernel == [3, 3]
         && shape.stride == [1, 1]
@@ -114,12 +117,7 @@ widest! {
 /// # Shapes
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in, 3, 3]`, `bias [C_out]`, all row-major;
 /// returns `[B, C_out, OH, OW]` row-major.
-pub(super) fn conv2d(
-    x: &[f32],
-    weight: &[f32],
-    bias: Option<&[f32]>,
-    shape: &ConvShape,
-) -> Vec<f32> {
+pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     // Tiles of 2x2 outputs; the padded image is extended with zeros to whole 4x4 patches.
@@ -140,7 +138,7 @@ pub(super) fn conv2d(
     let write = |out: &mut [MaybeUninit<f32>]| {
         let tasks = band_tasks(out, [c_out, oh * ow], band_out);
         tasks.into_par_iter().for_each_init(
-            || std::array::from_fn::<_, 4, _>(|_| super::scratch::scratch()),
+            || std::array::from_fn::<_, 4, _>(|_| scratch::scratch()),
             |[v, m, rows, pair], (b, band, mut planes)| {
                 let r0 = band * rows_per_band;
                 let r1 = (r0 + rows_per_band).min(th);
@@ -184,7 +182,7 @@ pub(super) fn conv2d(
     };
     // SAFETY: the tasks cover every (image, band) slice of every channel plane, and each
     // output transform writes all of its slice's rows.
-    unsafe { super::scratch::written_by(batch * c_out * oh * ow, write) }
+    unsafe { scratch::written_by(batch * c_out * oh * ow, write) }
 }
 
 /// Fewer tiles than this per image (smaller than 64x64) make [`conv2d`] take the image as one
@@ -192,142 +190,6 @@ pub(super) fn conv2d(
 /// gemms a few tiles wide). Measured here: 128->128 at 24x24 2.7 -> 1.9 ms, 64->64 at 16x16
 /// 0.56 -> 0.36 ms, 256->256 at 32x32 13.0 -> 11.6 ms.
 const SMALL_TILES: usize = 1024;
-
-/// `[C_out, n, C_in]` as `[n, C_out, C_in]` (both Winograd forms' kernel transforms), whole
-/// rows of `C_in` copied.
-pub(super) fn regroup(per_out: &[f32], n: usize, c_out: usize, c_in: usize) -> Vec<f32> {
-    let mut u = vec![0.0f32; n * c_out * c_in];
-    u.par_chunks_mut(c_out * c_in)
-        .enumerate()
-        .for_each(|(xi, dst)| {
-            for (co, row) in dst.chunks_exact_mut(c_in).enumerate() {
-                row.copy_from_slice(&per_out[(co * n + xi) * c_in..(co * n + xi + 1) * c_in]);
-            }
-        });
-    u
-}
-
-/// `dM_xi (+)= P_xi V_xi^T` for every transform point `xi < points`: `p` is
-/// `[points, c_out, tiles]`, `v` `[points, c_in, tiles]` and `acc` `[points, c_out, c_in]`, all
-/// row-major; `accumulate` adds to `acc` instead of overwriting it. Panics when a slice is
-/// shorter than that.
-pub(super) fn weight_gemms(
-    points: usize,
-    [c_out, c_in, tiles]: [usize; 3],
-    p: &[f32],
-    v: &[f32],
-    acc: &mut [f32],
-    accumulate: bool,
-) {
-    let (p, v) = (&p[..points * c_out * tiles], &v[..points * c_in * tiles]);
-    let acc = &mut acc[..points * c_out * c_in];
-    for xi in 0..points {
-        // SAFETY: the slices above hold the `points` row-major matrices the offsets and
-        // strides address (`v` read transposed: row stride 1, column stride `tiles`), and
-        // `acc`, borrowed mutably, overlaps neither input.
-        unsafe {
-            matmul(
-                [c_out, c_in, tiles],
-                acc.as_mut_ptr().add(xi * c_out * c_in),
-                c_in,
-                accumulate,
-                (p.as_ptr().add(xi * c_out * tiles), tiles, 1),
-                (v.as_ptr().add(xi * c_in * tiles), 1, tiles),
-                false,
-            );
-        }
-    }
-}
-
-/// `M_xi = U_xi V_xi` for transform point `xi`: `u` is `[points, c_out, c_in]`, `v`
-/// `[points, c_in, tiles]` and `m_xi` `[c_out, tiles]`, all row-major. Panics when a slice is
-/// shorter than that.
-pub(super) fn point_gemm(
-    xi: usize,
-    [c_out, c_in, tiles]: [usize; 3],
-    u: &[f32],
-    v: &[f32],
-    m_xi: &mut [f32],
-) {
-    let u = &u[xi * c_out * c_in..][..c_out * c_in];
-    let v = &v[xi * c_in * tiles..][..c_in * tiles];
-    let m_xi = &mut m_xi[..c_out * tiles];
-    // SAFETY: the three slices hold exactly the row-major matrices the strides address, and
-    // `m_xi`, borrowed mutably, overlaps neither input.
-    unsafe {
-        matmul(
-            [c_out, tiles, c_in],
-            m_xi.as_mut_ptr(),
-            tiles,
-            false,
-            (u.as_ptr(), c_in, 1),
-            (v.as_ptr(), tiles, 1),
-            false,
-        );
-    }
-}
-
-/// The second half of a band in both Winograd forwards: `gemm(xi, m_xi)` for each transform
-/// point's slice `m_xi` (`per_xi` values of `m`), then `output(co, plane, m, work)` for each
-/// channel's plane of the band (`work` scratch of `work_len` values); all side by side on the
-/// pool when `parallel` (a small image's one band), in order otherwise.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn gemms_then_output(
-    m: &mut [f32],
-    per_xi: usize,
-    parallel: bool,
-    gemm: impl Fn(usize, &mut [f32]) + Sync,
-    planes: &mut [&mut [MaybeUninit<f32>]],
-    work: &mut super::scratch::Scratch,
-    work_len: usize,
-    output: impl Fn(usize, &mut [MaybeUninit<f32>], &[f32], &mut [f32]) + Sync,
-) {
-    if parallel {
-        m.par_chunks_mut(per_xi)
-            .enumerate()
-            .for_each(|(xi, m_xi)| gemm(xi, m_xi));
-        let m: &[f32] = m;
-        planes
-            .par_iter_mut()
-            .enumerate()
-            .for_each_init(super::scratch::scratch, |work, (co, plane)| {
-                output(co, plane, m, work.get(work_len))
-            });
-    } else {
-        for (xi, m_xi) in m.chunks_mut(per_xi).enumerate() {
-            gemm(xi, m_xi);
-        }
-        let work = work.get(work_len);
-        for (co, plane) in planes.iter_mut().enumerate() {
-            output(co, plane, m, work);
-        }
-    }
-}
-
-/// The output `[B, C_out, OH, OW]` split into one task per (image, band of `band_out` values of
-/// each plane): `(image, band, the band's slice of every channel plane)`, so that each task
-/// writes its output rows of every channel (shared by both Winograd forwards; the output not
-/// yet written).
-pub(super) fn band_tasks<T>(
-    out: &mut [T],
-    [c_out, plane]: [usize; 2],
-    band_out: usize,
-) -> Vec<(usize, usize, Vec<&mut [T]>)> {
-    let bands = plane.div_ceil(band_out);
-    let mut tasks = Vec::with_capacity(out.len() / (c_out * plane).max(1) * bands);
-    for (b, image) in out.chunks_mut(c_out * plane).enumerate() {
-        let mut per_band: Vec<Vec<&mut [T]>> = (0..bands).map(|_| Vec::new()).collect();
-        for p in image.chunks_mut(plane) {
-            for (band, rows) in p.chunks_mut(band_out).enumerate() {
-                per_band[band].push(rows);
-            }
-        }
-        for (band, planes) in per_band.into_iter().enumerate() {
-            tasks.push((b, band, planes));
-        }
-    }
-    tasks
-}
 
 /// `d loss / d weight` of a convolution that [`applies`], from `d loss / d out`: the same
 /// tiling transposed, `dW = G^T (sum over tiles of (A dY A^T) . (B^T d B)) G`, i.e. per band of
@@ -339,26 +201,25 @@ pub(super) fn band_tasks<T>(
 ///
 /// # Shapes
 /// `x [B, C_in, H, W]`, `grad [B, C_out, OH, OW]` -> `[C_out, C_in, 3, 3]`, row-major.
-pub(super) fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
+pub fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     let (th, tw) = (oh.div_ceil(2), ow.div_ceil(2));
     // Bands of about 128 tiles (their two transforms stay in a core's L2 with the gemm's
     // panels; measured here 1.2x faster than 512).
     let len = 16 * c_out * c_in;
-    let m =
-        super::conv_grad::sum_over_bands(batch, th, 128 / tw, len, |acc, accumulate, b, r0, r1| {
-            let [mut v, mut p, mut work] = std::array::from_fn(|_| super::scratch::scratch());
-            let tiles = (r1 - r0) * tw;
-            let image = PaddedImage::of(x, shape, b);
-            let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
-            let v = v.get(16 * c_in * tiles);
-            let p = p.get(16 * c_out * tiles);
-            let work = work.get(16 * (tw + 1));
-            transform_input(image, c_in, tw, r0, r1, v, work);
-            transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
-            weight_gemms(16, [c_out, c_in, tiles], p, v, acc, accumulate);
-        });
+    let m = sum_over_bands(batch, th, 128 / tw, len, |acc, accumulate, b, r0, r1| {
+        let [mut v, mut p, mut work] = std::array::from_fn(|_| scratch::scratch());
+        let tiles = (r1 - r0) * tw;
+        let image = PaddedImage::of(x, shape, b);
+        let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
+        let v = v.get(16 * c_in * tiles);
+        let p = p.get(16 * c_out * tiles);
+        let work = work.get(16 * (tw + 1));
+        transform_input(image, c_in, tw, r0, r1, v, work);
+        transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
+        weight_gemms(16, [c_out, c_in, tiles], p, v, acc, accumulate);
+    });
     // dW = G^T M G per channel pair, with G^T = [[1, 1/2, 1/2, 0], [0, 1/2, -1/2, 0],
     // [0, 1/2, 1/2, 1]].
     let mut out = vec![0.0f32; c_out * c_in * 9];

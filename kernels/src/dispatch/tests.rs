@@ -1,0 +1,321 @@
+//! The convolution and its gradients against the definition, for every algorithm on every
+//! geometry it takes, and the dispatch's choices.
+
+use super::*;
+use crate::testing::{NETWORK_CASES, max_abs_diff, shape, values};
+
+/// The definition, one output at a time.
+fn reference(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
+    let [batch, c_in, h, w] = s.input;
+    let [_, c_out, oh, ow] = s.output().unwrap();
+    let [kh, kw] = s.kernel;
+    let mut out = vec![0.0f32; batch * c_out * oh * ow];
+    for b in 0..batch {
+        for co in 0..c_out {
+            for oy in 0..oh {
+                for ox in 0..ow {
+                    let mut acc = bias.map_or(0.0, |b| b[co]) as f64;
+                    for ci in 0..c_in {
+                        for ky in 0..kh {
+                            for kx in 0..kw {
+                                let iy = (oy * s.stride[0] + ky * s.dilation[0]) as isize
+                                    - s.padding[0] as isize;
+                                let ix = (ox * s.stride[1] + kx * s.dilation[1]) as isize
+                                    - s.padding[1] as isize;
+                                if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
+                                    continue;
+                                }
+                                let xv = x[((b * c_in + ci) * h + iy as usize) * w + ix as usize];
+                                let wv = weight[((co * c_in + ci) * kh + ky) * kw + kx];
+                                acc += (xv * wv) as f64;
+                            }
+                        }
+                    }
+                    out[((b * c_out + co) * oh + oy) * ow + ox] = acc as f32;
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn matches_the_definition_for_every_geometry_the_networks_use() {
+    let extra = [
+        // Odd and even sizes, paddings 0..2, more channels than the tile holds rows.
+        ([2, 8, 9, 11], 9, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 8, 5, 6], 12, [3, 3], [1, 1], [2, 2], [1, 1]),
+        // Winograd's domain (3x3, stride 1, >= 64 channels): odd and even sizes, the
+        // smallest (2x2 outputs), paddings 0..2, batch 2, many bands.
+        ([1, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([2, 96, 9, 11], 16, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 128, 5, 6], 4, [3, 3], [1, 1], [2, 2], [1, 1]),
+        ([1, 96, 4, 4], 8, [3, 3], [1, 1], [0, 0], [1, 1]),
+        ([1, 96, 60, 7], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([2, 128, 16, 16], 64, [3, 3], [1, 1], [1, 1], [1, 1]),
+        // F(4x4, 3x3) (checked directly: the dispatch leaves images of few tiles to
+        // F(2x2, 3x3)): one 6x6 patch, a padded input smaller than one, sizes not a
+        // multiple of 4, no padding, batch 2, many bands.
+        ([1, 128, 4, 4], 5, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 64, 2, 3], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([2, 128, 9, 11], 7, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 160, 13, 7], 6, [3, 3], [1, 1], [0, 0], [1, 1]),
+        ([1, 128, 70, 10], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 256, 16, 16], 20, [3, 3], [1, 1], [1, 1], [1, 1]),
+        // Kernels wider or taller than the input (LPIPS's 5x5 conv on a 1x1 map, 3x3 on
+        // 1xN): kernel columns that only ever read padding.
+        ([1, 3, 1, 1], 4, [5, 5], [1, 1], [2, 2], [1, 1]),
+        ([1, 2, 1, 3], 2, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 2, 2, 1], 3, [5, 5], [1, 1], [2, 2], [1, 1]),
+        ([1, 2, 1, 2], 2, [3, 3], [2, 2], [1, 1], [1, 1]),
+        ([1, 3, 3, 3], 2, [11, 11], [4, 4], [4, 4], [1, 1]),
+        // 32-63 channels (im2col): ragged edges, no padding, many bands.
+        ([1, 32, 10, 13], 5, [3, 3], [1, 1], [0, 0], [1, 1]),
+        ([1, 40, 70, 9], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([2, 32, 8, 8], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 33, 17, 15], 6, [3, 3], [1, 1], [2, 2], [1, 1]),
+    ];
+    for case in NETWORK_CASES.into_iter().chain(extra) {
+        let shape = shape(case);
+        let (input, c_out, kernel, ..) = case;
+        let x = values(input.iter().product(), 1);
+        let wt = values(c_out * input[1] * kernel[0] * kernel[1], 2);
+        let bias = values(c_out, 3);
+        for bias in [None, Some(&bias[..])] {
+            let want = reference(&x, &wt, bias, &shape);
+            let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            // Both Winograd forms on every shape they compute (the dispatch below picks
+            // one by channels and size).
+            if f2::fits(&shape) {
+                let got = f2::conv2d(&x, &wt, bias, &shape);
+                let err = max_abs_diff(&got, &want);
+                assert!(err <= 1e-5 * scale, "F(2x2) {shape:?}: {err} ({scale})");
+            }
+            if f4::fits(&shape) {
+                let got = f4::conv2d(&x, &wt, bias, &shape);
+                let err = max_abs_diff(&got, &want);
+                assert!(err <= 4e-5 * scale, "F(4x4) {shape:?}: {err} ({scale})");
+            }
+            let got = conv2d(&x, &wt, bias, &shape);
+            let err = max_abs_diff(&got, &want);
+            // Relative to the largest output: the rounding grows with it (F(4x4, 3x3)'s
+            // transforms round more).
+            let tolerance = if f4::applies(&shape) { 4e-5 } else { 1e-5 };
+            assert!(
+                err <= tolerance * scale,
+                "{shape:?}: max |diff| {err} (max |out| {scale})"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_cases_cover_winograd_and_im2col() {
+    let shape = |c_in, kernel, stride| ConvShape {
+        input: [1, c_in, 9, 9],
+        c_out: 4,
+        kernel,
+        stride,
+        padding: [1, 1],
+        dilation: [1, 1],
+    };
+    let applies = |s| f2::fits(&s);
+    assert!(applies(shape(f2::MIN_CHANNELS, [3, 3], [1, 1])));
+    assert!(!applies(shape(f2::MIN_CHANNELS - 1, [3, 3], [1, 1])));
+    assert!(!applies(shape(128, [3, 3], [2, 2])));
+    assert!(!applies(shape(128, [5, 5], [1, 1])));
+    let four = |s| f4::applies(&s);
+    // F(4x4, 3x3) from 64 channels on images of at least 128 tiles of 4x4 (over the batch).
+    let large = |c_in, kernel, stride| ConvShape {
+        input: [1, c_in, 48, 48],
+        ..shape(c_in, kernel, stride)
+    };
+    assert!(four(large(f4::MIN_CHANNELS, [3, 3], [1, 1])));
+    assert!(!four(large(f4::MIN_CHANNELS - 1, [3, 3], [1, 1])));
+    assert!(!four(large(128, [3, 3], [2, 2])));
+    // 32x32 is 64 tiles: F(2x2, 3x3), unless the batch makes it 128.
+    let batch = |b| ConvShape {
+        input: [b, 128, 32, 32],
+        ..shape(128, [3, 3], [1, 1])
+    };
+    assert!(!four(batch(1)) && applies(batch(1)) && four(batch(2)));
+    // F(2x2, 3x3) from 256 tiles of 2x2: im2col below (32x32 is 256, 30x30 225).
+    let two = |s| f2::applies(&s);
+    let side = |n| ConvShape {
+        input: [1, 128, n, n],
+        ..shape(128, [3, 3], [1, 1])
+    };
+    assert!(two(side(32)) && !two(side(30)) && !two(shape(128, [3, 3], [1, 1])));
+    // The kernels themselves take any size, down to a padded input smaller than a patch.
+    let tiny = ConvShape {
+        input: [1, 128, 3, 3],
+        ..shape(128, [3, 3], [1, 1])
+    };
+    assert!(f4::fits(&tiny) && !four(tiny) && applies(tiny) && !two(tiny));
+}
+
+#[test]
+fn a_kernel_larger_than_the_padded_input_has_no_output() {
+    let shape = ConvShape {
+        input: [1, 1, 2, 2],
+        c_out: 1,
+        kernel: [5, 5],
+        stride: [1, 1],
+        padding: [1, 1],
+        dilation: [1, 1],
+    };
+    assert!(shape.output().is_none());
+}
+
+/// Both gradients from the definition: `out[b, co, oy, ox] += x[b, ci, iy, ix] w[co, ci, ky, kx]`.
+fn gradient_reference(x: &[f32], w: &[f32], g: &[f32], s: &ConvShape) -> (Vec<f32>, Vec<f32>) {
+    let [batch, c_in, h, wd] = s.input;
+    let [_, c_out, oh, ow] = s.output().unwrap();
+    let [kh, kw] = s.kernel;
+    let mut gx = vec![0.0f64; x.len()];
+    let mut gw = vec![0.0f64; w.len()];
+    for b in 0..batch {
+        for co in 0..c_out {
+            for oy in 0..oh {
+                for ox in 0..ow {
+                    let gv = g[((b * c_out + co) * oh + oy) * ow + ox] as f64;
+                    for ci in 0..c_in {
+                        for ky in 0..kh {
+                            for kx in 0..kw {
+                                let iy = (oy * s.stride[0] + ky * s.dilation[0]) as isize
+                                    - s.padding[0] as isize;
+                                let ix = (ox * s.stride[1] + kx * s.dilation[1]) as isize
+                                    - s.padding[1] as isize;
+                                if iy < 0 || ix < 0 || iy >= h as isize || ix >= wd as isize {
+                                    continue;
+                                }
+                                let xi = ((b * c_in + ci) * h + iy as usize) * wd + ix as usize;
+                                let wi = ((co * c_in + ci) * kh + ky) * kw + kx;
+                                gx[xi] += gv * w[wi] as f64;
+                                gw[wi] += gv * x[xi] as f64;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let f = |v: Vec<f64>| v.into_iter().map(|v| v as f32).collect();
+    (f(gx), f(gw))
+}
+
+#[test]
+fn both_gradients_match_the_definition_for_every_geometry_the_networks_use() {
+    let extra = [
+        // Dilation 2, padding beyond the kernel's reach, many channels.
+        ([1, 4, 12, 10], 3, [3, 3], [1, 1], [2, 2], [2, 2]),
+        ([1, 4, 7, 7], 3, [3, 3], [1, 1], [3, 3], [1, 1]),
+        // Winograd's domain (3x3, stride 1, >= 64 channels): odd sizes, paddings 0..2,
+        // the smallest outputs, batch 2, many bands.
+        ([2, 64, 33, 40], 32, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 64, 9, 11], 70, [3, 3], [1, 1], [0, 0], [1, 1]),
+        ([1, 96, 5, 6], 8, [3, 3], [1, 1], [2, 2], [1, 1]),
+        ([1, 64, 1, 1], 5, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 64, 3, 4], 3, [3, 3], [1, 1], [0, 0], [1, 1]),
+        ([1, 64, 70, 37], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([3, 128, 8, 8], 16, [3, 3], [1, 1], [1, 1], [1, 1]),
+        // F(4x4, 3x3)'s (a padded input of 6x6 or more): sizes not a multiple of 4, no
+        // padding, the smallest patch, many bands.
+        ([1, 64, 13, 7], 6, [3, 3], [1, 1], [0, 0], [1, 1]),
+        ([2, 128, 10, 9], 5, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 64, 4, 4], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 64, 90, 22], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
+        // Kernels wider or taller than the input (kernel columns that only read padding).
+        ([1, 3, 1, 1], 4, [5, 5], [1, 1], [2, 2], [1, 1]),
+        ([1, 2, 1, 3], 2, [3, 3], [1, 1], [1, 1], [1, 1]),
+        ([1, 2, 2, 1], 3, [5, 5], [1, 1], [2, 2], [1, 1]),
+        ([1, 2, 1, 2], 2, [3, 3], [2, 2], [1, 1], [1, 1]),
+    ];
+    for case in NETWORK_CASES.into_iter().chain(extra) {
+        let shape = shape(case);
+        let (input, c_out, kernel, ..) = case;
+        let out = shape.output().unwrap();
+        let x = values(input.iter().product(), 1);
+        let w = values(c_out * input[1] * kernel[0] * kernel[1], 2);
+        let g = values(out.iter().product(), 3);
+        let (want_x, want_w) = gradient_reference(&x, &w, &g, &shape);
+        let got_x = conv2d_input_grad(&g, &w, &shape);
+        let got_w = conv2d_weight_grad(&x, &g, &shape);
+        let err_x = max_abs_diff(&got_x, &want_x);
+        let err_w = max_abs_diff(&got_w, &want_w);
+        let scale = want_w.iter().fold(1.0f32, |m, v| m.max(v.abs()));
+        // F(4x4, 3x3)'s transforms round more.
+        let tolerance = if f4::applies(&shape) { 4e-5 } else { 1e-5 };
+        assert!(err_x < 1e-4, "{shape:?}: input grad max |diff| {err_x}");
+        assert!(
+            err_w < tolerance * scale,
+            "{shape:?}: weight grad max |diff| {err_w} (max |dW| {scale})"
+        );
+        // F(4x4, 3x3) explicitly (training uses it only when asked, and only on images of
+        // enough tiles), on every shape it computes.
+        if f4::fits(&shape) {
+            let got = f4::weight_grad(&x, &g, &shape);
+            let err = max_abs_diff(&got, &want_w);
+            assert!(err < 4e-5 * scale, "F(4x4) {shape:?}: weight grad {err}");
+        }
+        // F(2x2, 3x3) too, on every shape it computes.
+        if f2::fits(&shape) {
+            let got = f2::weight_grad(&x, &g, &shape);
+            let err = max_abs_diff(&got, &want_w);
+            assert!(err < 1e-5 * scale, "F(2x2) {shape:?}: weight grad {err}");
+        }
+    }
+}
+
+#[test]
+fn the_shifted_weight_gradient_equals_im2col_over_many_bands() {
+    for (input, c_out, kernel, padding, dilation) in [
+        ([2, 6, 17, 13], 5, [3, 3], [1, 1], [1, 1]),
+        ([1, 3, 11, 9], 4, [5, 3], [2, 0], [1, 2]),
+    ] {
+        let shape = ConvShape {
+            input,
+            c_out,
+            kernel,
+            stride: [1, 1],
+            padding,
+            dilation,
+        };
+        let x = values(input.iter().product(), 6);
+        let g = values(shape.output().unwrap().iter().product(), 7);
+        let want = conv_grad::im2col_weight_grad(&x, &g, &shape);
+        // One output row per band up to all of them in one.
+        for band in [1, 40, 200, 1 << 20] {
+            let got = conv_grad::shifted_weight_grad(&x, &g, &shape, band);
+            let err = max_abs_diff(&got, &want);
+            assert!(err < 1e-4, "{shape:?}, bands of {band}: {err}");
+        }
+    }
+}
+
+#[test]
+fn the_weight_gradient_repeats_exactly() {
+    // The shifted gemms, then Winograd's tiles (F(2x2), and F(4x4) explicitly).
+    for c_in in [16, 64, 128] {
+        let shape = ConvShape {
+            input: [2, c_in, 40, 33],
+            c_out: 8,
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [1, 1],
+            dilation: [1, 1],
+        };
+        let x = values(2 * c_in * 40 * 33, 4);
+        let g = values(2 * 8 * 40 * 33, 5);
+        let first = conv2d_weight_grad(&x, &g, &shape);
+        for _ in 0..3 {
+            assert_eq!(conv2d_weight_grad(&x, &g, &shape), first);
+        }
+        if f4::fits(&shape) {
+            let first = f4::weight_grad(&x, &g, &shape);
+            for _ in 0..3 {
+                assert_eq!(f4::weight_grad(&x, &g, &shape), first);
+            }
+        }
+    }
+}
