@@ -370,10 +370,10 @@ fn default_format() -> String {
     "mp4".into()
 }
 fn default_export_frames() -> usize {
-    60
+    infer::AnimateOptions::default().frames
 }
 fn default_fps() -> f64 {
-    30.0
+    infer::DEFAULT_FPS
 }
 
 /// A file name that stays inside the output folder: 1 to 64 of `[A-Za-z0-9_-]`.

@@ -95,7 +95,7 @@ impl Jobs {
             files: Vec::new(),
             width: 0,
             height: 0,
-            fps: 30.0,
+            fps: infer::DEFAULT_FPS,
             first_frame_seconds: None,
             pngs: Vec::new(),
         }));

@@ -35,7 +35,7 @@ pub use flow::estimate_flow;
 pub use metrics::{
     LPIPS_MIN_SIDE, MetricNet, Metrics, check_metric_size, image_tensor, load_image, psnr, ssim,
 };
-pub use output::{Format, FrameWriter, planar_to_image};
+pub use output::{DEFAULT_FPS, Format, FrameWriter, planar_to_image};
 pub use refine::refine_motion;
 pub use render::{AnimationJob, OutputSpec, write_animation};
 pub use still::Still;

@@ -359,6 +359,9 @@ mod tests {
     }
 }
 
+/// Frames per second of mp4 and GIF output unless the user says otherwise (`--fps`).
+pub const DEFAULT_FPS: f64 = 30.0;
+
 /// The delay of GIF frame `k` at `fps`, in centiseconds (GIF's unit): the rounding is carried
 /// from frame to frame, so that frame `k` ends at `round((k + 1) 100 / fps)` cs (at 30 fps 3, 4,
 /// 3, 3, 4, 3, ... cs: a 60-frame loop lasts 2.00 s, as the mp4, not 1.80 s). At least 2 cs:

@@ -90,7 +90,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             gif_width: Some(512),
         },
     ];
-    let written = animate::write_animation(&job, &outputs, 30.0, &device)?;
+    let written = animate::write_animation(&job, &outputs, infer::DEFAULT_FPS, &device)?;
     for p in &written {
         println!(
             "wrote {}",
