@@ -17,7 +17,6 @@ mod dataset;
 mod error;
 mod frames;
 mod labels;
-mod loader;
 mod motion;
 mod online_hints;
 mod prepare;
@@ -31,7 +30,6 @@ pub use dataset::{Clip, Dataset, DatasetKind, Frames, Split, read_align, read_st
 pub use error::{Error, Result};
 pub use frames::{FrameSource, mean_image, read_image};
 pub use labels::{ALPHA_IGNORED, RockLabels, alpha_labels, moving_mask};
-pub use loader::{Batch, ClipCache, Loader, LoaderOptions, collate, make_item};
 pub use motion::{parse_motion_pth, read_motion, read_motion_pth};
 pub use online_hints::{MAX_HINTS, MOVING_SPEED, online_hints};
 pub use prepare::{

@@ -2,7 +2,9 @@
 //! and reused (the validation items, and the standing pass's training items).
 
 use burn::prelude::*;
-use data::{Batch, ClipCache, Dataset, LoaderOptions, SampleOptions, collate, make_item};
+use data::{Dataset, SampleOptions};
+
+use crate::loader::{Batch, ClipCache, LoaderOptions, collate, make_item};
 
 use crate::{Result, TrainConfig};
 

@@ -7,12 +7,12 @@ use std::time::Instant;
 use burn::module::Module;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
-use data::Batch;
 use model::{
     Discriminator, feature_matching_loss, hinge_discriminator_loss, hinge_generator_loss, noise,
     tensor_to_vec,
 };
 
+use crate::loader::Batch;
 use crate::run::Run;
 use crate::stage::{Losses, TrainStage};
 use crate::{Error, Result};

@@ -9,7 +9,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
-use data::{Dataset, Loader, LoaderOptions};
+use data::Dataset;
+
+use crate::loader::{Loader, LoaderOptions};
 
 use crate::batches::{FixedBatches, loader_options};
 use crate::init::{merge, merge_checkpoints};

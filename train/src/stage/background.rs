@@ -2,11 +2,11 @@
 //! (no GAN, as the official stage 2).
 
 use burn::prelude::*;
-use data::Batch;
 use model::{BackgroundNet, Checkpoint};
 
 use super::{Losses, Prediction, Term, TrainStage};
 use crate::Result;
+use crate::loader::Batch;
 
 /// Stage 2 (`--stage background`).
 pub(crate) struct Background;

@@ -5,12 +5,12 @@
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use data::Batch;
 use model::{Checkpoint, MotionTranslator, SingleLayer, tensor_to_vec};
 
 use super::fluid::{load_single_layer, single_layer_terms};
 use super::inputs::{motion_input, triplet_with};
 use super::{Losses, Prediction, Term, TrainStage};
+use crate::loader::Batch;
 use crate::{Error, Result, run_dir};
 
 /// Where a finetune run keeps its frozen motion translator.

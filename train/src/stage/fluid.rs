@@ -2,12 +2,12 @@
 //! network) against the middle frame, with L1 + perceptual + GAN.
 
 use burn::prelude::*;
-use data::Batch;
 use model::{Checkpoint, SingleLayer};
 
 use super::inputs::triplet;
 use super::{Losses, Prediction, Term, TrainStage};
 use crate::Result;
+use crate::loader::Batch;
 
 /// Stage 1 (`--stage fluid`).
 pub(crate) struct Fluid;

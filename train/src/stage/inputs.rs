@@ -2,11 +2,11 @@
 //! displacements, the motion translator's input, and the masks of the alpha labels.
 
 use burn::prelude::*;
-use data::Batch;
 use model::{Triplet, tensor_from_vec, tensor_to_vec};
 use sim::MotionField;
 
 use crate::Result;
+use crate::loader::Batch;
 
 /// The batch as a training triplet, with `D_f = Euler(M, t - s)` and `D_b = Euler(-M, e + 1 - t)`
 /// per item (`[B, 2, W, W]`, on the batch's device).

@@ -3,12 +3,12 @@
 //! terms from the alpha labels).
 
 use burn::prelude::*;
-use data::Batch;
 use model::{Checkpoint, Slr, SlrTrainOutput};
 
 use super::inputs::{label_masks, triplet};
 use super::{Columns, Losses, Prediction, Term, TrainStage};
 use crate::Result;
+use crate::loader::Batch;
 use crate::losses::{smooth_l1, total_variation};
 
 /// Stage 3 (`--stage joint`).

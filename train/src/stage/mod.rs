@@ -12,11 +12,11 @@ mod motion;
 
 use burn::module::Module;
 use burn::prelude::*;
-use data::Batch;
 use model::Checkpoint;
 
 use crate::Result;
 use crate::TrainConfig;
+use crate::loader::Batch;
 use crate::losses::{Perceptual, l1};
 
 pub(crate) use background::Background;

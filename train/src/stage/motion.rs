@@ -3,12 +3,12 @@
 //! discriminator) + feature matching.
 
 use burn::prelude::*;
-use data::Batch;
 use model::{Checkpoint, MotionTranslator};
 
 use super::inputs::motion_input;
 use super::{Columns, Losses, Metric, Prediction, Term, TrainStage};
 use crate::Result;
+use crate::loader::Batch;
 use crate::losses::end_point_error;
 
 /// The motion stage (`--stage motion`).

@@ -1,4 +1,5 @@
-//! Batches of training samples as Burn tensors, made on worker threads with prefetch.
+//! Batches of training samples as Burn tensors, made on worker threads with prefetch (the
+//! only part of the data pipeline that needs Burn, so it lives with its one user).
 //!
 //! Worker `k` of `n` makes batches `k, k + n, k + 2n, ...`; the consumer receives them in order
 //! (batch `b` of epoch `e` is the same whatever the number of workers), each item drawing from
@@ -12,8 +13,7 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use rand::Rng;
 
-use crate::sampling::make_sample_with;
-use crate::{Clip, Dataset, FrameSource, Result, Sample, SampleOptions, item_rng};
+use data::{Clip, Dataset, FrameSource, Result, Sample, SampleOptions, item_rng, make_sample_with};
 
 /// A batch `[B, ...]` at `W x W`.
 #[derive(Clone, Debug)]
@@ -163,11 +163,11 @@ impl ClipCache {
         }
         let source = FrameSource::open(clip)?;
         let (w, h) = source.size();
-        let (flow, rocks) = crate::clip_motion(clip, w, h)?;
+        let (flow, rocks) = data::clip_motion(clip, w, h)?;
         let background = clip
             .background
             .as_deref()
-            .map(crate::read_image)
+            .map(data::read_image)
             .transpose()?
             .map(Arc::new);
         let mut frames = Vec::with_capacity(source.len());

@@ -1,11 +1,12 @@
 //! Training samples per second at W = 256 from the Holynski sample, 2 worker threads
-//! (`cargo bench -p data --bench loader`). Each measured iteration loads one batch of 8 with
+//! (`cargo bench -p train --bench loader`). Each measured iteration loads one batch of 8 with
 //! the official augmentation; samples/s = 8 / the reported time.
 
 use std::sync::Arc;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use data::{Dataset, DatasetKind, Loader, LoaderOptions, SampleOptions, Split};
+use data::{Dataset, DatasetKind, SampleOptions, Split};
+use train::{Loader, LoaderOptions};
 
 fn bench(c: &mut Criterion) {
     let root =
