@@ -439,7 +439,13 @@ impl Checkpoint {
     /// Logs one warning when some keys were not read by the network `what` loaded from this
     /// file (a sign of another architecture or a renamed layer; missing keys are errors).
     pub fn warn_unused(&self, what: &str) {
-        let unused = self.unused("");
+        self.warn_unused_in("", what);
+    }
+
+    /// [`Checkpoint::warn_unused`] for the keys under `prefix` only (the network's own family,
+    /// in a file that also holds other networks).
+    pub fn warn_unused_in(&self, prefix: &str, what: &str) {
+        let unused = self.unused(prefix);
         if let Some(first) = unused.first() {
             tracing::warn!(
                 "{}: {} key(s) {what} does not read, e.g. '{first}'",

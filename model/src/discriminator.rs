@@ -130,6 +130,7 @@ impl Discriminator {
                 )
             })
             .collect::<Result<_>>()?;
+        ckpt.warn_unused_in(&format!("{DISCRIMINATOR_PREFIX}."), "the discriminator");
         Ok(Self { scales })
     }
 

@@ -108,6 +108,7 @@ impl MotionTranslator {
             .iter()
             .map(|(n, m)| Spade::load(ckpt, &format!("{p}.spade_layer{n}"), m * NF, device))
             .collect::<Result<_>>()?;
+        ckpt.warn_unused_in(&format!("{p}."), "the motion translator");
         Ok(Self {
             convs,
             dconvs,

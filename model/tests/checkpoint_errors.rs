@@ -81,3 +81,43 @@ fn keys_the_generator_does_not_read_are_reported() {
         vec!["encoder.extra_block.weight".to_string()]
     );
 }
+
+#[test]
+fn the_translator_and_the_discriminator_read_every_key_of_their_family() {
+    let Some(official) = data::shared_for_test("fixtures/official") else {
+        return;
+    };
+    let device = Device::flex();
+    // The official motion checkpoint: its translator reads all of `motion_predictor.*` (so
+    // `MotionTranslator::load` warns about nothing).
+    let motion = Checkpoint::open(&official.join("motion_random_init.pth")).unwrap();
+    model::MotionTranslator::load(&motion, &device).unwrap();
+    assert_eq!(motion.unused("motion_predictor."), Vec::<String>::new());
+    // The discriminator (the fixtures hold none: a fresh one, saved under the official keys
+    // and read back) reads all of its family, and leaves a foreign key of it unused.
+    let prefix = format!("{}.", model::DISCRIMINATOR_PREFIX);
+    for channels in [2, 3] {
+        let fresh = Checkpoint::fresh(7, None);
+        let d = model::Discriminator::load_channels(&fresh, channels, &device).unwrap();
+        let mut tensors = model::state_dict(&d, &fresh.used_keys());
+        let saved = Checkpoint::from_tensors(motion.path(), tensors.clone(), None);
+        model::Discriminator::load_channels(&saved, channels, &device).unwrap();
+        assert_eq!(saved.unused(&prefix), Vec::<String>::new());
+        let any = tensors.values().next().unwrap().clone();
+        let foreign = format!("{prefix}discriminator_2.weight");
+        tensors.insert(foreign.clone(), any);
+        let grown = Checkpoint::from_tensors(motion.path(), tensors, None);
+        model::Discriminator::load_channels(&grown, channels, &device).unwrap();
+        assert_eq!(grown.unused(&prefix), vec![foreign]);
+    }
+    // A key the translator does not know is left unused, which the load reports.
+    let mut tensors = motion.tensors().clone();
+    let any = tensors.values().next().unwrap().clone();
+    tensors.insert("motion_predictor.conv9.weight".into(), any);
+    let grown = Checkpoint::from_tensors(motion.path(), tensors, motion.options().cloned());
+    model::MotionTranslator::load(&grown, &device).unwrap();
+    assert_eq!(
+        grown.unused("motion_predictor."),
+        vec!["motion_predictor.conv9.weight".to_string()]
+    );
+}

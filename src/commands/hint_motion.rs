@@ -114,7 +114,10 @@ pub fn translate(
     let Some(path) = &t.motion_checkpoint else {
         return Ok(None);
     };
-    let w = t.motion_size.or(size).unwrap_or(256);
+    let w = t
+        .motion_size
+        .or(size)
+        .unwrap_or(infer::DEFAULT_NETWORK_SIZE);
     let ckpt = crate::commands::locate::open_checkpoint(path)?;
     let net = model::MotionTranslator::load(&ckpt, device)?;
     let refined =

@@ -180,15 +180,17 @@ impl<S: TrainStage> Run<S> {
         let keys_g = ckpt.used_keys();
         let (discriminator, keys_d) = match stage.discriminator_channels() {
             Some(channels) if cfg.gan => {
+                let fresh_d;
                 let dc = if ckpt
                     .keys()
                     .any(|k| k.starts_with(model::DISCRIMINATOR_PREFIX))
                 {
-                    ckpt
+                    &ckpt
                 } else {
-                    Checkpoint::fresh(cfg.seed ^ 0xd15c, None)
+                    fresh_d = Checkpoint::fresh(cfg.seed ^ 0xd15c, None);
+                    &fresh_d
                 };
-                let d = Discriminator::load_channels(&dc, channels, device)?;
+                let d = Discriminator::load_channels(dc, channels, device)?;
                 let keys: Vec<String> = dc
                     .used_keys()
                     .into_iter()
@@ -198,6 +200,20 @@ impl<S: TrainStage> Run<S> {
             }
             _ => (None, Vec::new()),
         };
+        // Keys of `--init` that this stage's network does not read, beyond the families other
+        // parts of a run keep (discriminator, VGG19, motion translator, Z statistics): a
+        // checkpoint of another architecture or stage would otherwise start half-used in
+        // silence. (Missing keys are created freshly, and said above.)
+        let unexpected = model::unexpected_keys(&ckpt);
+        if initialised && !unexpected.is_empty() {
+            tracing::warn!(
+                "{}: {} key(s) the {} stage does not read (e.g. '{}')",
+                ckpt.path().display(),
+                unexpected.len(),
+                cfg.stage.name(),
+                unexpected[0]
+            );
+        }
         Ok(Self {
             stage,
             cfg: cfg.clone(),
