@@ -8,7 +8,7 @@ use sim::npy::read_npy;
 
 #[test]
 fn checkpoint_frames_equal_the_official_frames_at_w64() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
@@ -135,7 +135,7 @@ fn outputs_have_the_input_size_in_every_format() {
     );
     assert!((v.info().fps - 10.0).abs() < 1e-9);
     // Network output at another size than W: frames come back at 40x24.
-    if let Some(official) = data::shared_for_test("fixtures/official") {
+    if let Some(official) = testkit::shared_for_test("fixtures/official") {
         let ckpt = official.join("slr_v1_random_init.pth");
         ok(
             &[

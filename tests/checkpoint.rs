@@ -7,7 +7,7 @@ use common::{ok, slr};
 
 #[test]
 fn exported_checkpoints_animate_identically() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
@@ -156,7 +156,7 @@ fn bad_checkpoints_are_clear_errors() {
             "{e}"
         );
     }
-    if let Some(official) = data::shared_for_test("fixtures/official") {
+    if let Some(official) = testkit::shared_for_test("fixtures/official") {
         // A truncated official checkpoint.
         let bytes = std::fs::read(official.join("slr_v1_random_init.pth")).unwrap();
         std::fs::write(d.join("cut.pth"), &bytes[..bytes.len() / 2]).unwrap();

@@ -73,7 +73,7 @@ fn assert_composites(l: &Layers, n: usize, px: usize) {
 
 #[test]
 fn replaced_layers_are_the_mix_and_frames_composite_them() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();

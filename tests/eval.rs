@@ -16,8 +16,8 @@ const KEYS: [&str; 4] = ["lpips", "lpips_slr", "psnr", "ssim"];
 #[test]
 fn checkpoint_on_the_claw_sample() {
     let (Some(official), Some(claw)) = (
-        data::shared_for_test("fixtures/official"),
-        data::shared_for_test("data/datasets/claw_sample"),
+        testkit::shared_for_test("fixtures/official"),
+        testkit::shared_for_test("data/datasets/claw_sample"),
     ) else {
         return;
     };
@@ -102,7 +102,7 @@ fn checkpoint_on_the_claw_sample() {
 
 #[test]
 fn one_sequence_against_its_video() {
-    let Some(claw) = data::shared_for_test("data/datasets/claw_sample") else {
+    let Some(claw) = testkit::shared_for_test("data/datasets/claw_sample") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();

@@ -6,10 +6,10 @@ use common::slr;
 
 #[test]
 fn json_output_has_the_four_metrics_and_matches_the_reference() {
-    let Some(dir) = data::shared_for_test("fixtures/metrics") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/metrics") else {
         return;
     };
-    let Some(weights) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
+    let Some(weights) = testkit::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
         return;
     };
     let pairs = dir.join("pairs");
@@ -58,10 +58,10 @@ fn json_output_has_the_four_metrics_and_matches_the_reference() {
 
 #[test]
 fn mismatched_sizes_and_missing_files_are_one_line_errors() {
-    let Some(dir) = data::shared_for_test("fixtures/metrics") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/metrics") else {
         return;
     };
-    let Some(weights) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
+    let Some(weights) = testkit::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();

@@ -14,7 +14,7 @@ fn npy(path: &Path) -> sim::npy::NpyArray {
 
 #[test]
 fn depth_writes_npy_png_and_a_picture_at_the_photos_size() {
-    let Some(model) = data::shared_for_test("fixtures/depth") else {
+    let Some(model) = testkit::shared_for_test("fixtures/depth") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
@@ -71,7 +71,7 @@ fn depth_writes_npy_png_and_a_picture_at_the_photos_size() {
 
 #[test]
 fn depth_refuses_bad_models_and_photos_and_writes_nothing() {
-    let Some(model) = data::shared_for_test("fixtures/depth") else {
+    let Some(model) = testkit::shared_for_test("fixtures/depth") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
@@ -159,10 +159,10 @@ fn depth_refuses_bad_models_and_photos_and_writes_nothing() {
 
 #[test]
 fn flow_matches_raft_and_checks_the_frames() {
-    let Some(fixtures) = data::shared_for_test("fixtures/flow") else {
+    let Some(fixtures) = testkit::shared_for_test("fixtures/flow") else {
         return;
     };
-    let Some(frames) = data::shared_for_test("data/datasets/frames_sample/vtest_00700_320x180")
+    let Some(frames) = testkit::shared_for_test("data/datasets/frames_sample/vtest_00700_320x180")
     else {
         return;
     };
@@ -247,7 +247,7 @@ fn flow_matches_raft_and_checks_the_frames() {
 
 #[test]
 fn motion_takes_its_depth_from_the_network() {
-    let Some(model) = data::shared_for_test("fixtures/depth") else {
+    let Some(model) = testkit::shared_for_test("fixtures/depth") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
@@ -318,10 +318,10 @@ fn motion_takes_its_depth_from_the_network() {
 
 #[test]
 fn videos_become_a_folder_dataset_and_a_second_run_skips_them() {
-    let Some(fixtures) = data::shared_for_test("fixtures/flow") else {
+    let Some(fixtures) = testkit::shared_for_test("fixtures/flow") else {
         return;
     };
-    let Some(datasets) = data::shared_for_test("data/datasets") else {
+    let Some(datasets) = testkit::shared_for_test("data/datasets") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();

@@ -12,7 +12,7 @@ fn link(from: &Path, to: &Path) {
 
 #[test]
 fn prepare_finishes_the_good_clips_and_reports_the_bad_ones() {
-    let Some(shared) = data::shared_for_test("data/datasets") else {
+    let Some(shared) = testkit::shared_for_test("data/datasets") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();

@@ -9,7 +9,7 @@ mod common;
 use common::{err, example, ok, s, slr};
 
 fn lpips_weights() -> Option<std::path::PathBuf> {
-    data::shared_for_test("weights/lpips_alex_v0.1.safetensors")
+    testkit::shared_for_test("weights/lpips_alex_v0.1.safetensors")
 }
 
 #[test]
@@ -80,10 +80,10 @@ fn eval_refuses_small_frames_and_bad_sizes_before_any_work() {
     let Some(weights) = lpips_weights() else {
         return;
     };
-    let Some(root) = data::shared_for_test("data/datasets/claw_sample") else {
+    let Some(root) = testkit::shared_for_test("data/datasets/claw_sample") else {
         return;
     };
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
@@ -379,7 +379,7 @@ fn small_flag_mistakes_are_refused_or_understood() {
 /// flow and motion readers meet.
 #[test]
 fn errors_say_their_cause_once() {
-    let Some(corrupt) = data::shared_for_test("data/datasets/corrupt") else {
+    let Some(corrupt) = testkit::shared_for_test("data/datasets/corrupt") else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();

@@ -7,7 +7,7 @@ use common::{example, ok};
 
 #[test]
 fn a_fluid_run_on_the_holynski_sample_writes_a_checkpoint_slr_animate_loads() {
-    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else {
+    let Some(root) = testkit::shared_for_test("data/datasets/holynski_sample") else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();

@@ -82,7 +82,7 @@ fn train_args(d: &Path, stage: &str, dataset: &str, root: &Path, extra: &[&str])
 
 #[test]
 fn claw_is_prepared_trained_through_three_stages_resumed_and_evaluated() {
-    let Some(root) = data::shared_for_test("data/datasets/claw_sample") else {
+    let Some(root) = testkit::shared_for_test("data/datasets/claw_sample") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
@@ -267,7 +267,7 @@ fn claw_is_prepared_trained_through_three_stages_resumed_and_evaluated() {
 
 #[test]
 fn checkpoints_are_accepted_by_the_names_people_use() {
-    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else {
+    let Some(root) = testkit::shared_for_test("data/datasets/holynski_sample") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
@@ -548,7 +548,7 @@ fn peak_kib(args: &[&str], dir: &Path) -> i64 {
 #[cfg(target_os = "linux")]
 #[test]
 fn the_standing_pass_does_not_keep_each_batchs_graph() {
-    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else {
+    let Some(root) = testkit::shared_for_test("data/datasets/holynski_sample") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();

@@ -41,6 +41,6 @@ pub use prepared::{
 pub use sampling::{
     Augment, Sample, SampleOptions, clip_motion, item_rng, make_sample, make_sample_with, triplet,
 };
-pub use shared::{repo_root, shared_dir, shared_for_test, shared_path, skips_allowed};
+pub use shared::{repo_root, shared_dir, shared_path};
 pub use synth::{SynthClip, SynthOptions, synthesize};
 pub use video::{RgbFrame, Video, VideoInfo, VideoWriter};

@@ -9,7 +9,7 @@ use data::{Dataset, DatasetKind, FrameSource, Split};
 use sha2::{Digest, Sha256};
 
 fn root() -> Option<PathBuf> {
-    data::shared_for_test("data/datasets")
+    testkit::shared_for_test("data/datasets")
 }
 
 fn meta(dir: &Path) -> serde_json::Value {

@@ -17,7 +17,7 @@ fn meta(dir: &Path) -> serde_json::Value {
 
 #[test]
 fn holynski_motions_equal_the_reference_arrays() {
-    let Some(root) = data::shared_for_test("data/datasets") else {
+    let Some(root) = testkit::shared_for_test("data/datasets") else {
         return;
     };
     let mut checked = 0;
@@ -48,7 +48,7 @@ fn holynski_motions_equal_the_reference_arrays() {
 
 #[test]
 fn every_variant_equals_its_reference() {
-    let Some(dir) = data::shared_for_test("data/datasets/variants") else {
+    let Some(dir) = testkit::shared_for_test("data/datasets/variants") else {
         return;
     };
     let small = sim::npy::read_npy(&dir.join("small_motion_reference.npy")).unwrap();
@@ -93,7 +93,7 @@ fn flo_round_trip() {
 
 #[test]
 fn every_corrupt_motion_or_flow_is_an_error_naming_the_file() {
-    let Some(dir) = data::shared_for_test("data/datasets/corrupt") else {
+    let Some(dir) = testkit::shared_for_test("data/datasets/corrupt") else {
         return;
     };
     let mut checked = 0;

@@ -361,7 +361,7 @@ fn bad_requests_are_400_and_the_server_keeps_serving() {
 
 #[test]
 fn the_loop_preview_can_use_a_checkpoint() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();

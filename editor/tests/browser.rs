@@ -286,7 +286,7 @@ fn paint_drag_preview_in_headless_chromium() {
 
 #[test]
 fn insert_an_object_and_replace_the_background_in_headless_chromium() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();

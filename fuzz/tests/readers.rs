@@ -14,7 +14,7 @@ fn no_reader_panics_hangs_or_allocates_without_bound() {
     for reader in fuzz::readers() {
         if reader.seeds.is_empty() {
             assert!(
-                data::skips_allowed(),
+                testkit::skips_allowed(),
                 "{}: no seeds (they come from the shared folder); set SLR_ALLOW_SKIP=1 to skip",
                 reader.name
             );

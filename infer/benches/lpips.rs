@@ -6,7 +6,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use infer::MetricNet;
 
 fn bench(c: &mut Criterion) {
-    let Some(weights) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
+    let Some(weights) = testkit::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
         return;
     };
     let device = Device::flex();

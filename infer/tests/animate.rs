@@ -22,7 +22,7 @@ fn motion(official: &std::path::Path, w: usize) -> sim::MotionField {
 
 #[test]
 fn w256_frames_equal_the_official_frames() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let device = Device::flex();
@@ -68,7 +68,7 @@ fn w256_frames_equal_the_official_frames() {
 
 #[test]
 fn the_loop_closes() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let device = Device::flex();

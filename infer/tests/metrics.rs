@@ -7,10 +7,10 @@ use infer::MetricNet;
 
 #[test]
 fn metrics_match_the_reference_values() {
-    let Some(dir) = data::shared_for_test("fixtures/metrics") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/metrics") else {
         return;
     };
-    let Some(weights) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
+    let Some(weights) = testkit::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
         return;
     };
     let device = Device::flex();
@@ -57,7 +57,7 @@ fn metrics_match_the_reference_values() {
 
 #[test]
 fn the_official_alexnet_and_lpips_heads_give_the_same_values() {
-    let Some(weights) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
+    let Some(weights) = testkit::shared_for_test("weights/lpips_alex_v0.1.safetensors") else {
         return;
     };
     let device = burn::prelude::Device::flex();

@@ -11,7 +11,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use model::{Checkpoint, Slr, tensor_from_vec};
 
 fn bench(c: &mut Criterion) {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let device = Device::flex();

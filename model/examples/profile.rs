@@ -35,7 +35,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let w: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(256);
     let repeats: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(3);
-    let official = data::shared_for_test("fixtures/official").expect("../shared missing");
+    let official = testkit::shared_for_test("fixtures/official").expect("../shared missing");
     let device = Device::flex();
     let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth")).unwrap();
     let slr = Slr::load(&ckpt, &device).unwrap();
@@ -80,7 +80,7 @@ fn main() {
             .image
             .into_data()
     });
-    if let Some(weights) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") {
+    if let Some(weights) = testkit::shared_for_test("weights/lpips_alex_v0.1.safetensors") {
         let lpips = model::LpipsAlex::load(&Checkpoint::open(&weights).unwrap(), &device).unwrap();
         let img = |seed: usize| {
             let v: Vec<f32> = (0..3 * 384 * 512)

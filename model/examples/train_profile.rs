@@ -43,7 +43,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let w: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(256);
     let repeats: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(3);
-    let official = data::shared_for_test("fixtures/official").expect("../shared missing");
+    let official = testkit::shared_for_test("fixtures/official").expect("../shared missing");
     let device = Device::flex().autodiff();
     let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth")).unwrap();
     let slr = Slr::load(&ckpt, &device).unwrap();
@@ -167,7 +167,7 @@ fn main() {
     time("disc(no_grad) G loss fwd+bwd", repeats, || {
         hinge_generator_loss(&frozen.forward(pred.clone())).backward()
     });
-    if let Some(path) = data::shared_for_test("weights/lpips_alex_v0.1.safetensors") {
+    if let Some(path) = testkit::shared_for_test("weights/lpips_alex_v0.1.safetensors") {
         let alex = LpipsAlex::load(&Checkpoint::open(&path).unwrap(), &device)
             .unwrap()
             .no_grad();

@@ -5,7 +5,7 @@ use model::{Checkpoint, Error, Slr};
 
 #[test]
 fn truncated_and_foreign_files_are_errors() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
@@ -29,7 +29,7 @@ fn truncated_and_foreign_files_are_errors() {
 
 #[test]
 fn a_motion_checkpoint_is_not_an_slr_checkpoint() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let ckpt = Checkpoint::open(&official.join("motion_random_init.pth")).unwrap();
@@ -41,7 +41,7 @@ fn a_motion_checkpoint_is_not_an_slr_checkpoint() {
 
 #[test]
 fn shape_mismatches_name_the_key() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth")).unwrap();
@@ -57,7 +57,7 @@ fn shape_mismatches_name_the_key() {
 
 #[test]
 fn keys_the_generator_does_not_read_are_reported() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth")).unwrap();
@@ -84,7 +84,7 @@ fn keys_the_generator_does_not_read_are_reported() {
 
 #[test]
 fn the_translator_and_the_discriminator_read_every_key_of_their_family() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let device = Device::flex();

@@ -11,7 +11,7 @@ use common::{npy, rel};
 
 #[test]
 fn the_forward_matches_transformers() {
-    let Some(dir) = data::shared_for_test("fixtures/depth") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/depth") else {
         return;
     };
     let device = Device::flex();
@@ -42,7 +42,7 @@ fn the_forward_matches_transformers() {
 
 #[test]
 fn the_processor_and_the_post_processing_match_transformers() {
-    let Some(dir) = data::shared_for_test("fixtures/depth") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/depth") else {
         return;
     };
     let photo = sim::image_io::open_rgb(&dir.join("input.png")).unwrap();
@@ -72,7 +72,7 @@ fn the_processor_and_the_post_processing_match_transformers() {
 
 #[test]
 fn every_size_comes_from_the_config() {
-    let Some(dir) = data::shared_for_test("fixtures/depth") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/depth") else {
         return;
     };
     let small = DepthAnythingConfig::open(&dir.join("small_config.json")).unwrap();
@@ -99,7 +99,7 @@ fn every_size_comes_from_the_config() {
 
 #[test]
 fn bad_folders_and_keys_are_clear_errors() {
-    let Some(dir) = data::shared_for_test("fixtures/depth") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/depth") else {
         return;
     };
     let device = Device::flex();

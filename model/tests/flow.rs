@@ -10,7 +10,7 @@ use common::{npy, rel};
 
 #[test]
 fn the_forward_matches_torchvision() {
-    let Some(dir) = data::shared_for_test("fixtures/flow") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/flow") else {
         return;
     };
     let device = Device::flex();
@@ -43,7 +43,7 @@ fn the_forward_matches_torchvision() {
 
 #[test]
 fn frames_too_large_or_too_small_are_refused_before_any_work() {
-    let Some(dir) = data::shared_for_test("fixtures/flow") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/flow") else {
         return;
     };
     let device = Device::flex();

@@ -5,7 +5,7 @@ use model::{Checkpoint, Generator, GeneratorKind, tensor_from_vec, tensor_to_vec
 
 #[test]
 fn the_single_layer_baseline_loads_from_encoder_and_projector_keys_and_renders() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let device = Device::flex();
@@ -73,7 +73,7 @@ fn the_single_layer_baseline_loads_from_encoder_and_projector_keys_and_renders()
 
 #[test]
 fn unsupported_official_variants_are_refused() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let full = Checkpoint::open(&official.join("slr_v1_random_init.pth")).unwrap();

@@ -32,7 +32,7 @@ struct Fixture {
 }
 
 fn fixture() -> Option<Fixture> {
-    let official = data::shared_for_test("fixtures/official")?;
+    let official = testkit::shared_for_test("fixtures/official")?;
     let ckpt = Checkpoint::open(&official.join("slr_v1_random_init.pth"))
         .unwrap_or_else(|e| panic!("{e}"));
     Some(Fixture {
@@ -263,7 +263,7 @@ fn bilinear_x2_equals_pytorch_align_corners_false() {
 
 #[test]
 fn motion_translator_matches_the_official_net() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let dir = official.join("parity");

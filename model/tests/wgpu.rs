@@ -14,7 +14,7 @@ use common::{field_tensor, fixture_tensor as load, max_abs_diff, rel, triplet};
 fn wgpu_device() -> Option<Device> {
     match model::device_named("wgpu") {
         Ok(d) => Some(d),
-        Err(e) if data::skips_allowed() => {
+        Err(e) if testkit::skips_allowed() => {
             eprintln!("skipping (SLR_ALLOW_SKIP): {e}");
             None
         }
@@ -33,7 +33,7 @@ fn max_diff(name: &str, got: Tensor<4>, want: Tensor<4>) -> f32 {
 
 #[test]
 fn slr_forward_on_wgpu_matches_the_official_frames_w64() {
-    let Some(official) = data::shared_for_test("fixtures/official") else {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
         return;
     };
     let dir = official.join("parity");
@@ -136,8 +136,8 @@ fn training_gradients_on_wgpu_equal_the_cpus() {
 #[test]
 fn depth_and_flow_on_wgpu_match_the_references() {
     let (Some(depth), Some(flow)) = (
-        data::shared_for_test("fixtures/depth"),
-        data::shared_for_test("fixtures/flow"),
+        testkit::shared_for_test("fixtures/depth"),
+        testkit::shared_for_test("fixtures/flow"),
     ) else {
         return;
     };

@@ -22,7 +22,7 @@ fn negated(m: &MotionField) -> MotionField {
 }
 
 fn check(prefix: &str) {
-    let Some(dir) = data::shared_for_test("fixtures/official/parity") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/official/parity") else {
         return;
     };
     let motion = load(&dir, &format!("{prefix}_motion.npy"));
@@ -57,7 +57,7 @@ fn euler_matches_the_official_displacements_w256() {
 
 #[test]
 fn one_incremental_pass_gives_every_frame_of_the_video() {
-    let Some(dir) = data::shared_for_test("fixtures/official/parity") else {
+    let Some(dir) = testkit::shared_for_test("fixtures/official/parity") else {
         return;
     };
     let motion = load(&dir, "w64_motion.npy");

@@ -20,7 +20,7 @@ const MARGIN: f64 = 0.8;
 fn preset(name: &str) -> TrainConfig {
     let path = data::repo_root().join("configs").join(name);
     let mut cfg = TrainConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
-    if cfg.perceptual_net == PerceptualNet::Alex && data::shared_for_test("weights").is_none() {
+    if cfg.perceptual_net == PerceptualNet::Alex && testkit::shared_for_test("weights").is_none() {
         cfg.perceptual_net = PerceptualNet::None;
     }
     cfg

@@ -7,7 +7,7 @@ use train::{Loader, LoaderOptions};
 
 #[test]
 fn batches_are_the_same_whatever_the_number_of_workers() {
-    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else {
+    let Some(root) = testkit::shared_for_test("data/datasets/holynski_sample") else {
         return;
     };
     let ds = Arc::new(Dataset::open(DatasetKind::Holynski, &root, Split::Train).unwrap());
@@ -66,7 +66,7 @@ fn batches_are_the_same_whatever_the_number_of_workers() {
 
 #[test]
 fn balanced_sampling_draws_nine_in_ten_from_the_shallow_list() {
-    let Some(root) = data::shared_for_test("data/datasets/holynski_sample") else {
+    let Some(root) = testkit::shared_for_test("data/datasets/holynski_sample") else {
         return;
     };
     let ds = Dataset::open(DatasetKind::Holynski, &root, Split::Train).unwrap();
