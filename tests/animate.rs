@@ -4,7 +4,7 @@
 mod common;
 
 use common::{composite_error, err, example, fixture_image, ok, s};
-use sim::npy::read_npy;
+use formats::npy::read_npy;
 
 #[test]
 fn checkpoint_frames_equal_the_official_frames_at_w64() {

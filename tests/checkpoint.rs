@@ -81,7 +81,7 @@ fn exported_checkpoints_animate_identically() {
             ],
             d,
         );
-        outs.push(sim::npy::read_npy(&d.join(out)).unwrap());
+        outs.push(formats::npy::read_npy(&d.join(out)).unwrap());
     }
     assert_eq!(outs[0], outs[1]);
     assert_eq!(outs[0], outs[2]);

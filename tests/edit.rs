@@ -7,7 +7,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::{composite_error, err, example, example_scene, fixture_image, ok, s, strs};
-use sim::npy::read_npy;
+use formats::npy::read_npy;
 
 /// A `w x h` test pattern in [0, 1], planar, and its PNG.
 fn pattern(dir: &Path, name: &str, w: u32, h: u32, phase: u32) -> (PathBuf, Vec<f32>) {
@@ -287,8 +287,8 @@ fn an_inserted_object_is_solid_for_the_water_and_drawn_over_every_frame() {
     let held = read_npy(&d.join("object.npy")).unwrap();
     let (w, h) = (free.shape[3], free.shape[2]);
     let (ox, oy) = (x + 2, y + 2); // the opaque part
-    let u = |f: &sim::npy::NpyArray, px: usize, py: usize| f.data[py * w + px];
-    let v = |f: &sim::npy::NpyArray, px: usize, py: usize| f.data[w * h + py * w + px];
+    let u = |f: &formats::npy::NpyArray, px: usize, py: usize| f.data[py * w + px];
+    let v = |f: &formats::npy::NpyArray, px: usize, py: usize| f.data[w * h + py * w + px];
     for py in oy..oy + oh {
         for px in ox..ox + ow {
             assert_eq!(
@@ -301,7 +301,7 @@ fn an_inserted_object_is_solid_for_the_water_and_drawn_over_every_frame() {
     // Around it the water goes by: the flow through the object's outline (its normal
     // component one pixel outside) is a small part of the speed there, and smaller than the
     // same flux without the object.
-    let flux = |f: &sim::npy::NpyArray| {
+    let flux = |f: &formats::npy::NpyArray| {
         let (mut normal, mut speed) = (0.0f32, 0.0f32);
         for py in oy..oy + oh {
             for px in [ox - 1, ox + ow] {

@@ -127,7 +127,7 @@ fn a_flow_file_with_depth_and_obstacle_depth() {
     });
     depth.save(d.join("depth.png")).unwrap();
     // The rock stands out of the water (depth 10x nearer than the surface).
-    sim::npy::write_npy(
+    formats::npy::write_npy(
         &d.join("rock_depth.npy"),
         &[h as usize, w as usize],
         &vec![1.0; (w * h) as usize],
@@ -164,7 +164,7 @@ fn a_flow_file_with_depth_and_obstacle_depth() {
         }
     }
     // A rock behind the surface (submerged) does not block: motion continues over it.
-    sim::npy::write_npy(
+    formats::npy::write_npy(
         &d.join("rock_depth.npy"),
         &[h as usize, w as usize],
         &vec![1e6; (w * h) as usize],
@@ -217,11 +217,11 @@ fn bad_inputs_give_one_clear_line_and_exit_code_1() {
     // NaN and non-positive depth inside the fluid.
     let mut nan = vec![1.0f32; 1024 * 768];
     nan[700 * 1024 + 100] = f32::NAN;
-    sim::npy::write_npy(&d.join("nan.npy"), &[768, 1024], &nan).unwrap();
+    formats::npy::write_npy(&d.join("nan.npy"), &[768, 1024], &nan).unwrap();
     let mut a = example_args(&out);
     a.extend(["--depth", "nan.npy"].map(String::from));
     run_err(&a, d, &["nan.npy", "NaN", "(100, 700)"]);
-    sim::npy::write_npy(&d.join("zero.npy"), &[768, 1024], &vec![0.0; 1024 * 768]).unwrap();
+    formats::npy::write_npy(&d.join("zero.npy"), &[768, 1024], &vec![0.0; 1024 * 768]).unwrap();
     let mut a = example_args(&out);
     a.extend(["--depth", "zero.npy"].map(String::from));
     run_err(&a, d, &["zero.npy", "positive"]);

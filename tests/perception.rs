@@ -8,8 +8,8 @@ mod common;
 
 use common::{err, example, ok, s, slr};
 
-fn npy(path: &Path) -> sim::npy::NpyArray {
-    sim::npy::read_npy(path).unwrap()
+fn npy(path: &Path) -> formats::npy::NpyArray {
+    formats::npy::read_npy(path).unwrap()
 }
 
 #[test]

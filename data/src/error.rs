@@ -61,5 +61,18 @@ impl Error {
     }
 }
 
+/// A file that could not be read or written ([`formats`]) is an [`Error::File`] naming it.
+impl From<formats::Error> for Error {
+    fn from(e: formats::Error) -> Self {
+        let path = match &e {
+            formats::Error::Io { path, .. }
+            | formats::Error::Format { path, .. }
+            | formats::Error::Image { path, .. } => path.clone(),
+            formats::Error::Invalid { what, .. } => PathBuf::from(what),
+        };
+        Self::file(path, e.reason())
+    }
+}
+
 /// `Result` with the crate's [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;

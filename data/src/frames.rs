@@ -25,7 +25,7 @@ pub enum FrameSource {
 
 /// Reads an RGB image (PNG/JPEG), naming the file in any error.
 pub fn read_image(path: &Path) -> Result<RgbImage> {
-    sim::image_io::open_rgb(path).map_err(|e| Error::file(path, e.reason()))
+    formats::image_io::open_rgb(path).map_err(|e| Error::file(path, e.reason()))
 }
 
 impl FrameSource {

@@ -4,7 +4,7 @@
 //! - videos through the `ffmpeg`/`ffprobe` executables ([`Video`], [`VideoWriter`]) and frame
 //!   folders in pure Rust ([`FrameSource`]); averaged backgrounds;
 //! - motion files ([`read_motion`]: Holynski `_motion.pth` = LZ4 frame + a numpy-only
-//!   pickle reader (`sim::pickle`), `.flo`, `.npy`);
+//!   pickle reader (`formats::pickle`), `.flo`, `.npy`);
 //! - layouts ([`Dataset`]: Holynski train/validation, CLAW test, plain folders), rock polygons
 //!   ([`RockLabels`]) and the official alpha labels ([`alpha_labels`]);
 //! - training items ([`make_sample`]: `(s, t, e)` triplets from per-item RNGs, the official

@@ -7,7 +7,7 @@ use std::path::Path;
 use sim::MotionField;
 
 use crate::{Error, Result};
-use sim::pickle::unpickle_array;
+use formats::pickle::unpickle_array;
 
 /// The most bytes a `_motion.pth` may decompress to: a float64 `[1, 2, 4096, 4096]` array
 /// and its pickle.

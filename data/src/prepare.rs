@@ -95,10 +95,6 @@ pub fn index_path(out: &Path, shard: (usize, usize)) -> PathBuf {
     }
 }
 
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    sim::write_atomic(path, bytes).map_err(|e| crate::Error::file(path, e.reason()))
-}
-
 /// All clips of a dataset root (Holynski: train and validation).
 pub fn all_clips(kind: DatasetKind, root: &Path) -> Result<Vec<Clip>> {
     Ok(match kind {
@@ -143,7 +139,7 @@ fn check_clip(clip: &Clip, out: &Path) -> Result<IndexEntry> {
             image::ImageFormat::Png,
         )
         .map_err(|e| crate::Error::file(&bg, e.to_string()))?;
-        write_atomic(&bg, &bytes)?;
+        formats::write_atomic(&bg, &bytes)?;
     }
     Ok(IndexEntry {
         id: clip.id.clone(),
@@ -226,11 +222,11 @@ pub fn prepare(
         on_clip(k, clips.len(), &clip.id, &outcome);
         // Written after every clip: an interrupted run keeps what it finished.
         let json = serde_json::to_string_pretty(&index).expect("serialisable");
-        write_atomic(&index_file, json.as_bytes())?;
+        formats::write_atomic(&index_file, json.as_bytes())?;
     }
     if clips.is_empty() {
         let json = serde_json::to_string_pretty(&index).expect("serialisable");
-        write_atomic(&index_file, json.as_bytes())?;
+        formats::write_atomic(&index_file, json.as_bytes())?;
     }
     Ok(summary)
 }

@@ -128,7 +128,7 @@ impl Texture {
 
 /// Written atomically: a full disk leaves no zero-byte PNG under its final name.
 fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
-    sim::image_io::save_png(path, img).map_err(|e| io(path, e.reason()))
+    formats::image_io::save_png(path, img).map_err(|e| io(path, e.reason()))
 }
 
 fn to_u8(v: f32) -> u8 {
@@ -268,9 +268,10 @@ pub fn synthesize(photo: &RgbImage, out: &Path, opts: &SynthOptions) -> Result<V
             save_png(&layer, &dir.join(format!("fluid/{t:06}.png")))?;
         }
         save_png(&bg, &dir.join("background_gt.png"))?;
-        sim::npy::write_npy(&dir.join("flow.npy"), &[2, w, w], flow.as_planar())
+        formats::npy::write_npy(&dir.join("flow.npy"), &[2, w, w], flow.as_planar())
             .map_err(|e| io(&dir, e))?;
-        sim::npy::write_npy(&dir.join("alpha.npy"), &[1, w, w], &alpha).map_err(|e| io(&dir, e))?;
+        formats::npy::write_npy(&dir.join("alpha.npy"), &[1, w, w], &alpha)
+            .map_err(|e| io(&dir, e))?;
         fluid
             .save_png(&dir.join("mask.png"))
             .map_err(|e| io(&dir, e))?;
@@ -285,7 +286,7 @@ pub fn synthesize(photo: &RgbImage, out: &Path, opts: &SynthOptions) -> Result<V
                       "mask": "mask.png", "rocks": "rocks.png"}
         });
         let meta_path = dir.join("meta.json");
-        sim::write_atomic(
+        formats::write_atomic(
             &meta_path,
             serde_json::to_string_pretty(&meta)
                 .expect("json")

@@ -147,7 +147,7 @@ fn averaged_backgrounds_equal_the_official_means() {
     }
     // The plain .npy copy: within 1/255 (in fact equal).
     let r = root.join("reference/claw/man-talking-in-car-qcif-carphone");
-    let npy = sim::npy::read_npy(&r.join("mean_f32.npy")).unwrap();
+    let npy = formats::npy::read_npy(&r.join("mean_f32.npy")).unwrap();
     let claw = Dataset::open(DatasetKind::Claw, &root.join("claw_sample"), Split::Test).unwrap();
     let mean = FrameSource::open(claw.clip("man-talking-in-car-qcif-carphone").unwrap())
         .unwrap()

@@ -51,8 +51,8 @@ fn every_variant_equals_its_reference() {
     let Some(dir) = testkit::shared_for_test("data/datasets/variants") else {
         return;
     };
-    let small = sim::npy::read_npy(&dir.join("small_motion_reference.npy")).unwrap();
-    let crop = sim::npy::read_npy(&dir.join("crop_motion_reference.npy")).unwrap();
+    let small = formats::npy::read_npy(&dir.join("small_motion_reference.npy")).unwrap();
+    let crop = formats::npy::read_npy(&dir.join("crop_motion_reference.npy")).unwrap();
     let mut checked = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();

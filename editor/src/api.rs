@@ -446,7 +446,7 @@ async fn export(
             save("hints.json", &|p| {
                 let json =
                     serde_json::to_string_pretty(&checked.hints).map_err(|e| e.to_string())?;
-                sim::write_atomic(p, json.as_bytes()).map_err(|e| e.to_string())
+                formats::write_atomic(p, json.as_bytes()).map_err(|e| e.to_string())
             })?;
             if let Some(o) = &checked.obstacles {
                 save("obstacles.png", &|p| {

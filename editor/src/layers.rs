@@ -103,8 +103,8 @@ impl CheckedLayers {
                 return Err(bad(format!("{what}: x and y must be finite")));
             }
             let bytes = base64_bytes(&o.image, &what)?;
-            let image =
-                sim::image_io::decode(bytes, Path::new(&what)).map_err(|e| bad(e.to_string()))?;
+            let image = formats::image_io::decode(bytes, Path::new(&what))
+                .map_err(|e| bad(e.to_string()))?;
             // Placed once at full size to check it as `slr animate --insert` does.
             sim::InsertedObject::from_image(
                 Path::new(&what),
@@ -196,7 +196,7 @@ impl CheckedLayers {
 
 fn load_texture(t: &CheckedTexture, frames: usize) -> Result<infer::Texture, String> {
     if !infer::is_video(Path::new(&t.name)) {
-        let img = sim::image_io::decode(t.bytes.clone(), Path::new(&t.name))
+        let img = formats::image_io::decode(t.bytes.clone(), Path::new(&t.name))
             .map_err(|e| e.to_string())?;
         return Ok(infer::Texture::image(Path::new(&t.name), &img.to_rgb8()));
     }

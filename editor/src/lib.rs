@@ -74,7 +74,7 @@ pub struct AppState {
 pub enum EditorError {
     /// The photo cannot be read.
     #[error(transparent)]
-    Photo(#[from] sim::Error),
+    Photo(#[from] formats::Error),
     /// The checkpoint cannot be loaded.
     #[error(transparent)]
     Checkpoint(#[from] model::Error),
@@ -85,7 +85,7 @@ pub enum EditorError {
 
 /// Loads the photo and prepares the state.
 pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
-    let photo = sim::image_io::open_rgb(&config.image)?;
+    let photo = formats::image_io::open_rgb(&config.image)?;
     let mut photo_png = Vec::new();
     photo
         .write_to(

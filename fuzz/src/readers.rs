@@ -57,7 +57,7 @@ fn open_checkpoint(bytes: &[u8], path: &Path) -> Result<(), String> {
 /// slr's image loader (PNG or JPEG, by content).
 fn open_image(bytes: &[u8], path: &Path) -> Result<(), String> {
     write(path, bytes)?;
-    sim::image_io::open(path)
+    formats::image_io::open(path)
         .map(drop)
         .map_err(|e| e.to_string())
 }
@@ -160,7 +160,8 @@ pub fn readers() -> Vec<Reader> {
         n.ends_with(".flo")
     }));
     let mut npy = vec![generated("seed.npy", |p| {
-        sim::npy::write_npy(p, &[2, flow.height(), flow.width()], flow.as_planar()).expect("npy")
+        formats::npy::write_npy(p, &[2, flow.height(), flow.width()], flow.as_planar())
+            .expect("npy")
     })];
     npy.extend(shared_files("data/datasets/variants", |n| {
         n == "small_motion_reference.npy"
@@ -202,8 +203,8 @@ pub fn readers() -> Vec<Reader> {
             extension: "pkl",
             seeds: pickle_seeds(),
             read: |b, _| {
-                let v = sim::pickle::unpickle(b);
-                let a = sim::pickle::unpickle_array(b);
+                let v = formats::pickle::unpickle(b);
+                let a = formats::pickle::unpickle_array(b);
                 v.and(a).map(drop)
             },
         },
@@ -218,7 +219,7 @@ pub fn readers() -> Vec<Reader> {
             extension: "npy",
             seeds: npy,
             read: |b, p| {
-                sim::npy::parse_npy(b)?;
+                formats::npy::parse_npy(b)?;
                 write(p, b)?;
                 sim::read_flow_npy(p).map(drop).map_err(|e| e.to_string())
             },

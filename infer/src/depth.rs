@@ -69,7 +69,7 @@ impl Disparity {
     pub fn write(&self, path: &Path) -> Result<()> {
         let ext = extension(path);
         match ext.as_str() {
-            "npy" => Ok(sim::npy::write_npy(
+            "npy" => Ok(formats::npy::write_npy(
                 path,
                 &[self.height, self.width],
                 &self.data,
@@ -88,7 +88,7 @@ impl Disparity {
                     px,
                 )
                 .expect("the size matches");
-                Ok(sim::image_io::save_png(path, &img)?)
+                Ok(formats::image_io::save_png(path, &img)?)
             }
             _ => Err(Error::Output {
                 path: path.into(),

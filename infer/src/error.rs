@@ -11,6 +11,9 @@ pub enum Error {
     /// Motion, masks or flow files.
     #[error(transparent)]
     Sim(#[from] sim::Error),
+    /// Images, `.npy` arrays, atomic writes.
+    #[error(transparent)]
+    Format(#[from] formats::Error),
     /// Videos, datasets, external tools.
     #[error(transparent)]
     Data(#[from] data::Error),

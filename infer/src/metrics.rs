@@ -28,7 +28,7 @@ pub struct Metrics {
 
 /// Reads an image as RGB (PNG or JPEG; a truncated JPEG is an error, not a grey-filled image).
 pub fn load_image(path: &Path) -> Result<image::RgbImage> {
-    Ok(sim::image_io::open_rgb(path)?)
+    Ok(formats::image_io::open_rgb(path)?)
 }
 
 /// An RGB image as a `[1, 3, H, W]` tensor in [0, 1] (8-bit values / 255).

@@ -168,7 +168,7 @@ impl FrameWriter {
             Format::Npy => {
                 let mut f =
                     BufWriter::new(std::fs::File::create(&tmp).map_err(|e| io_error(path, e))?);
-                let header = sim::npy::npy_header(&[frames, channels, height, width]);
+                let header = formats::npy::npy_header(&[frames, channels, height, width]);
                 f.write_all(&header).map_err(|e| io_error(path, e))?;
                 Kind::Npy(f)
             }
@@ -305,8 +305,8 @@ impl FrameWriter {
                 file.sync_all().map_err(|e| io_error(&path, e))?;
             }
             Kind::Png => {
-                sim::atomic::sync_tree(&self.tmp).map_err(|e| io_error(&path, e))?;
-                sim::atomic::replace_dir(&self.tmp, &path)
+                formats::atomic::sync_tree(&self.tmp).map_err(|e| io_error(&path, e))?;
+                formats::atomic::replace_dir(&self.tmp, &path)
                     .map_err(|e| io_error(&path, e.reason()))?;
                 return Ok(path);
             }

@@ -49,7 +49,7 @@ impl Still {
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("npy"))
         {
-            let arr = sim::npy::read_npy(path).map_err(|e| bad(e.reason()))?;
+            let arr = formats::npy::read_npy(path).map_err(|e| bad(e.reason()))?;
             let (h, w) = match arr.shape.as_slice() {
                 [3, h, w] | [1, 3, h, w] => (*h, *w),
                 s => {
@@ -75,7 +75,7 @@ impl Still {
                 quantized: false,
             });
         }
-        let img = sim::image_io::open_rgb(path).map_err(|e| bad(e.reason()))?;
+        let img = formats::image_io::open_rgb(path).map_err(|e| bad(e.reason()))?;
         Ok(Self::from_image(&img))
     }
 

@@ -246,7 +246,7 @@ fn one_video(
         frames,
     });
     let parent = target.parent().unwrap_or(Path::new("."));
-    let tmp = sim::atomic::temp_dir(&parent.join(".partial"), id)?;
+    let tmp = formats::atomic::temp_dir(&parent.join(".partial"), id)?;
     let frames_dir = tmp.join("frames");
     std::fs::create_dir_all(&frames_dir).map_err(|e| Error::Output {
         path: frames_dir.clone(),
@@ -268,7 +268,7 @@ fn one_video(
                     image::imageops::FilterType::CatmullRom,
                 )
             };
-            sim::image_io::save_png(&frames_dir.join(format!("{t:06}.png")), &img)?;
+            formats::image_io::save_png(&frames_dir.join(format!("{t:06}.png")), &img)?;
             if t >= 1 && t <= pairs {
                 let a = previous.as_ref().expect("the previous frame");
                 let flow: MotionField = estimate_flow(raft, a, &img, opts.iters, device)?;
@@ -280,7 +280,7 @@ fn one_video(
             on_event(VideoEvent::Frame(t));
         }
         let mean: Vec<f32> = sum.iter().map(|s| (s / pairs as f64) as f32).collect();
-        sim::npy::write_npy(&tmp.join("flow.npy"), &[2, h, w], &mean)?;
+        formats::npy::write_npy(&tmp.join("flow.npy"), &[2, h, w], &mean)?;
         Ok(())
     })();
     if let Err(e) = written {
@@ -291,6 +291,6 @@ fn one_video(
         path: target.into(),
         reason: format!("cannot move the finished clip into place: {e}"),
     })?;
-    sim::atomic::sync_dir(parent);
+    formats::atomic::sync_dir(parent);
     Ok((frames, pairs))
 }

@@ -2,8 +2,8 @@
 //! renderer keeps the outside of the mask static.
 
 use burn::prelude::*;
+use formats::npy::read_npy;
 use infer::{AnimateOptions, Renderer, Still, animate};
-use sim::npy::read_npy;
 
 fn fixture_still(official: &std::path::Path, w: usize) -> Still {
     let i0 = read_npy(&official.join(format!("parity/w{w}_I0.npy"))).unwrap();

@@ -355,7 +355,7 @@ impl Checkpoint {
             meta.insert("opts".into(), o.to_string());
         }
         let data = safetensors::serialize(views, Some(meta)).map_err(|e| bad(e.to_string()))?;
-        sim::write_atomic(out, &data).map_err(|e| bad(e.reason()))?;
+        formats::write_atomic(out, &data).map_err(|e| bad(e.reason()))?;
         Ok(selected.len())
     }
 
@@ -669,7 +669,7 @@ fn read_pth_options(path: &Path) -> Option<serde_json::Value> {
     let mut entry = zip.by_name(&name).ok()?;
     let mut bytes = Vec::new();
     std::io::Read::read_to_end(&mut entry, &mut bytes).ok()?;
-    let root = sim::pickle::unpickle(&bytes).ok()?;
+    let root = formats::pickle::unpickle(&bytes).ok()?;
     let opts = root.get("opts")?.to_json();
     opts.is_object().then_some(opts)
 }

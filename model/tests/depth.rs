@@ -45,7 +45,7 @@ fn the_processor_and_the_post_processing_match_transformers() {
     let Some(dir) = testkit::shared_for_test("fixtures/depth") else {
         return;
     };
-    let photo = sim::image_io::open_rgb(&dir.join("input.png")).unwrap();
+    let photo = formats::image_io::open_rgb(&dir.join("input.png")).unwrap();
     let (w, h) = (photo.width() as usize, photo.height() as usize);
     for (size, name) in [(182, "pixel_values.npy"), (518, "pixel_values_518.npy")] {
         let r = npy(&dir, name);

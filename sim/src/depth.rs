@@ -63,7 +63,7 @@ impl DepthMap {
             .unwrap_or("")
             .to_ascii_lowercase();
         let (w, h, raw) = if ext == "npy" {
-            let arr = crate::npy::read_npy(path)?;
+            let arr = formats::npy::read_npy(path)?;
             match arr.shape.as_slice() {
                 [h, w] | [1, h, w] | [1, 1, h, w] => (*w, *h, arr.data),
                 s => {
@@ -74,7 +74,7 @@ impl DepthMap {
                 }
             }
         } else {
-            let img = crate::image_io::open(path)?.to_luma16();
+            let img = formats::image_io::open(path)?.to_luma16();
             let (w, h) = (img.width() as usize, img.height() as usize);
             (w, h, img.into_raw().into_iter().map(|v| v as f32).collect())
         };
@@ -192,7 +192,7 @@ mod tests {
     fn disparity_inverts_and_bad_depth_is_named() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("d.npy");
-        crate::npy::write_npy(&p, &[2, 2], &[1.0, 2.0, 4.0, 0.0]).unwrap();
+        formats::npy::write_npy(&p, &[2, 2], &[1.0, 2.0, 4.0, 0.0]).unwrap();
         let d = DepthMap::load(&p, DepthKind::Disparity).unwrap();
         assert_eq!(&d.as_slice()[..3], &[1.0, 0.5, 0.25]);
         let all = Mask::filled(2, 2, true);

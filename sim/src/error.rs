@@ -95,5 +95,16 @@ impl Error {
     }
 }
 
+impl From<formats::Error> for Error {
+    fn from(e: formats::Error) -> Self {
+        match e {
+            formats::Error::Io { path, source } => Error::Io { path, source },
+            formats::Error::Format { path, reason } => Error::Format { path, reason },
+            formats::Error::Image { path, source } => Error::Image { path, source },
+            formats::Error::Invalid { what, reason } => Error::Invalid { what, reason },
+        }
+    }
+}
+
 /// `Result` with the crate's [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;

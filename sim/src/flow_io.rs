@@ -6,8 +6,8 @@
 
 use std::path::Path;
 
-use crate::npy::{read_npy, write_npy};
 use crate::{Error, MotionField, Result};
+use formats::npy::{read_npy, write_npy};
 
 const FLO_MAGIC: f32 = 202021.25;
 /// The largest side a flow file may declare (guards against absurd headers).
@@ -30,7 +30,11 @@ pub fn write_flow(path: &Path, flow: &MotionField) -> Result<()> {
     flow.check_finite(&path.display().to_string())?;
     match extension(path).as_str() {
         "flo" => write_flo(path, flow),
-        "npy" => write_npy(path, &[1, 2, flow.height(), flow.width()], flow.as_planar()),
+        "npy" => Ok(write_npy(
+            path,
+            &[1, 2, flow.height(), flow.width()],
+            flow.as_planar(),
+        )?),
         other => Err(Error::format(
             path,
             format!("unknown flow format '.{other}' (expected .flo or .npy)"),
@@ -111,7 +115,7 @@ pub fn write_flo(path: &Path, flow: &MotionField) -> Result<()> {
         out.extend_from_slice(&u.to_le_bytes());
         out.extend_from_slice(&v.to_le_bytes());
     }
-    crate::write_atomic(path, &out)
+    Ok(formats::write_atomic(path, &out)?)
 }
 
 /// Reads a flow stored as `.npy`: `[2, H, W]`, `[1, 2, H, W]` or `[H, W, 2]`.

@@ -51,7 +51,7 @@ impl Hints {
     /// Writes the hints as pretty JSON.
     pub fn save(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self).expect("hints serialise");
-        crate::write_atomic(path, text.as_bytes())
+        Ok(formats::write_atomic(path, text.as_bytes())?)
     }
 
     /// Checks the hints against an image of `width x height`: at least one hint, finite values,

@@ -39,7 +39,7 @@ impl InsertedObject {
     /// rectangle it would only hide the photo.
     pub fn load(path: &Path, at: (i64, i64), scale: f32, size: (usize, usize)) -> Result<Self> {
         Self::check_placement(at, scale, size)?;
-        Self::from_image(path, crate::image_io::open(path)?, at, scale, size)
+        Self::from_image(path, formats::image_io::open(path)?, at, scale, size)
     }
 
     fn check_placement(

@@ -6,11 +6,11 @@
 //! - [`simulate_2d`]: the 2D grid fluid simulation on the image plane (PIC/FLIP, MAC grid);
 //! - [`surface`]: the 2.5D surface-only fluid simulation (SFS) of the paper's appendix, on a mesh
 //!   built from depth, with obstacles as solid boundaries;
-//! - flow files (`.flo`, `.npy`), flow pictures (Middlebury colour wheel, arrows), and a
-//!   [`pickle`] reader that never executes code (numpy arrays, PyTorch checkpoint metadata).
+//! - flow files (`.flo`, `.npy`) and flow pictures (Middlebury colour wheel, arrows).
+//!
+//! The file formats themselves (npy, pickle, images, atomic writes) are the `formats` crate's.
 #![warn(missing_docs)]
 
-pub mod atomic;
 mod camera;
 mod depth;
 mod error;
@@ -19,12 +19,9 @@ mod field;
 mod flow_io;
 mod grid2d;
 mod hints;
-pub mod image_io;
 mod insert;
 mod mask;
-pub mod npy;
 mod options;
-pub mod pickle;
 mod pipeline;
 mod region;
 pub mod resample;
@@ -32,7 +29,6 @@ mod solver;
 pub mod surface;
 mod viz;
 
-pub use atomic::{write_atomic, write_atomic_with};
 pub use camera::Camera;
 pub use depth::{DepthKind, DepthMap};
 pub use error::{Error, Result};

@@ -40,7 +40,7 @@ impl Mask {
     /// Reads a mask image (PNG or JPEG, any colour type): a pixel is set where its luma is at
     /// least 128 (and, for images with alpha, where it is also opaque).
     pub fn load(path: &Path) -> Result<Self> {
-        let img = crate::image_io::open(path)?.to_luma_alpha8();
+        let img = formats::image_io::open(path)?.to_luma_alpha8();
         let (w, h) = (img.width() as usize, img.height() as usize);
         let data = img
             .pixels()
@@ -62,7 +62,7 @@ impl Mask {
             .collect();
         let img = image::GrayImage::from_raw(self.width as u32, self.height as u32, bytes)
             .expect("buffer length equals width * height");
-        crate::image_io::save_png(path, &img)
+        Ok(formats::image_io::save_png(path, &img)?)
     }
 
     /// Width in pixels.

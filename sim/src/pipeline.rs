@@ -79,7 +79,7 @@ fn name(p: &Path) -> String {
 impl MotionInputs {
     /// Loads every input and checks sizes and values, naming the file at fault.
     pub fn load(paths: &MotionPaths) -> Result<Self> {
-        Self::load_with(paths, crate::image_io::open_rgb(&paths.image)?, None)
+        Self::load_with(paths, formats::image_io::open_rgb(&paths.image)?, None)
     }
 
     /// As [`load`](Self::load), with the photo already decoded and, optionally, the flow of

@@ -145,7 +145,10 @@ pub fn save_flow_png(
             want_h: flow.height(),
         });
     }
-    crate::image_io::save_png(path, &render_flow(flow, photo, mask, opts))
+    Ok(formats::image_io::save_png(
+        path,
+        &render_flow(flow, photo, mask, opts),
+    )?)
 }
 
 fn draw_arrows(

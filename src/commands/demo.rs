@@ -42,7 +42,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let ex = examples_dir()?;
     let device = crate::commands::device(&args.device)?;
     let image = ex.join("chenonceau.jpg");
-    let photo = sim::image_io::open_rgb(&image)?;
+    let photo = formats::image_io::open_rgb(&image)?;
     let still = Still::from_image(&photo);
     let mut sim_args = SimOnly::parse_from(["demo"]).sim;
     sim_args.obstacles = Some(ex.join("chenonceau_obstacles.png"));

@@ -16,11 +16,11 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<ExitCode> {
         check_output(v, &["png"], "--viz")?;
     }
     let device = crate::commands::device(&args.device)?;
-    let photo = sim::image_io::open_rgb(&args.image)?;
+    let photo = formats::image_io::open_rgb(&args.image)?;
     let disparity = estimate(&args.depth_model, &photo, args.size, &device)?;
     disparity.write(&args.out)?;
     if let Some(v) = &args.viz {
-        sim::image_io::save_png(v, &disparity.picture())?;
+        formats::image_io::save_png(v, &disparity.picture())?;
     }
     let (lo, hi) = disparity.range();
     println!(

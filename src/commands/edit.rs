@@ -14,7 +14,7 @@ pub fn run(args: &EditArgs) -> anyhow::Result<ExitCode> {
     let device = crate::commands::device(&args.device)?;
     let depth = match &args.depth_model {
         Some(dir) => {
-            let photo = sim::image_io::open_rgb(&args.image)?;
+            let photo = formats::image_io::open_rgb(&args.image)?;
             let d = crate::commands::depth::estimate(dir, &photo, args.depth_size, &device)?;
             Some(d.to_depth()?)
         }

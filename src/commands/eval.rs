@@ -16,7 +16,7 @@ use crate::progress;
 fn write_report(report: &EvalReport, out: Option<&Path>) -> anyhow::Result<()> {
     if let Some(out) = out {
         let json = serde_json::to_string_pretty(report)?;
-        sim::write_atomic(out, json.as_bytes())?;
+        formats::write_atomic(out, json.as_bytes())?;
     }
     print!("{}", report.table());
     if let Some(out) = out {

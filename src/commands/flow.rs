@@ -19,8 +19,8 @@ pub fn run(args: &FlowArgs) -> anyhow::Result<ExitCode> {
     let [a_path, b_path] = &args.frames[..] else {
         anyhow::bail!("--frames takes two frames, A B");
     };
-    let a = sim::image_io::open_rgb(a_path)?;
-    let b = sim::image_io::open_rgb(b_path)?;
+    let a = formats::image_io::open_rgb(a_path)?;
+    let b = formats::image_io::open_rgb(b_path)?;
     if a.dimensions() != b.dimensions() {
         anyhow::bail!(
             "{}: {}x{}, but {} is {}x{}: the frames must have the same size",

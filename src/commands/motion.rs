@@ -27,7 +27,7 @@ pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
     if let Some(v) = &args.viz {
         check_output(v, &["png"], "--viz")?;
     }
-    let photo = sim::image_io::open_rgb(&args.image)?;
+    let photo = formats::image_io::open_rgb(&args.image)?;
     let objects = hint_motion::load_inserts(
         &args.insert,
         photo.width() as usize,

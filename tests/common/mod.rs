@@ -85,9 +85,9 @@ pub fn strs(args: &[String]) -> Vec<&str> {
 
 /// The official fixture's I0 (in [-1, 1]) as a `[3, W, W]` float image in [0, 1].
 pub fn fixture_image(official: &Path, w: usize, dir: &Path) -> PathBuf {
-    let i0 = sim::npy::read_npy(&official.join(format!("parity/w{w}_I0.npy"))).unwrap();
+    let i0 = formats::npy::read_npy(&official.join(format!("parity/w{w}_I0.npy"))).unwrap();
     let p = dir.join(format!("i{w}.npy"));
-    sim::npy::write_npy(
+    formats::npy::write_npy(
         &p,
         &[3, w, w],
         &i0.data.iter().map(|v| v * 0.5 + 0.5).collect::<Vec<_>>(),

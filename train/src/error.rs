@@ -34,6 +34,9 @@ pub enum Error {
     /// A motion field problem.
     #[error(transparent)]
     Sim(#[from] sim::Error),
+    /// Images, `.npy` arrays, atomic writes.
+    #[error(transparent)]
+    Format(#[from] formats::Error),
     /// The loader ended before the run did (its workers stopped).
     #[error("the loader stopped at iteration {iteration} of {end}")]
     LoaderStopped {

@@ -288,7 +288,7 @@ fn save(img: &RgbImage, path: &Path) -> Result<()> {
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).map_err(|e| Error::file(d, e))?;
     }
-    sim::image_io::save_png(path, img).map_err(|e| Error::file(path, e.reason()))
+    formats::image_io::save_png(path, img).map_err(|e| Error::file(path, e.reason()))
 }
 
 fn read_jsonl(path: &Path) -> Vec<serde_json::Value> {

@@ -95,7 +95,7 @@ pub fn save(
     let dir = checkpoint_dir(run, state.iteration);
     let root = run.join("checkpoints");
     std::fs::create_dir_all(&root).map_err(|e| Error::file(&root, e))?;
-    let tmp = sim::atomic::temp_dir(&root, &state.iteration.to_string())
+    let tmp = formats::atomic::temp_dir(&root, &state.iteration.to_string())
         .map_err(|e| Error::file(&root, e.reason()))?;
     let written = (|| -> Result<()> {
         tensors_file(&tmp.join("generator.safetensors"), generator, Some(options))?;
@@ -103,8 +103,8 @@ pub fn save(
         tensors_file(&tmp.join("optimizer.safetensors"), optimizer, None)?;
         let json = serde_json::to_string_pretty(state).expect("state serialises");
         std::fs::write(tmp.join("state.json"), json).map_err(|e| Error::file(&tmp, e))?;
-        sim::atomic::sync_tree(&tmp).map_err(|e| Error::file(&tmp, e))?;
-        sim::atomic::replace_dir(&tmp, &dir).map_err(|e| Error::file(&dir, e.reason()))
+        formats::atomic::sync_tree(&tmp).map_err(|e| Error::file(&tmp, e))?;
+        formats::atomic::replace_dir(&tmp, &dir).map_err(|e| Error::file(&dir, e.reason()))
     })();
     if let Err(e) = written {
         // A full disk must not leave a checkpoint-sized temporary behind.
@@ -133,14 +133,17 @@ fn point_latest(root: &Path, dir: &Path) -> Result<()> {
         let _ = std::fs::remove_file(&tmp);
         Error::file(&latest, e)
     })?;
-    sim::atomic::sync_dir(root);
+    formats::atomic::sync_dir(root);
     Ok(())
 }
 
 #[cfg(not(unix))]
 fn point_latest(root: &Path, dir: &Path) -> Result<()> {
     let name = dir.file_name().expect("named");
-    write_atomic(&root.join("latest"), name.to_string_lossy().as_bytes())
+    Ok(formats::write_atomic(
+        &root.join("latest"),
+        name.to_string_lossy().as_bytes(),
+    )?)
 }
 
 /// The name of the temporary folder [`mark_best`] fills.
@@ -153,7 +156,7 @@ fn best_tmp(root: &Path) -> PathBuf {
 /// exists (the old one until the swap, the new one after it).
 pub fn mark_best(run: &Path, dir: &Path) -> Result<()> {
     let root = run.join("checkpoints");
-    sim::atomic::remove_stale(&root, ".tmp-best-");
+    formats::atomic::remove_stale(&root, ".tmp-best-");
     let tmp = best_tmp(&root);
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, e))?;
@@ -163,9 +166,9 @@ pub fn mark_best(run: &Path, dir: &Path) -> Result<()> {
             std::fs::copy(entry.path(), tmp.join(entry.file_name()))
                 .map_err(|e| Error::file(&entry.path(), e))?;
         }
-        sim::atomic::sync_tree(&tmp).map_err(|e| Error::file(&tmp, e))?;
+        formats::atomic::sync_tree(&tmp).map_err(|e| Error::file(&tmp, e))?;
         let best = root.join("best");
-        sim::atomic::replace_dir(&tmp, &best).map_err(|e| Error::file(&best, e.reason()))
+        formats::atomic::replace_dir(&tmp, &best).map_err(|e| Error::file(&best, e.reason()))
     })();
     if copied.is_err() {
         let _ = std::fs::remove_dir_all(&tmp);
@@ -181,8 +184,8 @@ pub fn mark_best(run: &Path, dir: &Path) -> Result<()> {
 pub fn repair(run: &Path) -> Result<Vec<String>> {
     let root = run.join("checkpoints");
     let mut done = Vec::new();
-    let mut removed =
-        sim::atomic::remove_stale(&root, ".tmp-") + sim::atomic::remove_stale(&root, ".latest.tmp");
+    let mut removed = formats::atomic::remove_stale(&root, ".tmp-")
+        + formats::atomic::remove_stale(&root, ".latest.tmp");
     for name in [
         "config.toml",
         "log.jsonl",
@@ -190,7 +193,7 @@ pub fn repair(run: &Path) -> Result<Vec<String>> {
         "loss.png",
         "validation.png",
     ] {
-        removed += sim::atomic::remove_stale(run, &format!(".{name}.tmp"));
+        removed += formats::atomic::remove_stale(run, &format!(".{name}.tmp"));
     }
     if removed > 0 {
         done.push(format!("removed {removed} leftovers of interrupted writes"));
@@ -202,7 +205,7 @@ pub fn repair(run: &Path) -> Result<Vec<String>> {
             let name = e.file_name().to_string_lossy().into_owned();
             if name.starts_with(".tmp-best-") && name.ends_with(".old") {
                 let new = p.with_file_name(name.trim_end_matches(".old"));
-                if sim::atomic::repair_swap(&new, &best) {
+                if formats::atomic::repair_swap(&new, &best) {
                     done.push(
                         "put back the best checkpoint an interrupted swap had set aside".into(),
                     );
@@ -258,7 +261,7 @@ pub fn truncate_logs(run: &Path, iteration: usize) -> Result<()> {
             .flat_map(|line| [line, "\n"])
             .collect();
         if keep.len() != text.len() {
-            write_atomic(&path, keep.as_bytes())?;
+            formats::write_atomic(&path, keep.as_bytes())?;
         }
     }
     Ok(())
@@ -290,12 +293,6 @@ pub fn prune(run: &Path, keep: usize) {
     for d in dirs.into_iter().take(n) {
         let _ = std::fs::remove_dir_all(d);
     }
-}
-
-/// Writes `bytes` to `path` atomically (through [`sim::write_atomic`]: temporary file, fsync,
-/// rename; no leftover on failure).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    sim::write_atomic(path, bytes).map_err(|e| Error::file(path, e.reason()))
 }
 
 /// The newest complete checkpoint of a run (what `--resume` continues from): the folder

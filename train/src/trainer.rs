@@ -147,7 +147,7 @@ fn run<S: TrainStage>(
         ),
         ..cfg.clone()
     };
-    run_dir::write_atomic(&opts.out.join("config.toml"), stored.to_toml().as_bytes())?;
+    formats::write_atomic(&opts.out.join("config.toml"), stored.to_toml().as_bytes())?;
     let eval_device = opts.device.clone().inner();
     let validation = FixedBatches::validation(&val_set, cfg, &eval_device)?;
     crate::memory::note("validation items drawn");

@@ -137,7 +137,9 @@ fn the_cpu_presets_lower_the_held_out_loss_and_the_joint_stage_decomposes() {
     let (mut shallow, mut opaque) = ((0.0, 0usize), (0.0, 0usize));
     for k in 0..4 {
         let clip = root.join(format!("synth_{k:04}"));
-        let gt = sim::npy::read_npy(&clip.join("alpha.npy")).unwrap().data;
+        let gt = formats::npy::read_npy(&clip.join("alpha.npy"))
+            .unwrap()
+            .data;
         let a0 = tensor_to_vec(slr.encode(frame0(&clip, &device)).unwrap().a0);
         for (a, g) in a0.iter().zip(&gt) {
             if (g - 0.3).abs() < 0.05 {

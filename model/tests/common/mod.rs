@@ -8,7 +8,7 @@ use model::{Triplet, tensor_from_vec};
 
 /// A `[N, C, H, W]` float32 `.npy` fixture as a tensor on `device`.
 pub fn fixture_tensor(dir: &Path, name: &str, device: &Device) -> Tensor<4> {
-    let arr = sim::npy::read_npy(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"));
+    let arr = formats::npy::read_npy(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"));
     let shape: [usize; 4] = arr
         .shape
         .clone()
@@ -36,8 +36,8 @@ pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 }
 
 /// A `.npy` fixture as it is stored.
-pub fn npy(dir: &Path, name: &str) -> sim::npy::NpyArray {
-    sim::npy::read_npy(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"))
+pub fn npy(dir: &Path, name: &str) -> formats::npy::NpyArray {
+    formats::npy::read_npy(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// `max |a - b| / max |b|`: the error as a share of the reference's largest value.
