@@ -8,60 +8,140 @@ use burn::tensor::module::avg_pool2d;
 use burn::tensor::ops::AvgPoolOptions;
 
 use crate::layers::{Conv2d, instance_norm};
-use crate::{Checkpoint, Result};
+use crate::weights::discriminator as keys;
+use crate::{Checkpoint, Error};
 
 /// The official key prefix (`BaseModel.netD` -> `DiscriminatorLoss.netD` -> `BaseDiscriminator.netD`).
-pub const DISCRIMINATOR_PREFIX: &str = "netD.netD.netD";
+pub const DISCRIMINATOR_PREFIX: &str = keys::PREFIX;
 
-/// One patch discriminator (`n_layers_D = 4`, `ndf = 64`, `norm_D = spectralinstance`):
-/// `Conv4x4/2(C -> 64)` + LReLU(0.2) (C = `output_nc`: 3 for images, 2 for the motion
-/// translator's flows); three spectral-normed `Conv4x4` (no bias) + instance norm
-/// + LReLU: `64 -> 128 /2`, `128 -> 256 /2`, `256 -> 512 /1`; `Conv4x4(512 -> 1)`. Padding 2.
+/// The multiscale discriminator's architecture (the official options `output_nc`, `ndf`,
+/// `n_layers_D`, `num_D`; `norm_D = spectralinstance` and the 4x4 kernels are fixed).
+#[derive(Config, Debug, PartialEq)]
+pub struct DiscriminatorConfig {
+    /// Channels of what it judges (`output_nc`): 3 for images, 2 for the motion
+    /// translator's flows.
+    #[config(default = 3)]
+    pub channels: usize,
+    /// Width of the first layer (`ndf`); each next layer doubles it, up to 512.
+    #[config(default = 64)]
+    pub ndf: usize,
+    /// Normalised layers after the first (`n_layers_D`); the last of them keeps the resolution.
+    #[config(default = 4)]
+    pub n_layers: usize,
+    /// Scales (`num_D`), each on the previous one's input downsampled by 2.
+    #[config(default = 2)]
+    pub num_scales: usize,
+}
+
+impl DiscriminatorConfig {
+    /// The official image discriminator.
+    pub fn official() -> Self {
+        Self::new()
+    }
+
+    /// The official discriminator with the numbers the options give (`output_nc`, `ndf`,
+    /// `n_layers_D`, `num_D`, where present).
+    pub fn from_checkpoint(ckpt: &Checkpoint) -> Self {
+        let o = |k: &str, default: usize| ckpt.option_usize(k).unwrap_or(default);
+        let d = Self::official();
+        Self {
+            channels: o("output_nc", d.channels),
+            ndf: o("ndf", d.ndf),
+            n_layers: o("n_layers_D", d.n_layers),
+            num_scales: o("num_D", d.num_scales),
+        }
+    }
+
+    /// `(in, out, stride)` of each scale's `n_layers + 1` convolutions: `C -> ndf /2`, then
+    /// `nf_prev -> min(2 nf_prev, 512)` with stride 2 except the last normalised one (1),
+    /// then `-> 1` (the patch logit, stride 1), as `NLayerDiscriminator`.
+    pub fn layers(&self) -> Vec<(usize, usize, usize)> {
+        let mut layers = vec![(self.channels, self.ndf, 2)];
+        let mut nf = self.ndf;
+        for n in 1..self.n_layers {
+            let prev = nf;
+            nf = (nf * 2).min(512);
+            layers.push((prev, nf, if n == self.n_layers - 1 { 1 } else { 2 }));
+        }
+        layers.push((nf, 1, 1));
+        layers
+    }
+
+    /// A new one of this configuration, initialised as PyTorch does from seed 0
+    /// ([`Self::init_seeded`] for another).
+    pub fn init(&self, device: &Device) -> crate::Result<Discriminator> {
+        self.init_seeded(0, device)
+    }
+
+    /// A new discriminator, initialised as PyTorch does from `seed` ([`Checkpoint::fresh`]).
+    pub fn init_seeded(&self, seed: u64, device: &Device) -> crate::Result<Discriminator> {
+        self.load_weights(&Checkpoint::fresh(seed, None), device)
+    }
+
+    /// `netD.netD.netD.discriminator_{i}.*` of this configuration from `ckpt`
+    /// ([`crate::weights::discriminator`]); unread keys under the prefix are reported in one
+    /// warning.
+    pub fn load_weights(&self, ckpt: &Checkpoint, device: &Device) -> crate::Result<Discriminator> {
+        if self.channels == 0 || self.ndf == 0 || self.n_layers == 0 || self.num_scales == 0 {
+            return Err(Error::Architecture {
+                network: "discriminator".into(),
+                reason: format!("every count must be at least 1: {self:?}"),
+            });
+        }
+        let scales = (0..self.num_scales)
+            .map(|i| PatchDiscriminator::load_layers(ckpt, &keys::scale(i), &self.layers(), device))
+            .collect::<crate::Result<_>>()?;
+        ckpt.warn_unused_in(&format!("{DISCRIMINATOR_PREFIX}."), "the discriminator");
+        Ok(Discriminator { scales })
+    }
+}
+
+/// One patch discriminator (`NLayerDiscriminator`, officially `n_layers_D = 4`, `ndf = 64`,
+/// `norm_D = spectralinstance`): `Conv4x4/2(C -> 64)` + LReLU(0.2) (C = `output_nc`: 3 for
+/// images, 2 for the motion translator's flows); three spectral-normed `Conv4x4` (no bias) +
+/// instance norm + LReLU: `64 -> 128 /2`, `128 -> 256 /2`, `256 -> 512 /1`; `Conv4x4(512 -> 1)`.
+/// Padding 2. Other sizes: [`DiscriminatorConfig::layers`].
 ///
-/// Keys `model0.0`, `model{1,2,3}.0.0`, `model4.0`.
+/// Keys `model0.0`, `model{1,2,3}.0.0`, `model4.0` ([`crate::weights::discriminator::layer`]).
 #[derive(Module, Debug)]
 pub struct PatchDiscriminator {
-    /// The five convolutions.
+    /// The convolutions.
     pub convs: Vec<Conv2d>,
 }
 
 impl PatchDiscriminator {
-    /// Loads the discriminator of `channels`-channel inputs at `prefix` (e.g.
+    /// Loads the official discriminator of `channels`-channel inputs at `prefix` (e.g.
     /// `netD.netD.netD.discriminator_0`).
-    pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
-        let mut convs = vec![
-            Conv2d::load_plain(
-                ckpt,
-                &format!("{prefix}.model0.0"),
-                [channels, 64, 4],
-                2,
-                device,
-            )?
-            .with_stride(2),
-        ];
-        for (n, (c_in, c_out, stride)) in [(64, 128, 2), (128, 256, 2), (256, 512, 1)]
-            .into_iter()
+    pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> crate::Result<Self> {
+        let layers = DiscriminatorConfig::official()
+            .with_channels(channels)
+            .layers();
+        Self::load_layers(ckpt, prefix, &layers, device)
+    }
+
+    /// Loads the discriminator at `prefix` whose convolutions are `layers` (`(in, out,
+    /// stride)`, as [`DiscriminatorConfig::layers`]): the first and the last plain with bias,
+    /// the others spectral-normed without.
+    pub fn load_layers(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        layers: &[(usize, usize, usize)],
+        device: &Device,
+    ) -> crate::Result<Self> {
+        let last = layers.len() - 1;
+        let convs = layers
+            .iter()
             .enumerate()
-        {
-            convs.push(
-                Conv2d::load(
-                    ckpt,
-                    &format!("{prefix}.model{}.0.0", n + 1),
-                    [c_in, c_out, 4],
-                    false,
-                    2,
-                    device,
-                )?
-                .with_stride(stride),
-            );
-        }
-        convs.push(Conv2d::load_plain(
-            ckpt,
-            &format!("{prefix}.model4.0"),
-            [512, 1, 4],
-            2,
-            device,
-        )?);
+            .map(|(n, &(c_in, c_out, stride))| {
+                let key = crate::weights::join(&[prefix, &keys::layer(n, last)]);
+                let conv = if n == 0 || n == last {
+                    Conv2d::load_plain(ckpt, &key, [c_in, c_out, 4], 2, device)?
+                } else {
+                    Conv2d::load(ckpt, &key, [c_in, c_out, 4], false, 2, device)?
+                };
+                Ok(conv.with_stride(stride))
+            })
+            .collect::<crate::Result<_>>()?;
         Ok(Self { convs })
     }
 
@@ -113,25 +193,16 @@ pub struct Discriminator {
 
 impl Discriminator {
     /// Loads the image discriminator `netD.netD.netD.discriminator_{0,1}.*` (or creates it
-    /// with [`Checkpoint::fresh`]).
-    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        Self::load_channels(ckpt, 3, device)
+    /// with [`Checkpoint::fresh`]): [`DiscriminatorConfig::official`].
+    pub fn load(ckpt: &Checkpoint, device: &Device) -> crate::Result<Self> {
+        DiscriminatorConfig::official().load_weights(ckpt, device)
     }
 
     /// [`Discriminator::load`] for `channels`-channel inputs (2: the motion translator's).
-    pub fn load_channels(ckpt: &Checkpoint, channels: usize, device: &Device) -> Result<Self> {
-        let scales = (0..2)
-            .map(|i| {
-                PatchDiscriminator::load(
-                    ckpt,
-                    &format!("{DISCRIMINATOR_PREFIX}.discriminator_{i}"),
-                    channels,
-                    device,
-                )
-            })
-            .collect::<Result<_>>()?;
-        ckpt.warn_unused_in(&format!("{DISCRIMINATOR_PREFIX}."), "the discriminator");
-        Ok(Self { scales })
+    pub fn load_channels(ckpt: &Checkpoint, channels: usize, device: &Device) -> crate::Result<Self> {
+        DiscriminatorConfig::official()
+            .with_channels(channels)
+            .load_weights(ckpt, device)
     }
 
     /// Every layer's output at every scale.

@@ -5,8 +5,9 @@ use burn::prelude::*;
 use crate::layers::{ResNetBlock, Resample};
 use crate::{Checkpoint, Error, Result};
 
-/// Eight ResNet blocks at full resolution, `3 -> 32 -> 32 -> 32 -> 64 -> 64 -> 64 -> 64 -> 65`.
-/// Channels 0..63 of the output are the fluid features F, channel 64 is the splatting weight Z.
+/// Eight ResNet blocks at full resolution, officially `3 -> 32 -> 32 -> 32 -> 64 -> 64 -> 64 ->
+/// 64 -> 65` ([`crate::SlrConfig::encoder_channels`]). The output's last channel is the
+/// splatting weight Z, the others are the fluid features F.
 #[derive(Module, Debug)]
 pub struct FluidEncoder {
     /// The blocks, keys `encoder.gblocks.{i}`.
@@ -16,22 +17,20 @@ pub struct FluidEncoder {
 /// The encoder's output for one image.
 #[derive(Clone, Debug)]
 pub struct FluidEncoding {
-    /// Features F, `[batch, 64, H, W]`.
+    /// Features F, `[batch, C, H, W]` (C = [`crate::SlrConfig::features`], officially 64).
     pub features: Tensor<4>,
     /// Splatting weight Z, `[batch, 1, H, W]`.
     pub z: Tensor<4>,
 }
 
-/// Channel widths of the official encoder.
-pub const ENCODER_CHANNELS: [usize; 9] = [3, 32, 32, 32, 64, 64, 64, 64, 65];
-
 impl FluidEncoder {
-    /// Loads `encoder.gblocks.*`.
-    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
+    /// Loads `encoder.gblocks.*` ([`crate::weights::slr::ENCODER`]) with the channel widths
+    /// `channels` (input, then each block's output: [`crate::SlrConfig::encoder_channels`]).
+    pub fn load(ckpt: &Checkpoint, channels: &[usize; 9], device: &Device) -> Result<Self> {
         let gblocks = ResNetBlock::load_stack(
             ckpt,
-            "encoder.gblocks",
-            &ENCODER_CHANNELS,
+            crate::weights::slr::ENCODER,
+            channels,
             &[Resample::None; 8],
             device,
         )?;
@@ -63,11 +62,12 @@ impl FluidEncoder {
     /// Encodes an image into features and Z.
     ///
     /// # Shapes
-    /// `[batch, 3, H, W]` (image in [-1, 1]) `-> features [batch, 64, H, W], z [batch, 1, H, W]`
+    /// `[batch, 3, H, W]` (image in [-1, 1]) `-> features [batch, C, H, W], z [batch, 1, H, W]`
     pub fn forward(&self, image: Tensor<4>) -> Result<FluidEncoding> {
         let out = self.forward_blocks(image)?.pop().expect("eight blocks");
-        let features = out.clone().narrow(1, 0, 64);
-        let z = out.narrow(1, 64, 1);
+        let c = out.dims()[1] - 1;
+        let features = out.clone().narrow(1, 0, c);
+        let z = out.narrow(1, c, 1);
         Ok(FluidEncoding { features, z })
     }
 }

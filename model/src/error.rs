@@ -21,6 +21,14 @@ pub enum Error {
         /// What is wrong with it.
         reason: String,
     },
+    /// A network's configuration (widths, layer counts) cannot be built.
+    #[error("{network}: {reason}")]
+    Architecture {
+        /// The network.
+        network: String,
+        /// What is wrong with its configuration.
+        reason: String,
+    },
     /// A key the network needs is not in the checkpoint.
     #[error("{}: missing key '{key}'", path.display())]
     MissingKey {

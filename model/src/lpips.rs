@@ -5,6 +5,7 @@ use burn::module::Param;
 use burn::prelude::*;
 
 use crate::layers::Conv2d;
+use crate::weights::lpips as keys;
 use crate::{Checkpoint, Result, tensor_from_vec};
 
 /// AlexNet `features.{0,3,6,8,10}` and the five linear heads `lin{0..4}`, with the input
@@ -33,7 +34,7 @@ impl LpipsAlex {
                 let (k, pad, stride) = geometry[i];
                 Ok(Conv2d::load_plain(
                     ckpt,
-                    &format!("features.{}", index[i]),
+                    &keys::feature(index[i]),
                     [CHANNELS[i], CHANNELS[i + 1], k],
                     pad,
                     device,
@@ -44,7 +45,7 @@ impl LpipsAlex {
         let lin = (0..5)
             .map(|i| {
                 let c = CHANNELS[i + 1];
-                let w = ckpt.get(&format!("lin{i}.weight"), &[1, c, 1, 1])?;
+                let w = ckpt.get(&keys::lin(i), &[1, c, 1, 1])?;
                 Ok(Param::from_tensor(tensor_from_vec(
                     w.data.clone(),
                     [1, c, 1, 1],
@@ -63,8 +64,8 @@ impl LpipsAlex {
         Ok(Self {
             features,
             lin,
-            shift: vec3("scaling.shift")?,
-            scale: vec3("scaling.scale")?,
+            shift: vec3(keys::SHIFT)?,
+            scale: vec3(keys::SCALE)?,
         })
     }
 

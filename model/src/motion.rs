@@ -4,8 +4,9 @@
 use burn::prelude::*;
 use burn::tensor::activation::{leaky_relu, relu};
 
-use crate::layers::{Conv2d, Spade, bilinear_up2, nearest_up2};
-use crate::{Checkpoint, Error, Result};
+use crate::layers::{CONDITION_CHANNELS, Conv2d, Spade, bilinear_up2, nearest_up2};
+use crate::weights::{self, motion as keys};
+use crate::{Checkpoint, Error};
 
 /// Spectral-normed U-Net with SPADE conditioning on `x = [RGB in [-1, 1], mask, hint]`.
 ///
@@ -30,28 +31,108 @@ pub struct MotionTranslator {
     pub dec_spade: Vec<Spade>,
 }
 
-const NF: usize = 32;
+/// The motion translator's architecture. Its depth (eight levels, so inputs divisible by 256)
+/// and its channels in and out (the six-channel `[RGB, mask, hint]`, the two-channel flow) are
+/// those of the data; the widths are free.
+#[derive(Config, Debug, PartialEq)]
+pub struct MotionTranslatorConfig {
+    /// The base width (official `num_filters = 32`): level k of the encoder has
+    /// `min(2^(k-1), 8) x num_filters` channels.
+    #[config(default = 32)]
+    pub num_filters: usize,
+    /// Hidden channels of every SPADE layer's shared convolution (official `nhidden = 128`).
+    #[config(default = 128)]
+    pub spade_hidden: usize,
+}
 
-impl MotionTranslator {
-    /// Loads `motion_predictor.*` from an official motion checkpoint.
-    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        let p = "motion_predictor";
-        let enc = [
-            6,
-            NF,
-            2 * NF,
-            4 * NF,
-            8 * NF,
-            8 * NF,
-            8 * NF,
-            8 * NF,
-            8 * NF,
+impl MotionTranslatorConfig {
+    /// The released translator (every official motion checkpoint).
+    pub fn official() -> Self {
+        Self::new()
+    }
+
+    /// The configuration of the translator in `ckpt`: the official one, with the widths its
+    /// stored weights show (`conv1`'s outputs, `spade_layer`'s hidden channels).
+    pub fn from_checkpoint(ckpt: &Checkpoint) -> Self {
+        let mut config = Self::official();
+        let rows = |key: String| ckpt.tensors().get(&key).map(|t| t.shape[0]);
+        if let Some(nf) = rows(weights::join(&[&keys::conv(1), weights::conv::WEIGHT_ORIG])) {
+            config.num_filters = nf;
+        }
+        if let Some(h) = rows(weights::join(&[
+            &keys::spade("spade_layer"),
+            weights::spade::SHARED,
+            weights::conv::WEIGHT,
+        ])) {
+            config.spade_hidden = h;
+        }
+        config
+    }
+
+    /// Channels in and out of the eight encoder convolutions, `conv1..conv8`.
+    pub fn encoder_channels(&self) -> [usize; 9] {
+        let nf = self.num_filters;
+        [
+            CONDITION_CHANNELS,
+            nf,
+            2 * nf,
+            4 * nf,
+            8 * nf,
+            8 * nf,
+            8 * nf,
+            8 * nf,
+            8 * nf,
+        ]
+    }
+
+    /// `(in, out)` of the eight decoder convolutions, `dconv1..dconv8`: each after the first
+    /// reads the previous level's output beside the encoder's skip.
+    pub fn decoder_channels(&self) -> [(usize, usize); 8] {
+        let nf = self.num_filters;
+        let out = [
+            8 * nf,
+            8 * nf,
+            8 * nf,
+            8 * nf,
+            4 * nf,
+            2 * nf,
+            nf,
+            FLOW_CHANNELS,
         ];
+        let e = self.encoder_channels();
+        std::array::from_fn(|i| {
+            let c_in = if i == 0 { e[8] } else { out[i - 1] + e[8 - i] };
+            (c_in, out[i])
+        })
+    }
+
+    /// A new one of this configuration, initialised as PyTorch does from seed 0
+    /// ([`Self::init_seeded`] for another).
+    pub fn init(&self, device: &Device) -> crate::Result<MotionTranslator> {
+        self.init_seeded(0, device)
+    }
+
+    /// A new translator, initialised as PyTorch does from `seed` ([`Checkpoint::fresh`]).
+    pub fn init_seeded(&self, seed: u64, device: &Device) -> crate::Result<MotionTranslator> {
+        self.load_weights(&Checkpoint::fresh(seed, None), device)
+    }
+
+    /// `motion_predictor.*` of this configuration from `ckpt` ([`weights::motion`]); keys under
+    /// `motion_predictor.` that it does not read are reported in one warning.
+    pub fn load_weights(&self, ckpt: &Checkpoint, device: &Device) -> crate::Result<MotionTranslator> {
+        if self.num_filters == 0 || self.spade_hidden == 0 {
+            return Err(Error::Architecture {
+                network: "motion translator".into(),
+                reason: format!("every width must be at least 1: {self:?}"),
+            });
+        }
+        let nf = self.num_filters;
+        let enc = self.encoder_channels();
         let convs = (0..8)
             .map(|i| {
                 Ok(Conv2d::load(
                     ckpt,
-                    &format!("{p}.conv{}", i + 1),
+                    &keys::conv(i + 1),
                     [enc[i], enc[i + 1], 4],
                     true,
                     1,
@@ -59,71 +140,52 @@ impl MotionTranslator {
                 )?
                 .with_stride(2))
             })
-            .collect::<Result<_>>()?;
-        let dec_in = [
-            8 * NF,
-            16 * NF,
-            16 * NF,
-            16 * NF,
-            16 * NF,
-            8 * NF,
-            4 * NF,
-            2 * NF,
-        ];
-        let dec_out = [8 * NF, 8 * NF, 8 * NF, 8 * NF, 4 * NF, 2 * NF, NF, 2];
-        let dconvs = (0..8)
-            .map(|i| {
-                Conv2d::load(
-                    ckpt,
-                    &format!("{p}.dconv{}", i + 1),
-                    [dec_in[i], dec_out[i], 3],
-                    true,
-                    1,
-                    device,
-                )
+            .collect::<crate::Result<_>>()?;
+        let dconvs = self
+            .decoder_channels()
+            .iter()
+            .enumerate()
+            .map(|(i, &(c_in, c_out))| {
+                Conv2d::load(ckpt, &keys::dconv(i + 1), [c_in, c_out, 3], true, 1, device)
             })
-            .collect::<Result<_>>()?;
-        let enc_names = [
-            ("2_0", 2),
-            ("4_0", 4),
-            ("8_0", 8),
-            ("8_1", 8),
-            ("8_2", 8),
-            ("8_3", 8),
-        ];
-        let enc_spade = enc_names
-            .iter()
-            .map(|(n, m)| Spade::load(ckpt, &format!("{p}.spade_layer{n}"), m * NF, device))
-            .collect::<Result<_>>()?;
-        let dec_names = [
-            ("8_4", 8),
-            ("8_5", 8),
-            ("8_6", 8),
-            ("8_7", 8),
-            ("4_1", 4),
-            ("2_1", 2),
-            ("", 1),
-        ];
-        let dec_spade = dec_names
-            .iter()
-            .map(|(n, m)| Spade::load(ckpt, &format!("{p}.spade_layer{n}"), m * NF, device))
-            .collect::<Result<_>>()?;
-        ckpt.warn_unused_in(&format!("{p}."), "the motion translator");
-        Ok(Self {
+            .collect::<crate::Result<_>>()?;
+        let spade = |table: &[(&str, usize)]| -> crate::Result<Vec<Spade>> {
+            table
+                .iter()
+                .map(|&(name, m)| {
+                    Spade::load(ckpt, &keys::spade(name), m * nf, self.spade_hidden, device)
+                })
+                .collect()
+        };
+        let enc_spade = spade(&keys::ENCODER_SPADE)?;
+        let dec_spade = spade(&keys::DECODER_SPADE)?;
+        ckpt.warn_unused_in(&format!("{}.", keys::PREFIX), "the motion translator");
+        Ok(MotionTranslator {
             convs,
             dconvs,
             enc_spade,
             dec_spade,
         })
     }
+}
+
+/// Channels of the translator's output: the flow's x and y.
+const FLOW_CHANNELS: usize = 2;
+
+impl MotionTranslator {
+    /// Loads `motion_predictor.*` from a motion checkpoint: its configuration
+    /// ([`MotionTranslatorConfig::from_checkpoint`]), then [`MotionTranslatorConfig::load`].
+    pub fn load(ckpt: &Checkpoint, device: &Device) -> crate::Result<Self> {
+        MotionTranslatorConfig::from_checkpoint(ckpt).load_weights(ckpt, device)
+    }
 
     /// Runs the net and also returns the encoder outputs `e1..e8` (for parity checks).
     ///
     /// # Shapes
     /// `[B, 6, W, W]` (W divisible by 256) `-> ([B, 2, W, W], 8 encoder maps)`
-    pub fn forward_with_encoder(&self, x: Tensor<4>) -> Result<(Tensor<4>, Vec<Tensor<4>>)> {
+    pub fn forward_with_encoder(&self, x: Tensor<4>) -> crate::Result<(Tensor<4>, Vec<Tensor<4>>)> {
         let [_, c, h, w] = x.dims();
-        if c != 6 || h % 256 != 0 || w % 256 != 0 {
+        if c != CONDITION_CHANNELS || h % 256 != 0 || w % 256 != 0 {
             return Err(Error::Input {
                 what: "motion translator input".into(),
                 got: x.dims().to_vec(),
@@ -150,7 +212,7 @@ impl MotionTranslator {
     }
 
     /// The refined flow, pixels per frame at the input's resolution.
-    pub fn forward(&self, x: Tensor<4>) -> Result<Tensor<4>> {
+    pub fn forward(&self, x: Tensor<4>) -> crate::Result<Tensor<4>> {
         Ok(self.forward_with_encoder(x)?.0)
     }
 }

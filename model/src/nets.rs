@@ -5,7 +5,7 @@
 use burn::prelude::*;
 
 use crate::layers::{PConvBlock, PMask, ResNetBlock, Resample};
-use crate::{Checkpoint, Result};
+use crate::{Checkpoint, Result, weights};
 
 use Resample::{Down as D, None as N, Up as U};
 
@@ -13,13 +13,9 @@ use Resample::{Down as D, None as N, Up as U};
 /// decoders: full, /2, /4, /4, /2, full, full, full.
 const UP_DOWN: [Resample; 8] = [N, D, D, N, U, U, N, N];
 
-/// Channel widths of the "UpDown" layout with input `c_in` and output `c_out`.
-const fn up_down_widths(c_in: usize, first: usize, c_out: usize) -> [usize; 9] {
-    [c_in, first, 128, 256, 256, 128, 128, 128, c_out]
-}
-
-/// The background network `net_bg`: 8 ResNet blocks `3 -> 64 -> 128 (/2) -> 256 (/4) -> 256 ->
-/// 128 (x2) -> 128 (x2) -> 128 -> 3`; the background layer is `I_b = tanh(output)`.
+/// The background network `net_bg`: 8 ResNet blocks in the "UpDown" layout, officially `3 -> 64
+/// -> 128 (/2) -> 256 (/4) -> 256 -> 128 (x2) -> 128 (x2) -> 128 -> 3`
+/// ([`crate::SlrConfig::background_channels`]); the background layer is `I_b = tanh(output)`.
 #[derive(Module, Debug)]
 pub struct BackgroundNet {
     /// Keys `net_bg.eblocks.{i}`.
@@ -27,15 +23,11 @@ pub struct BackgroundNet {
 }
 
 impl BackgroundNet {
-    /// Loads `net_bg.eblocks.*`.
-    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        let eblocks = ResNetBlock::load_stack(
-            ckpt,
-            "net_bg.eblocks",
-            &up_down_widths(3, 64, 3),
-            &UP_DOWN,
-            device,
-        )?;
+    /// Loads `net_bg.eblocks.*` ([`weights::slr::BACKGROUND`]) with the channel widths
+    /// `channels` (input, then each block's output).
+    pub fn load(ckpt: &Checkpoint, channels: &[usize; 9], device: &Device) -> Result<Self> {
+        let eblocks =
+            ResNetBlock::load_stack(ckpt, weights::slr::BACKGROUND, channels, &UP_DOWN, device)?;
         Ok(Self { eblocks })
     }
 
@@ -48,8 +40,9 @@ impl BackgroundNet {
     }
 }
 
-/// The alpha encoder `net_alpha_encoder`: the fluid encoder's layout ending in 2 channels:
-/// `L[:, 0]` is the background alpha logit and `L[:, 1]` the fluid alpha logit.
+/// The alpha encoder `net_alpha_encoder`: the fluid encoder's layout ending in 2 channels
+/// ([`crate::SlrConfig::alpha_encoder_channels`]): `L[:, 0]` is the background alpha logit and
+/// `L[:, 1]` the fluid alpha logit.
 #[derive(Module, Debug)]
 pub struct AlphaEncoder {
     /// Keys `net_alpha_encoder.gblocks.{i}`.
@@ -57,11 +50,11 @@ pub struct AlphaEncoder {
 }
 
 impl AlphaEncoder {
-    /// Loads `net_alpha_encoder.gblocks.*`.
-    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        let c = [3, 32, 32, 32, 64, 64, 64, 64, 2];
+    /// Loads `net_alpha_encoder.gblocks.*` ([`weights::slr::ALPHA_ENCODER`]) with the channel
+    /// widths `channels`.
+    pub fn load(ckpt: &Checkpoint, channels: &[usize; 9], device: &Device) -> Result<Self> {
         let gblocks =
-            ResNetBlock::load_stack(ckpt, "net_alpha_encoder.gblocks", &c, &[N; 8], device)?;
+            ResNetBlock::load_stack(ckpt, weights::slr::ALPHA_ENCODER, channels, &[N; 8], device)?;
         Ok(Self { gblocks })
     }
 
@@ -73,7 +66,11 @@ impl AlphaEncoder {
 }
 
 /// A partial-convolution decoder: 8 [`PConvBlock`]s in the "UpDown" layout. The first mask is
-/// `(input != 0)` per channel; there is no output activation.
+/// `(input != 0)` per channel; there is no output activation. Two of them in SLR: the fluid
+/// decoder `projector` (`C -> ... -> 3`, `I_f = tanh(output)`,
+/// [`crate::SlrConfig::fluid_decoder_channels`]) and the alpha refiner `net_alpha_decoder`
+/// (`C + 1 -> ... -> 1`, `alpha_f = sigmoid(output)`,
+/// [`crate::SlrConfig::alpha_refiner_channels`]).
 #[derive(Module, Debug)]
 pub struct PConvDecoder {
     /// Keys `<name>.eblocks.{i}`.
@@ -81,24 +78,22 @@ pub struct PConvDecoder {
 }
 
 impl PConvDecoder {
-    /// The fluid decoder `projector`: `64 -> ... -> 3`; `I_f = tanh(output)`.
-    pub fn load_fluid_decoder(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        Self::load(ckpt, "projector", up_down_widths(64, 64, 3), device)
-    }
-
-    /// The alpha refiner `net_alpha_decoder`: `65 -> ... -> 1`; `alpha_f = sigmoid(output)`.
-    pub fn load_alpha_refiner(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        Self::load(ckpt, "net_alpha_decoder", up_down_widths(65, 64, 1), device)
-    }
-
-    fn load(ckpt: &Checkpoint, name: &str, c: [usize; 9], device: &Device) -> Result<Self> {
+    /// Loads the decoder whose blocks are at `prefix.{i}` (e.g.
+    /// [`weights::slr::FLUID_DECODER`]) with the channel widths `channels` (input, then each
+    /// block's output).
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        channels: &[usize; 9],
+        device: &Device,
+    ) -> Result<Self> {
         let eblocks = (0..8)
             .map(|i| {
                 PConvBlock::load(
                     ckpt,
-                    &format!("{name}.eblocks.{i}"),
-                    c[i],
-                    c[i + 1],
+                    &weights::join(&[prefix, &i.to_string()]),
+                    channels[i],
+                    channels[i + 1],
                     UP_DOWN[i],
                     device,
                 )

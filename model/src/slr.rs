@@ -5,7 +5,176 @@ use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
 
 use crate::splat::{composite, splat_sum};
-use crate::{AlphaEncoder, BackgroundNet, Checkpoint, FluidEncoder, PConvDecoder, Result};
+use crate::weights::{self, join, resnet_block};
+use crate::{AlphaEncoder, BackgroundNet, Checkpoint, Error, FluidEncoder, PConvDecoder};
+
+/// The SLR v1 architecture: the channel widths of its five sub-networks.
+/// [`SlrConfig::official_v1`] is the released one (the official `resnet_256W8UpDown64*` model
+/// types with `out_channel = 65`); other widths make a smaller or larger model to train from
+/// scratch, which [`SlrConfig::from_checkpoint`] recognises again from its weights.
+///
+/// Saved and read as JSON with Burn's [`Config`] (`save`, `load`).
+#[derive(Config, Debug, PartialEq)]
+pub struct SlrConfig {
+    /// Channels of the fluid features F. The fluid encoder outputs F and Z, so the official
+    /// `out_channel` is `features + 1`.
+    #[config(default = 64)]
+    pub features: usize,
+    /// Output widths of the first seven blocks of the fluid encoder and the alpha encoder
+    /// (`ResNetEncoder`, every block at full resolution); their eighth block outputs F and Z,
+    /// resp. the two alpha logits.
+    #[config(default = "[32, 32, 32, 64, 64, 64, 64]")]
+    pub encoder_widths: [usize; 7],
+    /// Output widths of the first seven blocks of the "UpDown" layout (full, /2, /4, /4, /2,
+    /// full, full, full) of the background network and both decoders; their eighth block
+    /// outputs 3 channels (background, fluid), resp. 1 (the refined alpha).
+    #[config(default = "[64, 128, 256, 256, 128, 128, 128]")]
+    pub up_down_widths: [usize; 7],
+}
+
+impl SlrConfig {
+    /// The released SLR v1 (every official checkpoint).
+    pub fn official_v1() -> Self {
+        Self::new()
+    }
+
+    /// The configuration of the SLR in `ckpt`: the official one, with the feature count from
+    /// the options' `out_channel` and every width the stored weights show (the output width of
+    /// each block's first convolution), so that a checkpoint of other widths loads as it was
+    /// trained. A fresh checkpoint gives [`SlrConfig::official_v1`].
+    pub fn from_checkpoint(ckpt: &Checkpoint) -> crate::Result<Self> {
+        let mut config = Self::official_v1();
+        if let Some(out) = ckpt.option_usize("out_channel") {
+            if out < 2 {
+                return Err(Error::Checkpoint {
+                    path: ckpt.path().to_path_buf(),
+                    reason: format!("its option out_channel = {out} leaves no fluid feature"),
+                });
+            }
+            config.features = out - 1;
+        }
+        // The output width of block `block`'s first convolution `conv` in the stack `prefix`.
+        let width = |prefix: &str, conv: &str, block: usize| {
+            ckpt.tensors()
+                .get(&join(&[
+                    prefix,
+                    &block.to_string(),
+                    conv,
+                    weights::conv::WEIGHT_ORIG,
+                ]))
+                .map(|t| t.shape[0])
+        };
+        for i in 0..7 {
+            if let Some(w) = width(weights::slr::ENCODER, resnet_block::CONV_A, i) {
+                config.encoder_widths[i] = w;
+            }
+            // The background network where there is one, else the fluid decoder (the
+            // single-layer baseline).
+            let up_down = width(weights::slr::BACKGROUND, resnet_block::CONV_A, i)
+                .or_else(|| width(weights::slr::FLUID_DECODER, weights::pconv_block::CONV_A, i));
+            if let Some(w) = up_down {
+                config.up_down_widths[i] = w;
+            }
+        }
+        if let Some(w) = width(weights::slr::ENCODER, resnet_block::CONV_A, 7) {
+            if ckpt.option_usize("out_channel").is_some_and(|o| o != w) {
+                return Err(Error::Checkpoint {
+                    path: ckpt.path().to_path_buf(),
+                    reason: format!(
+                        "its options say out_channel = {}, its encoder outputs {w} channels",
+                        config.features + 1
+                    ),
+                });
+            }
+            config.features = w.saturating_sub(1);
+        }
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks that every width is positive.
+    pub fn validate(&self) -> crate::Result<()> {
+        let zero = self.features == 0
+            || self.encoder_widths.contains(&0)
+            || self.up_down_widths.contains(&0);
+        if zero {
+            return Err(Error::Architecture {
+                network: "SLR".into(),
+                reason: format!("every width must be at least 1: {self:?}"),
+            });
+        }
+        Ok(())
+    }
+
+    /// Channel widths of the fluid encoder: `3 -> encoder_widths -> features + 1`.
+    pub fn encoder_channels(&self) -> [usize; 9] {
+        stack(3, &self.encoder_widths, self.features + 1)
+    }
+
+    /// Channel widths of the alpha encoder: `3 -> encoder_widths -> 2`.
+    pub fn alpha_encoder_channels(&self) -> [usize; 9] {
+        stack(3, &self.encoder_widths, 2)
+    }
+
+    /// Channel widths of the background network: `3 -> up_down_widths -> 3`.
+    pub fn background_channels(&self) -> [usize; 9] {
+        stack(3, &self.up_down_widths, 3)
+    }
+
+    /// Channel widths of the fluid decoder: `features -> up_down_widths -> 3`.
+    pub fn fluid_decoder_channels(&self) -> [usize; 9] {
+        stack(self.features, &self.up_down_widths, 3)
+    }
+
+    /// Channel widths of the alpha refiner: `features + 1 -> up_down_widths -> 1` (it reads F^
+    /// and the splatted alpha logit).
+    pub fn alpha_refiner_channels(&self) -> [usize; 9] {
+        stack(self.features + 1, &self.up_down_widths, 1)
+    }
+
+    /// A new SLR of this configuration, initialised as PyTorch does
+    /// ([`Checkpoint::fresh`] with seed 0; [`SlrConfig::init_seeded`] for another seed).
+    pub fn init(&self, device: &Device) -> crate::Result<Slr> {
+        self.init_seeded(0, device)
+    }
+
+    /// [`SlrConfig::init`] from `seed`: same seed, same weights.
+    pub fn init_seeded(&self, seed: u64, device: &Device) -> crate::Result<Slr> {
+        self.load_weights(&Checkpoint::fresh(seed, None), device)
+    }
+
+    /// The five sub-networks of this configuration from `ckpt`, under the official keys
+    /// ([`weights::slr`]): a missing key or a shape other than this configuration's is an
+    /// error naming the key.
+    pub fn load_weights(&self, ckpt: &Checkpoint, device: &Device) -> crate::Result<Slr> {
+        self.validate()?;
+        Ok(Slr {
+            encoder: FluidEncoder::load(ckpt, &self.encoder_channels(), device)?,
+            net_bg: BackgroundNet::load(ckpt, &self.background_channels(), device)?,
+            net_alpha_encoder: AlphaEncoder::load(ckpt, &self.alpha_encoder_channels(), device)?,
+            projector: PConvDecoder::load(
+                ckpt,
+                weights::slr::FLUID_DECODER,
+                &self.fluid_decoder_channels(),
+                device,
+            )?,
+            net_alpha_decoder: PConvDecoder::load(
+                ckpt,
+                weights::slr::ALPHA_REFINER,
+                &self.alpha_refiner_channels(),
+                device,
+            )?,
+        })
+    }
+}
+
+/// `[first, widths.., last]`.
+fn stack(first: usize, widths: &[usize; 7], last: usize) -> [usize; 9] {
+    let mut c = [first; 9];
+    c[1..8].copy_from_slice(widths);
+    c[8] = last;
+    c
+}
 
 /// The five sub-networks of SLR v1.
 #[derive(Module, Debug)]
@@ -25,7 +194,7 @@ pub struct Slr {
 /// Everything computed once per video from `I0`.
 #[derive(Clone, Debug)]
 pub struct SlrState {
-    /// Fluid features F, `[B, 64, H, W]`.
+    /// Fluid features F, `[B, C, H, W]` (C = [`SlrConfig::features`], officially 64).
     pub features: Tensor<4>,
     /// `Z' = Z - max(Z)` (max over the whole tensor, no clamp at test time), `[B, 1, H, W]`.
     pub z: Tensor<4>,
@@ -46,11 +215,12 @@ pub struct SlrState {
 /// One rendered frame and its intermediates.
 #[derive(Clone, Debug)]
 pub struct SlrFrame {
-    /// The 67-channel splat sum `S` (forward + backward).
+    /// The splat sum `S` (forward + backward) of `[F e^Z, a_f e^A0, e^A0, e^Z]`: C + 3
+    /// channels (67 officially).
     pub splat_sum: Tensor<4>,
-    /// `F^ = S[0:64] / max(S[66], 1e-8)`.
+    /// `F^ = S[0:C] / max(S[C + 2], 1e-8)`.
     pub features: Tensor<4>,
-    /// `a^ = S[64] / max(S[65], 1e-8)`.
+    /// `a^ = S[C] / max(S[C + 1], 1e-8)`.
     pub alpha_logit: Tensor<4>,
     /// Decoder output before tanh.
     pub decoder_raw: Tensor<4>,
@@ -67,22 +237,33 @@ pub struct SlrFrame {
 }
 
 impl Slr {
-    /// Loads the five sub-networks from an official SLR v1 checkpoint.
-    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
-        Ok(Self {
-            encoder: FluidEncoder::load(ckpt, device)?,
-            net_bg: BackgroundNet::load(ckpt, device)?,
-            net_alpha_encoder: AlphaEncoder::load(ckpt, device)?,
-            projector: PConvDecoder::load_fluid_decoder(ckpt, device)?,
-            net_alpha_decoder: PConvDecoder::load_alpha_refiner(ckpt, device)?,
-        })
+    /// Loads the five sub-networks from an SLR v1 checkpoint: its configuration
+    /// ([`SlrConfig::from_checkpoint`]), then [`SlrConfig::load`].
+    pub fn load(ckpt: &Checkpoint, device: &Device) -> crate::Result<Self> {
+        SlrConfig::from_checkpoint(ckpt)?.load_weights(ckpt, device)
+    }
+
+    /// The configuration this model was built with (read from its weights' shapes).
+    pub fn config(&self) -> SlrConfig {
+        let out = |b: &crate::layers::ResNetBlock| b.conv_a.out_channels();
+        let mut encoder_widths = [0; 7];
+        let mut up_down_widths = [0; 7];
+        for i in 0..7 {
+            encoder_widths[i] = out(&self.encoder.gblocks[i]);
+            up_down_widths[i] = out(&self.net_bg.eblocks[i]);
+        }
+        SlrConfig {
+            features: out(&self.encoder.gblocks[7]) - 1,
+            encoder_widths,
+            up_down_widths,
+        }
     }
 
     /// The per-video part: encoder, Z', background and alpha encoder.
     ///
     /// # Shapes
     /// `[B, 3, H, W]` (I0 in [-1, 1], H and W divisible by 4)
-    pub fn encode(&self, image: Tensor<4>) -> Result<SlrState> {
+    pub fn encode(&self, image: Tensor<4>) -> crate::Result<SlrState> {
         // The three networks are independent: side by side, they fill the cores where one
         // network alone leaves them idle (its serial parts: normalisation, allocation).
         let device = image.device();
@@ -139,8 +320,9 @@ impl Slr {
         );
         let s = splat_sum(source.clone() * alpha, disp_fwd)
             + splat_sum(source * (1.0 - alpha), disp_bwd);
-        let features = s.clone().narrow(1, 0, 64) / s.clone().narrow(1, 66, 1).clamp_min(1e-8);
-        let alpha_logit = s.clone().narrow(1, 64, 1) / s.clone().narrow(1, 65, 1).clamp_min(1e-8);
+        let c = state.features.dims()[1];
+        let features = s.clone().narrow(1, 0, c) / s.clone().narrow(1, c + 2, 1).clamp_min(1e-8);
+        let alpha_logit = s.clone().narrow(1, c, 1) / s.clone().narrow(1, c + 1, 1).clamp_min(1e-8);
         // The decoder and the refiner are independent: side by side, as in `encode`.
         let (decoder_raw, refiner_logit) = side_by_side(
             &features.device(),

@@ -5,7 +5,8 @@ use burn::prelude::*;
 use burn::tensor::activation::relu;
 
 use crate::layers::Conv2d;
-use crate::{Checkpoint, Error, Result};
+use crate::weights::vgg as keys;
+use crate::{Checkpoint, Error};
 
 /// torchvision `vgg19().features` indices of the 16 convolutions, their widths, and the slice
 /// (1..=5) each belongs to. Slices end at relu1_1, relu2_1, relu3_1, relu4_1, relu5_1.
@@ -26,10 +27,48 @@ const CONVS: [(usize, usize, usize, usize); 13] = [
 ];
 
 /// Where the perceptual loss keeps its VGG19 in an official checkpoint.
-pub const VGG_PREFIX: &str = "loss_function.losses.1.model";
+pub const VGG_PREFIX: &str = keys::OFFICIAL_PREFIX;
 
 /// The official layer weights of the perceptual loss, slice 1 to 5.
 pub const PERCEPTUAL_WEIGHTS: [f32; 5] = [1.0 / 32.0, 1.0 / 16.0, 1.0 / 8.0, 1.0 / 4.0, 1.0];
+
+/// The perceptual loss (`synthesis.py: PerceptualLoss`): VGG19 (torchvision's layout, up to
+/// relu5_1, frozen) and the weights of its five slices.
+#[derive(Config, Debug, PartialEq)]
+pub struct PerceptualConfig {
+    /// The weight of each slice's L1 distance, relu1_1 .. relu5_1.
+    #[config(default = "PERCEPTUAL_WEIGHTS")]
+    pub layer_weights: [f32; 5],
+}
+
+impl PerceptualConfig {
+    /// The official perceptual loss.
+    pub fn official() -> Self {
+        Self::new()
+    }
+
+    /// A new one of this configuration, initialised as PyTorch does from seed 0
+    /// ([`Self::init_seeded`] for another).
+    pub fn init(&self, device: &Device) -> crate::Result<Vgg19> {
+        self.init_seeded(0, device)
+    }
+
+    /// A VGG19 with PyTorch's default initialisation from `seed`: the official loss's cost
+    /// without its meaning (timing and smoke runs only).
+    pub fn init_seeded(&self, seed: u64, device: &Device) -> crate::Result<Vgg19> {
+        Vgg19::random(seed, device)
+    }
+
+    /// The VGG19 of `ckpt` (official or torchvision keys, see [`Vgg19::load`]).
+    pub fn load_weights(&self, ckpt: &Checkpoint, device: &Device) -> crate::Result<Vgg19> {
+        Vgg19::load(ckpt, device)
+    }
+
+    /// `sum_i w_i L1(pred_i, target_i)` over the slices' outputs ([`Vgg19::forward`]).
+    pub fn distance(&self, pred: &[Tensor<4>], target: &[Tensor<4>]) -> Tensor<1> {
+        perceptual_distance(pred, target, &self.layer_weights)
+    }
+}
 
 /// VGG19 up to relu5_1 (frozen in training).
 #[derive(Module, Debug)]
@@ -41,7 +80,7 @@ pub struct Vgg19 {
 impl Vgg19 {
     /// Loads from an official checkpoint's `loss_function.losses.1.model.slice{s}.{i}.*` keys or
     /// from a torchvision `vgg19` state dict (`features.{i}.*`).
-    pub fn load(ckpt: &Checkpoint, device: &Device) -> Result<Self> {
+    pub fn load(ckpt: &Checkpoint, device: &Device) -> crate::Result<Self> {
         let official = ckpt.keys().any(|k| k.starts_with(VGG_PREFIX));
         if !official && !ckpt.contains("features.0.weight") {
             return Err(Error::Checkpoint {
@@ -56,23 +95,23 @@ impl Vgg19 {
 
     /// VGG19 with PyTorch's default initialisation (`U(-1/sqrt(fan_in), 1/sqrt(fan_in))`) from
     /// `seed`: the official perceptual loss's cost without its meaning (timing runs only).
-    pub fn random(seed: u64, device: &Device) -> Result<Self> {
+    pub fn random(seed: u64, device: &Device) -> crate::Result<Self> {
         Self::from_keys(&Checkpoint::fresh(seed, None), false, device)
     }
 
     /// The convolutions under the official (`slice{s}.{i}`) or torchvision (`features.{i}`) keys.
-    fn from_keys(ckpt: &Checkpoint, official: bool, device: &Device) -> Result<Self> {
+    fn from_keys(ckpt: &Checkpoint, official: bool, device: &Device) -> crate::Result<Self> {
         let convs = CONVS
             .iter()
             .map(|&(i, c_in, c_out, slice)| {
                 let key = if official {
-                    format!("{VGG_PREFIX}.slice{slice}.{i}")
+                    keys::official(slice, i)
                 } else {
-                    format!("features.{i}")
+                    keys::torchvision(i)
                 };
                 Conv2d::load_plain(ckpt, &key, [c_in, c_out, 3], 1, device)
             })
-            .collect::<Result<_>>()?;
+            .collect::<crate::Result<_>>()?;
         Ok(Self { convs })
     }
 

@@ -21,7 +21,7 @@
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use model::{Checkpoint, FluidEncoder, tensor_from_vec, tensor_to_vec};
+use model::{Checkpoint, tensor_from_vec, tensor_to_vec};
 
 mod common;
 use common::{field_tensor, fixture_tensor as load, max_abs_diff};
@@ -76,7 +76,10 @@ fn check(name: &str, got: Tensor<4>, want: Tensor<4>) -> (f32, f32) {
 fn fluid_encoder_matches_the_official_blocks_w64() {
     let Some(f) = fixture() else { return };
     let device = test_device();
-    let encoder = FluidEncoder::load(&f.ckpt, &device).unwrap();
+    let encoder = model::SlrConfig::official_v1()
+        .load_weights(&f.ckpt, &device)
+        .unwrap()
+        .encoder;
     let image = load(&f.dir, "w64_I0.npy", &device);
     let blocks = encoder.forward_blocks(image.clone()).unwrap();
     for (i, out) in blocks.into_iter().enumerate() {
@@ -223,7 +226,10 @@ fn every_slr_key_is_used() {
 fn fluid_decoder_matches_the_official_blocks_w64_t17() {
     let Some(f) = fixture() else { return };
     let device = test_device();
-    let decoder = model::PConvDecoder::load_fluid_decoder(&f.ckpt, &device).unwrap();
+    let decoder = model::SlrConfig::official_v1()
+        .load_weights(&f.ckpt, &device)
+        .unwrap()
+        .projector;
     let features = load(&f.dir, "w64_t17_splat_features.npy", &device);
     for (i, out) in decoder.forward_blocks(features).into_iter().enumerate() {
         check(

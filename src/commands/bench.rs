@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use burn::prelude::*;
-use model::{Checkpoint, MotionTranslator, Slr, tensor_from_vec};
+use model::{Checkpoint, MotionTranslatorConfig, SlrConfig, tensor_from_vec};
 use serde::Serialize;
 use train::bench::{StepBench, time_steps};
 use train::{PerceptualNet, RANDOM_PERCEPTUAL, TrainConfig};
@@ -95,7 +95,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     };
 
     if wants(BenchFigure::Encode) || wants(BenchFigure::Render) {
-        let slr = Slr::load(&Checkpoint::fresh(0, None), &device)?;
+        let slr = SlrConfig::official_v1().init(&device)?;
         for &w in &sizes {
             let image = test_image(3, w, w, &device);
             if wants(BenchFigure::Encode) {
@@ -115,7 +115,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if wants(BenchFigure::Motion) {
-        let net = MotionTranslator::load(&Checkpoint::fresh(1, None), &device)?;
+        let net = MotionTranslatorConfig::official().init_seeded(1, &device)?;
         for &w in &sizes {
             let m = w.div_ceil(256) * 256;
             let x = test_image(6, m, m, &device);

@@ -2,7 +2,7 @@
 //! `animating_softmax_splating_2layers_alpha_seperate.py`).
 
 use burn::prelude::*;
-use model::{LpipsAlex, PERCEPTUAL_WEIGHTS, Vgg19, perceptual_distance};
+use model::{LpipsAlex, PerceptualConfig, Vgg19};
 
 /// Mean absolute difference.
 pub fn l1(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
@@ -59,6 +59,6 @@ impl Perceptual {
             Self::Vgg(v) => (v.forward(pred), v.forward(target.detach())),
             Self::Alex(a) => (a.taps(pred), a.taps(target.detach())),
         };
-        perceptual_distance(&p, &t, &PERCEPTUAL_WEIGHTS)
+        PerceptualConfig::official().distance(&p, &t)
     }
 }

@@ -5,6 +5,7 @@ use burn::module::{Param, RunningState};
 use burn::prelude::*;
 use burn::tensor::ops::ConvOptions;
 
+use crate::weights::{conv as keys, join};
 use crate::{Checkpoint, Result};
 
 /// Spectral normalisation of a weight `W` (`[out, ...]`, seen as a matrix `[out, rest]`):
@@ -32,8 +33,8 @@ impl SpectralNorm {
         device: &Device,
     ) -> Result<Self> {
         Ok(Self {
-            u: ckpt.running(&format!("{prefix}.weight_u"), [rows], device)?,
-            v: ckpt.running(&format!("{prefix}.weight_v"), [cols], device)?,
+            u: ckpt.running(&join(&[prefix, keys::WEIGHT_U]), [rows], device)?,
+            v: ckpt.running(&join(&[prefix, keys::WEIGHT_V]), [cols], device)?,
         })
     }
 
@@ -123,7 +124,7 @@ impl Conv2d {
         device: &Device,
     ) -> Result<Self> {
         let weight = ckpt.param(
-            &format!("{prefix}.weight_orig"),
+            &join(&[prefix, keys::WEIGHT_ORIG]),
             [c_out, c_in, k, k],
             device,
         )?;
@@ -135,7 +136,7 @@ impl Conv2d {
             device,
         )?);
         let bias = if bias {
-            Some(ckpt.param(&format!("{prefix}.bias"), [c_out], device)?)
+            Some(ckpt.param(&join(&[prefix, keys::BIAS]), [c_out], device)?)
         } else {
             None
         };
@@ -157,8 +158,8 @@ impl Conv2d {
         device: &Device,
     ) -> Result<Self> {
         Ok(Self {
-            weight: ckpt.param(&format!("{prefix}.weight"), [c_out, c_in, k, k], device)?,
-            bias: Some(ckpt.param(&format!("{prefix}.bias"), [c_out], device)?),
+            weight: ckpt.param(&join(&[prefix, keys::WEIGHT]), [c_out, c_in, k, k], device)?,
+            bias: Some(ckpt.param(&join(&[prefix, keys::BIAS]), [c_out], device)?),
             spectral: None,
             padding,
             stride: 1,

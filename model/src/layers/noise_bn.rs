@@ -6,6 +6,7 @@ use burn::prelude::*;
 
 use super::SpectralNorm;
 use crate::noise;
+use crate::weights::{conv, join, noise_bn as keys};
 use crate::{Checkpoint, Result};
 
 /// The size of the noise vector.
@@ -28,7 +29,7 @@ impl NoiseLinear {
     fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
         Ok(Self {
             weight: ckpt.param(
-                &format!("{prefix}.weight_orig"),
+                &join(&[prefix, conv::WEIGHT_ORIG]),
                 [channels, NOISE_SIZE],
                 device,
             )?,
@@ -65,7 +66,7 @@ pub struct NoiseBn {
 impl NoiseBn {
     /// Loads the NoiseBN at `prefix` (`prefix.bn.*`, `prefix.gain.*`, `prefix.bias.*`).
     pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
-        Self::load_stats(ckpt, prefix, "bn", channels, device)
+        Self::load_stats(ckpt, prefix, keys::BN, channels, device)
     }
 
     /// The partial NoiseBN of the decoders (`prefix.pbn.*`).
@@ -75,7 +76,7 @@ impl NoiseBn {
         channels: usize,
         device: &Device,
     ) -> Result<Self> {
-        Self::load_stats(ckpt, prefix, "pbn", channels, device)
+        Self::load_stats(ckpt, prefix, keys::PARTIAL_BN, channels, device)
     }
 
     fn load_stats(
@@ -85,12 +86,16 @@ impl NoiseBn {
         channels: usize,
         device: &Device,
     ) -> Result<Self> {
-        ckpt.mark_used(&format!("{prefix}.{bn}.accumulation_counter"));
+        ckpt.mark_used(&join(&[prefix, bn, keys::ACCUMULATION_COUNTER]));
         Ok(Self {
-            gain: NoiseLinear::load(ckpt, &format!("{prefix}.gain"), channels, device)?,
-            bias: NoiseLinear::load(ckpt, &format!("{prefix}.bias"), channels, device)?,
-            stored_mean: ckpt.running(&format!("{prefix}.{bn}.stored_mean"), [channels], device)?,
-            stored_var: ckpt.running(&format!("{prefix}.{bn}.stored_var"), [channels], device)?,
+            gain: NoiseLinear::load(ckpt, &join(&[prefix, keys::GAIN]), channels, device)?,
+            bias: NoiseLinear::load(ckpt, &join(&[prefix, keys::BIAS]), channels, device)?,
+            stored_mean: ckpt.running(
+                &join(&[prefix, bn, keys::STORED_MEAN]),
+                [channels],
+                device,
+            )?,
+            stored_var: ckpt.running(&join(&[prefix, bn, keys::STORED_VAR]), [channels], device)?,
         })
     }
 

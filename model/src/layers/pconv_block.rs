@@ -4,6 +4,7 @@ use burn::prelude::*;
 
 use super::pconv::{PMask, PartialConv};
 use super::{Conv2d, NoiseBn, Resample};
+use crate::weights::{conv, join, pconv_block as keys};
 use crate::{Checkpoint, Result};
 
 /// `(x1, m) = PBN1(x, m)`, ReLU, `(x2, m2) = PConv(x1, m)`, PBN2, ReLU,
@@ -44,20 +45,20 @@ impl PConvBlock {
         resample: Resample,
         device: &Device,
     ) -> Result<Self> {
-        let skip_key = format!("{prefix}.conv_b");
+        let skip_key = join(&[prefix, keys::SKIP]);
         let conv = || Conv2d::load(ckpt, &skip_key, [c_in, c_out, 1], false, 0, device);
         let (skip, idle_skip) = if resample != Resample::None || c_in != c_out {
             (Some(conv()?), None)
-        } else if ckpt.provides(&format!("{skip_key}.weight_orig")) {
+        } else if ckpt.provides(&join(&[&skip_key, conv::WEIGHT_ORIG])) {
             (None, Some(conv()?))
         } else {
             (None, None)
         };
         Ok(Self {
-            bn1: NoiseBn::load_partial(ckpt, &format!("{prefix}.bn_noise1"), c_in, device)?,
-            conv_a: PartialConv::load(ckpt, &format!("{prefix}.conv_aa"), c_in, c_out, device)?,
-            bn2: NoiseBn::load_partial(ckpt, &format!("{prefix}.bn_noise2"), c_out, device)?,
-            conv_b: PartialConv::load(ckpt, &format!("{prefix}.conv_ab"), c_out, c_out, device)?,
+            bn1: NoiseBn::load_partial(ckpt, &join(&[prefix, keys::BN1]), c_in, device)?,
+            conv_a: PartialConv::load(ckpt, &join(&[prefix, keys::CONV_A]), c_in, c_out, device)?,
+            bn2: NoiseBn::load_partial(ckpt, &join(&[prefix, keys::BN2]), c_out, device)?,
+            conv_b: PartialConv::load(ckpt, &join(&[prefix, keys::CONV_B]), c_out, c_out, device)?,
             skip,
             idle_skip,
             resample,

@@ -3,6 +3,7 @@
 use burn::prelude::*;
 
 use super::{Conv2d, NoiseBn, Resample};
+use crate::weights::{join, resnet_block as keys};
 use crate::{Checkpoint, Result};
 
 /// `a = Conv3x3(ReLU(BN2(Conv3x3(ReLU(BN1(x))))))` then resample; the skip is `Conv1x1(x)`
@@ -40,7 +41,7 @@ impl ResNetBlock {
         let skip = if resample != Resample::None || c_in != c_out {
             Some(Conv2d::load(
                 ckpt,
-                &format!("{prefix}.ch_b.0"),
+                &join(&[prefix, keys::SKIP]),
                 [c_in, c_out, 1],
                 true,
                 0,
@@ -50,19 +51,19 @@ impl ResNetBlock {
             None
         };
         Ok(Self {
-            bn1: NoiseBn::load(ckpt, &format!("{prefix}.ch_a.0"), c_in, device)?,
+            bn1: NoiseBn::load(ckpt, &join(&[prefix, keys::BN1]), c_in, device)?,
             conv_a: Conv2d::load(
                 ckpt,
-                &format!("{prefix}.ch_a.2"),
+                &join(&[prefix, keys::CONV_A]),
                 [c_in, c_out, 3],
                 true,
                 1,
                 device,
             )?,
-            bn2: NoiseBn::load(ckpt, &format!("{prefix}.ch_a.3"), c_out, device)?,
+            bn2: NoiseBn::load(ckpt, &join(&[prefix, keys::BN2]), c_out, device)?,
             conv_b: Conv2d::load(
                 ckpt,
-                &format!("{prefix}.ch_a.5"),
+                &join(&[prefix, keys::CONV_B]),
                 [c_out, c_out, 3],
                 true,
                 1,

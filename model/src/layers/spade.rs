@@ -3,46 +3,57 @@
 use burn::prelude::*;
 
 use super::{Conv2d, resize_bilinear, resize_nearest};
+use crate::weights::{join, spade as keys};
 use crate::{Checkpoint, Result};
 
+/// Channels of the conditioning map: RGB, the fluid mask, the hint's two motion channels.
+pub const CONDITION_CHANNELS: usize = 6;
+
 /// `InstanceNorm(h)` (no affine, eps 1e-5, biased variance) `* (1 + gamma) + beta`, with
-/// `gamma, beta = Conv3x3(128 -> C)(ReLU(Conv3x3(6 -> 128)(x_r)))` and `x_r` the 6-channel
+/// `gamma, beta = Conv3x3(N -> C)(ReLU(Conv3x3(6 -> N)(x_r)))` (N = `hidden`, officially 128) and `x_r` the 6-channel
 /// conditioning map `[RGB, mask, hint]` resized to h's size: RGB and hint bilinear
 /// (`align_corners = False`, no antialias), the mask nearest.
 ///
 /// Keys: `mlp_shared.0`, `mlp_gamma`, `mlp_beta` (plain convolutions with bias).
 #[derive(Module, Debug)]
 pub struct Spade {
-    /// `6 -> 128`.
+    /// `6 -> N`.
     pub mlp_shared: Conv2d,
-    /// `128 -> C`.
+    /// `N -> C`.
     pub mlp_gamma: Conv2d,
-    /// `128 -> C`.
+    /// `N -> C`.
     pub mlp_beta: Conv2d,
 }
 
 impl Spade {
-    /// Loads the SPADE layer at `prefix` for `channels` channels.
-    pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> Result<Self> {
+    /// Loads the SPADE layer at `prefix` for `channels` channels with `hidden` channels in its
+    /// shared convolution (the official `nhidden = 128`).
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        channels: usize,
+        hidden: usize,
+        device: &Device,
+    ) -> Result<Self> {
         Ok(Self {
             mlp_shared: Conv2d::load_plain(
                 ckpt,
-                &format!("{prefix}.mlp_shared.0"),
-                [6, 128, 3],
+                &join(&[prefix, keys::SHARED]),
+                [CONDITION_CHANNELS, hidden, 3],
                 1,
                 device,
             )?,
             mlp_gamma: Conv2d::load_plain(
                 ckpt,
-                &format!("{prefix}.mlp_gamma"),
-                [128, channels, 3],
+                &join(&[prefix, keys::GAMMA]),
+                [hidden, channels, 3],
                 1,
                 device,
             )?,
             mlp_beta: Conv2d::load_plain(
                 ckpt,
-                &format!("{prefix}.mlp_beta"),
-                [128, channels, 3],
+                &join(&[prefix, keys::BETA]),
+                [hidden, channels, 3],
                 1,
                 device,
             )?,

@@ -2,7 +2,7 @@
 //! (no GAN, as the official stage 2).
 
 use burn::prelude::*;
-use model::{BackgroundNet, Checkpoint};
+use model::{BackgroundNet, Checkpoint, SlrConfig};
 
 use super::{Losses, Prediction, Term, TrainStage};
 use crate::Result;
@@ -16,7 +16,9 @@ impl TrainStage for Background {
     type Extra = ();
 
     fn load(&self, ckpt: &Checkpoint, device: &Device) -> model::Result<BackgroundNet> {
-        BackgroundNet::load(ckpt, device)
+        // The widths of the checkpoint's SLR (the official ones for a fresh run).
+        let config = SlrConfig::from_checkpoint(ckpt)?;
+        BackgroundNet::load(ckpt, &config.background_channels(), device)
     }
 
     fn forward(&self, net: &BackgroundNet, batch: &Batch) -> Result<Prediction<()>> {
