@@ -526,6 +526,7 @@ fn the_cli_refuses_what_it_would_ignore_or_misread() {
 
 /// Peak resident memory (KiB) of `slr args` run to its end (Linux `wait4`).
 #[cfg(target_os = "linux")]
+#[allow(clippy::zombie_processes)] // reaped by `wait4` below, which also reports its peak memory
 fn peak_kib(args: &[&str], dir: &Path) -> i64 {
     let child = std::process::Command::new(env!("CARGO_BIN_EXE_slr"))
         .args(args)

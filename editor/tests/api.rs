@@ -256,7 +256,7 @@ fn bad_requests_are_400_and_the_server_keeps_serving() {
                 let mut v = scene();
                 let points: Vec<[f32; 2]> = (0..100_000)
                     .map(|k| {
-                        let a = k as f32 * 6.283_185 / 100_000.0;
+                        let a = k as f32 * std::f32::consts::TAU / 100_000.0;
                         [500.0 + 100.0 * a.cos(), 400.0 + 100.0 * a.sin()]
                     })
                     .collect();

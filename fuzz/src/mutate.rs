@@ -43,9 +43,8 @@ pub fn mutate(seed: &[u8], other: &[u8], rng: &mut impl Rng) -> Vec<u8> {
                 let x = INTERESTING[rng.random_range(0..INTERESTING.len())];
                 let width = [1usize, 2, 4, 8][rng.random_range(0..4)];
                 let bytes = x.to_le_bytes();
-                for k in 0..width.min(n - i) {
-                    v[i + k] = bytes[k];
-                }
+                let w = width.min(n - i);
+                v[i..i + w].copy_from_slice(&bytes[..w]);
             }
             4 if n > 0 => {
                 // Arithmetic on a little-endian u32.

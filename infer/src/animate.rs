@@ -164,6 +164,8 @@ pub fn animate(
         m.restrict_to(&Mask::from_fn(ww, wh, |x, y| !solid.get(x, y)));
     }
     let (fastest, limit) = (m.max_speed(), sim::max_motion_speed(ww, wh));
+    // Negated so that a NaN speed is refused too.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     if !(fastest <= limit) {
         return Err(Error::Options(format!(
             "the motion reaches {fastest:.4e} px per frame at {ww}x{wh}, more than the image's \

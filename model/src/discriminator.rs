@@ -112,7 +112,12 @@ pub struct PatchDiscriminator {
 impl PatchDiscriminator {
     /// Loads the official discriminator of `channels`-channel inputs at `prefix` (e.g.
     /// `netD.netD.netD.discriminator_0`).
-    pub fn load(ckpt: &Checkpoint, prefix: &str, channels: usize, device: &Device) -> crate::Result<Self> {
+    pub fn load(
+        ckpt: &Checkpoint,
+        prefix: &str,
+        channels: usize,
+        device: &Device,
+    ) -> crate::Result<Self> {
         let layers = DiscriminatorConfig::official()
             .with_channels(channels)
             .layers();
@@ -199,7 +204,11 @@ impl Discriminator {
     }
 
     /// [`Discriminator::load`] for `channels`-channel inputs (2: the motion translator's).
-    pub fn load_channels(ckpt: &Checkpoint, channels: usize, device: &Device) -> crate::Result<Self> {
+    pub fn load_channels(
+        ckpt: &Checkpoint,
+        channels: usize,
+        device: &Device,
+    ) -> crate::Result<Self> {
         DiscriminatorConfig::official()
             .with_channels(channels)
             .load_weights(ckpt, device)

@@ -119,7 +119,11 @@ impl MotionTranslatorConfig {
 
     /// `motion_predictor.*` of this configuration from `ckpt` ([`weights::motion`]); keys under
     /// `motion_predictor.` that it does not read are reported in one warning.
-    pub fn load_weights(&self, ckpt: &Checkpoint, device: &Device) -> crate::Result<MotionTranslator> {
+    pub fn load_weights(
+        &self,
+        ckpt: &Checkpoint,
+        device: &Device,
+    ) -> crate::Result<MotionTranslator> {
         if self.num_filters == 0 || self.spade_hidden == 0 {
             return Err(Error::Architecture {
                 network: "motion translator".into(),

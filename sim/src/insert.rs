@@ -141,12 +141,12 @@ impl InsertedObject {
                     continue;
                 }
                 let i = py as usize * width + px as usize;
-                for c in 0..3 {
+                for (c, &value) in p.iter().take(3).enumerate() {
                     let k = c * plane + i;
                     frame[k] = if a == 1.0 {
-                        p[c] as f32 / 255.0
+                        value as f32 / 255.0
                     } else {
-                        a * (p[c] as f32 / 255.0) + (1.0 - a) * frame[k]
+                        a * (value as f32 / 255.0) + (1.0 - a) * frame[k]
                     };
                 }
             }

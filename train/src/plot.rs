@@ -254,6 +254,8 @@ fn moving_average(s: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
 /// A tick label on a linear axis spanning `span`: as many decimals as the tick spacing needs
 /// (about a sixth of the span), so that neighbouring labels differ.
 fn tick_in(v: f64, span: f64) -> String {
+    // Negated so that a NaN span falls back too.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     if !(span > 0.0) {
         return tick(v);
     }

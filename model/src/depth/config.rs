@@ -178,7 +178,7 @@ impl DepthAnythingConfig {
         };
         if backbone.hidden_size == 0
             || backbone.num_heads == 0
-            || backbone.hidden_size % backbone.num_heads != 0
+            || !backbone.hidden_size.is_multiple_of(backbone.num_heads)
         {
             return Err(r.bad(format!(
                 "backbone hidden_size {} does not divide into {} heads",
@@ -272,7 +272,7 @@ impl DepthAnythingConfig {
     pub fn mlp_hidden(&self) -> usize {
         let h = (self.backbone.hidden_size as f64 * self.backbone.mlp_ratio) as usize;
         if self.backbone.use_swiglu_ffn {
-            ((h * 2 / 3) + 7) / 8 * 8
+            (h * 2 / 3).div_ceil(8) * 8
         } else {
             h
         }
