@@ -7,30 +7,9 @@ use std::path::PathBuf;
 /// Each variant names the file or argument at fault, so that a caller can print it as one line.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// What the operating system said.
-        source: std::io::Error,
-    },
-    /// A file was read but its content is not what its format requires.
-    #[error("{}: {reason}", path.display())]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong with it.
-        reason: String,
-    },
-    /// An image file could not be decoded or encoded.
-    #[error("{}: {source}", path.display())]
-    Image {
-        /// The file.
-        path: PathBuf,
-        /// What the image codec said.
-        source: image::ImageError,
-    },
+    /// A file could not be read, decoded or written ([`formats::Error`]: it names the file).
+    #[error(transparent)]
+    File(#[from] formats::Error),
     /// Two inputs that must have the same size do not.
     #[error("{what} is {got_w}x{got_h} but must be {want_w}x{want_h}")]
     SizeMismatch {
@@ -62,46 +41,28 @@ pub enum Error {
 }
 
 impl Error {
-    /// What went wrong without the file name the message starts with (`Io`, `Format`,
-    /// `Image`), for callers that name the file themselves; the whole message otherwise.
+    /// What went wrong without the file name the message starts with (see
+    /// [`formats::Error::reason`]), for callers that name the file themselves; the whole
+    /// message otherwise.
     pub fn reason(&self) -> String {
         match self {
-            Error::Io { source, .. } => source.to_string(),
-            Error::Format { reason, .. } => reason.clone(),
-            Error::Image { source, .. } => source.to_string(),
+            Error::File(e) => e.reason(),
             other => other.to_string(),
         }
     }
 
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io {
-            path: path.into(),
-            source,
-        }
+        Error::File(formats::Error::io(path, source))
     }
 
     pub(crate) fn format(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
-        Error::Format {
-            path: path.into(),
-            reason: reason.into(),
-        }
+        Error::File(formats::Error::format(path, reason))
     }
 
     pub(crate) fn invalid(what: impl Into<String>, reason: impl Into<String>) -> Self {
         Error::Invalid {
             what: what.into(),
             reason: reason.into(),
-        }
-    }
-}
-
-impl From<formats::Error> for Error {
-    fn from(e: formats::Error) -> Self {
-        match e {
-            formats::Error::Io { path, source } => Error::Io { path, source },
-            formats::Error::Format { path, reason } => Error::Format { path, reason },
-            formats::Error::Image { path, source } => Error::Image { path, source },
-            formats::Error::Invalid { what, reason } => Error::Invalid { what, reason },
         }
     }
 }
