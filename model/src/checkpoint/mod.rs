@@ -8,11 +8,17 @@ use std::cell::RefCell;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use burn::module::{Module, ModuleVisitor, Param, ParamId, RunningState};
+use burn::module::{Param, ParamId, RunningState};
 use burn::prelude::*;
 use pytorch_reader::{DType, PytorchReader};
 
 use crate::{Error, Result, tensor_from_vec};
+
+mod export;
+mod fresh;
+
+pub use export::state_dict;
+use fresh::Fresh;
 
 /// A tensor of a checkpoint, as f32.
 #[derive(Clone, Debug, PartialEq)]
@@ -32,13 +38,6 @@ pub struct Checkpoint {
     options: Option<serde_json::Value>,
     /// For [`Checkpoint::fresh`]: the generator of missing keys and what it generated.
     fresh: Option<RefCell<Fresh>>,
-}
-
-/// Tensors generated on demand with PyTorch's default initialisation.
-#[derive(Debug)]
-struct Fresh {
-    rng: rand_chacha::ChaCha8Rng,
-    generated: BTreeMap<String, RawTensor>,
 }
 
 const PREFIX: &str = "model.module.";
@@ -264,101 +263,6 @@ impl Checkpoint {
         &self.tensors
     }
 
-    /// Writes the tensors whose key satisfies `keep` as a Burn `.bpk` (burnpack: f32, keys as
-    /// here), with the options and `extra` entries in the metadata; written atomically.
-    pub fn save_burnpack(
-        &self,
-        out: &Path,
-        keep: impl Fn(&str) -> bool,
-        extra: &[(&str, String)],
-    ) -> Result<usize> {
-        let bad = |reason: String| Error::Checkpoint {
-            path: out.to_path_buf(),
-            reason,
-        };
-        let tensors: Vec<burn_pack::Tensor> = self
-            .tensors
-            .iter()
-            .filter(|(k, _)| keep(k))
-            .map(|(k, t)| {
-                let bytes = burn_pack::Bytes::from_bytes_vec(
-                    t.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-                );
-                burn_pack::Tensor::new(
-                    k.clone(),
-                    burn_pack::DType::F32,
-                    burn_pack::Shape::from(t.shape.clone()),
-                    None,
-                    bytes,
-                )
-            })
-            .collect();
-        if tensors.is_empty() {
-            return Err(bad("nothing to export (no tensor of that part)".into()));
-        }
-        let n = tensors.len();
-        let mut w = burn_pack::Writer::new(tensors)
-            .auto_extension(false)
-            .overwrite(true);
-        for (k, v) in extra {
-            w = w.with_metadata(k, v);
-        }
-        if let Some(o) = &self.options {
-            w = w.with_metadata("opts", &o.to_string());
-        }
-        w.write_to_file(out).map_err(|e| bad(e.to_string()))?;
-        Ok(n)
-    }
-
-    /// Writes the tensors whose key satisfies `keep` as `.safetensors` (f32, keys as here),
-    /// with the options and `extra` entries in the metadata; written atomically.
-    pub fn save_safetensors(
-        &self,
-        out: &Path,
-        keep: impl Fn(&str) -> bool,
-        extra: &[(&str, String)],
-    ) -> Result<usize> {
-        let bad = |reason: String| Error::Checkpoint {
-            path: out.to_path_buf(),
-            reason,
-        };
-        let selected: Vec<(&String, &RawTensor)> =
-            self.tensors.iter().filter(|(k, _)| keep(k)).collect();
-        if selected.is_empty() {
-            return Err(bad("nothing to export (no tensor of that part)".into()));
-        }
-        let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = selected
-            .iter()
-            .map(|(k, t)| {
-                (
-                    (*k).clone(),
-                    t.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-                    t.shape.clone(),
-                )
-            })
-            .collect();
-        let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = bytes
-            .iter()
-            .map(|(k, b, shape)| {
-                Ok((
-                    k.clone(),
-                    safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), b)
-                        .map_err(|e| bad(e.to_string()))?,
-                ))
-            })
-            .collect::<Result<_>>()?;
-        let mut meta: std::collections::HashMap<String, String> = extra
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.clone()))
-            .collect();
-        if let Some(o) = &self.options {
-            meta.insert("opts".into(), o.to_string());
-        }
-        let data = safetensors::serialize(views, Some(meta)).map_err(|e| bad(e.to_string()))?;
-        formats::write_atomic(out, &data).map_err(|e| bad(e.reason()))?;
-        Ok(selected.len())
-    }
-
     /// Whether `key` exists.
     pub fn contains(&self, key: &str) -> bool {
         self.tensors.contains_key(key)
@@ -466,156 +370,12 @@ impl Checkpoint {
     }
 }
 
-impl Fresh {
-    /// `(u, v)` of the weight `{stem}weight_orig` (or a random unit pair when it was not made).
-    fn power_iteration(
-        &mut self,
-        stem: &str,
-        shape: &[usize],
-        is_u: bool,
-    ) -> (RawTensor, RawTensor) {
-        let w = self.generated.get(&format!("{stem}weight_orig")).cloned();
-        let (rows, cols) = match &w {
-            Some(w) => (w.shape[0], w.shape[1..].iter().product::<usize>()),
-            None if is_u => (shape[0], 1),
-            None => (1, shape[0]),
-        };
-        let unit = |n: usize, rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
-            let g: Vec<f64> = (0..n).map(|_| crate::noise::gaussian(rng)).collect();
-            let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
-            g.iter().map(|x| x / norm).collect()
-        };
-        let mut u = unit(rows, &mut self.rng);
-        let mut v = unit(cols, &mut self.rng);
-        if let Some(w) = &w {
-            let normalise = |x: Vec<f64>| {
-                let n = x.iter().map(|a| a * a).sum::<f64>().sqrt().max(1e-12);
-                x.into_iter().map(|a| a / n).collect::<Vec<f64>>()
-            };
-            for _ in 0..15 {
-                v = normalise(
-                    (0..cols)
-                        .map(|c| (0..rows).map(|r| w.data[r * cols + c] as f64 * u[r]).sum())
-                        .collect(),
-                );
-                u = normalise(
-                    (0..rows)
-                        .map(|r| (0..cols).map(|c| w.data[r * cols + c] as f64 * v[c]).sum())
-                        .collect(),
-                );
-            }
-        }
-        let f = |x: Vec<f64>| x.into_iter().map(|a| a as f32).collect::<Vec<f32>>();
-        (
-            RawTensor {
-                shape: vec![rows],
-                data: f(u),
-            },
-            RawTensor {
-                shape: vec![cols],
-                data: f(v),
-            },
-        )
-    }
-
-    fn tensor(&mut self, key: &str, shape: &[usize]) -> RawTensor {
-        use rand::Rng;
-        if let Some(t) = self.generated.get(key) {
-            return t.clone();
-        }
-        let n: usize = shape.iter().product();
-        let leaf = key.rsplit('.').next().unwrap_or(key);
-        let data: Vec<f32> = match leaf {
-            "stored_mean" | "accumulation_counter" | "running_mean" => vec![0.0; n],
-            "stored_var" | "running_var" => vec![1.0; n],
-            "weight_u" | "weight_v" => {
-                // From the sibling weight: 15 power iterations from a random direction (what
-                // `torch.nn.utils.parametrizations.spectral_norm` does at construction), so that
-                // a fresh network is usable in eval mode too.
-                let stem = &key[..key.len() - leaf.len()];
-                let (u, v) = self.power_iteration(stem, shape, leaf == "weight_u");
-                self.generated.insert(format!("{stem}weight_u"), u.clone());
-                self.generated.insert(format!("{stem}weight_v"), v.clone());
-                return if leaf == "weight_u" { u } else { v };
-            }
-            // The discriminator's plain convolutions: `init_weights("xavier", 0.02)`, bias 0
-            // (its spectral-normed ones keep the default: the official init touches only the
-            // derived `weight`, not `weight_orig`).
-            "weight" if key.starts_with("netD.") && shape.len() == 4 => {
-                let fan_in: usize = shape[1..].iter().product();
-                let fan_out = shape[0] * shape[2..].iter().product::<usize>();
-                let std = 0.02 * (2.0 / (fan_in + fan_out) as f64).sqrt();
-                (0..n)
-                    .map(|_| (crate::noise::gaussian(&mut self.rng) * std) as f32)
-                    .collect()
-            }
-            "bias" if key.starts_with("netD.") => vec![0.0; n],
-            _ => {
-                // Weights: fan_in = product of all but the first extent; biases: the fan_in of
-                // the sibling weight.
-                let fan_in = if leaf == "bias" && shape.len() == 1 {
-                    let stem = &key[..key.len() - leaf.len()];
-                    ["weight_orig", "weight"]
-                        .iter()
-                        .find_map(|w| self.generated.get(&format!("{stem}{w}")))
-                        .map(|w| w.shape[1..].iter().product::<usize>())
-                        .unwrap_or(shape[0])
-                } else {
-                    shape[1..].iter().product::<usize>().max(1)
-                };
-                let bound = 1.0 / (fan_in as f64).sqrt();
-                (0..n)
-                    .map(|_| self.rng.random_range(-bound..bound) as f32)
-                    .collect()
-            }
-        };
-        let t = RawTensor {
-            shape: shape.to_vec(),
-            data,
-        };
-        self.generated.insert(key.to_string(), t.clone());
-        t
-    }
-}
-
 /// The parameter id of an official key (64-bit FNV-1a of its bytes): stable across runs.
 pub fn param_id(key: &str) -> ParamId {
     let h = key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
         (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
     });
     ParamId::from(h)
-}
-
-/// The tensors of `module` under the official keys it was loaded from: the inverse of loading
-/// through [`Checkpoint::param`] / [`Checkpoint::running`] (`keys` from
-/// [`Checkpoint::used_keys`]). Keys whose tensor is not in the module are left out. The
-/// values are those of `module.valid()`, so running statistics include the latest update.
-pub fn state_dict<M: Module>(module: &M, keys: &[String]) -> BTreeMap<String, RawTensor> {
-    struct Collect<'a> {
-        by_id: std::collections::HashMap<ParamId, &'a String>,
-        out: BTreeMap<String, RawTensor>,
-    }
-    impl ModuleVisitor for Collect<'_> {
-        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-            if let Some(key) = self.by_id.get(&param.id) {
-                let t = param.val();
-                let shape = t.dims().to_vec();
-                self.out.insert(
-                    (*key).clone(),
-                    RawTensor {
-                        shape,
-                        data: crate::tensor_to_vec(t),
-                    },
-                );
-            }
-        }
-    }
-    let mut c = Collect {
-        by_id: keys.iter().map(|k| (param_id(k), k)).collect(),
-        out: BTreeMap::new(),
-    };
-    module.valid().visit(&mut c);
-    c.out
 }
 
 /// Little-endian f32 values (the byte order of every format read here).
