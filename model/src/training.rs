@@ -61,12 +61,13 @@ impl SingleLayer {
         let alpha = x.blend(false, &device);
         let fs = self.encoder.forward(x.start.clone())?;
         let fe = self.encoder.forward(x.end.clone())?;
+        let c = fs.features.dims()[1];
         let zs = normalise_z(fs.z, self.clamp_z).exp();
         let ze = normalise_z(fe.z, self.clamp_z).exp();
         let src_f = Tensor::cat(vec![fs.features * zs.clone(), zs], 1) * alpha.clone();
         let src_b = Tensor::cat(vec![fe.features * ze.clone(), ze], 1) * (-alpha + 1.0);
         let s = splat_sum(src_f, x.disp_fwd.clone()) + splat_sum(src_b, x.disp_bwd.clone());
-        let features = s.clone().narrow(1, 0, 64) / s.narrow(1, 64, 1).clamp_min(1e-8);
+        let features = s.clone().narrow(1, 0, c) / s.narrow(1, c, 1).clamp_min(1e-8);
         Ok(self.projector.forward(features).tanh())
     }
 }
@@ -113,6 +114,8 @@ impl Slr {
         let composite_alpha0 =
             alpha_fluid.clone() / (alpha_fluid.clone() + alpha_b.clone()).clamp_min(1e-8);
         let ea = composite_alpha0.clone().exp();
+        // Channels of the splatted stack: C features, the alpha logit, its weight, Z.
+        let c = fs.features.dims()[1];
         let zs = normalise_z(fs.z, true).exp();
         let ze = normalise_z(fe.z, true).exp();
         let src_f = Tensor::cat(
@@ -134,10 +137,10 @@ impl Slr {
             1,
         ) * (-alpha + 1.0);
         let s = splat_sum(src_f, x.disp_fwd.clone()) + splat_sum(src_b, x.disp_bwd.clone());
-        let z_sum = s.clone().narrow(1, 66, 1);
+        let z_sum = s.clone().narrow(1, c + 2, 1);
         let landed = z_sum.clone().greater_elem(1e-8).float().detach();
-        let features = s.clone().narrow(1, 0, 64) / z_sum.clamp_min(1e-8);
-        let splatted_alpha = s.clone().narrow(1, 64, 1) / s.narrow(1, 65, 1).clamp_min(1e-8);
+        let features = s.clone().narrow(1, 0, c) / z_sum.clamp_min(1e-8);
+        let splatted_alpha = s.clone().narrow(1, c, 1) / s.narrow(1, c + 1, 1).clamp_min(1e-8);
         let fluid = self.projector.forward(features.clone()).tanh();
         let refined_alpha_logit = self
             .net_alpha_decoder

@@ -137,10 +137,74 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Loader threads.
     pub workers: usize,
+    /// The network's sizes (`[network]`): unset, those of the `--init` checkpoint, else the
+    /// official ones.
+    #[serde(skip_serializing_if = "NetworkSizes::is_unset")]
+    pub network: NetworkSizes,
     /// What the run reads (`[inputs]`): a run directory's `config.toml` records it, so that
     /// `slr train --resume RUN` needs nothing retyped; a config file may set it instead of
     /// `--dataset` / `--root`.
     pub inputs: Option<RunInputs>,
+}
+
+/// The sizes of the network a run trains (`[network]` in its config), each one over what the
+/// `--init` checkpoint holds, else over the official sizes ([`model::SlrConfig::official_v1`],
+/// [`model::MotionTranslatorConfig::official`]). A smaller network trains faster on a CPU; the
+/// checkpoints it writes load everywhere as themselves (the sizes are read from the weights).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NetworkSizes {
+    /// SLR's fluid feature channels (the stages fluid, background, joint, finetune; official 64).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub features: Option<usize>,
+    /// SLR's encoder widths, the first seven blocks (official `[32, 32, 32, 64, 64, 64, 64]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoder_widths: Option<[usize; 7]>,
+    /// SLR's "UpDown" widths, the first seven blocks of the background network and both
+    /// decoders (official `[64, 128, 256, 256, 128, 128, 128]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub up_down_widths: Option<[usize; 7]>,
+    /// The motion translator's base width (the motion stage; official 32).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub num_filters: Option<usize>,
+    /// The motion translator's SPADE hidden width (official 128).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spade_hidden: Option<usize>,
+}
+
+impl NetworkSizes {
+    /// Whether no size is set (the `[network]` table is then left out of a stored config).
+    pub fn is_unset(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// `base` with the SLR sizes that are set.
+    pub fn slr(&self, mut base: model::SlrConfig) -> model::SlrConfig {
+        if let Some(f) = self.features {
+            base.features = f;
+        }
+        if let Some(w) = self.encoder_widths {
+            base.encoder_widths = w;
+        }
+        if let Some(w) = self.up_down_widths {
+            base.up_down_widths = w;
+        }
+        base
+    }
+
+    /// `base` with the motion translator sizes that are set.
+    pub fn translator(
+        &self,
+        mut base: model::MotionTranslatorConfig,
+    ) -> model::MotionTranslatorConfig {
+        if let Some(n) = self.num_filters {
+            base.num_filters = n;
+        }
+        if let Some(h) = self.spade_hidden {
+            base.spade_hidden = h;
+        }
+        base
+    }
 }
 
 /// The data and weights a run reads, as its `config.toml` records them (absolute paths).
@@ -228,6 +292,7 @@ impl Default for TrainConfig {
             standing_stats: 0,
             seed: 0,
             workers: 2,
+            network: NetworkSizes::default(),
             inputs: None,
         }
     }

@@ -29,7 +29,7 @@ mod validation;
 
 pub use adam::Adam;
 pub use collective::{GradientSum, all_reduce};
-pub use config::{PerceptualNet, RANDOM_PERCEPTUAL, RunInputs, Stage, TrainConfig};
+pub use config::{NetworkSizes, PerceptualNet, RANDOM_PERCEPTUAL, RunInputs, Stage, TrainConfig};
 pub use error::{Error, Result};
 pub use init::merge_checkpoints;
 pub use loader::{Batch, ClipCache, Loader, LoaderOptions, collate, make_item};

@@ -167,7 +167,7 @@ impl<S: TrainStage> Run<S> {
             Some(c) => c.or_fresh(cfg.seed),
             None => Checkpoint::fresh(cfg.seed, None),
         };
-        let generator = stage.load(&ckpt, device)?;
+        let generator = stage.load(&ckpt, &cfg.network, device)?;
         let fresh: Vec<String> = ckpt.generated_keys();
         if initialised && !fresh.is_empty() {
             let mut nets: Vec<&str> = fresh
@@ -261,7 +261,7 @@ impl<S: TrainStage> Run<S> {
             });
         }
         let perceptual = perceptual(opts, None)?;
-        let generator = stage.load(&loaded.generator, device)?;
+        let generator = stage.load(&loaded.generator, &cfg.network, device)?;
         let keys_g = loaded.generator.used_keys();
         let (discriminator, keys_d) = match (&loaded.discriminator, stage.discriminator_channels())
         {

@@ -112,6 +112,84 @@ fn each_stage_trains_and_writes_loadable_checkpoints() {
 }
 
 #[test]
+fn the_network_table_trains_smaller_networks_that_load_as_themselves() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = small_clips(dir.path());
+    let sizes = train::NetworkSizes {
+        features: Some(8),
+        encoder_widths: Some([8, 8, 8, 16, 16, 16, 16]),
+        up_down_widths: Some([16, 16, 32, 32, 16, 16, 16]),
+        ..Default::default()
+    };
+    let mut last = PathBuf::new();
+    for stage in [Stage::Fluid, Stage::Background, Stage::Joint] {
+        let out = dir.path().join(stage.name());
+        let cfg = TrainConfig {
+            network: sizes.clone(),
+            ..config(stage)
+        };
+        let mut opts = options(cfg, &root, &out);
+        opts.max_iters = Some(2);
+        if stage == Stage::Joint {
+            let fluid = train::run_dir::latest(&dir.path().join("fluid")).unwrap();
+            opts.init = vec![fluid.join("generator.safetensors"), last.clone()];
+        }
+        let summary = train::train(&opts).unwrap();
+        let g = summary.checkpoint.join("generator.safetensors");
+        // The stored config keeps the table; the checkpoint's weights show the sizes.
+        let stored = TrainConfig::load(&out.join("config.toml")).unwrap();
+        assert_eq!(stored.network, sizes);
+        let ckpt = Checkpoint::open(&g).unwrap();
+        let want = sizes.slr(model::SlrConfig::official_v1());
+        let got = model::SlrConfig::from_checkpoint(&ckpt).unwrap();
+        match stage {
+            Stage::Background => assert_eq!(got.up_down_widths, want.up_down_widths),
+            _ => assert_eq!(got, want),
+        }
+        if stage == Stage::Joint {
+            let slr = model::Slr::load(&ckpt, &Device::flex()).unwrap();
+            assert_eq!(slr.config(), want);
+        } else if stage == Stage::Fluid {
+            Generator::load(&ckpt, &Device::flex()).unwrap();
+        }
+        last = g;
+    }
+    // An --init of other sizes than the table's is an error naming the key.
+    let out = dir.path().join("mismatch");
+    let cfg = TrainConfig {
+        network: train::NetworkSizes {
+            features: Some(4),
+            ..Default::default()
+        },
+        ..config(Stage::Fluid)
+    };
+    let mut opts = options(cfg, &root, &out);
+    opts.max_iters = Some(1);
+    opts.init = vec![
+        train::run_dir::latest(&dir.path().join("fluid"))
+            .unwrap()
+            .join("generator.safetensors"),
+    ];
+    let err = train::train(&opts).unwrap_err().to_string();
+    assert!(err.contains("encoder.gblocks.7"), "{err}");
+    // The table in a config file; unknown keys are refused.
+    let toml = dir.path().join("small.toml");
+    std::fs::write(
+        &toml,
+        "stage = \"motion\"\n[network]\nnum_filters = 8\nspade_hidden = 16\n",
+    )
+    .unwrap();
+    let cfg = TrainConfig::load(&toml).unwrap();
+    let t = cfg
+        .network
+        .translator(model::MotionTranslatorConfig::official());
+    assert_eq!((t.num_filters, t.spade_hidden), (8, 16));
+    std::fs::write(&toml, "stage = \"fluid\"\n[network]\nfeature = 8\n").unwrap();
+    let msg = TrainConfig::load(&toml).unwrap_err().to_string();
+    assert!(msg.contains("feature"), "{msg}");
+}
+
+#[test]
 fn an_interrupted_run_resumes_to_the_same_weights() {
     let dir = tempfile::tempdir().unwrap();
     let root = small_clips(dir.path());

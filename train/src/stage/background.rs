@@ -5,8 +5,8 @@ use burn::prelude::*;
 use model::{BackgroundNet, Checkpoint, SlrConfig};
 
 use super::{Losses, Prediction, Term, TrainStage};
-use crate::Result;
 use crate::loader::Batch;
+use crate::{NetworkSizes, Result};
 
 /// Stage 2 (`--stage background`).
 pub(crate) struct Background;
@@ -15,9 +15,14 @@ impl TrainStage for Background {
     type Net = BackgroundNet;
     type Extra = ();
 
-    fn load(&self, ckpt: &Checkpoint, device: &Device) -> model::Result<BackgroundNet> {
-        // The widths of the checkpoint's SLR (the official ones for a fresh run).
-        let config = SlrConfig::from_checkpoint(ckpt)?;
+    fn load(
+        &self,
+        ckpt: &Checkpoint,
+        sizes: &NetworkSizes,
+        device: &Device,
+    ) -> model::Result<BackgroundNet> {
+        // The widths of the checkpoint's SLR (the official ones for a fresh run), `sizes` over.
+        let config = sizes.slr(SlrConfig::from_checkpoint(ckpt)?);
         BackgroundNet::load(ckpt, &config.background_channels(), device)
     }
 

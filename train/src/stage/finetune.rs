@@ -11,7 +11,7 @@ use super::fluid::{load_single_layer, single_layer_terms};
 use super::inputs::{motion_input, triplet_with};
 use super::{Losses, Prediction, Term, TrainStage};
 use crate::loader::Batch;
-use crate::{Error, Result, run_dir};
+use crate::{Error, NetworkSizes, Result, run_dir};
 
 /// Where a finetune run keeps its frozen motion translator.
 pub(crate) const MOTION_FILE: &str = "motion.safetensors";
@@ -75,8 +75,13 @@ impl TrainStage for Finetune {
     type Net = SingleLayer;
     type Extra = ();
 
-    fn load(&self, ckpt: &Checkpoint, device: &Device) -> model::Result<SingleLayer> {
-        load_single_layer(ckpt, device)
+    fn load(
+        &self,
+        ckpt: &Checkpoint,
+        sizes: &NetworkSizes,
+        device: &Device,
+    ) -> model::Result<SingleLayer> {
+        load_single_layer(ckpt, sizes, device)
     }
 
     fn forward(&self, net: &SingleLayer, batch: &Batch) -> Result<Prediction<()>> {

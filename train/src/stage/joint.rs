@@ -3,13 +3,13 @@
 //! terms from the alpha labels).
 
 use burn::prelude::*;
-use model::{Checkpoint, Slr, SlrTrainOutput};
+use model::{Checkpoint, Slr, SlrConfig, SlrTrainOutput};
 
 use super::inputs::{label_masks, triplet};
 use super::{Columns, Losses, Prediction, Term, TrainStage};
-use crate::Result;
 use crate::loader::Batch;
 use crate::losses::{smooth_l1, total_variation};
+use crate::{NetworkSizes, Result};
 
 /// Stage 3 (`--stage joint`).
 pub(crate) struct Joint;
@@ -18,8 +18,10 @@ impl TrainStage for Joint {
     type Net = Slr;
     type Extra = SlrTrainOutput;
 
-    fn load(&self, ckpt: &Checkpoint, device: &Device) -> model::Result<Slr> {
-        Slr::load(ckpt, device)
+    fn load(&self, ckpt: &Checkpoint, sizes: &NetworkSizes, device: &Device) -> model::Result<Slr> {
+        sizes
+            .slr(SlrConfig::from_checkpoint(ckpt)?)
+            .load_weights(ckpt, device)
     }
 
     fn forward(&self, net: &Slr, batch: &Batch) -> Result<Prediction<SlrTrainOutput>> {

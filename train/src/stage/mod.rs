@@ -15,9 +15,9 @@ use burn::prelude::*;
 use model::Checkpoint;
 
 use crate::Result;
-use crate::TrainConfig;
 use crate::loader::Batch;
 use crate::losses::{Perceptual, l1};
+use crate::{NetworkSizes, TrainConfig};
 
 pub(crate) use background::Background;
 pub(crate) use finetune::{Finetune, MOTION_FILE};
@@ -69,8 +69,13 @@ pub(crate) trait TrainStage: Sync {
     type Extra;
 
     /// Builds the network from `ckpt` (on the autodiff training device, or the plain one for
-    /// evaluation).
-    fn load(&self, ckpt: &Checkpoint, device: &Device) -> model::Result<Self::Net>;
+    /// evaluation): the sizes `ckpt` shows, those of `sizes` over them.
+    fn load(
+        &self,
+        ckpt: &Checkpoint,
+        sizes: &NetworkSizes,
+        device: &Device,
+    ) -> model::Result<Self::Net>;
 
     /// The training-mode forward of `batch` through `net`.
     fn forward(&self, net: &Self::Net, batch: &Batch) -> Result<Prediction<Self::Extra>>;

@@ -3,13 +3,13 @@
 //! discriminator) + feature matching.
 
 use burn::prelude::*;
-use model::{Checkpoint, MotionTranslator};
+use model::{Checkpoint, MotionTranslator, MotionTranslatorConfig};
 
 use super::inputs::motion_input;
 use super::{Columns, Losses, Metric, Prediction, Term, TrainStage};
-use crate::Result;
 use crate::loader::Batch;
 use crate::losses::end_point_error;
+use crate::{NetworkSizes, Result};
 
 /// The motion stage (`--stage motion`).
 pub(crate) struct Motion;
@@ -18,8 +18,15 @@ impl TrainStage for Motion {
     type Net = MotionTranslator;
     type Extra = ();
 
-    fn load(&self, ckpt: &Checkpoint, device: &Device) -> model::Result<MotionTranslator> {
-        MotionTranslator::load(ckpt, device)
+    fn load(
+        &self,
+        ckpt: &Checkpoint,
+        sizes: &NetworkSizes,
+        device: &Device,
+    ) -> model::Result<MotionTranslator> {
+        sizes
+            .translator(MotionTranslatorConfig::from_checkpoint(ckpt))
+            .load_weights(ckpt, device)
     }
 
     fn forward(&self, net: &MotionTranslator, batch: &Batch) -> Result<Prediction<()>> {
