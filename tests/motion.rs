@@ -269,3 +269,78 @@ fn help_explains_the_flags() {
         assert!(text.contains(flag), "motion --help lacks {flag}");
     }
 }
+
+/// `--motion-checkpoint`: the motion translator (the official random-init motion checkpoint)
+/// refines the motion the hints give, exactly as the library's `refine_motion` does on the
+/// plain motion, in `slr motion` and in `slr animate`.
+#[test]
+fn the_motion_translator_refines_the_hint_motion() {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
+        return;
+    };
+    let ckpt = official.join("motion_random_init.pth");
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let plain = d.join("plain.flo");
+    let mut args = example_args(&plain);
+    args.extend(["--sim", "none"].map(String::from));
+    run_ok(&args, d);
+    let refined = d.join("refined.npy");
+    let mut args = example_args(&refined);
+    args.extend(
+        [
+            "--sim",
+            "none",
+            "--size",
+            "256",
+            "--motion-checkpoint",
+            s(&ckpt),
+        ]
+        .map(String::from),
+    );
+    run_ok(&args, d);
+    let got = read_flow(&refined).unwrap();
+    assert_eq!((got.width(), got.height()), (256, 256));
+
+    let device = burn::prelude::Device::flex();
+    let net =
+        model::MotionTranslator::load(&model::Checkpoint::open(&ckpt).unwrap(), &device).unwrap();
+    let still = infer::Still::load(&example("chenonceau.jpg")).unwrap();
+    let fluid = Mask::load(&example("chenonceau_mask.png"))
+        .unwrap()
+        .minus(&Mask::load(&example("chenonceau_obstacles.png")).unwrap());
+    let plain = read_flow(&plain).unwrap();
+    let want = infer::refine_motion(&net, &still, &fluid, &plain, 256, false, &device).unwrap();
+    let err = got
+        .into_planar()
+        .iter()
+        .zip(want.into_planar())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(
+        err < 1e-4,
+        "the CLI's refined motion differs from the library's by {err}"
+    );
+
+    // slr animate with hints and the translator (the pixel renderer at 64 x 64).
+    let frames = d.join("frames.npy");
+    let mut args = example_args(&frames);
+    args[0] = "animate".into();
+    args.extend(
+        [
+            "--motion-checkpoint",
+            s(&ckpt),
+            "--motion-size",
+            "256",
+            "--size",
+            "64",
+            "--frames",
+            "2",
+        ]
+        .map(String::from),
+    );
+    run_ok(&args, d);
+    let arr = formats::npy::read_npy(&frames).unwrap();
+    assert_eq!(arr.shape[1..], [3, 768, 1024], "{:?}", arr.shape);
+    assert!(arr.data.iter().all(|v| v.is_finite()));
+}

@@ -10,9 +10,9 @@ use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use base64::Engine;
-use infer::{AnimateOptions, AnimationJob, Format, OutputSpec, Renderer, Still};
+use infer::{AnimateOptions, Format, OutputSpec, Renderer, Still};
 use serde::Deserialize;
-use sim::{MotionField, MotionInputs, MotionOutput, MotionRequest, MotionSource, SurfaceOptions};
+use sim::{MotionInputs, MotionRequest, MotionSource, SurfaceOptions};
 
 use crate::jobs::{Job, JobState};
 use crate::scene::CheckedScene;
@@ -113,14 +113,14 @@ async fn photo(State(s): State<Arc<AppState>>) -> Response {
     ([(header::CONTENT_TYPE, "image/png")], s.photo_png.clone()).into_response()
 }
 
-/// The motion of a checked scene on `photo` (resized to `size` first when given), through the
-/// same pipeline as `slr motion`.
-fn build_motion(
+/// The motion inputs and request of a checked scene on `photo` (resized to `size` first when
+/// given), for [`infer::motion`] and [`infer::animation`]: the same pipeline as the CLI's.
+fn motion_inputs(
     photo: &image::RgbImage,
     depth: Option<&sim::DepthMap>,
     scene: &CheckedScene,
     size: Option<(usize, usize)>,
-) -> Result<(image::RgbImage, MotionOutput), ApiError> {
+) -> Result<(MotionInputs, MotionRequest), ApiError> {
     let (w0, h0) = (photo.width() as usize, photo.height() as usize);
     let (w, h) = size.unwrap_or((w0, h0));
     let resized = (w, h) != (w0, h0);
@@ -143,7 +143,7 @@ fn build_motion(
         hints.sigma = Some(s * h as f32 / h0 as f32);
     }
     let inputs = MotionInputs {
-        image: image.clone(),
+        image,
         mask: if resized {
             scene.mask.resize_nearest(w, h)
         } else {
@@ -173,9 +173,26 @@ fn build_motion(
         size: None,
         keep_speed: true,
     };
-    let out = sim::build_motion(&inputs, &request, &mut |_| {})
-        .map_err(|e| ApiError::bad_request(e.to_string()))?;
-    Ok((image, out))
+    Ok((inputs, request))
+}
+
+/// The options of an animation of a scene: `frames` frames at speed 1, the scene's layer
+/// textures, the network at the editor's working size (the inserted objects come from the
+/// inputs, see [`infer::animation`]).
+fn animate_options(
+    s: &AppState,
+    renderer: &Renderer,
+    scene: &CheckedScene,
+    frames: usize,
+) -> Result<AnimateOptions, String> {
+    Ok(AnimateOptions {
+        size: matches!(renderer, Renderer::Network(_)).then_some(s.network_size),
+        frames,
+        speed: 1.0,
+        layers: false,
+        edits: scene.layers.edits(frames)?,
+        inserts: Vec::new(),
+    })
 }
 
 fn png(img: &image::RgbImage) -> Vec<u8> {
@@ -196,18 +213,27 @@ async fn motion(
     let st = s.clone();
     tokio::task::spawn_blocking(move || {
         let checked = scene.check(st.photo.width() as usize, st.photo.height() as usize)?;
-        let (image, out) = build_motion(&st.photo, st.depth.as_ref(), &checked, None)?;
-        let m = &out.motion;
+        let (inputs, request) = motion_inputs(&st.photo, st.depth.as_ref(), &checked, None)?;
+        let out = infer::motion(
+            &Still::from_image(&inputs.image),
+            &inputs,
+            &request,
+            None,
+            &st.device,
+            &mut |_| {},
+        )
+        .map_err(|e| ApiError::bad_request(e.to_string()))?;
+        let m = out.animated();
         let viz = sim::render_flow(
             m,
-            Some(&image),
-            Some(out.region.fluid()),
+            Some(&inputs.image),
+            Some(out.fluid()),
             &sim::VizOptions::arrows_for(m.width(), m.height()),
         );
         let b64 = base64::engine::general_purpose::STANDARD.encode(png(&viz));
         Ok(Json(serde_json::json!({
             "viz": format!("data:image/png;base64,{b64}"),
-            "mean_speed": m.mean_speed(Some(out.region.fluid())),
+            "mean_speed": m.mean_speed(Some(out.fluid())),
             "max_speed": m.max_speed(),
         })))
     })
@@ -295,43 +321,32 @@ async fn preview(
     let st = s.clone();
     std::thread::spawn(move || {
         let run = || -> Result<(), String> {
-            let (image, out) = build_motion(&st.photo, st.depth.as_ref(), &checked, Some((w, h)))
-                .map_err(|e| e.message)?;
-            let still = Still::from_image(&image);
-            let opts = AnimateOptions {
-                size: None,
-                frames: req.frames,
-                speed: 1.0,
-                layers: false,
-                edits: checked.layers.edits(req.frames)?,
-                inserts: checked.layers.objects_at(w as f64 / w0 as f64, w, h)?,
-            };
-            let size = if matches!(r, Renderer::Network(_)) {
-                Some(st.network_size)
-            } else {
-                None
-            };
-            let opts = AnimateOptions { size, ..opts };
-            infer::animate(
-                &r,
-                &still,
-                &out.motion,
-                Some(out.region.fluid()),
-                &opts,
-                0..req.frames,
+            let (inputs, request) =
+                motion_inputs(&st.photo, st.depth.as_ref(), &checked, Some((w, h)))
+                    .map_err(|e| e.message)?;
+            let opts = animate_options(&st, &r, &checked, req.frames)?;
+            let (_, anim) = infer::animation(
+                Still::from_image(&inputs.image),
+                &inputs,
+                &request,
+                None,
+                r,
+                opts,
                 &device,
-                |frame| {
-                    let bytes = png(&infer::planar_to_image(&frame.image, w, h));
-                    {
-                        let mut j = job.lock().expect("job lock");
-                        if j.first_frame_seconds.is_none() {
-                            j.first_frame_seconds = Some(started.elapsed().as_secs_f64());
-                        }
-                    }
-                    st.jobs.push_frame(&job, bytes);
-                    Ok(())
-                },
+                &mut |_| {},
             )
+            .map_err(|e| e.to_string())?;
+            anim.render(0..req.frames, &device, |frame| {
+                let bytes = png(&infer::planar_to_image(&frame.image, w, h));
+                {
+                    let mut j = job.lock().expect("job lock");
+                    if j.first_frame_seconds.is_none() {
+                        j.first_frame_seconds = Some(started.elapsed().as_secs_f64());
+                    }
+                }
+                st.jobs.push_frame(&job, bytes);
+                Ok(())
+            })
             .map_err(|e| e.to_string())
         };
         match run() {
@@ -453,26 +468,23 @@ async fn export(
                     o.save_png(p).map_err(|e| e.to_string())
                 })?;
             }
-            let (image, out) = build_motion(&st.photo, st.depth.as_ref(), &checked, None)
+            let (inputs, request) = motion_inputs(&st.photo, st.depth.as_ref(), &checked, None)
                 .map_err(|e| e.message)?;
+            let opts = animate_options(&st, &r, &checked, req.frames)?;
+            let (out, anim) = infer::animation(
+                Still::from_image(&inputs.image),
+                &inputs,
+                &request,
+                None,
+                r,
+                opts,
+                &device,
+                &mut |_| {},
+            )
+            .map_err(|e| e.to_string())?;
             save("motion.flo", &|p| {
-                sim::write_flow(p, &out.motion).map_err(|e| e.to_string())
+                sim::write_flow(p, out.animated()).map_err(|e| e.to_string())
             })?;
-            let motion: MotionField = out.motion.clone();
-            let anim = AnimationJob {
-                still: Still::from_image(&image),
-                motion,
-                mask: Some(out.region.fluid().clone()),
-                opts: AnimateOptions {
-                    size: matches!(r, Renderer::Network(_)).then_some(st.network_size),
-                    frames: req.frames,
-                    speed: 1.0,
-                    layers: false,
-                    edits: checked.layers.edits(req.frames)?,
-                    inserts: checked.layers.objects_at(1.0, w0, h0)?,
-                },
-                renderer: r,
-            };
             let video = format!("{name}.{}", format.extension());
             let outputs = [OutputSpec {
                 path: out_dir.join(&video),

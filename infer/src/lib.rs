@@ -1,5 +1,6 @@
 //! Using a model: animating a still into a seamless loop ([`animate`], with a network or the
-//! weight-free [`pixel`] renderer), writing the frames ([`FrameWriter`]: mp4, GIF, PNG, npy), and
+//! weight-free [`pixel`] renderer; [`animation`] runs the whole sequence from a photo's motion
+//! inputs, for the CLI and the editor alike), writing the frames ([`FrameWriter`]: mp4, GIF, PNG, npy), and
 //! the paper's metrics ([`MetricNet`]: LPIPS v0.1 AlexNet in both conventions, PSNR, SSIM as the
 //! official evaluation computes them), on Burn tensors, batched.
 #![warn(missing_docs)]
@@ -12,6 +13,7 @@ mod eval;
 mod flow;
 mod metrics;
 mod output;
+mod pipeline;
 pub mod pixel;
 mod refine;
 mod render;
@@ -36,6 +38,7 @@ pub use metrics::{
     LPIPS_MIN_SIDE, MetricNet, Metrics, check_metric_size, image_tensor, load_image, psnr, ssim,
 };
 pub use output::{DEFAULT_FPS, Format, FrameWriter, planar_to_image};
+pub use pipeline::{Motion, Translation, animation, motion};
 pub use refine::refine_motion;
 pub use render::{AnimationJob, OutputSpec, write_animation};
 pub use still::Still;

@@ -21,6 +21,28 @@ pub struct AnimationJob {
     pub opts: AnimateOptions,
 }
 
+impl AnimationJob {
+    /// Renders frames `ts` (each in `0..=N`) and hands each to `on_frame` as soon as it is done
+    /// (see [`animate`](crate::animate)).
+    pub fn render(
+        &self,
+        ts: impl IntoIterator<Item = usize>,
+        device: &Device,
+        on_frame: impl FnMut(Frame) -> Result<()>,
+    ) -> Result<()> {
+        crate::animate(
+            &self.renderer,
+            &self.still,
+            &self.motion,
+            self.mask.as_ref(),
+            &self.opts,
+            ts,
+            device,
+            on_frame,
+        )
+    }
+}
+
 /// One output of an animation: a path, its format and, for GIF, an optional width.
 pub struct OutputSpec {
     /// Where.
@@ -101,27 +123,18 @@ pub fn write_animation(
         };
         writers.push((main, layers));
     }
-    crate::animate(
-        &job.renderer,
-        &job.still,
-        &job.motion,
-        job.mask.as_ref(),
-        &job.opts,
-        0..n,
-        device,
-        |frame| {
-            for (main, layers) in writers.iter_mut() {
-                main.write(&frame.image)?;
-                if let (Some(ws), Some(l)) = (layers.as_mut(), frame.layers.as_ref()) {
-                    ws[0].write(&l.background)?;
-                    ws[1].write(&l.fluid)?;
-                    ws[2].write(&l.alpha)?;
-                }
+    job.render(0..n, device, |frame| {
+        for (main, layers) in writers.iter_mut() {
+            main.write(&frame.image)?;
+            if let (Some(ws), Some(l)) = (layers.as_mut(), frame.layers.as_ref()) {
+                ws[0].write(&l.background)?;
+                ws[1].write(&l.fluid)?;
+                ws[2].write(&l.alpha)?;
             }
-            on_frame(&frame);
-            Ok(())
-        },
-    )?;
+        }
+        on_frame(&frame);
+        Ok(())
+    })?;
     let mut written = Vec::new();
     for (main, layers) in writers {
         written.push(main.finish()?);

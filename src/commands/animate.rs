@@ -61,7 +61,15 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
         (Renderer::Network(_), s) => Some(s.unwrap_or(infer::DEFAULT_NETWORK_SIZE)),
         (Renderer::Pixel, s) => s,
     };
-    let (motion, mask) = match (&args.flow, &args.hints) {
+    let opts = AnimateOptions {
+        size,
+        frames: args.frames,
+        speed: args.speed,
+        layers: args.layers,
+        edits,
+        inserts: objects.clone(),
+    };
+    let job = match (&args.flow, &args.hints) {
         (Some(flow), _) => {
             let m = data::read_motion(flow)?;
             let ok_sizes = [(still.width, still.height)]
@@ -86,7 +94,13 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
                 .map(|p| load_mask(p, &still))
                 .transpose()?;
             let motion = translate_flow(args, &still, m, mask.as_ref(), &device)?;
-            (motion, mask)
+            Job {
+                still,
+                motion,
+                mask,
+                renderer,
+                opts,
+            }
         }
         (None, Some(hints)) => {
             let mask_path = args
@@ -102,39 +116,21 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
                 None,
                 &args.sim,
             )?;
-            inputs.objects = objects.clone();
+            inputs.objects = objects;
             hint_motion::estimate_depth(&mut inputs, &args.sim, &device)?;
-            let out = hint_motion::build(&inputs, &args.sim, None)?;
-            let fluid = out.region.fluid().clone();
-            let motion = match hint_motion::translate(
-                &args.translator,
-                &still,
-                &fluid,
-                &out.motion,
-                work,
+            let translation = hint_motion::translation(&args.translator, work, &device)?;
+            let (_, job) = hint_motion::animation(
+                still,
+                &inputs,
+                &args.sim,
+                translation.as_ref(),
+                renderer,
+                opts,
                 &device,
-            )? {
-                Some(refined) => refined,
-                None => out.motion,
-            };
-            (motion, Some(fluid))
+            )?;
+            job
         }
         (None, None) => unreachable!("clap requires --flow or --hints"),
-    };
-    let opts = AnimateOptions {
-        size,
-        frames: args.frames,
-        speed: args.speed,
-        layers: args.layers,
-        edits,
-        inserts: objects,
-    };
-    let job = Job {
-        still,
-        motion,
-        mask,
-        renderer,
-        opts,
     };
     let written = write_animation(
         &job,
@@ -166,19 +162,16 @@ fn translate_flow(
     mask: Option<&Mask>,
     device: &Device,
 ) -> anyhow::Result<MotionField> {
-    if args.translator.motion_checkpoint.is_none() {
+    let Some(translation) = hint_motion::translation(&args.translator, args.size, device)? else {
         return Ok(flow);
-    }
+    };
     let flow = if (flow.width(), flow.height()) == (still.width, still.height) {
         flow
     } else {
         flow.resize_nearest(still.width, still.height)
     };
     let fluid = mask.cloned().unwrap_or_else(|| infer::moving_region(&flow));
-    Ok(
-        hint_motion::translate(&args.translator, still, &fluid, &flow, args.size, device)?
-            .expect("translator given"),
-    )
+    Ok(translation.refine(still, &fluid, &flow, device)?)
 }
 
 /// The layer replacements of `--replace-background` / `--replace-fluid`, their textures loaded

@@ -54,7 +54,6 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         None,
         &sim_args,
     )?;
-    let out = hint_motion::build(&inputs, &sim_args, None)?;
     let mut size = args.size;
     let renderer = match &args.checkpoint {
         Some(c) => {
@@ -64,19 +63,13 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         }
         None => Renderer::Pixel,
     };
-    let job = animate::Job {
-        still,
-        motion: out.motion,
-        mask: Some(out.region.fluid().clone()),
-        renderer,
-        opts: AnimateOptions {
-            size,
-            frames: args.frames,
-            speed: 1.0,
-            layers: false,
-            ..Default::default()
-        },
+    let opts = AnimateOptions {
+        size,
+        frames: args.frames,
+        ..Default::default()
     };
+    let (_, job) =
+        hint_motion::animation(still, &inputs, &sim_args, None, renderer, opts, &device)?;
     // The GIF at most 512 px wide: a full-size 60-frame GIF of the example is ~30 MB.
     let outputs = [
         animate::Output {

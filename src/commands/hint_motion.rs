@@ -1,13 +1,14 @@
 //! Motion from the command line's inputs, shared by `slr motion`, `slr animate` and `slr demo`:
-//! hints or a flow -> (simulation) -> (motion translator).
+//! the flags turned into the inputs and options of [`infer::motion`] and [`infer::animation`]
+//! (hints or a flow -> (simulation) -> (motion translator) -> renderer), with progress bars.
 
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use infer::Still;
+use infer::{AnimateOptions, AnimationJob, Motion, Renderer, Still, Translation};
 use sim::{
-    DepthKind, Mask, MotionField, MotionInputs, MotionOutput, MotionPaths, MotionRequest,
-    MotionSource, SimOptions, Simulation, SurfaceOptions,
+    DepthKind, MotionInputs, MotionPaths, MotionRequest, MotionSource, SimOptions, Simulation,
+    SurfaceOptions,
 };
 
 use crate::cli::{DepthKindArg, SimArg, SimArgs, TranslatorArgs};
@@ -60,19 +61,14 @@ pub fn estimate_depth(
     Ok(())
 }
 
-/// Runs the pipeline (densify, simulate) with a progress bar.
-pub fn build(
-    inputs: &MotionInputs,
-    sim: &SimArgs,
-    size: Option<usize>,
-) -> anyhow::Result<MotionOutput> {
-    let simulation = match sim.sim {
-        SimArg::None => Simulation::None,
-        SimArg::Grid2d => Simulation::Grid2d,
-        SimArg::Surface => Simulation::Surface,
-    };
-    let request = MotionRequest {
-        simulation,
+/// The motion request of the simulation flags, at `size x size` when given.
+pub fn request(sim: &SimArgs, size: Option<usize>) -> MotionRequest {
+    MotionRequest {
+        simulation: match sim.sim {
+            SimArg::None => Simulation::None,
+            SimArg::Grid2d => Simulation::Grid2d,
+            SimArg::Surface => Simulation::Surface,
+        },
         surface: SurfaceOptions {
             sim: SimOptions {
                 steps: sim.steps,
@@ -84,11 +80,19 @@ pub fn build(
         },
         size,
         keep_speed: !sim.keep_sim_speed,
-    };
-    let bar = (simulation != Simulation::None && sim.steps > 0)
-        .then(|| progress::bar(sim.steps as u64, "simulating"));
+    }
+}
+
+/// Runs `work` with a progress bar over the simulation's steps (none without a simulation).
+fn simulating<T>(
+    request: &MotionRequest,
+    work: impl FnOnce(&mut dyn FnMut(usize)) -> infer::Result<T>,
+) -> anyhow::Result<T> {
+    let steps = request.surface.sim.steps;
+    let bar = (request.simulation != Simulation::None && steps > 0)
+        .then(|| progress::bar(steps as u64, "simulating"));
     let started = std::time::Instant::now();
-    let out = sim::build_motion(inputs, &request, &mut |k| {
+    let out = work(&mut |k| {
         if let Some(b) = &bar {
             b.set_position(k as u64);
         }
@@ -100,29 +104,67 @@ pub fn build(
     Ok(out)
 }
 
-/// Applies the motion translator when `--motion-checkpoint` is given: the refined motion at
-/// the translator's working size (`--motion-size`, else `size`, else 256), in pixels per frame
-/// at that size. `motion` and `fluid` are at the photo's size.
-pub fn translate(
-    t: &TranslatorArgs,
+/// The motion of `inputs` (densify, simulate, then the translator when given: see
+/// [`infer::motion`]) with a progress bar; the simulation at `size x size` when given.
+pub fn motion(
     still: &Still,
-    fluid: &Mask,
-    motion: &MotionField,
+    inputs: &MotionInputs,
+    sim: &SimArgs,
+    size: Option<usize>,
+    translation: Option<&Translation>,
+    device: &Device,
+) -> anyhow::Result<Motion> {
+    let request = request(sim, size);
+    simulating(&request, |on_step| {
+        infer::motion(still, inputs, &request, translation, device, on_step)
+    })
+}
+
+/// The animation of `inputs` (see [`infer::animation`]), its motion computed with a progress
+/// bar.
+pub fn animation(
+    still: Still,
+    inputs: &MotionInputs,
+    sim: &SimArgs,
+    translation: Option<&Translation>,
+    renderer: Renderer,
+    opts: AnimateOptions,
+    device: &Device,
+) -> anyhow::Result<(Motion, AnimationJob)> {
+    let request = request(sim, None);
+    simulating(&request, |on_step| {
+        infer::animation(
+            still,
+            inputs,
+            &request,
+            translation,
+            renderer,
+            opts,
+            device,
+            on_step,
+        )
+    })
+}
+
+/// The motion translator of `--motion-checkpoint`, when given, at its working size
+/// (`--motion-size`, else `size`, else 256).
+pub fn translation(
+    t: &TranslatorArgs,
     size: Option<usize>,
     device: &Device,
-) -> anyhow::Result<Option<MotionField>> {
+) -> anyhow::Result<Option<Translation>> {
     let Some(path) = &t.motion_checkpoint else {
         return Ok(None);
     };
-    let w = t
-        .motion_size
-        .or(size)
-        .unwrap_or(infer::DEFAULT_NETWORK_SIZE);
     let ckpt = crate::commands::locate::open_checkpoint(path)?;
-    let net = model::MotionTranslator::load(&ckpt, device)?;
-    let refined =
-        infer::refine_motion(&net, still, fluid, motion, w, t.official_hint_scale, device)?;
-    Ok(Some(refined))
+    Ok(Some(Translation {
+        net: model::MotionTranslator::load(&ckpt, device)?,
+        size: t
+            .motion_size
+            .or(size)
+            .unwrap_or(infer::DEFAULT_NETWORK_SIZE),
+        official_hint_scale: t.official_hint_scale,
+    }))
 }
 
 /// The objects of `--insert`, `--at` and `--insert-scale`, placed on a `width x height` photo.

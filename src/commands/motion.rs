@@ -44,34 +44,31 @@ pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
     inputs.objects = objects;
     let device = crate::commands::device(&args.device)?;
     hint_motion::estimate_depth(&mut inputs, &args.sim, &device)?;
-    let translating = args.translator.motion_checkpoint.is_some();
-    let out = hint_motion::build(
+    let translation = hint_motion::translation(&args.translator, args.size, &device)?;
+    let still = infer::Still::from_image(&inputs.image);
+    // The translator refines the motion at the photo's size; --size is then the output's size.
+    let m = hint_motion::motion(
+        &still,
         &inputs,
         &args.sim,
-        if translating { None } else { args.size },
+        if translation.is_some() {
+            None
+        } else {
+            args.size
+        },
+        translation.as_ref(),
+        &device,
     )?;
-    let mut motion = out.motion.clone();
-    let mut fluid = out.region.fluid().clone();
-    if translating {
-        let still = infer::Still::from_image(&inputs.image);
-        let refined = hint_motion::translate(
-            &args.translator,
-            &still,
-            &fluid,
-            &motion,
-            args.size,
-            &device,
-        )?
-        .expect("translator given");
+    let mut motion = m.animated().clone();
+    let mut fluid = m.fluid().clone();
+    if m.refined.is_some() {
         let (w, h) = args
             .size
             .map(|s| (s, s))
             .unwrap_or((inputs.width(), inputs.height()));
-        motion = if (refined.width(), refined.height()) == (w, h) {
-            refined
-        } else {
-            refined.resize_bilinear(w, h)
-        };
+        if (motion.width(), motion.height()) != (w, h) {
+            motion = motion.resize_bilinear(w, h);
+        }
         fluid = fluid.resize_nearest(w, h);
     }
     sim::write_flow(&args.out, &motion)?;
