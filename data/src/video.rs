@@ -343,7 +343,13 @@ impl VideoWriter {
                 "-pix_fmt",
                 "yuv420p",
             ])
-            .args(["-crf", "18", "-movflags", "+faststart", "-f", "mp4"])
+            // Constant quality without x264's macroblock tree: with it, the one I-frame (frame 0
+            // of a loop) came out much closer to the render than the rest (mean error 5.8
+            // against 7.0 on a lake scene) and the loop visibly popped at N-1 -> 0 (that step
+            // 1.53x the mean step, the render's own 1.31x); without it the frames' errors are
+            // even (5.1 and 5.4) and the step 1.38x, for a ~1.4x larger file (docs/seam/).
+            .args(["-crf", "18", "-x264-params", "mbtree=0"])
+            .args(["-movflags", "+faststart", "-f", "mp4"])
             .arg(&tmp)
             .stdin(Stdio::piped())
             .stdout(Stdio::null())

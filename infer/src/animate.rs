@@ -12,7 +12,7 @@ use model::{Generator, tensor_from_vec, tensor_to_vec};
 use sim::{EulerTable, InsertedObject, Mask, MotionField};
 
 use crate::edit::LayerEdits;
-use crate::pixel::{SOURCE_MARGIN, interior, render_pixels};
+use crate::pixel::{PixelSources, render_pixels};
 use crate::{Error, Result, Still};
 
 /// What renders the frames.
@@ -202,7 +202,7 @@ pub fn animate(
             if let Some(solid) = &solid {
                 fluid_mask = Mask::from_fn(ww, wh, |x, y| fluid_mask.get(x, y) && !solid.get(x, y));
             }
-            let sources = interior(&fluid_mask, SOURCE_MARGIN);
+            let sources = PixelSources::new(&work.rgb, &fluid_mask);
             for t in ts {
                 check_t(t, n)?;
                 let f = render_pixels(

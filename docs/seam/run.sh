@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# run.sh SLR TAG [WORK]: renders the three scenes of measure.py with the slr binary SLR (60 frames,
+# default surface simulation): the photo as npy and mp4, and a uniform-noise image (made here
+# once, seed 0) with the same motion, into WORK (default /tmp/seam) as <scene>_{photo,noise}_TAG.npy
+# and <scene>_TAG.mp4.
+set -euo pipefail
+slr=$(realpath "$1"); tag=$2; work=${3:-/tmp/seam}
+here=$(cd "$(dirname "$0")" && pwd); ex=$here/../../examples
+ph=${SLR_SHARED:-$here/../../../shared}/data/photos
+mkdir -p "$work"; cd "$work"
+declare -A IMG=([cher]=$ex/chenonceau.jpg [sea]=$ph/sea_waves_narwhals.jpg [lake]=$ph/lake_rowboats_gravel_shore_sunset.jpg)
+declare -A MASK=([cher]=$ex/chenonceau_mask.png [sea]=$here/sea_mask.png [lake]=$here/lake_mask.png)
+declare -A HINTS=([cher]=$ex/chenonceau_hints.json [sea]=$here/sea_hints.json [lake]=$here/lake_hints.json)
+for s in cher sea lake; do
+  [ -f ${s}_noise.npy ] || python3 -c "
+import numpy as np; from PIL import Image
+w, h = Image.open('${IMG[$s]}').size
+np.save('${s}_noise.npy', np.random.default_rng(0).random((3, h, w), dtype=np.float32))"
+  extra=(); [ $s = cher ] && extra=(--obstacles $ex/chenonceau_obstacles.png)
+  common=(--mask ${MASK[$s]} --hints ${HINTS[$s]} "${extra[@]}" --frames 60)
+  "$slr" animate --image ${IMG[$s]} "${common[@]}" --out ${s}_photo_${tag}.npy > /dev/null
+  "$slr" animate --image ${s}_noise.npy "${common[@]}" --out ${s}_noise_${tag}.npy > /dev/null
+  "$slr" animate --image ${IMG[$s]} "${common[@]}" --out ${s}_${tag}.mp4 > /dev/null
+done

@@ -1,0 +1,430 @@
+//! The weight-free cinemagraph renderer: Eulerian softmax splatting of the photo's own pixels,
+//! forward and backward in time with the symmetric loop blend, holes filled from the other
+//! direction and then the still, the blend's texture contrast kept, and everything outside the
+//! fluid mask static.
+//!
+//! Frame `t` of `n`: the fluid's pixels splatted forward by `Euler(M, t)` and backward by
+//! `Euler(-M, n - t)`, each direction normalised on its own, blended with `a = 1 - t / n`, a
+//! hole of one direction filled from the other before the still, the blend's high-pass part
+//! given back the contrast its source pixels had ([`contrast`]; see [`render_pixels`]), and
+//! `frame = mask fluid + (1 - mask) I0`. Frame 0 and frame n are the still exactly: the loop is
+//! seamless.
+
+pub mod contrast;
+
+use sim::{Mask, MotionField};
+
+use contrast::{WINDOW_RADIUS, gain, local_mean_and_std, local_std, luminance};
+
+/// One frame of the pixel renderer, planar `[3, H, W]` in [0, 1].
+#[derive(Clone, Debug)]
+pub struct PixelFrame {
+    /// The composite frame.
+    pub image: Vec<f32>,
+    /// The moving layer (splatted pixels, holes filled from the still).
+    pub fluid: Vec<f32>,
+}
+
+/// How far inside the fluid mask a pixel must be to be splatted, pixels: the mask's edge
+/// pixels are partly bank or wall (a hand-painted mask cannot follow the water to the pixel),
+/// and carried out into the water they drew a bright line parallel to the edge.
+pub const SOURCE_MARGIN: usize = 2;
+
+/// The pixels of `mask` whose `(2 r + 1)^2` neighbourhood lies in the mask (the image's border
+/// counts as inside: water cut by the frame goes on beyond it).
+pub fn interior(mask: &Mask, r: usize) -> Mask {
+    let (w, h) = (mask.width(), mask.height());
+    let rows = Mask::from_fn(w, h, |x, y| {
+        (x.saturating_sub(r)..=(x + r).min(w - 1)).all(|xx| mask.get(xx, y))
+    });
+    Mask::from_fn(w, h, |x, y| {
+        (y.saturating_sub(r)..=(y + r).min(h - 1)).all(|yy| rows.get(x, yy))
+    })
+}
+
+/// What the pixel renderer computes once per animation from the photo and its fluid mask.
+#[derive(Clone, Debug)]
+pub struct PixelSources {
+    /// The pixels that are splatted: `interior(mask, SOURCE_MARGIN)`.
+    pub sources: Mask,
+    /// The photo's local contrast, the standard deviation of its luminance over the
+    /// [`WINDOW_RADIUS`] box, `[H, W]`: carried with the pixels as the blend's target contrast.
+    pub contrast: Vec<f32>,
+    /// Where the blend's contrast is measured: the mask's bounding box grown by the window.
+    pub area: Area,
+}
+
+impl PixelSources {
+    /// The sources of `still` (planar `[3, H, W]` in [0, 1]) under the fluid `mask`.
+    pub fn new(still: &[f32], mask: &Mask) -> Self {
+        let (w, h) = (mask.width(), mask.height());
+        PixelSources {
+            sources: interior(mask, SOURCE_MARGIN),
+            contrast: local_std(&luminance(still, w * h), w, h, WINDOW_RADIUS),
+            area: Area::around(mask, WINDOW_RADIUS),
+        }
+    }
+}
+
+/// Splats the fluid pixels of `still` displaced by `disp` (bilinear taps): `[rgb, contrast,
+/// weight]` planes, each pixel's colour and its local contrast times its tap weight, and the
+/// weight received.
+fn splat(still: &[f32], src: &PixelSources, disp: &MotionField) -> Vec<f32> {
+    let mask = &src.sources;
+    let (w, h) = (mask.width(), mask.height());
+    let plane = w * h;
+    let mut acc = vec![0.0f32; 5 * plane];
+    let (du, dv) = (disp.u(), disp.v());
+    for (i, _) in mask.as_slice().iter().enumerate().filter(|(_, m)| **m) {
+        let (x, y) = ((i % w) as f32 + du[i], (i / w) as f32 + dv[i]);
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let taps = [
+            (0, 0, (1.0 - fx) * (1.0 - fy)),
+            (1, 0, fx * (1.0 - fy)),
+            (0, 1, (1.0 - fx) * fy),
+            (1, 1, fx * fy),
+        ];
+        for (ox, oy, k) in taps {
+            let (tx, ty) = (x0 as i64 + ox, y0 as i64 + oy);
+            if tx < 0 || ty < 0 || tx >= w as i64 || ty >= h as i64 || k <= 0.0 {
+                continue;
+            }
+            let j = ty as usize * w + tx as usize;
+            for c in 0..3 {
+                acc[c * plane + j] += k * still[c * plane + i];
+            }
+            acc[3 * plane + j] += k * src.contrast[i];
+            acc[4 * plane + j] += k;
+        }
+    }
+    acc
+}
+
+/// Renders one frame from the displacements `D_f = Euler(M, t)` and `D_b = Euler(-M, n - t)`.
+///
+/// `still`: planar `[3, H, W]` in [0, 1]; `mask`: the fluid (only it moves); `src`: the
+/// splatted pixels and the photo's local contrast, [`PixelSources::new`] (once per animation).
+///
+/// 1. **Blend.** Each direction is splatted and normalised on its own, `F = S_f / S_wf`,
+///    `B = S_b / S_wb`, with a validity `v = min(1, S_w)` (the share of a pixel that received
+///    water). The loop blend `a = 1 - t / n` weighs them, and the part of one direction that is
+///    a hole is taken from the other direction before the still:
+///    `Y = w_f F + w_b B + w_s I0` with `w_f = v_f (a + (1 - a)(1 - v_b))`,
+///    `w_b = v_b ((1 - a) + a (1 - v_f))`, `w_s = (1 - v_f)(1 - v_b)` (they sum to 1). The
+///    still shows only where neither direction brought water. (Before, one blend
+///    `(S_f a + S_b (1 - a) + h I0) / (..)` with `h = 1 - S_w` filled the forward direction's
+///    holes by the still at weight `a`: upstream of the water, where the forward splat has left,
+///    half of the middle frames was the unmoving photo, a light seam along the upstream edge.)
+/// 2. **Contrast.** The target contrast `s_T = w_f s_F + w_b s_B + w_s s_0` blends the photo's
+///    local contrast `s_0` (splatted and normalised like the colours) with the same weights; the
+///    blend's own is `s_Y`, the local standard deviation of `Y`'s luminance. Inside the mask,
+///    `fluid = Y + (g - 1)(L - box(L))` (`L` the luminance of `Y`), `g = clamp(s_T / s_Y, 1, MAX_GAIN)`, clamped to
+///    [0, 1]: the blend's high-pass part gets back the contrast that averaging two different
+///    parts of the water and the bilinear splat took from it. (The luminance's high-pass part
+///    is added to the three channels alike: two box filters a frame instead of five, and no
+///    colour fringes.) Frames 0 and n (one direction, no
+///    blend) are not touched.
+pub fn render_pixels(
+    still: &[f32],
+    mask: &Mask,
+    src: &PixelSources,
+    disp_fwd: &MotionField,
+    disp_bwd: &MotionField,
+    t: usize,
+    n: usize,
+) -> PixelFrame {
+    let (w, h) = (mask.width(), mask.height());
+    let plane = w * h;
+    let a = if n == 0 {
+        1.0
+    } else {
+        1.0 - t as f32 / n as f32
+    };
+    // A direction of weight 0 is not splatted: frame 0 and frame n are one exact splat.
+    let fwd = (a > 0.0).then(|| splat(still, src, disp_fwd));
+    let bwd = (a < 1.0).then(|| splat(still, src, disp_bwd));
+    let mut fluid = vec![0.0; 3 * plane];
+    let mut target = vec![0.0; plane];
+    for j in 0..plane {
+        // The normalised colour and contrast of one direction, and its validity.
+        let side = |acc: &Option<Vec<f32>>| -> (f32, [f32; 4]) {
+            match acc {
+                Some(acc) => {
+                    let s = acc[4 * plane + j];
+                    if s <= 1e-6 {
+                        return (0.0, [0.0; 4]);
+                    }
+                    (s.min(1.0), std::array::from_fn(|c| acc[c * plane + j] / s))
+                }
+                None => (0.0, [0.0; 4]),
+            }
+        };
+        let ((vf, f), (vb, b)) = (side(&fwd), side(&bwd));
+        let wf = vf * (a + (1.0 - a) * (1.0 - vb));
+        let wb = vb * ((1.0 - a) + a * (1.0 - vf));
+        let ws = 1.0 - wf - wb;
+        for c in 0..3 {
+            fluid[c * plane + j] = wf * f[c] + wb * b[c] + ws * still[c * plane + j];
+        }
+        target[j] = wf * f[3] + wb * b[3] + ws * src.contrast[j];
+    }
+    if fwd.is_some() && bwd.is_some() && src.area.x1 > src.area.x0 {
+        keep_contrast(&mut fluid, &target, mask, src.area);
+    }
+    let mut image = still.to_vec();
+    for (j, _) in mask.as_slice().iter().enumerate().filter(|(_, m)| **m) {
+        for c in 0..3 {
+            image[c * plane + j] = fluid[c * plane + j];
+        }
+    }
+    PixelFrame { image, fluid }
+}
+
+/// Step 2 of [`render_pixels`]: adds to `fluid` (planar `[3, H, W]`) inside `mask` the
+/// high-pass part of its luminance times `g - 1`, so that its local contrast approaches `target`
+/// (`[H, W]`). The statistics are taken over `area`, the mask's bounding box grown by the window.
+fn keep_contrast(fluid: &mut [f32], target: &[f32], mask: &Mask, area: Area) {
+    let (w, plane) = (mask.width(), mask.width() * mask.height());
+    let Area { x0, y0, x1, y1 } = area;
+    let (cw, ch) = (x1 - x0, y1 - y0);
+    let lum: Vec<f32> = (y0..y1)
+        .flat_map(|y| (x0..x1).map(move |x| y * w + x))
+        .map(|j| 0.299 * fluid[j] + 0.587 * fluid[plane + j] + 0.114 * fluid[2 * plane + j])
+        .collect();
+    let (mean, actual) = local_mean_and_std(&lum, cw, ch, WINDOW_RADIUS);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let j = y * w + x;
+            if !mask.get(x, y) {
+                continue;
+            }
+            let k = (y - y0) * cw + (x - x0);
+            let g = gain(target[j], actual[k]);
+            if g == 1.0 {
+                continue;
+            }
+            let detail = (g - 1.0) * (lum[k] - mean[k]);
+            for c in 0..3 {
+                let v = &mut fluid[c * plane + j];
+                *v = (*v + detail).clamp(0.0, 1.0);
+            }
+        }
+    }
+}
+
+/// A pixel rectangle `[x0, x1) x [y0, y1)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Area {
+    /// First column.
+    pub x0: usize,
+    /// First row.
+    pub y0: usize,
+    /// One past the last column.
+    pub x1: usize,
+    /// One past the last row.
+    pub y1: usize,
+}
+
+impl Area {
+    /// The bounding box of `mask`'s pixels grown by `r` (clipped to the image); empty (`x0 = x1`)
+    /// for an empty mask.
+    pub fn around(mask: &Mask, r: usize) -> Area {
+        let (w, h) = (mask.width(), mask.height());
+        let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+        for (i, _) in mask.as_slice().iter().enumerate().filter(|(_, m)| **m) {
+            let (x, y) = (i % w, i / w);
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
+        }
+        if x0 >= x1 {
+            return Area {
+                x0: 0,
+                y0: 0,
+                x1: 0,
+                y1: 0,
+            };
+        }
+        Area {
+            x0: x0.saturating_sub(r),
+            y0: y0.saturating_sub(r),
+            x1: (x1 + r).min(w),
+            y1: (y1 + r).min(h),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stripes(w: usize, h: usize) -> Vec<f32> {
+        (0..3)
+            .flat_map(|_| {
+                (0..h).flat_map(move |_| (0..w).map(|x| if (x / 3) % 2 == 0 { 0.9 } else { 0.1 }))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn uniform_motion_translates_inside_the_mask_and_keeps_the_outside() {
+        let (w, h) = (40, 20);
+        let still = stripes(w, h);
+        let mask = Mask::from_fn(w, h, |_, y| y >= 10);
+        let m = MotionField::from_fn(w, h, |_, _| [1.0, 0.0]);
+        let neg = MotionField::from_fn(w, h, |_, _| [-1.0, 0.0]);
+        // The stripes' period is 6: after 2 steps forward and 10 backward the two directions
+        // show the same stripes, so the blend is the translation and its contrast is kept.
+        let n = 12;
+        let f = render_pixels(
+            &still,
+            &mask,
+            &PixelSources::new(&still, &mask),
+            &sim::euler_displacement(&m, 2),
+            &sim::euler_displacement(&neg, n - 2),
+            2,
+            n,
+        );
+        // Outside the mask: the still.
+        for y in 0..10 {
+            for x in 0..w {
+                assert_eq!(f.image[y * w + x], still[y * w + x]);
+            }
+        }
+        // Inside, away from the left border, the still shifted by 2.
+        for (x, y) in [(20, 15), (21, 16), (25, 19)] {
+            let expect = still[y * w + x - 2];
+            assert!(
+                (f.image[y * w + x] - expect).abs() < 1e-5,
+                "{} vs {expect}",
+                f.image[y * w + x]
+            );
+        }
+        // Frames 0 and n are the still.
+        let zero = MotionField::zeros(w, h);
+        let f0 = render_pixels(
+            &still,
+            &mask,
+            &PixelSources::new(&still, &mask),
+            &zero,
+            &sim::euler_displacement(&neg, n),
+            0,
+            n,
+        );
+        let fn_ = render_pixels(
+            &still,
+            &mask,
+            &PixelSources::new(&still, &mask),
+            &sim::euler_displacement(&m, n),
+            &zero,
+            n,
+            n,
+        );
+        assert_eq!(f0.image, still);
+        assert_eq!(fn_.image, still);
+    }
+    #[test]
+    fn upstream_holes_are_filled_from_the_other_direction_not_the_still() {
+        // Water moving right from a wall at x = 10: the forward splat leaves columns
+        // 10..10 + t empty; the backward splat (moving left) brings water there.
+        let (w, h, n) = (60, 8, 20);
+        let still = stripes(w, h);
+        let mask = Mask::from_fn(w, h, |x, _| x >= 10);
+        let m = MotionField::from_fn(w, h, |_, _| [1.0, 0.0]);
+        let neg = MotionField::from_fn(w, h, |_, _| [-1.0, 0.0]);
+        let t = n / 2;
+        let f = render_pixels(
+            &still,
+            &mask,
+            &PixelSources::new(&still, &mask),
+            &sim::euler_displacement(&m, t),
+            &sim::euler_displacement(&neg, n - t),
+            t,
+            n,
+        );
+        let y = 4;
+        for x in 11..10 + t {
+            // All of it from the backward splat (the pixel n - t to the right), none from the
+            // still (the old blend gave half the still here: a light seam along the wall).
+            let want = still[y * w + x + (n - t)];
+            assert!(
+                (f.image[y * w + x] - want).abs() < 1e-5,
+                "x = {x}: {} vs {want}",
+                f.image[y * w + x]
+            );
+        }
+    }
+
+    /// A reproducible noise image, planar `[3, H, W]` in [0.1, 0.9].
+    fn noise(w: usize, h: usize) -> Vec<f32> {
+        let mut state = 0x9e37_79b9_u32;
+        (0..3 * w * h)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                0.1 + 0.8 * (state as f32 / u32::MAX as f32)
+            })
+            .collect()
+    }
+
+    /// Mean local contrast of the luminance over the rows `y0..y1`, columns `x0..x1`.
+    fn mean_contrast(
+        img: &[f32],
+        w: usize,
+        h: usize,
+        (x0, x1, y0, y1): (usize, usize, usize, usize),
+    ) -> f32 {
+        let s = local_std(&luminance(img, w * h), w, h, WINDOW_RADIUS);
+        let (mut sum, mut c) = (0.0, 0);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                sum += s[y * w + x];
+                c += 1;
+            }
+        }
+        sum / c as f32
+    }
+
+    #[test]
+    fn the_middle_of_the_loop_keeps_the_photo_s_contrast() {
+        // Water drifting right by 0.65 px a frame over noise: at t = n / 2 the two directions
+        // show different noise (and the bilinear splat blurs both). The plain blend keeps about
+        // half of the photo's local contrast; the renderer gives most of it back.
+        let (w, h, n) = (64, 32, 20);
+        let still = noise(w, h);
+        let mask = Mask::from_fn(w, h, |_, _| true);
+        let m = MotionField::from_fn(w, h, |_, _| [0.65, 0.0]);
+        let neg = MotionField::from_fn(w, h, |_, _| [-0.65, 0.0]);
+        let t = n / 2;
+        let src = PixelSources::new(&still, &mask);
+        let (fwd, bwd) = (
+            sim::euler_displacement(&m, t),
+            sim::euler_displacement(&neg, n - t),
+        );
+        let f = render_pixels(&still, &mask, &src, &fwd, &bwd, t, n);
+        let region = (12, w - 12, 4, h - 4);
+        let photo = mean_contrast(&still, w, h, region);
+        // The plain blend of the two directions, for comparison.
+        let (sf, sb) = (splat(&still, &src, &fwd), splat(&still, &src, &bwd));
+        let plane = w * h;
+        let plain: Vec<f32> = (0..3 * plane)
+            .map(|i| {
+                let j = i % plane;
+                0.5 * sf[i] / sf[4 * plane + j] + 0.5 * sb[i] / sb[4 * plane + j]
+            })
+            .collect();
+        let (kept, blended) = (
+            mean_contrast(&f.image, w, h, region),
+            mean_contrast(&plain, w, h, region),
+        );
+        assert!(
+            blended < 0.65 * photo,
+            "plain blend {blended} vs photo {photo}"
+        );
+        assert!(
+            kept > 0.9 * photo && kept < 1.1 * photo,
+            "kept {kept} vs photo {photo}"
+        );
+        assert!(f.image.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+}
