@@ -214,11 +214,12 @@ async fn motion(
     tokio::task::spawn_blocking(move || {
         let checked = scene.check(st.photo.width() as usize, st.photo.height() as usize)?;
         let (inputs, request) = motion_inputs(&st.photo, st.depth.as_ref(), &checked, None)?;
+        let translation = st.translation();
         let out = infer::motion(
             &Still::from_image(&inputs.image),
             &inputs,
             &request,
-            None,
+            translation.as_ref(),
             &st.device,
             &mut |_| {},
         )
@@ -325,11 +326,12 @@ async fn preview(
                 motion_inputs(&st.photo, st.depth.as_ref(), &checked, Some((w, h)))
                     .map_err(|e| e.message)?;
             let opts = animate_options(&st, &r, &checked, req.frames)?;
+            let translation = st.translation();
             let (_, anim) = infer::animation(
                 Still::from_image(&inputs.image),
                 &inputs,
                 &request,
-                None,
+                translation.as_ref(),
                 r,
                 opts,
                 &device,
@@ -471,11 +473,12 @@ async fn export(
             let (inputs, request) = motion_inputs(&st.photo, st.depth.as_ref(), &checked, None)
                 .map_err(|e| e.message)?;
             let opts = animate_options(&st, &r, &checked, req.frames)?;
+            let translation = st.translation();
             let (out, anim) = infer::animation(
                 Still::from_image(&inputs.image),
                 &inputs,
                 &request,
-                None,
+                translation.as_ref(),
                 r,
                 opts,
                 &device,

@@ -42,6 +42,10 @@ pub struct EditorConfig {
     /// estimates it once), any size: resized to the working size; `None` = the ground-plane
     /// prior.
     pub depth: Option<sim::DepthMap>,
+    /// The motion translator that refines the hint motion of every motion view, preview and
+    /// export (`slr edit --motion-checkpoint`), as `slr animate --motion-checkpoint` does;
+    /// `None` = the simulated motion as it is.
+    pub translation: Option<infer::Translation>,
 }
 
 /// The server's shared state.
@@ -67,6 +71,18 @@ pub struct AppState {
     pub network_size: usize,
     /// The surface's depth ([`EditorConfig::depth`]).
     pub depth: Option<sim::DepthMap>,
+    /// The motion translator ([`EditorConfig::translation`]), cloned into each job as the
+    /// generator is.
+    pub translation: Option<std::sync::Mutex<infer::Translation>>,
+}
+
+impl AppState {
+    /// The motion translator for one job (its weights shared, not copied).
+    pub fn translation(&self) -> Option<infer::Translation> {
+        self.translation
+            .as_ref()
+            .map(|t| t.lock().expect("translator lock").clone())
+    }
 }
 
 /// Errors starting the editor.
@@ -133,6 +149,7 @@ pub fn state(config: &EditorConfig) -> Result<Arc<AppState>, EditorError> {
         device: config.device.clone(),
         network_size,
         depth: config.depth.clone(),
+        translation: config.translation.clone().map(std::sync::Mutex::new),
     }))
 }
 

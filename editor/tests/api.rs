@@ -19,6 +19,7 @@ fn server(out: &Path) -> editor::Server {
         addr: "127.0.0.1:0".parse().unwrap(),
         device: burn::prelude::Device::flex(),
         depth: None,
+        translation: None,
     })
     .unwrap()
 }
@@ -372,6 +373,7 @@ fn the_loop_preview_can_use_a_checkpoint() {
         addr: "127.0.0.1:0".parse().unwrap(),
         device: burn::prelude::Device::flex(),
         depth: None,
+        translation: None,
     })
     .unwrap();
     let base = s.url();
@@ -535,10 +537,71 @@ fn a_depth_given_at_start_shapes_the_surface_simulation() {
         depth: Some(sim::DepthMap::from_fn(512, 384, |x, _| {
             1.0 + x as f32 / 20.0
         })),
+        translation: None,
     })
     .unwrap();
     let (a, ma) = post(&format!("{}api/motion", plain.url()), &scene());
     let (b, mb) = post(&format!("{}api/motion", tilted.url()), &scene());
     assert_eq!((a, b), (200, 200), "{ma} {mb}");
     assert_ne!(ma["viz"], mb["viz"], "the depth changed nothing");
+}
+
+#[test]
+fn a_motion_translator_given_at_start_refines_the_exported_motion() {
+    let Some(official) = testkit::shared_for_test("fixtures/official") else {
+        return;
+    };
+    let device = burn::prelude::Device::flex();
+    let ckpt = model::Checkpoint::open(&official.join("motion_random_init.pth")).unwrap();
+    let net = model::MotionTranslator::load(&ckpt, &device).unwrap();
+    let export = |translation: Option<infer::Translation>, out: &Path| {
+        let s = editor::Server::start(&editor::EditorConfig {
+            image: example("chenonceau.jpg"),
+            out_dir: out.to_path_buf(),
+            checkpoint: None,
+            addr: "127.0.0.1:0".parse().unwrap(),
+            device: device.clone(),
+            depth: None,
+            translation,
+        })
+        .unwrap();
+        let base = s.url();
+        let mut req = scene();
+        req["name"] = json!("clip");
+        req["format"] = json!("gif");
+        req["frames"] = json!(2);
+        req["sim"] = json!("none");
+        let (code, e) = post(&format!("{base}api/export"), &req);
+        assert_eq!(code, 200, "{e}");
+        let j = wait(&base, e["job"].as_u64().unwrap());
+        assert_eq!(j["state"], "done", "{j}");
+        out.join("clip")
+    };
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let plain_dir = export(None, a.path());
+    let refined_dir = export(
+        Some(infer::Translation {
+            net: net.clone(),
+            size: 256,
+            official_hint_scale: false,
+        }),
+        b.path(),
+    );
+    let plain = sim::read_flow(&plain_dir.join("motion.flo")).unwrap();
+    let got = sim::read_flow(&refined_dir.join("motion.flo")).unwrap();
+    assert_eq!((got.width(), got.height()), (256, 256));
+    // As `slr animate --motion-checkpoint`: the translator on the plain motion, the fluid being
+    // the painted mask less the obstacles.
+    let fluid = sim::Mask::load(&plain_dir.join("mask.png"))
+        .unwrap()
+        .minus(&sim::Mask::load(&plain_dir.join("obstacles.png")).unwrap());
+    let still = infer::Still::load(&example("chenonceau.jpg")).unwrap();
+    let want = infer::refine_motion(&net, &still, &fluid, &plain, 256, false, &device).unwrap();
+    let err = got
+        .into_planar()
+        .iter()
+        .zip(want.into_planar())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(err < 1e-5, "max |exported - refine_motion| = {err}");
 }

@@ -172,6 +172,7 @@ fn open_editor(
         addr: "127.0.0.1:0".parse().unwrap(),
         device: burn::prelude::Device::flex(),
         depth: None,
+        translation: None,
     })
     .unwrap();
     d.call("POST", "/url", Some(json!({"url": server.url()})));

@@ -15,7 +15,7 @@ use crate::{AnimateOptions, AnimationJob, Renderer, Result, Still, refine_motion
 
 /// The motion translator applied to a motion (the official hint pipeline, see
 /// [`refine_motion`]).
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct Translation {
     /// The network.
     pub net: MotionTranslator,

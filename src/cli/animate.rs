@@ -246,6 +246,9 @@ pub struct EditArgs {
     /// The depth network's processor size.
     #[arg(long, default_value_t = model::depth::DEFAULT_SIZE)]
     pub depth_size: usize,
+    /// The motion translator refining the motion of every view, preview and export.
+    #[command(flatten)]
+    pub translator: TranslatorArgs,
     /// Open the editor in the default browser once it listens.
     #[arg(long)]
     pub open: bool,

@@ -143,7 +143,7 @@ pub struct InsertArgs {
     pub scale: Vec<f32>,
 }
 
-/// The motion translator options (shared by `slr motion` and `slr animate`).
+/// The motion translator options (shared by `slr motion`, `slr animate` and `slr edit`).
 #[derive(Debug, Args, Clone)]
 pub struct TranslatorArgs {
     /// Refine the hint-derived (or simulated) motion with the SPADE U-Net motion translator of

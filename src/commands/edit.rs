@@ -20,6 +20,10 @@ pub fn run(args: &EditArgs) -> anyhow::Result<ExitCode> {
         }
         None => None,
     };
+    if let Some(s) = args.translator.motion_size {
+        sim::check_working_size(s, "--motion-size")?;
+    }
+    let translation = crate::commands::hint_motion::translation(&args.translator, None, &device)?;
     let config = editor::EditorConfig {
         image: args.image.clone(),
         out_dir: args.out.clone(),
@@ -27,6 +31,7 @@ pub fn run(args: &EditArgs) -> anyhow::Result<ExitCode> {
         addr: std::net::SocketAddr::new(args.host, args.port),
         device,
         depth,
+        translation,
     };
     let server = editor::Server::start(&config)?;
     println!(
