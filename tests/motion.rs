@@ -343,4 +343,9 @@ fn the_motion_translator_refines_the_hint_motion() {
     let arr = formats::npy::read_npy(&frames).unwrap();
     assert_eq!(arr.shape[1..], [3, 768, 1024], "{:?}", arr.shape);
     assert!(arr.data.iter().all(|v| v.is_finite()));
+
+    // A bad translator size is named by its own flag.
+    let mut args = example_args(&d.join("bad.npy"));
+    args.extend(["--motion-checkpoint", s(&ckpt), "--motion-size", "0"].map(String::from));
+    run_err(&args, d, &["--motion-size", "must be positive"]);
 }

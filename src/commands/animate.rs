@@ -36,7 +36,7 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
     }
     crate::commands::check_fps(args.fps)?;
     crate::commands::check_size(args.size)?;
-    crate::commands::check_size(args.translator.motion_size)?;
+    crate::commands::check_size_of(args.translator.motion_size, "--motion-size")?;
     let device = crate::commands::device(&args.device)?;
     let still = Still::load(&args.image)?;
     let objects = hint_motion::load_inserts(&args.insert, still.width, still.height)?;

@@ -20,9 +20,7 @@ pub fn run(args: &EditArgs) -> anyhow::Result<ExitCode> {
         }
         None => None,
     };
-    if let Some(s) = args.translator.motion_size {
-        sim::check_working_size(s, "--motion-size")?;
-    }
+    crate::commands::check_size_of(args.translator.motion_size, "--motion-size")?;
     let translation = crate::commands::hint_motion::translation(&args.translator, None, &device)?;
     let config = editor::EditorConfig {
         image: args.image.clone(),

@@ -52,8 +52,14 @@ pub fn dispatch(command: Command, matches: &ArgMatches) -> anyhow::Result<ExitCo
 
 /// Checks a `--size` before any file is read or any buffer allocated.
 pub fn check_size(size: Option<usize>) -> anyhow::Result<()> {
+    check_size_of(size, "--size")
+}
+
+/// Checks a working size given by `flag` (`--size`, `--motion-size`) as [`check_size`] does,
+/// the error naming that flag.
+pub fn check_size_of(size: Option<usize>, flag: &str) -> anyhow::Result<()> {
     if let Some(s) = size {
-        sim::check_working_size(s, "--size")?;
+        sim::check_working_size(s, flag)?;
     }
     Ok(())
 }

@@ -23,7 +23,7 @@ pub fn run(args: &MotionArgs, given: &Given) -> anyhow::Result<ExitCode> {
     }
     check_output(&args.out, &["flo", "npy"], "--out")?;
     crate::commands::check_size(args.size)?;
-    crate::commands::check_size(args.translator.motion_size)?;
+    crate::commands::check_size_of(args.translator.motion_size, "--motion-size")?;
     if let Some(v) = &args.viz {
         check_output(v, &["png"], "--viz")?;
     }
