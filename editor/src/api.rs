@@ -195,6 +195,33 @@ fn animate_options(
     })
 }
 
+/// A scene's animation through the CLI's sequence ([`infer::animation`]): its motion (refined
+/// by the editor's motion translator, if any) and the job, at `size` (`None`: the photo's).
+fn scene_animation(
+    st: &AppState,
+    scene: &CheckedScene,
+    renderer: Renderer,
+    frames: usize,
+    size: Option<(usize, usize)>,
+    device: &burn::prelude::Device,
+) -> Result<(infer::Motion, infer::AnimationJob), String> {
+    let (inputs, request) =
+        motion_inputs(&st.photo, st.depth.as_ref(), scene, size).map_err(|e| e.message)?;
+    let opts = animate_options(st, &renderer, scene, frames)?;
+    let translation = st.translation();
+    infer::animation(
+        Still::from_image(&inputs.image),
+        &inputs,
+        &request,
+        translation.as_ref(),
+        renderer,
+        opts,
+        device,
+        &mut |_| {},
+    )
+    .map_err(|e| e.to_string())
+}
+
 fn png(img: &image::RgbImage) -> Vec<u8> {
     let mut bytes = Vec::new();
     img.write_to(
@@ -322,22 +349,7 @@ async fn preview(
     let st = s.clone();
     std::thread::spawn(move || {
         let run = || -> Result<(), String> {
-            let (inputs, request) =
-                motion_inputs(&st.photo, st.depth.as_ref(), &checked, Some((w, h)))
-                    .map_err(|e| e.message)?;
-            let opts = animate_options(&st, &r, &checked, req.frames)?;
-            let translation = st.translation();
-            let (_, anim) = infer::animation(
-                Still::from_image(&inputs.image),
-                &inputs,
-                &request,
-                translation.as_ref(),
-                r,
-                opts,
-                &device,
-                &mut |_| {},
-            )
-            .map_err(|e| e.to_string())?;
+            let (_, anim) = scene_animation(&st, &checked, r, req.frames, Some((w, h)), &device)?;
             anim.render(0..req.frames, &device, |frame| {
                 let bytes = png(&infer::planar_to_image(&frame.image, w, h));
                 {
@@ -470,21 +482,7 @@ async fn export(
                     o.save_png(p).map_err(|e| e.to_string())
                 })?;
             }
-            let (inputs, request) = motion_inputs(&st.photo, st.depth.as_ref(), &checked, None)
-                .map_err(|e| e.message)?;
-            let opts = animate_options(&st, &r, &checked, req.frames)?;
-            let translation = st.translation();
-            let (out, anim) = infer::animation(
-                Still::from_image(&inputs.image),
-                &inputs,
-                &request,
-                translation.as_ref(),
-                r,
-                opts,
-                &device,
-                &mut |_| {},
-            )
-            .map_err(|e| e.to_string())?;
+            let (out, anim) = scene_animation(&st, &checked, r, req.frames, None, &device)?;
             save("motion.flo", &|p| {
                 sim::write_flow(p, out.animated()).map_err(|e| e.to_string())
             })?;
