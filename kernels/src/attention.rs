@@ -6,6 +6,7 @@
 use rayon::prelude::*;
 
 use crate::gemm::{SharedMut, matmul};
+use crate::math::exp_neg;
 
 /// Query rows per block.
 const BLOCK: usize = 64;
@@ -63,52 +64,42 @@ pub fn attention(q: &[f32], k: &[f32], v: &[f32], [bh, n, d]: [usize; 3], scale:
     out
 }
 
+/// Lanes of the partial maxima and sums in [`softmax_row`]: two AVX-512 or four AVX2 registers,
+/// so the reductions vectorise (a single running sum of floats would keep the loop scalar).
+const LANES: usize = 32;
+
 widest! {
-    /// `row <- exp(row scale - max(row scale))` (unnormalised); returns the sum.
+    /// `row <- exp(row scale - max(row scale))` (unnormalised) for `scale > 0`; returns the sum.
     fn softmax_row(row: &mut [f32], scale: f32) -> f32 {
-        let max = row.iter().fold(f32::NEG_INFINITY, |m, &x| m.max(x)) * scale;
+        let mut lanes = [f32::NEG_INFINITY; LANES];
+        let mut chunks = row.chunks_exact(LANES);
+        for chunk in &mut chunks {
+            for (m, &x) in lanes.iter_mut().zip(chunk) {
+                *m = m.max(x);
+            }
+        }
+        let rest = chunks.remainder().iter().fold(f32::NEG_INFINITY, |m, &x| m.max(x));
+        let max = lanes.iter().fold(rest, |m, &x| m.max(x)) * scale;
+        let mut sums = [0f32; LANES];
+        let mut chunks = row.chunks_exact_mut(LANES);
+        for chunk in &mut chunks {
+            for (s, x) in sums.iter_mut().zip(chunk.iter_mut()) {
+                *x = exp_neg(*x * scale - max);
+                *s += *x;
+            }
+        }
         let mut sum = 0f32;
-        for x in row.iter_mut() {
+        for x in chunks.into_remainder() {
             *x = exp_neg(*x * scale - max);
             sum += *x;
         }
-        sum
+        sums.iter().sum::<f32>() + sum
     }
-}
-
-/// `e^x` for `x <= 0` (softmax arguments), to about 2 ulp (Cephes' `expf`): `x = n ln 2 + r`
-/// with `ln 2` split in two so that `r` is exact, `e^r` by a degree-7 polynomial, `2^n` in the
-/// exponent bits. Branch-free, so loops over it vectorise; below -87 it is 0 or subnormal-free.
-#[inline(always)]
-fn exp_neg(x: f32) -> f32 {
-    let x = x.max(-87.0);
-    let n = (x * std::f32::consts::LOG2_E).round_ties_even();
-    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
-    let r2 = r * r;
-    let p = (((((1.987_569_1e-4 * r + 1.398_2e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
-        + 0.166_666_65)
-        * r
-        + 0.5)
-        * r2
-        + r
-        + 1.0;
-    p * f32::from_bits(((n as i32 + 127) as u32) << 23)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn exp_is_within_a_few_ulp() {
-        let mut worst = 0f32;
-        for i in 0..=87_000 {
-            let x = -(i as f32) / 1000.0;
-            let (ours, std) = (exp_neg(x), x.exp());
-            worst = worst.max(((ours - std) / std).abs());
-        }
-        assert!(worst < 1e-6, "{worst}");
-    }
 
     #[test]
     fn blocked_attention_is_the_plain_formula() {

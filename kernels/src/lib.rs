@@ -10,13 +10,16 @@
 //!   driver), and the gradients' own paths, [`conv_grad`];
 //! - [`dispatch`], which chooses among them for the forward and both gradients;
 //! - the other operators: [`pool`], [`resample`], [`motion`] (the motion translator's fused
-//!   passes), [`splat`] (softmax splatting), [`batch_norm`], [`lpips`], [`attention`].
+//!   passes), [`splat`] (softmax splatting), [`batch_norm`], [`lpips`], [`attention`], [`activation`]
+//!   (GELU), over `math`'s vectorisable `exp` and `erf`.
 //!
 //! Every kernel gives the definition's numbers up to float summation order (each is tested
 //! against it); sums are taken in a fixed order, so that a run repeats exactly.
 
 #[macro_use]
 mod widest;
+
+mod math;
 
 pub mod bands;
 pub mod gemm;
@@ -30,6 +33,7 @@ pub mod winograd;
 
 pub mod dispatch;
 
+pub mod activation;
 pub mod attention;
 pub mod batch_norm;
 pub mod lpips;

@@ -55,3 +55,20 @@ pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, |m: f32, d| if d > m || d.is_nan() { d } else { m })
 }
+
+/// `erf(x)` in f64 to about 1e-10 for the tests: its Maclaurin series up to |x| = 3, the
+/// asymptotic series of `erfc` above (whose error there is below 1e-5 of `erfc`, under 1e-9).
+pub fn erf_f64(x: f64) -> f64 {
+    if x.abs() > 3.0 {
+        let a = x.abs();
+        let c = (-a * a).exp() / (a * std::f64::consts::PI.sqrt())
+            * (1.0 - 1.0 / (2.0 * a * a) + 3.0 / (4.0 * a.powi(4)));
+        return (1.0 - c).copysign(x);
+    }
+    let (mut term, mut sum) = (x, x);
+    for n in 1..200 {
+        term *= -x * x / n as f64;
+        sum += term / (2 * n + 1) as f64;
+    }
+    sum * 2.0 / std::f64::consts::PI.sqrt()
+}

@@ -23,6 +23,9 @@ fn main() {
     time("gelu 1370x1536", || {
         let _ = burn::tensor::activation::gelu(x.clone()).into_data();
     });
+    time("gelu native 1370x1536", || {
+        let _ = model::cpu::gelu(x.clone()).into_data();
+    });
     let q = Tensor::<4>::random([1, 6, 1370, 64], burn::tensor::Distribution::Default, &d);
     time("q k^T", || {
         let _ = q.clone().matmul(q.clone().swap_dims(2, 3)).into_data();
@@ -59,6 +62,40 @@ fn main() {
         let c = y.clone() - mean;
         let var = c.clone().powi_scalar(2).mean_dim(2);
         let _ = (c / (var + 1e-6).sqrt()).into_data();
+    });
+    // One ViT-S layer's pieces at 518x518 (1370 tokens).
+    let wq = Tensor::<2>::random([384, 384], burn::tensor::Distribution::Default, &d);
+    let wqkv = Tensor::<2>::random([384, 1152], burn::tensor::Distribution::Default, &d);
+    let w2 = Tensor::<2>::random([1536, 384], burn::tensor::Distribution::Default, &d);
+    let h = Tensor::<2>::random([1370, 1536], burn::tensor::Distribution::Default, &d);
+    time("linear 1370x384x384 (q)", || {
+        let _ = a.clone().matmul(wq.clone()).into_data();
+    });
+    time("linear 1370x384x1152 (qkv fused)", || {
+        let _ = a.clone().matmul(wqkv.clone()).into_data();
+    });
+    time("linear 1370x1536x384 (fc2)", || {
+        let _ = h.clone().matmul(w2.clone()).into_data();
+    });
+    let bias = Tensor::<1>::random([1536], burn::tensor::Distribution::Default, &d);
+    time("bias add 1370x1536", || {
+        let _ = (h.clone() + bias.clone().reshape([1, 1536])).into_data();
+    });
+    time("split heads copy (reshape+swap) 1370x384", || {
+        let t = y.clone().reshape([1, 1370, 6, 64]).swap_dims(1, 2);
+        let _ = model::cpu::attention(t.clone(), t.clone(), t, 0.125).into_data();
+    });
+    time("attention native 6x1370x64", || {
+        let _ = model::cpu::attention(q.clone(), q.clone(), q.clone(), 0.125).into_data();
+    });
+    time("layernorm burn 1370x384 (real)", || {
+        let mean = y.clone().mean_dim(2);
+        let c = y.clone() - mean;
+        let var = c.clone().powi_scalar(2).mean_dim(2);
+        let r = c / (var + 1e-6).sqrt();
+        let _ = (r * bias.clone().narrow(0, 0, 384).reshape([1, 1, 384])
+            + bias.clone().narrow(0, 0, 384).reshape([1, 1, 384]))
+        .into_data();
     });
     let cfg = model::depth::DepthAnythingConfig::small_v2();
     let net =

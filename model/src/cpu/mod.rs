@@ -22,7 +22,7 @@ use tracked::values;
 
 pub(crate) use batch_norm::noise_bn;
 pub use kernels::{ConvShape, PoolKind, PoolShape};
-use kernels::{attention, lpips, motion, pool, resample, splat};
+use kernels::{activation, attention, lpips, motion, pool, resample, splat};
 pub use kernels::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 
 /// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).
@@ -310,6 +310,16 @@ pub fn attention(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, scale: f64) -> Tensor
     }
     let scores = q.matmul(k.swap_dims(2, 3)) * scale;
     burn::tensor::activation::softmax(scores, 3).matmul(v)
+}
+
+/// PyTorch's exact GELU, `x (1 + erf(x / √2)) / 2`: natively on the plain flex device (one
+/// vectorised pass, in place when `x` owns its values; `erf` to 5e-7), elsewhere
+/// Burn's operator.
+pub fn gelu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !native(&x) {
+        return burn::tensor::activation::gelu(x);
+    }
+    update_in_place(x, activation::gelu_in_place)
 }
 
 /// `x * scale + shift` with one scale and one shift per channel, then a ReLU when `relu`

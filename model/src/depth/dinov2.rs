@@ -10,7 +10,7 @@
 
 use burn::module::Param;
 use burn::prelude::*;
-use burn::tensor::activation::{gelu, silu};
+use burn::tensor::activation::silu;
 
 use super::config::Dinov2Config;
 use crate::layers::{Conv, ConvSpec, Interpolation, LayerNorm, Linear, interpolate};
@@ -106,7 +106,7 @@ pub struct FeedForward {
 impl FeedForward {
     fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         let h = match &self.up {
-            None => gelu(self.first.forward(x)),
+            None => crate::cpu::gelu(self.first.forward(x)),
             Some(up) => silu(self.first.forward(x.clone())) * up.forward(x),
         };
         self.out.forward(h)
