@@ -17,6 +17,9 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // Freed memory stays in the heap for the next tensor of that size instead of being unmapped
+    // and page-faulted in again (see `train::keep_freed_memory`).
+    train::keep_freed_memory();
     match run() {
         Ok(code) => code,
         Err(e) => {

@@ -1,5 +1,5 @@
-//! Times the blocked attention and its parts at Depth Anything V2 Small's shape
-//! (6 heads, 1370 tokens, 64 per head): `cargo run --example attention_profile -p kernels`.
+//! Times two kernels of Depth Anything V2 Small at 518 px: the head's bilinear resize and the
+//! blocked attention with its parts (6 heads, 1370 tokens, 64 per head).
 
 use std::time::Instant;
 
@@ -17,7 +17,7 @@ fn time<F: FnMut()>(name: &str, mut f: F) {
 }
 
 fn main() {
-    softmax_only();
+    resize_only();
     let (bh, n, d) = (6, 1370, 64);
     let val = |i: usize| ((i * 7919 % 2003) as f32 / 1001.5) - 1.0;
     let q: Vec<f32> = (0..bh * n * d).map(val).collect();
@@ -59,13 +59,24 @@ fn main() {
     });
 }
 
-#[allow(dead_code)]
-fn softmax_only() {
-    let n = 1370;
-    let mut s: Vec<f32> = (0..6 * n * n).map(|i| ((i * 7919 % 2003) as f32 / 1001.5) - 1.0).collect();
-    time("softmax rows 6x1370x1370, 1 thread", || {
-        for row in s.chunks_exact_mut(n) {
-            std::hint::black_box(kernels::attention::tmp_softmax(row, 0.125));
+fn resize_only() {
+    let (h, w, height, width) = (296usize, 296usize, 518usize, 518usize);
+    let dense = |n_in: usize, n_out: usize| {
+        let mut m = vec![0f32; n_in * n_out];
+        for o in 0..n_out {
+            let src = o as f64 * (n_in as f64 - 1.0) / (n_out as f64 - 1.0);
+            let i0 = (src.floor() as usize).min(n_in - 1);
+            let i1 = (i0 + 1).min(n_in - 1);
+            let t = (src - i0 as f64) as f32;
+            m[o * n_in + i0] += 1.0 - t;
+            m[o * n_in + i1] += t;
         }
+        m
+    };
+    let rows = kernels::resize::Taps::from_dense(&dense(h, height), h);
+    let cols = kernels::resize::Taps::from_dense(&dense(w, width), w);
+    let x: Vec<f32> = (0..32 * h * w).map(|i| (i % 977) as f32).collect();
+    time("resize 32x296^2 -> 518^2", || {
+        std::hint::black_box(kernels::resize::resize(&x, 32, &rows, &cols));
     });
 }

@@ -9,9 +9,10 @@
 //! - the convolution algorithms: [`im2col`], [`winograd`] (F(2x2, 3x3) and F(4x4, 3x3) over one
 //!   driver), and the gradients' own paths, [`conv_grad`];
 //! - [`dispatch`], which chooses among them for the forward and both gradients;
-//! - the other operators: [`pool`], [`resample`], [`motion`] (the motion translator's fused
-//!   passes), [`splat`] (softmax splatting), [`batch_norm`], [`lpips`], [`attention`], [`activation`]
-//!   (GELU), over `math`'s vectorisable `exp` and `erf`.
+//! - the other operators: [`pool`], [`resample`] (x2), [`resize`] (any size, by separable
+//!   taps), [`motion`] (the motion translator's fused passes), [`splat`] (softmax splatting),
+//!   [`batch_norm`], [`lpips`], [`attention`], [`activation`] (GELU), over `math`'s
+//!   vectorisable `exp` and `erf`.
 //!
 //! Every kernel gives the definition's numbers up to float summation order (each is tested
 //! against it); sums are taken in a fixed order, so that a run repeats exactly.
@@ -40,6 +41,7 @@ pub mod lpips;
 pub mod motion;
 pub mod pool;
 pub mod resample;
+pub mod resize;
 pub mod splat;
 
 #[cfg(test)]

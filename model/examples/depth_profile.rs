@@ -109,6 +109,41 @@ fn main() {
             .map(|t| t.into_data())
             .collect();
     });
+    let states = net.backbone.forward(img.clone());
+    time("neck", || {
+        let _: Vec<_> = net
+            .neck
+            .forward(states.clone(), [37, 37])
+            .into_iter()
+            .map(|t| t.into_data())
+            .collect();
+    });
+    let fused = net.neck.forward(states.clone(), [37, 37]);
+    for f in &fused {
+        println!("fused {:?}", f.dims());
+    }
+    time("head", || {
+        let _ = net.head.forward(fused.clone(), [518, 518]).into_data();
+    });
+    let x296 = Tensor::<4>::random([1, 64, 296, 296], burn::tensor::Distribution::Default, &d);
+    let x518 = Tensor::<4>::random([1, 32, 518, 518], burn::tensor::Distribution::Default, &d);
+    let w64 = Tensor::<4>::random([32, 64, 3, 3], burn::tensor::Distribution::Default, &d);
+    let w32 = Tensor::<4>::random([32, 32, 3, 3], burn::tensor::Distribution::Default, &d);
+    let opts = burn::tensor::ops::ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+    time("conv 3x3 64->32 at 296", || {
+        let _ = model::cpu::conv2d(x296.clone(), w64.clone(), None, opts.clone()).into_data();
+    });
+    time("conv 3x3 32->32 at 518", || {
+        let _ = model::cpu::conv2d(x518.clone(), w32.clone(), None, opts.clone()).into_data();
+    });
+    time("bilinear 32x296 -> 518", || {
+        let _ = model::layers::interpolate(
+            x296.clone().narrow(1, 0, 32),
+            [518, 518],
+            model::layers::Interpolation::Bilinear { align_corners: true },
+        )
+        .into_data();
+    });
     time("whole", || {
         let _ = net.forward(img.clone()).into_data();
     });

@@ -171,7 +171,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             Ok(())
         })?;
     }
-    // Last: a training run keeps its peak memory in the heap (`train::keep_freed_memory`).
+    // Last: a training run holds its peak memory in its optimiser state and pools.
     if wants(BenchFigure::Train) {
         bench.train_step(args, batch)?;
     }
@@ -356,8 +356,10 @@ fn displacements(w: usize, t: usize, n: usize, device: &Device) -> (Tensor<4>, T
 }
 
 /// Resets the process's peak resident memory to its current size (Linux 4.0+: `5` into
-/// `/proc/self/clear_refs`); elsewhere nothing.
+/// `/proc/self/clear_refs`), after the heap's free pages went back to the system (the binary
+/// keeps freed memory, `train::keep_freed_memory`); elsewhere nothing.
 fn reset_host_peak() {
+    train::release_freed_memory();
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 

@@ -33,6 +33,6 @@ pub use config::{NetworkSizes, PerceptualNet, RANDOM_PERCEPTUAL, RunInputs, Stag
 pub use error::{Error, Result};
 pub use init::merge_checkpoints;
 pub use loader::{Batch, ClipCache, Loader, LoaderOptions, collate, make_item};
-pub use memory::keep_freed_memory;
+pub use memory::{keep_freed_memory, release_freed_memory};
 pub use options::{Summary, TrainOptions};
 pub use trainer::train;

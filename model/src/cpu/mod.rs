@@ -22,7 +22,7 @@ use tracked::values;
 
 pub(crate) use batch_norm::noise_bn;
 pub use kernels::{ConvShape, PoolKind, PoolShape};
-use kernels::{activation, attention, lpips, motion, pool, resample, splat};
+use kernels::{activation, attention, lpips, motion, pool, resample, resize, splat};
 pub use kernels::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 
 /// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).
@@ -310,6 +310,24 @@ pub fn attention(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, scale: f64) -> Tensor
     }
     let scores = q.matmul(k.swap_dims(2, 3)) * scale;
     burn::tensor::activation::softmax(scores, 3).matmul(v)
+}
+
+/// Resizes dims 2 and 3 of `x` by two dense one-axis matrices, `rows [height, H]` and
+/// `cols [width, W]` (row-major), natively by their nonzero taps; `None` off the plain flex
+/// device, where the caller's matrix products run.
+///
+/// # Shapes
+/// `[B, C, H, W] -> [B, C, height, width]`
+pub fn resize_by(x: &Tensor<4>, rows: &[f32], cols: &[f32]) -> Option<Tensor<4>> {
+    let [b, c, h, w] = x.dims();
+    if !native(x) || h == 0 || w == 0 {
+        return None;
+    }
+    let (rows, cols) = (resize::Taps::from_dense(rows, h), resize::Taps::from_dense(cols, w));
+    let dims = [b, c, rows.n_out(), cols.n_out()];
+    let flex = flex_values(x.clone());
+    let out = resize::resize(values(&flex), b * c, &rows, &cols);
+    Some(Tensor::from_data(TensorData::new(out, dims), &x.device()))
 }
 
 /// PyTorch's exact GELU, `x (1 + erf(x / √2)) / 2`: natively on the plain flex device (one

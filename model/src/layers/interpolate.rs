@@ -1,7 +1,8 @@
 //! Resizing to an arbitrary size as PyTorch's `F.interpolate` (no antialiasing), written as one
 //! small matrix product per axis so it runs and differentiates on every backend: bilinear with
 //! `align_corners = True` or `False`, and bicubic (`a = -0.75`, taps clamped at the border,
-//! `align_corners = False`), the modes the depth network uses.
+//! `align_corners = False`), the modes the depth network uses. On the plain flex device the same
+//! matrices run by their nonzero taps ([`crate::cpu::resize_by`]).
 
 use burn::prelude::*;
 
@@ -26,6 +27,12 @@ pub enum Interpolation {
 /// `[B, C, H, W] -> [B, C, height, width]`
 pub fn interpolate(x: Tensor<4>, [height, width]: [usize; 2], mode: Interpolation) -> Tensor<4> {
     let [b, c, h, w] = x.dims();
+    if h != height || w != width {
+        let (rows, cols) = (weights(h, height, mode), weights(w, width, mode));
+        if let Some(y) = crate::cpu::resize_by(&x, &rows, &cols) {
+            return y;
+        }
+    }
     let device = x.device();
     let x = if w == width {
         x
