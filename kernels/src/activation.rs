@@ -1,8 +1,8 @@
-//! Pointwise activations over whole buffers, in place and in parallel.
+//! Pointwise activations over whole buffers, in place and in parallel: GELU, sigmoid, tanh.
 
 use rayon::prelude::*;
 
-use crate::math::erf;
+use crate::math::{erf, exp_neg};
 
 /// Floats per parallel task.
 const CHUNK: usize = 1 << 14;
@@ -20,6 +20,37 @@ widest! {
     }
 }
 
+/// `x <- 1 / (1 + e^-x)`, to about 1e-7 absolute.
+pub fn sigmoid_in_place(values: &mut [f32]) {
+    values.par_chunks_mut(CHUNK).for_each(sigmoid_chunk);
+}
+
+/// `x <- tanh x`, to about 2e-7 absolute.
+pub fn tanh_in_place(values: &mut [f32]) {
+    values.par_chunks_mut(CHUNK).for_each(tanh_chunk);
+}
+
+widest! {
+    fn sigmoid_chunk(values: &mut [f32]) {
+        for x in values.iter_mut() {
+            // e = e^-|x| <= 1: 1 / (1 + e) for x >= 0, e / (1 + e) below, with no overflow.
+            let e = exp_neg(-x.abs());
+            let s = 1.0 / (1.0 + e);
+            *x = if *x >= 0.0 { s } else { e * s };
+        }
+    }
+}
+
+widest! {
+    fn tanh_chunk(values: &mut [f32]) {
+        for x in values.iter_mut() {
+            // tanh |x| = (1 - e) / (1 + e) with e = e^(-2 |x|) <= 1, the sign put back.
+            let e = exp_neg(-2.0 * x.abs());
+            *x = ((1.0 - e) / (1.0 + e)).copysign(*x);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -33,6 +64,20 @@ mod tests {
             let want =
                 0.5 * x as f64 * (1.0 + crate::testing::erf_f64(x as f64 / std::f64::consts::SQRT_2));
             assert!((y as f64 - want).abs() <= 2e-7 * (1.0 + x.abs() as f64), "{x}: {y} vs {want}");
+        }
+    }
+
+    #[test]
+    fn sigmoid_and_tanh_are_within_3e_7() {
+        let x: Vec<f32> = (-20000..=20000).map(|i| i as f32 / 1000.0).collect();
+        let (mut s, mut t) = (x.clone(), x.clone());
+        sigmoid_in_place(&mut s);
+        tanh_in_place(&mut t);
+        for ((&x, &s), &t) in x.iter().zip(&s).zip(&t) {
+            let want_s = 1.0 / (1.0 + (-(x as f64)).exp());
+            assert!((s as f64 - want_s).abs() < 3e-7, "sigmoid {x}: {s} vs {want_s}");
+            let want_t = (x as f64).tanh();
+            assert!((t as f64 - want_t).abs() < 3e-7, "tanh {x}: {t} vs {want_t}");
         }
     }
 }

@@ -11,8 +11,9 @@
 //! - [`dispatch`], which chooses among them for the forward and both gradients;
 //! - the other operators: [`pool`], [`resample`] (x2), [`resize`] (any size, by separable
 //!   taps), [`motion`] (the motion translator's fused passes), [`splat`] (softmax splatting),
-//!   [`batch_norm`], [`lpips`], [`attention`], [`activation`] (GELU), over `math`'s
-//!   vectorisable `exp` and `erf`.
+//!   [`batch_norm`], [`instance_norm`], [`correlation`] (RAFT's lookup), [`lpips`],
+//!   [`attention`], [`activation`] (GELU, sigmoid, tanh), over `math`'s vectorisable `exp`
+//!   and `erf`.
 //!
 //! Every kernel gives the definition's numbers up to float summation order (each is tested
 //! against it); sums are taken in a fixed order, so that a run repeats exactly.
@@ -37,6 +38,8 @@ pub mod dispatch;
 pub mod activation;
 pub mod attention;
 pub mod batch_norm;
+pub mod correlation;
+pub mod instance_norm;
 pub mod lpips;
 pub mod motion;
 pub mod pool;

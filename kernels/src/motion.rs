@@ -70,10 +70,7 @@ pub fn modulate(h: &[f32], gamma_beta: &[f32], [_, c, hh, ww]: [usize; 4]) -> Ve
                 let (batch, ch) = (k / c, k % c);
                 let g = &gamma_beta[(batch * 2 * c + ch) * plane..][..plane];
                 let bt = &gamma_beta[(batch * 2 * c + c + ch) * plane..][..plane];
-                let n = plane as f64;
-                let mean = (x.iter().map(|&v| v as f64).sum::<f64>() / n) as f32;
-                let var = (x.iter().map(|&v| ((v - mean) as f64).powi(2)).sum::<f64>() / n) as f32;
-                let inv = 1.0 / (var + 1e-5).sqrt();
+                let (mean, inv) = crate::instance_norm::plane_stats(x, 1e-5);
                 for i in 0..plane {
                     dst[i] = MaybeUninit::new((x[i] - mean) * inv * (g[i] + 1.0) + bt[i]);
                 }

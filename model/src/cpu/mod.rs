@@ -22,7 +22,10 @@ use tracked::values;
 
 pub(crate) use batch_norm::noise_bn;
 pub use kernels::{ConvShape, PoolKind, PoolShape};
-use kernels::{activation, attention, lpips, motion, pool, resample, resize, splat};
+use kernels::{
+    activation, attention, correlation, instance_norm, lpips, motion, pool, resample, resize,
+    splat,
+};
 pub use kernels::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 
 /// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).
@@ -338,6 +341,80 @@ pub fn gelu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
         return burn::tensor::activation::gelu(x);
     }
     update_in_place(x, activation::gelu_in_place)
+}
+
+/// Instance normalisation without affine parameters (per sample and channel, over the
+/// plane, biased variance, eps 1e-5), then a ReLU when `relu`: natively on the plain flex
+/// device (two passes per plane, in place when `x` owns its values), elsewhere Burn's
+/// operators.
+///
+/// # Shapes
+/// `[B, C, H, W] -> [B, C, H, W]`
+pub fn instance_norm(x: Tensor<4>, relu: bool) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    if native(&x) {
+        return update_in_place(x, |v| {
+            instance_norm::instance_norm_in_place(v, h * w, 1e-5, relu)
+        });
+    }
+    let flat = x.reshape([b, c, h * w]);
+    let mean = flat.clone().mean_dim(2);
+    let centred = flat - mean;
+    let var = centred.clone().powi_scalar(2).mean_dim(2);
+    let y = (centred / (var + 1e-5).sqrt()).reshape([b, c, h, w]);
+    relu_if(y, relu)
+}
+
+/// RAFT's correlation lookup ([`kernels::correlation::lookup`]) on the plain flex device:
+/// `levels` `[[n, h_l w_l]; L]` with their sizes, `coords [B, 2, h, w]` (x, y); `None`
+/// elsewhere.
+///
+/// # Shapes
+/// `-> [B, L (2r + 1)^2, h, w]`
+pub(crate) fn corr_lookup(
+    levels: &[(Tensor<2>, [usize; 2])],
+    coords: &Tensor<4>,
+    radius: usize,
+) -> Option<Tensor<4>> {
+    let [b, _, h, w] = coords.dims();
+    if !native(coords) || !levels.iter().all(|(t, _)| native(t)) {
+        return None;
+    }
+    let flex: Vec<_> = levels.iter().map(|(t, _)| flex_values(t.clone())).collect();
+    let slices: Vec<correlation::Level> = flex
+        .iter()
+        .zip(levels)
+        .map(|(f, (_, size))| (values(f), *size))
+        .collect();
+    let c = flex_values(coords.clone());
+    let (all, hw) = (values(&c), h * w);
+    // `[B, 2, h, w]`: per sample its x plane, then its y plane.
+    let (x, y): (Vec<f32>, Vec<f32>) = (0..b * hw)
+        .map(|p| {
+            let (i, q) = (p / hw, p % hw);
+            (all[2 * i * hw + q], all[(2 * i + 1) * hw + q])
+        })
+        .unzip();
+    let k = levels.len() * (2 * radius + 1).pow(2);
+    let out = correlation::lookup(&slices, &x, &y, radius, [b, h, w]);
+    Some(Tensor::from_data(TensorData::new(out, [b, k, h, w]), &coords.device()))
+}
+
+/// The logistic sigmoid: natively on the plain flex device (one vectorised pass, in place when
+/// `x` owns its values; to 3e-7), elsewhere Burn's operator.
+pub fn sigmoid<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !native(&x) {
+        return burn::tensor::activation::sigmoid(x);
+    }
+    update_in_place(x, activation::sigmoid_in_place)
+}
+
+/// `tanh`: natively on the plain flex device (as [`sigmoid`]; to 3e-7), elsewhere Burn's.
+pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !native(&x) {
+        return burn::tensor::activation::tanh(x);
+    }
+    update_in_place(x, activation::tanh_in_place)
 }
 
 /// `x * scale + shift` with one scale and one shift per channel, then a ReLU when `relu`

@@ -58,6 +58,9 @@ impl CorrPyramid {
     /// # Shapes
     /// `coords [B, 2, h, w] -> [B, levels (2r + 1)^2, h, w]`
     pub fn lookup(&self, coords: Tensor<4>) -> Tensor<4> {
+        if let Some(features) = crate::cpu::corr_lookup(&self.levels, &coords, self.radius) {
+            return features;
+        }
         let device = coords.device();
         let [b, h, w] = [self.batch, self.size[0], self.size[1]];
         let n = b * h * w;

@@ -5,7 +5,7 @@
 
 use burn::prelude::*;
 
-use crate::layers::{Conv, ConvSpec, instance_norm};
+use crate::layers::{Conv, ConvSpec};
 use crate::{Checkpoint, Result};
 
 /// The normalisation after a convolution: eval-mode `BatchNorm2d` folded into one scale
@@ -65,14 +65,7 @@ impl Norm {
 
     fn forward(&self, x: Tensor<4>, relu: bool) -> Tensor<4> {
         match &self.batch {
-            None => {
-                let y = instance_norm(x);
-                if relu {
-                    burn::tensor::activation::relu(y)
-                } else {
-                    y
-                }
-            }
+            None => crate::cpu::instance_norm(x, relu),
             Some((scale, shift)) => {
                 crate::cpu::channel_affine(x, scale.clone(), shift.clone(), relu)
             }

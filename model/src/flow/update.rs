@@ -1,8 +1,11 @@
 //! RAFT's update block (motion encoder, separable ConvGRU, flow head), the mask predictor and
 //! the convex upsampling, as torchvision's `raft_large` builds them.
 
+use burn::module::Param;
 use burn::prelude::*;
-use burn::tensor::activation::{relu, sigmoid, softmax, tanh};
+use burn::tensor::activation::{relu, softmax};
+
+use crate::cpu::{sigmoid, tanh};
 
 use crate::layers::{Conv, ConvSpec};
 use crate::{Checkpoint, Result};
@@ -20,8 +23,9 @@ struct MotionEncoder {
 /// A `ConvGRU` with one kernel shape.
 #[derive(Module, Debug)]
 struct ConvGru {
-    convz: Conv,
-    convr: Conv,
+    /// `convz` and `convr` as one convolution (their weights stacked, `z` first): both read
+    /// the same input, and one product of twice the width runs faster than two.
+    convzr: Conv,
     convq: Conv,
 }
 
@@ -37,9 +41,17 @@ impl ConvGru {
             .kernel(kernel)
             .padding([kernel[0] / 2, kernel[1] / 2]);
         let conv = |name: &str| Conv::load(ckpt, &format!("{prefix}.{name}"), spec, device);
+        let (z, r) = (conv("convz")?, conv("convr")?);
+        let bias = match (z.bias, r.bias) {
+            (Some(bz), Some(br)) => Some(Param::from_tensor(Tensor::cat(vec![bz.val(), br.val()], 0))),
+            _ => None,
+        };
         Ok(Self {
-            convz: conv("convz")?,
-            convr: conv("convr")?,
+            convzr: Conv {
+                weight: Param::from_tensor(Tensor::cat(vec![z.weight.val(), r.weight.val()], 0)),
+                bias,
+                ..z
+            },
             convq: conv("convq")?,
         })
     }
@@ -47,9 +59,10 @@ impl ConvGru {
     /// # Shapes
     /// `h [B, hidden, h, w]`, `x [B, in, h, w] -> [B, hidden, h, w]`
     fn forward(&self, h: Tensor<4>, x: Tensor<4>) -> Tensor<4> {
+        let hidden = h.dims()[1];
         let hx = Tensor::cat(vec![h.clone(), x.clone()], 1);
-        let z = sigmoid(self.convz.forward(hx.clone()));
-        let r = sigmoid(self.convr.forward(hx));
+        let zr = sigmoid(self.convzr.forward(hx));
+        let (z, r) = (zr.clone().narrow(1, 0, hidden), zr.narrow(1, hidden, hidden));
         let q = tanh(self.convq.forward(Tensor::cat(vec![r * h.clone(), x], 1)));
         h.clone() + z * (q - h)
     }

@@ -122,10 +122,5 @@ impl Spade {
 /// Instance normalisation without affine parameters: per sample and channel, over H and W,
 /// biased variance, eps 1e-5.
 pub fn instance_norm(x: Tensor<4>) -> Tensor<4> {
-    let [b, c, h, w] = x.dims();
-    let flat = x.reshape([b, c, h * w]);
-    let mean = flat.clone().mean_dim(2);
-    let centred = flat - mean;
-    let var = centred.clone().powi_scalar(2).mean_dim(2);
-    (centred / (var + 1e-5).sqrt()).reshape([b, c, h, w])
+    crate::cpu::instance_norm(x, false)
 }
