@@ -61,9 +61,13 @@ mod tests {
         let x = v.clone();
         gelu_in_place(&mut v);
         for (&x, &y) in x.iter().zip(&v) {
-            let want =
-                0.5 * x as f64 * (1.0 + crate::testing::erf_f64(x as f64 / std::f64::consts::SQRT_2));
-            assert!((y as f64 - want).abs() <= 2e-7 * (1.0 + x.abs() as f64), "{x}: {y} vs {want}");
+            let want = 0.5
+                * x as f64
+                * (1.0 + crate::testing::erf_f64(x as f64 / std::f64::consts::SQRT_2));
+            assert!(
+                (y as f64 - want).abs() <= 2e-7 * (1.0 + x.abs() as f64),
+                "{x}: {y} vs {want}"
+            );
         }
     }
 
@@ -75,9 +79,15 @@ mod tests {
         tanh_in_place(&mut t);
         for ((&x, &s), &t) in x.iter().zip(&s).zip(&t) {
             let want_s = 1.0 / (1.0 + (-(x as f64)).exp());
-            assert!((s as f64 - want_s).abs() < 3e-7, "sigmoid {x}: {s} vs {want_s}");
+            assert!(
+                (s as f64 - want_s).abs() < 3e-7,
+                "sigmoid {x}: {s} vs {want_s}"
+            );
             let want_t = (x as f64).tanh();
-            assert!((t as f64 - want_t).abs() < 3e-7, "tanh {x}: {t} vs {want_t}");
+            assert!(
+                (t as f64 - want_t).abs() < 3e-7,
+                "tanh {x}: {t} vs {want_t}"
+            );
         }
     }
 }

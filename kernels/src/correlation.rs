@@ -14,7 +14,13 @@ pub type Level<'a> = (&'a [f32], [usize; 2]);
 ///
 /// # Panics
 /// If `x` or `y` does not hold `b h w` values, or a level not `b h w` rows.
-pub fn lookup(levels: &[Level], x: &[f32], y: &[f32], radius: usize, [b, h, w]: [usize; 3]) -> Vec<f32> {
+pub fn lookup(
+    levels: &[Level],
+    x: &[f32],
+    y: &[f32],
+    radius: usize,
+    [b, h, w]: [usize; 3],
+) -> Vec<f32> {
     let n = b * h * w;
     assert!(x.len() == n && y.len() == n, "lookup: {n} coordinates");
     let side = 2 * radius + 1;
@@ -22,42 +28,46 @@ pub fn lookup(levels: &[Level], x: &[f32], y: &[f32], radius: usize, [b, h, w]: 
     let k = levels.len() * per_level;
     // Pixel-major first (each task writes its own row), then to channel-major.
     let mut rows = vec![0f32; n * k];
-    rows.par_chunks_mut(k.max(1)).enumerate().for_each(|(p, row)| {
-        for (l, (volume, [hl, wl])) in levels.iter().enumerate() {
-            assert_eq!(volume.len(), n * hl * wl, "lookup: level {l}");
-            let plane = &volume[p * hl * wl..(p + 1) * hl * wl];
-            let scale = 1.0 / (1u64 << l) as f32;
-            let (cx, cy) = (x[p] * scale, y[p] * scale);
-            let (x0, y0) = (cx.floor(), cy.floor());
-            let (fx, fy) = (cx - x0, cy - y0);
-            let (gx, gy) = (1.0 - fx, 1.0 - fy);
-            let at = |a: i64, c: i64| -> f32 {
-                let (px, py) = (x0 as i64 - radius as i64 + a, y0 as i64 - radius as i64 + c);
-                if px >= 0 && py >= 0 && (px as usize) < *wl && (py as usize) < *hl {
-                    plane[py as usize * wl + px as usize]
-                } else {
-                    0.0
-                }
-            };
-            let out = &mut row[l * per_level..(l + 1) * per_level];
-            for i in 0..side as i64 {
-                for j in 0..side as i64 {
-                    out[i as usize * side + j as usize] = at(i, j) * (gx * gy)
-                        + at(i + 1, j) * (fx * gy)
-                        + at(i, j + 1) * (gx * fy)
-                        + at(i + 1, j + 1) * (fx * fy);
+    rows.par_chunks_mut(k.max(1))
+        .enumerate()
+        .for_each(|(p, row)| {
+            for (l, (volume, [hl, wl])) in levels.iter().enumerate() {
+                assert_eq!(volume.len(), n * hl * wl, "lookup: level {l}");
+                let plane = &volume[p * hl * wl..(p + 1) * hl * wl];
+                let scale = 1.0 / (1u64 << l) as f32;
+                let (cx, cy) = (x[p] * scale, y[p] * scale);
+                let (x0, y0) = (cx.floor(), cy.floor());
+                let (fx, fy) = (cx - x0, cy - y0);
+                let (gx, gy) = (1.0 - fx, 1.0 - fy);
+                let at = |a: i64, c: i64| -> f32 {
+                    let (px, py) = (x0 as i64 - radius as i64 + a, y0 as i64 - radius as i64 + c);
+                    if px >= 0 && py >= 0 && (px as usize) < *wl && (py as usize) < *hl {
+                        plane[py as usize * wl + px as usize]
+                    } else {
+                        0.0
+                    }
+                };
+                let out = &mut row[l * per_level..(l + 1) * per_level];
+                for i in 0..side as i64 {
+                    for j in 0..side as i64 {
+                        out[i as usize * side + j as usize] = at(i, j) * (gx * gy)
+                            + at(i + 1, j) * (fx * gy)
+                            + at(i, j + 1) * (gx * fy)
+                            + at(i + 1, j + 1) * (fx * fy);
+                    }
                 }
             }
-        }
-    });
+        });
     let hw = h * w;
     let mut out = vec![0f32; n * k];
-    out.par_chunks_mut(hw.max(1)).enumerate().for_each(|(bc, dst)| {
-        let (bi, ch) = (bc / k, bc % k);
-        for (q, d) in dst.iter_mut().enumerate() {
-            *d = rows[(bi * hw + q) * k + ch];
-        }
-    });
+    out.par_chunks_mut(hw.max(1))
+        .enumerate()
+        .for_each(|(bc, dst)| {
+            let (bi, ch) = (bc / k, bc % k);
+            for (q, d) in dst.iter_mut().enumerate() {
+                *d = rows[(bi * hw + q) * k + ch];
+            }
+        });
     out
 }
 
@@ -74,7 +84,9 @@ mod tests {
         let (hl, wl) = (1, 2);
         let l1 = values(n * hl * wl, 6);
         let levels: Vec<Level> = vec![(&l0, [h, w]), (&l1, [hl, wl])];
-        let x: Vec<f32> = (0..n).map(|p| (p % w) as f32 + 0.25 * (p % 3) as f32 - 0.6).collect();
+        let x: Vec<f32> = (0..n)
+            .map(|p| (p % w) as f32 + 0.25 * (p % 3) as f32 - 0.6)
+            .collect();
         let y: Vec<f32> = (0..n).map(|p| (p / w) as f32 + 0.3).collect();
         let out = lookup(&levels, &x, &y, r, [b, h, w]);
         let k = 2 * 9;
@@ -100,7 +112,10 @@ mod tests {
                             + v(x0 + 1.0, y0 + 1.0) * fx * fy;
                         let ch = l * 9 + i * 3 + j;
                         let got = out[ch * h * w + p] as f64;
-                        assert!((got - want).abs() < 1e-6, "{p} {l} {i} {j}: {got} vs {want}");
+                        assert!(
+                            (got - want).abs() < 1e-6,
+                            "{p} {l} {i} {j}: {got} vs {want}"
+                        );
                     }
                 }
             }

@@ -46,13 +46,15 @@ mod tests {
     #[test]
     fn each_plane_gets_mean_zero_and_variance_one() {
         let (planes, plane) = (3, 1000);
-        let mut x: Vec<f32> = values(planes * plane, 4).iter().map(|v| v * 3.0 + 0.7).collect();
+        let mut x: Vec<f32> = values(planes * plane, 4)
+            .iter()
+            .map(|v| v * 3.0 + 0.7)
+            .collect();
         let orig = x.clone();
         instance_norm_in_place(&mut x, plane, 1e-5, false);
         for (p, o) in x.chunks(plane).zip(orig.chunks(plane)) {
             let mean: f64 = o.iter().map(|&v| v as f64).sum::<f64>() / plane as f64;
-            let var: f64 =
-                o.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / plane as f64;
+            let var: f64 = o.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / plane as f64;
             for (&y, &v) in p.iter().zip(o) {
                 let want = (v as f64 - mean) / (var + 1e-5).sqrt();
                 assert!((y as f64 - want).abs() < 1e-5, "{y} vs {want}");

@@ -27,7 +27,10 @@ impl Taps {
     /// # Panics
     /// If `n_in` is 0 or does not divide `dense.len()`.
     pub fn from_dense(dense: &[f32], n_in: usize) -> Self {
-        assert!(n_in > 0 && dense.len().is_multiple_of(n_in), "a [n_out, {n_in}] matrix");
+        assert!(
+            n_in > 0 && dense.len().is_multiple_of(n_in),
+            "a [n_out, {n_in}] matrix"
+        );
         let rows = || dense.chunks_exact(n_in);
         let taps = rows()
             .map(|r| r.iter().filter(|&&v| v != 0.0).count())
@@ -63,7 +66,10 @@ impl Taps {
 
     fn of(&self, o: usize) -> impl Iterator<Item = (usize, f32)> + '_ {
         let r = o * self.taps..(o + 1) * self.taps;
-        self.index[r.clone()].iter().copied().zip(self.weight[r].iter().copied())
+        self.index[r.clone()]
+            .iter()
+            .copied()
+            .zip(self.weight[r].iter().copied())
     }
 }
 
@@ -74,7 +80,11 @@ impl Taps {
 /// If `x.len() != planes h w` with `h = rows.n_in()`, `w = cols.n_in()`.
 pub fn resize(x: &[f32], planes: usize, rows: &Taps, cols: &Taps) -> Vec<f32> {
     let (h, w) = (rows.n_in(), cols.n_in());
-    assert_eq!(x.len(), planes * h * w, "resize: [{planes}, {h}, {w}] values");
+    assert_eq!(
+        x.len(),
+        planes * h * w,
+        "resize: [{planes}, {h}, {w}] values"
+    );
     let (height, width) = (rows.n_out(), cols.n_out());
     let write = |out: &mut [MaybeUninit<f32>]| {
         out.par_chunks_mut(width.max(1)).enumerate().for_each_init(
@@ -143,7 +153,12 @@ mod tests {
         let (planes, h, w, height, width) = (3, 7, 5, 11, 4);
         let (mr, mc) = (linear(h, height), linear(w, width));
         let x = values(planes * h * w, 1);
-        let ours = resize(&x, planes, &Taps::from_dense(&mr, h), &Taps::from_dense(&mc, w));
+        let ours = resize(
+            &x,
+            planes,
+            &Taps::from_dense(&mr, h),
+            &Taps::from_dense(&mc, w),
+        );
         for p in 0..planes {
             for y in 0..height {
                 for o in 0..width {

@@ -140,7 +140,36 @@ fn main() {
         let _ = model::layers::interpolate(
             x296.clone().narrow(1, 0, 32),
             [518, 518],
-            model::layers::Interpolation::Bilinear { align_corners: true },
+            model::layers::Interpolation::Bilinear {
+                align_corners: true,
+            },
+        )
+        .into_data();
+    });
+    let t37 = Tensor::<4>::random([1, 48, 37, 37], burn::tensor::Distribution::Default, &d);
+    let wt = Tensor::<4>::random([48, 48, 4, 4], burn::tensor::Distribution::Default, &d);
+    let bt = Tensor::<1>::random([48], burn::tensor::Distribution::Default, &d);
+    time("conv_transpose 4x4 stride 4, 48 ch, 37 -> 148", || {
+        let _ = burn::tensor::module::conv_transpose2d(
+            t37.clone(),
+            wt.clone(),
+            Some(bt.clone()),
+            burn::tensor::ops::ConvTransposeOptions::new([4, 4], [0, 0], [0, 0], [1, 1], 1),
+        )
+        .into_data();
+    });
+    let f148 = Tensor::<4>::random([1, 64, 148, 148], burn::tensor::Distribution::Default, &d);
+    let w6464 = Tensor::<4>::random([64, 64, 3, 3], burn::tensor::Distribution::Default, &d);
+    time("conv 3x3 64->64 at 148", || {
+        let _ = model::cpu::conv2d(f148.clone(), w6464.clone(), None, opts.clone()).into_data();
+    });
+    time("bilinear x2 64x148 -> 296 (align_corners)", || {
+        let _ = model::layers::interpolate(
+            f148.clone(),
+            [296, 296],
+            model::layers::Interpolation::Bilinear {
+                align_corners: true,
+            },
         )
         .into_data();
     });

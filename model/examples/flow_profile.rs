@@ -21,7 +21,8 @@ fn time<F: FnMut()>(name: &str, mut f: F) {
 fn main() {
     let d = Device::flex();
     let raft = Raft::load(&model::Checkpoint::fresh(4, None), &d).unwrap();
-    let rand = |dims: [usize; 4]| Tensor::<4>::random(dims, burn::tensor::Distribution::Default, &d);
+    let rand =
+        |dims: [usize; 4]| Tensor::<4>::random(dims, burn::tensor::Distribution::Default, &d);
     let (a, b) = (rand([1, 3, 256, 448]), rand([1, 3, 256, 448]));
     time("whole, 12 updates", || {
         let _ = raft.flow(a.clone(), b.clone(), 12).into_data();
@@ -45,9 +46,9 @@ fn main() {
     let context = ctx.narrow(1, 128, 128);
     let flow = rand([1, 2, 32, 56]);
     time("update", || {
-        let (h, f) = raft
-            .update
-            .forward(hidden.clone(), context.clone(), corr.clone(), flow.clone());
+        let (h, f) =
+            raft.update
+                .forward(hidden.clone(), context.clone(), corr.clone(), flow.clone());
         let _ = (h.into_data(), f.into_data());
     });
     time("mask + upsample", || {

@@ -23,8 +23,7 @@ use tracked::values;
 pub(crate) use batch_norm::noise_bn;
 pub use kernels::{ConvShape, PoolKind, PoolShape};
 use kernels::{
-    activation, attention, correlation, instance_norm, lpips, motion, pool, resample, resize,
-    splat,
+    activation, attention, correlation, instance_norm, lpips, motion, pool, resample, resize, splat,
 };
 pub use kernels::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 
@@ -326,7 +325,10 @@ pub fn resize_by(x: &Tensor<4>, rows: &[f32], cols: &[f32]) -> Option<Tensor<4>>
     if !native(x) || h == 0 || w == 0 {
         return None;
     }
-    let (rows, cols) = (resize::Taps::from_dense(rows, h), resize::Taps::from_dense(cols, w));
+    let (rows, cols) = (
+        resize::Taps::from_dense(rows, h),
+        resize::Taps::from_dense(cols, w),
+    );
     let dims = [b, c, rows.n_out(), cols.n_out()];
     let flex = flex_values(x.clone());
     let out = resize::resize(values(&flex), b * c, &rows, &cols);
@@ -397,7 +399,10 @@ pub(crate) fn corr_lookup(
         .unzip();
     let k = levels.len() * (2 * radius + 1).pow(2);
     let out = correlation::lookup(&slices, &x, &y, radius, [b, h, w]);
-    Some(Tensor::from_data(TensorData::new(out, [b, k, h, w]), &coords.device()))
+    Some(Tensor::from_data(
+        TensorData::new(out, [b, k, h, w]),
+        &coords.device(),
+    ))
 }
 
 /// The logistic sigmoid: natively on the plain flex device (one vectorised pass, in place when

@@ -125,8 +125,7 @@ impl Raft {
         let [b, _, h, w] = fmap1.dims();
         let pyramid = CorrPyramid::new(fmap1, fmap2, CORR_LEVELS, CORR_RADIUS);
         let c = context.dims()[1];
-        let mut hidden =
-            crate::cpu::tanh(context.clone().narrow(1, 0, update::HIDDEN));
+        let mut hidden = crate::cpu::tanh(context.clone().narrow(1, 0, update::HIDDEN));
         let context =
             burn::tensor::activation::relu(context.narrow(1, update::HIDDEN, c - update::HIDDEN));
         let coords0 = coords_grid(b, h, w, &device);

@@ -43,7 +43,9 @@ impl ConvGru {
         let conv = |name: &str| Conv::load(ckpt, &format!("{prefix}.{name}"), spec, device);
         let (z, r) = (conv("convz")?, conv("convr")?);
         let bias = match (z.bias, r.bias) {
-            (Some(bz), Some(br)) => Some(Param::from_tensor(Tensor::cat(vec![bz.val(), br.val()], 0))),
+            (Some(bz), Some(br)) => {
+                Some(Param::from_tensor(Tensor::cat(vec![bz.val(), br.val()], 0)))
+            }
             _ => None,
         };
         Ok(Self {
@@ -62,7 +64,10 @@ impl ConvGru {
         let hidden = h.dims()[1];
         let hx = Tensor::cat(vec![h.clone(), x.clone()], 1);
         let zr = sigmoid(self.convzr.forward(hx));
-        let (z, r) = (zr.clone().narrow(1, 0, hidden), zr.narrow(1, hidden, hidden));
+        let (z, r) = (
+            zr.clone().narrow(1, 0, hidden),
+            zr.narrow(1, hidden, hidden),
+        );
         let q = tanh(self.convq.forward(Tensor::cat(vec![r * h.clone(), x], 1)));
         h.clone() + z * (q - h)
     }
