@@ -210,6 +210,24 @@ fn bad_inputs_are_one_line_errors() {
         d,
         &["wrong.flo", "15x12", "16x12"],
     );
+    image::GrayImage::from_pixel(10, 10, image::Luma([255]))
+        .save(d.join("small_mask.png"))
+        .unwrap();
+    err(
+        &[
+            "animate",
+            "--image",
+            "p.png",
+            "--flow",
+            "p.flo",
+            "--mask",
+            "small_mask.png",
+            "--out",
+            "a.npy",
+        ],
+        d,
+        &["small_mask.png", "10x10"],
+    );
     err(
         &[
             "animate", "--image", "p.png", "--flow", "p.flo", "--frames", "0", "--out", "a.npy",

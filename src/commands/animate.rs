@@ -71,28 +71,7 @@ pub fn run(args: &AnimateArgs, given: &Given) -> anyhow::Result<ExitCode> {
     };
     let job = match (&args.flow, &args.hints) {
         (Some(flow), _) => {
-            let m = data::read_motion(flow)?;
-            let ok_sizes = [(still.width, still.height)]
-                .into_iter()
-                .chain(work.map(|s| (s, s)))
-                .collect::<Vec<_>>();
-            if !ok_sizes.contains(&(m.width(), m.height())) {
-                anyhow::bail!(
-                    "{}: the flow is {}x{} but the image is {}x{}{}",
-                    flow.display(),
-                    m.width(),
-                    m.height(),
-                    still.width,
-                    still.height,
-                    work.map(|s| format!(" (and the working size {s}x{s})"))
-                        .unwrap_or_default()
-                );
-            }
-            let mask = args
-                .mask
-                .as_ref()
-                .map(|p| load_mask(p, &still))
-                .transpose()?;
+            let (m, mask) = hint_motion::load_flow(flow, args.mask.as_deref(), &still, work)?;
             let motion = translate_flow(args, &still, m, mask.as_ref(), &device)?;
             Job {
                 still,
@@ -236,12 +215,6 @@ pub fn output_format(out: &Path) -> anyhow::Result<Format> {
             out.display()
         ),
     }
-}
-
-fn load_mask(path: &Path, still: &Still) -> anyhow::Result<Mask> {
-    let m = Mask::load(path)?;
-    m.check_size(still.width, still.height, &path.display().to_string())?;
-    Ok(m)
 }
 
 /// Renders `job` into `outputs` with a progress bar (see [`infer::write_animation`]).

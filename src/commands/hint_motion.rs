@@ -1,6 +1,7 @@
-//! Motion from the command line's inputs, shared by `slr motion`, `slr animate` and `slr demo`:
-//! the flags turned into the inputs and options of [`infer::motion`] and [`infer::animation`]
-//! (hints or a flow -> (simulation) -> (motion translator) -> renderer), with progress bars.
+//! Motion from the command line's inputs, shared by `slr motion`, `slr animate` and `slr demo`
+//! (every motion input of the CLI is loaded here): the flags turned into the inputs and options
+//! of [`infer::motion`] and [`infer::animation`] (hints or a flow -> (simulation) -> (motion
+//! translator) -> renderer), with progress bars.
 
 use std::path::{Path, PathBuf};
 
@@ -44,6 +45,42 @@ pub fn load_inputs(
         hints.validate(w, h, "--sigma")?;
     }
     Ok(inputs)
+}
+
+/// The inputs of `slr animate --flow`: the flow (any format `data` reads), at the photo's size
+/// or at the working size `work`, and the optional mask at the photo's size. The flow is
+/// animated as it is (no simulation), so it is not part of [`MotionInputs`].
+pub fn load_flow(
+    flow: &Path,
+    mask: Option<&Path>,
+    still: &Still,
+    work: Option<usize>,
+) -> anyhow::Result<(sim::MotionField, Option<sim::Mask>)> {
+    let m = data::read_motion(flow)?;
+    let ok_sizes = [(still.width, still.height)]
+        .into_iter()
+        .chain(work.map(|s| (s, s)))
+        .collect::<Vec<_>>();
+    if !ok_sizes.contains(&(m.width(), m.height())) {
+        anyhow::bail!(
+            "{}: the flow is {}x{} but the image is {}x{}{}",
+            flow.display(),
+            m.width(),
+            m.height(),
+            still.width,
+            still.height,
+            work.map(|s| format!(" (and the working size {s}x{s})"))
+                .unwrap_or_default()
+        );
+    }
+    let mask = mask
+        .map(|p| {
+            let mask = sim::Mask::load(p)?;
+            mask.check_size(still.width, still.height, &p.display().to_string())?;
+            anyhow::Ok(mask)
+        })
+        .transpose()?;
+    Ok((m, mask))
 }
 
 /// With `--depth-model`: the surface's depth estimated from the photo (in place of a
