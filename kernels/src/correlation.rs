@@ -26,13 +26,15 @@ pub fn lookup(
     let side = 2 * radius + 1;
     let per_level = side * side;
     let k = levels.len() * per_level;
+    for (l, (volume, [hl, wl])) in levels.iter().enumerate() {
+        assert_eq!(volume.len(), n * hl * wl, "lookup: level {l}");
+    }
     // Pixel-major first (each task writes its own row), then to channel-major.
     let mut rows = vec![0f32; n * k];
     rows.par_chunks_mut(k.max(1))
         .enumerate()
         .for_each(|(p, row)| {
             for (l, (volume, [hl, wl])) in levels.iter().enumerate() {
-                assert_eq!(volume.len(), n * hl * wl, "lookup: level {l}");
                 let plane = &volume[p * hl * wl..(p + 1) * hl * wl];
                 let scale = 1.0 / (1u64 << l) as f32;
                 let (cx, cy) = (x[p] * scale, y[p] * scale);

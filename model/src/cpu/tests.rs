@@ -29,7 +29,7 @@ fn max_diff(a: Tensor<4>, b: Tensor<4>) -> f32 {
 
 #[test]
 fn the_motion_translators_fused_passes_equal_burns_operators() {
-    use crate::layers::{bilinear_up2_tensor, instance_norm, nearest_up2};
+    use crate::layers::{bilinear_up2_tensor, nearest_up2};
     let device = Device::flex();
     // The official upsampling of one part (bilinear but for channel 3, nearest there), as
     // `motion::up` does, but on Burn's operators: `up` itself runs the native bilinear
@@ -64,10 +64,26 @@ fn the_motion_translators_fused_passes_equal_burns_operators() {
         let gb = Tensor::<4>::random([b, 2 * c, hh, ww], Distribution::Default, &device);
         let ours = modulate(&h, &gb).expect("native");
         let (gamma, beta) = (gb.clone().narrow(1, 0, c), gb.narrow(1, c, c));
-        let burns = instance_norm(h) * (gamma + 1.0) + beta;
+        let burns = burn_instance_norm(h.clone()) * (gamma + 1.0) + beta;
         let err = max_diff(ours, burns);
         assert!(err < 1e-5, "{dims:?}: {err}");
+        for relu in [false, true] {
+            let ours = super::instance_norm(h.clone(), relu);
+            let burns = super::relu_if(burn_instance_norm(h.clone()), relu);
+            let err = max_diff(ours, burns);
+            assert!(err < 1e-5, "instance norm {dims:?}, relu {relu}: {err}");
+        }
     }
+}
+
+/// Instance normalisation by Burn's operators (the definition the native pass is held to).
+fn burn_instance_norm(x: Tensor<4>) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    let flat = x.reshape([b, c, h * w]);
+    let mean = flat.clone().mean_dim(2);
+    let centred = flat - mean;
+    let var = centred.clone().powi_scalar(2).mean_dim(2);
+    (centred / (var + 1e-5).sqrt()).reshape([b, c, h, w])
 }
 
 #[test]
