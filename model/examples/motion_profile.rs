@@ -72,4 +72,36 @@ fn main() {
         s *= 2;
     }
     println!("{:<40} {:>8.2} ms", "sum of the parts", total * 1e3);
+
+    // The largest SPADE (the decoder's last, at W/2) in its parts.
+    if let Some(sp) = net.dec_spade.last() {
+        let s = w / 2;
+        let c = sp.mlp_gamma.weight.dims()[0];
+        let h = input(c, s, s, &device);
+        let cond = model::layers::resize_bilinear(x.clone(), [s, s]);
+        time(&format!("  resize cond -> {s}"), repeats, || {
+            sync(model::layers::resize_bilinear(x.clone(), [s, s]))
+        });
+        let actv = sp.mlp_shared.forward_relu(cond.clone());
+        time(&format!("  mlp_shared {:?}", cond.dims()), repeats, || {
+            sync(sp.mlp_shared.forward_relu(cond.clone()))
+        });
+        time(&format!("  mlp_gamma {:?}", actv.dims()), repeats, || {
+            sync(sp.mlp_gamma.forward(actv.clone()))
+        });
+        let weight = Tensor::cat(vec![sp.mlp_gamma.weight.val(), sp.mlp_beta.weight.val()], 0);
+        time(
+            &format!("  gamma+beta fused {:?}", weight.dims()),
+            repeats,
+            || {
+                sync(model::cpu::conv2d(
+                    actv.clone(),
+                    weight.clone(),
+                    None,
+                    burn::tensor::ops::ConvOptions::new([1, 1], [1, 1], [1, 1], 1),
+                ))
+            },
+        );
+        time("  whole spade", repeats, || sync(sp.forward(h.clone(), &x)));
+    }
 }

@@ -4,7 +4,7 @@
 use burn::prelude::*;
 use burn::tensor::activation::{leaky_relu, relu};
 
-use crate::layers::{CONDITION_CHANNELS, Conv2d, Spade, bilinear_up2, nearest_up2};
+use crate::layers::{CONDITION_CHANNELS, Conv2d, Spade, bilinear_up2, condition, nearest_up2};
 use crate::weights::{self, motion as keys};
 use crate::{Checkpoint, Error};
 
@@ -196,15 +196,30 @@ impl MotionTranslator {
                 expected: "[batch, 6, H, W] with H and W divisible by 256".into(),
             });
         }
+        // The conditioning map at each scale, resized once for the encoder's and the
+        // decoder's SPADE layers there.
+        let mut scales: Vec<([usize; 2], Tensor<4>)> = Vec::new();
+        let mut spade = |layer: &Spade, h: Tensor<4>| {
+            let [_, _, hh, ww] = h.dims();
+            let cond = match scales.iter().find(|(size, _)| *size == [hh, ww]) {
+                Some((_, cond)) => cond.clone(),
+                None => {
+                    let cond = condition(&x, [hh, ww]);
+                    scales.push(([hh, ww], cond.clone()));
+                    cond
+                }
+            };
+            layer.forward_conditioned(h, cond)
+        };
         let mut e = vec![self.convs[0].forward(x.clone())];
         for k in 1..7 {
             let h = self.convs[k].forward(leaky_relu(e[k - 1].clone(), 0.2));
-            e.push(self.enc_spade[k - 1].forward(h, &x));
+            e.push(spade(&self.enc_spade[k - 1], h));
         }
         e.push(self.convs[7].forward(leaky_relu(e[6].clone(), 0.2)));
         let mut d = up(relu(e[7].clone()));
         for k in 0..7 {
-            let dk = self.dec_spade[k].forward(self.dconvs[k].forward(d), &x);
+            let dk = spade(&self.dec_spade[k], self.dconvs[k].forward(d));
             let skip = e[6 - k].clone();
             // On the CPU in one pass (bit-identical); elsewhere Burn's operators.
             d = match crate::cpu::up_cat_relu(&[dk.clone(), skip.clone()]) {

@@ -25,4 +25,4 @@ pub(crate) use resample::bilinear_up2_tensor;
 pub use resample::{Resample, avg_pool_down, bilinear_up2, max_pool_down, nearest_up2};
 pub use resize::{resize_bilinear, resize_nearest};
 pub use resnet_block::ResNetBlock;
-pub use spade::{CONDITION_CHANNELS, Spade, instance_norm};
+pub use spade::{CONDITION_CHANNELS, Spade, condition, instance_norm};

@@ -64,16 +64,17 @@ impl Spade {
     /// `h [B, C, H, W]`, `cond [B, 6, H0, W0]` `-> [B, C, H, W]`
     pub fn forward(&self, h: Tensor<4>, cond: &Tensor<4>) -> Tensor<4> {
         let [_, _, hh, ww] = h.dims();
-        let size = [hh, ww];
-        let c = cond.clone();
-        let cond = Tensor::cat(
-            vec![
-                resize_bilinear(c.clone().narrow(1, 0, 3), size),
-                resize_nearest(c.clone().narrow(1, 3, 1), size),
-                resize_bilinear(c.narrow(1, 4, 2), size),
-            ],
-            1,
-        );
+        let cond = condition(cond, [hh, ww]);
+        self.forward_conditioned(h, cond)
+    }
+
+    /// [`Self::forward`] with the conditioning map already at h's size ([`condition`]), so that
+    /// the layers of one scale share one resize.
+    ///
+    /// # Shapes
+    /// `h [B, C, H, W]`, `cond [B, 6, H, W]` `-> [B, C, H, W]`
+    pub fn forward_conditioned(&self, h: Tensor<4>, cond: Tensor<4>) -> Tensor<4> {
+        let [_, _, hh, ww] = h.dims();
         let actv = self.mlp_shared.forward_relu(cond);
         if crate::cpu::native(&actv) {
             // Inference on the CPU: gamma and beta feed one fused normalisation pass. Where
@@ -117,6 +118,23 @@ impl Spade {
         let beta = self.mlp_beta.forward(actv);
         instance_norm(h) * (gamma + 1.0) + beta
     }
+}
+
+/// The conditioning map `[RGB, mask, hint]` resized to `size` as SPADE does: RGB and hint
+/// bilinear (`align_corners = False`, no antialias), the mask nearest.
+///
+/// # Shapes
+/// `[B, 6, H0, W0] -> [B, 6, size[0], size[1]]`
+pub fn condition(cond: &Tensor<4>, size: [usize; 2]) -> Tensor<4> {
+    let c = cond.clone();
+    Tensor::cat(
+        vec![
+            resize_bilinear(c.clone().narrow(1, 0, 3), size),
+            resize_nearest(c.clone().narrow(1, 3, 1), size),
+            resize_bilinear(c.narrow(1, 4, 2), size),
+        ],
+        1,
+    )
 }
 
 /// Instance normalisation without affine parameters: per sample and channel, over H and W,
