@@ -12,6 +12,8 @@
 //! same weights as the colours) to the contrast the blend has. Where the two directions agree
 //! (slow water, one direction only) the ratio is 1 and nothing changes.
 
+use rayon::prelude::*;
+
 /// Radius of the box window of the local statistics, pixels (a `5 x 5` window).
 pub const WINDOW_RADIUS: usize = 2;
 
@@ -28,40 +30,63 @@ pub fn luminance(rgb: &[f32], plane: usize) -> Vec<f32> {
 
 /// Mean of `x` (`[H, W]`) over the `(2 r + 1)^2` box around each pixel, the window clipped at the
 /// image's border: prefix sums along the rows, then a running sum of rows down the columns (both
-/// in f64, so the running sum does not drift).
+/// in f64, so the running sum does not drift). Rows, then strips of columns, in parallel.
 pub fn box_mean(x: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
+    if w == 0 || h == 0 {
+        return Vec::new();
+    }
     // Along the rows: the sum over [x - r, x + r] clipped.
     let mut rows = vec![0.0f64; w * h];
-    let mut prefix = vec![0.0f64; w + 1];
-    for (src, dst) in x.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
-        for (i, v) in src.iter().enumerate() {
-            prefix[i + 1] = prefix[i] + *v as f64;
-        }
-        for (i, d) in dst.iter_mut().enumerate() {
-            *d = prefix[(i + r + 1).min(w)] - prefix[i.saturating_sub(r)];
-        }
-    }
-    let cols: Vec<f64> = (0..w)
-        .map(|i| ((i + r + 1).min(w) - i.saturating_sub(r)) as f64)
+    rows.par_chunks_mut(w).zip(x.par_chunks(w)).for_each_init(
+        || vec![0.0f64; w + 1],
+        |prefix, (dst, src)| {
+            for (i, v) in src.iter().enumerate() {
+                prefix[i + 1] = prefix[i] + *v as f64;
+            }
+            for (i, d) in dst.iter_mut().enumerate() {
+                *d = prefix[(i + r + 1).min(w)] - prefix[i.saturating_sub(r)];
+            }
+        },
+    );
+    // Down the columns, a strip of `STRIP` columns per task: the window's rows [y - r, y + r]
+    // clipped, kept as a running sum.
+    const STRIP: usize = 64;
+    let strips: Vec<Vec<f32>> = (0..w.div_ceil(STRIP))
+        .into_par_iter()
+        .map(|s| {
+            let (c0, c1) = (s * STRIP, ((s + 1) * STRIP).min(w));
+            let sw = c1 - c0;
+            let cols: Vec<f64> = (c0..c1)
+                .map(|i| ((i + r + 1).min(w) - i.saturating_sub(r)) as f64)
+                .collect();
+            let row = |y: usize| &rows[y * w + c0..y * w + c1];
+            let mut out = vec![0.0f32; sw * h];
+            let mut acc = vec![0.0f64; sw];
+            for y in 0..=r.min(h - 1) {
+                acc.iter_mut().zip(row(y)).for_each(|(a, v)| *a += v);
+            }
+            for y in 0..h {
+                let count = ((y + r + 1).min(h) - y.saturating_sub(r)) as f64;
+                for ((o, a), c) in out[y * sw..(y + 1) * sw].iter_mut().zip(&acc).zip(&cols) {
+                    *o = (a / (count * c)) as f32;
+                }
+                if y + r + 1 < h {
+                    acc.iter_mut()
+                        .zip(row(y + r + 1))
+                        .for_each(|(a, v)| *a += v);
+                }
+                if y >= r {
+                    acc.iter_mut().zip(row(y - r)).for_each(|(a, v)| *a -= v);
+                }
+            }
+            out
+        })
         .collect();
-    // Down the columns: the window's rows [y - r, y + r] clipped, kept as a running sum.
     let mut out = vec![0.0f32; w * h];
-    let mut acc = vec![0.0f64; w];
-    for row in rows.chunks_exact(w).take(r.min(h - 1) + 1) {
-        acc.iter_mut().zip(row).for_each(|(a, v)| *a += v);
-    }
-    for y in 0..h {
-        let count = ((y + r + 1).min(h) - y.saturating_sub(r)) as f64;
-        for ((o, a), c) in out[y * w..(y + 1) * w].iter_mut().zip(&acc).zip(&cols) {
-            *o = (a / (count * c)) as f32;
-        }
-        if y + r + 1 < h {
-            let add = &rows[(y + r + 1) * w..(y + r + 2) * w];
-            acc.iter_mut().zip(add).for_each(|(a, v)| *a += v);
-        }
-        if y >= r {
-            let sub = &rows[(y - r) * w..(y - r + 1) * w];
-            acc.iter_mut().zip(sub).for_each(|(a, v)| *a -= v);
+    for (s, strip) in strips.iter().enumerate() {
+        let (c0, sw) = (s * STRIP, strip.len() / h);
+        for y in 0..h {
+            out[y * w + c0..y * w + c0 + sw].copy_from_slice(&strip[y * sw..(y + 1) * sw]);
         }
     }
     out

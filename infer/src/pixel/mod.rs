@@ -1,16 +1,17 @@
 //! The weight-free cinemagraph renderer: Eulerian softmax splatting of the photo's own pixels,
 //! forward and backward in time with the symmetric loop blend, holes filled from the other
-//! direction and then the still, the blend's texture contrast kept, and everything outside the
-//! fluid mask static.
+//! direction and then the still, the blend taken band by band ([`scales`]), the blend's texture
+//! contrast kept ([`contrast`]), and everything outside the fluid mask static.
 //!
 //! Frame `t` of `n`: the fluid's pixels splatted forward by `Euler(M, t)` and backward by
-//! `Euler(-M, n - t)`, each direction normalised on its own, blended with `a = 1 - t / n`, a
-//! hole of one direction filled from the other before the still, the blend's high-pass part
-//! given back the contrast its source pixels had ([`contrast`]; see [`render_pixels`]), and
-//! `frame = mask fluid + (1 - mask) I0`. Frame 0 and frame n are the still exactly: the loop is
-//! seamless.
+//! `Euler(-M, n - t)`, each direction normalised on its own, blended with `a = 1 - t / n` (fine
+//! detail crossing faster, at staggered times), a hole of one direction filled from the other
+//! before the still, the blend's high-pass part given back the contrast its source pixels had
+//! (see [`render_pixels`]), and `frame = mask fluid + (1 - mask) I0`. Frame 0 and frame n are
+//! the still exactly: the loop is seamless.
 
 pub mod contrast;
+pub mod scales;
 
 use sim::{Mask, MotionField};
 
@@ -52,6 +53,9 @@ pub struct PixelSources {
     pub contrast: Vec<f32>,
     /// Where the blend's contrast is measured: the mask's bounding box grown by the window.
     pub area: Area,
+    /// Each pixel's crossing phase in [-1, 1] ([`scales::phase_noise`]): carried with the
+    /// pixels, it staggers when their fine detail crosses from one direction to the other.
+    pub phase: Vec<f32>,
 }
 
 impl PixelSources {
@@ -62,18 +66,26 @@ impl PixelSources {
             sources: interior(mask, SOURCE_MARGIN),
             contrast: local_std(&luminance(still, w * h), w, h, WINDOW_RADIUS),
             area: Area::around(mask, WINDOW_RADIUS),
+            phase: scales::phase_noise(w, h),
         }
     }
 }
 
+/// The planes of a splat: RGB, the local contrast, the crossing phase (each times the taps'
+/// weights), then the weight received.
+const SPLAT_PLANES: usize = 6;
+
+/// The splat's plane of received weight.
+const WEIGHT: usize = SPLAT_PLANES - 1;
+
 /// Splats the fluid pixels of `still` displaced by `disp` (bilinear taps): `[rgb, contrast,
-/// weight]` planes, each pixel's colour and its local contrast times its tap weight, and the
-/// weight received.
+/// phase, weight]` planes, each pixel's colour, local contrast and crossing phase times its tap
+/// weight, and the weight received.
 fn splat(still: &[f32], src: &PixelSources, disp: &MotionField) -> Vec<f32> {
     let mask = &src.sources;
     let (w, h) = (mask.width(), mask.height());
     let plane = w * h;
-    let mut acc = vec![0.0f32; 5 * plane];
+    let mut acc = vec![0.0f32; SPLAT_PLANES * plane];
     let (du, dv) = (disp.u(), disp.v());
     for (i, _) in mask.as_slice().iter().enumerate().filter(|(_, m)| **m) {
         let (x, y) = ((i % w) as f32 + du[i], (i / w) as f32 + dv[i]);
@@ -95,7 +107,8 @@ fn splat(still: &[f32], src: &PixelSources, disp: &MotionField) -> Vec<f32> {
                 acc[c * plane + j] += k * still[c * plane + i];
             }
             acc[3 * plane + j] += k * src.contrast[i];
-            acc[4 * plane + j] += k;
+            acc[4 * plane + j] += k * src.phase[i];
+            acc[WEIGHT * plane + j] += k;
         }
     }
     acc
@@ -106,25 +119,35 @@ fn splat(still: &[f32], src: &PixelSources, disp: &MotionField) -> Vec<f32> {
 /// `still`: planar `[3, H, W]` in [0, 1]; `mask`: the fluid (only it moves); `src`: the
 /// splatted pixels and the photo's local contrast, [`PixelSources::new`] (once per animation).
 ///
-/// 1. **Blend.** Each direction is splatted and normalised on its own, `F = S_f / S_wf`,
+/// 1. **Directions.** Each direction is splatted and normalised on its own, `F = S_f / S_wf`,
 ///    `B = S_b / S_wb`, with a validity `v = min(1, S_w)` (the share of a pixel that received
-///    water). The loop blend `a = 1 - t / n` weighs them, and the part of one direction that is
-///    a hole is taken from the other direction before the still:
-///    `Y = w_f F + w_b B + w_s I0` with `w_f = v_f (a + (1 - a)(1 - v_b))`,
-///    `w_b = v_b ((1 - a) + a (1 - v_f))`, `w_s = (1 - v_f)(1 - v_b)` (they sum to 1). The
-///    still shows only where neither direction brought water. (Before, one blend
-///    `(S_f a + S_b (1 - a) + h I0) / (..)` with `h = 1 - S_w` filled the forward direction's
-///    holes by the still at weight `a`: upstream of the water, where the forward splat has left,
-///    half of the middle frames was the unmoving photo, a light seam along the upstream edge.)
-/// 2. **Contrast.** The target contrast `s_T = w_f s_F + w_b s_B + w_s s_0` blends the photo's
-///    local contrast `s_0` (splatted and normalised like the colours) with the same weights; the
-///    blend's own is `s_Y`, the local standard deviation of `Y`'s luminance. Inside the mask,
-///    `fluid = Y + (g - 1)(L - box(L))` (`L` the luminance of `Y`), `g = clamp(s_T / s_Y, 1, MAX_GAIN)`, clamped to
-///    [0, 1]: the blend's high-pass part gets back the contrast that averaging two different
-///    parts of the water and the bilinear splat took from it. (The luminance's high-pass part
-///    is added to the three channels alike: two box filters a frame instead of five, and no
-///    colour fringes.) Frames 0 and n (one direction, no
-///    blend) are not touched.
+///    water). A hole of one direction is filled from the other, then from the still:
+///    `F' = v_f F + (1 - v_f)(r_b v_b B + (1 - r_b v_b) I0)` and `B'` alike, so the still shows
+///    only where neither direction brought water. The reach `r_b = min(1, 4 t / n)`
+///    (`r_f = min(1, 4 (n - t) / n)`) lets the still take the other direction's place in the
+///    loop's first and last quarter, where that direction is nearly a whole loop away from the
+///    frame the loop starts from or returns to (the lake's loop-closing step went 1.28 -> 1.04).
+///    (Before 2026-12-18 one blend filled the forward direction's holes by the still at weight
+///    `a`: upstream of the water, half of the middle frames was the unmoving photo, a light seam
+///    along the upstream edge.)
+/// 2. **Share.** The forward direction's share of the blend is `a` where both directions are
+///    whole; at a hole's edge it is feathered, `p = a f_f / (a f_f + (1 - a) f_b)` with `f` the
+///    direction's [`feather`] (0 in its holes, rising to 1 over [`FEATHER_RADIUS`] pixels), so
+///    that the frame passes from both directions to one over that distance instead of at a line
+///    (the seam parallel to a wall that the water leaves). `Y = B' + p (F' - B')`.
+/// 3. **Bands.** [`scales::blend_by_scale`] takes `F' - B'` band by band: detail finer than the
+///    distance between the two directions' places crosses within part of the loop at a time
+///    that travels with the water (the pixels' [`PixelSources::phase`], splatted with them), so
+///    that no frame shows all of it twice; coarse structure keeps the share `p`.
+/// 4. **Contrast.** The target contrast `s_T` blends the photo's local contrast (splatted and
+///    filled like the colours) with the share `p`; the blend's own is `s_Y`, the local standard
+///    deviation of `Y`'s luminance. Inside the mask, `fluid = Y + (g - 1)(L - box(L))` (`L` the
+///    luminance of `Y`), `g = clamp(s_T / s_Y, 1, MAX_GAIN)`, clamped to [0, 1]: the blend's
+///    high-pass part gets back the contrast that averaging two different parts of the water and
+///    the bilinear splat took from it. (The luminance's high-pass part is added to the three
+///    channels alike: two box filters a frame instead of five, and no colour fringes.)
+///
+/// Frames 0 and n (one direction, no blend) are `v F + (1 - v) I0` of that direction.
 pub fn render_pixels(
     still: &[f32],
     mask: &Mask,
@@ -144,32 +167,99 @@ pub fn render_pixels(
     // A direction of weight 0 is not splatted: frame 0 and frame n are one exact splat.
     let fwd = (a > 0.0).then(|| splat(still, src, disp_fwd));
     let bwd = (a < 1.0).then(|| splat(still, src, disp_bwd));
+    let both = fwd.is_some() && bwd.is_some();
+    let validity = |acc: &Option<Vec<f32>>| match acc {
+        Some(acc) => acc[WEIGHT * plane..]
+            .iter()
+            .map(|&s| if s <= 1e-6 { 0.0 } else { s.min(1.0) })
+            .collect(),
+        None => vec![0.0; plane],
+    };
+    let (valid_f, valid_b) = (validity(&fwd), validity(&bwd));
+    // The forward direction's share of the blend, feathered at the holes' edges.
+    // How far each direction fills the other's holes: fully but in the loop's last quarter
+    // (first quarter), where the forward (backward) splat is far from the frame the loop returns
+    // to and the still takes its place.
+    let (reach_f, reach_b) = ((4.0 * a).min(1.0), (4.0 * (1.0 - a)).min(1.0));
+    // (Over the mask's area; beyond it, where the frame is the still, `a`.)
+    let share: Vec<f32> = if both {
+        let area = src.area;
+        let (ff, fb) = (feather(&valid_f, w, area), feather(&valid_b, w, area));
+        let mut share = vec![a; plane];
+        let cw = area.x1 - area.x0;
+        for (k, (&ff, &fb)) in ff.iter().zip(&fb).enumerate() {
+            // A hole that the other direction does not fill is not feathered away.
+            let (ff, fb) = (1.0 - reach_b * (1.0 - ff), 1.0 - reach_f * (1.0 - fb));
+            let (pf, pb) = (a * ff, (1.0 - a) * fb);
+            let (x, y) = (area.x0 + k % cw, area.y0 + k / cw);
+            share[y * w + x] = if pf + pb > 1e-6 { pf / (pf + pb) } else { a };
+        }
+        share
+    } else {
+        Vec::new()
+    };
     let mut fluid = vec![0.0; 3 * plane];
+    let mut diff = if both {
+        vec![0.0; 3 * plane]
+    } else {
+        Vec::new()
+    };
     let mut target = vec![0.0; plane];
+    let mut phase = if both { vec![0.0; plane] } else { Vec::new() };
     for j in 0..plane {
-        // The normalised colour and contrast of one direction, and its validity.
-        let side = |acc: &Option<Vec<f32>>| -> (f32, [f32; 4]) {
+        // The normalised colour and contrast of one direction.
+        let side = |acc: &Option<Vec<f32>>| -> [f32; WEIGHT] {
             match acc {
-                Some(acc) => {
-                    let s = acc[4 * plane + j];
-                    if s <= 1e-6 {
-                        return (0.0, [0.0; 4]);
-                    }
-                    (s.min(1.0), std::array::from_fn(|c| acc[c * plane + j] / s))
+                Some(acc) if acc[WEIGHT * plane + j] > 1e-6 => {
+                    std::array::from_fn(|c| acc[c * plane + j] / acc[WEIGHT * plane + j])
                 }
-                None => (0.0, [0.0; 4]),
+                _ => [0.0; WEIGHT],
             }
         };
-        let ((vf, f), (vb, b)) = (side(&fwd), side(&bwd));
-        let wf = vf * (a + (1.0 - a) * (1.0 - vb));
-        let wb = vb * ((1.0 - a) + a * (1.0 - vf));
-        let ws = 1.0 - wf - wb;
-        for c in 0..3 {
-            fluid[c * plane + j] = wf * f[c] + wb * b[c] + ws * still[c * plane + j];
+        let (f, b) = (side(&fwd), side(&bwd));
+        let (vf, vb) = (valid_f[j], valid_b[j]);
+        // Each direction with its holes filled from the other, then the still.
+        let filled = |c: usize, still: f32| {
+            let (rf, rb) = (reach_f * vf, reach_b * vb);
+            let f_filled = vf * f[c] + (1.0 - vf) * (rb * b[c] + (1.0 - rb) * still);
+            let b_filled = vb * b[c] + (1.0 - vb) * (rf * f[c] + (1.0 - rf) * still);
+            (f_filled, b_filled)
+        };
+        if both {
+            let p = share[j];
+            for c in 0..3 {
+                let (ff, bf) = filled(c, still[c * plane + j]);
+                fluid[c * plane + j] = bf + p * (ff - bf);
+                diff[c * plane + j] = ff - bf;
+            }
+            let (ff, bf) = filled(3, src.contrast[j]);
+            target[j] = bf + p * (ff - bf);
+            let (ff, bf) = filled(4, src.phase[j]);
+            phase[j] = bf + p * (ff - bf);
+        } else {
+            // One direction (frame 0 or n): its water where it has some, the still elsewhere.
+            let (v, x) = if vf > 0.0 { (vf, f) } else { (vb, b) };
+            for c in 0..3 {
+                fluid[c * plane + j] = v * x[c] + (1.0 - v) * still[c * plane + j];
+            }
+            target[j] = v * x[3] + (1.0 - v) * src.contrast[j];
         }
-        target[j] = wf * f[3] + wb * b[3] + ws * src.contrast[j];
     }
-    if fwd.is_some() && bwd.is_some() && src.area.x1 > src.area.x0 {
+    if both && src.area.x1 > src.area.x0 {
+        // The distance between a source pixel's two places, `|D_f - D_b|` (about `n |M|`).
+        let offset: Vec<f32> = (0..plane)
+            .map(|j| {
+                let du = disp_fwd.u()[j] - disp_bwd.u()[j];
+                let dv = disp_fwd.v()[j] - disp_bwd.v()[j];
+                du.hypot(dv)
+            })
+            .collect();
+        let blend = scales::Blend {
+            share: &share,
+            offset: &offset,
+            phase: &phase,
+        };
+        scales::blend_by_scale(&mut fluid, &diff, &blend, src.area, w);
         keep_contrast(&mut fluid, &target, mask, src.area);
     }
     let mut image = still.to_vec();
@@ -179,6 +269,28 @@ pub fn render_pixels(
         }
     }
     PixelFrame { image, fluid }
+}
+
+/// How far into a direction's water its share of the blend ramps up from a hole's edge, pixels.
+pub const FEATHER_RADIUS: usize = 24;
+
+/// The feathering of a direction's validity `v` (`[H, W]`, `W = w`) at its holes' edges, over
+/// `area` (`[area height, area width]`, the box clipped at the area's border):
+/// `smoothstep(clamp(2 box(v) - 1, 0, 1))` with a box of radius [`FEATHER_RADIUS`]: 0 in a
+/// hole, rising from 0 at a straight hole edge to 1 `FEATHER_RADIUS` pixels inside, 1 far
+/// from holes.
+fn feather(v: &[f32], w: usize, area: Area) -> Vec<f32> {
+    let Area { x0, y0, x1, y1 } = area;
+    let crop: Vec<f32> = (y0..y1)
+        .flat_map(|y| v[y * w + x0..y * w + x1].iter().copied())
+        .collect();
+    contrast::box_mean(&crop, x1 - x0, y1 - y0, FEATHER_RADIUS)
+        .into_iter()
+        .map(|m| {
+            let x = (2.0 * m - 1.0).clamp(0.0, 1.0);
+            x * x * (3.0 - 2.0 * x)
+        })
+        .collect()
 }
 
 /// Step 2 of [`render_pixels`]: adds to `fluid` (planar `[3, H, W]`) inside `mask` the
@@ -290,11 +402,13 @@ mod tests {
                 assert_eq!(f.image[y * w + x], still[y * w + x]);
             }
         }
-        // Inside, away from the left border, the still shifted by 2.
+        // Inside, away from the left border, the still shifted by 2 (to 1e-3: the band blend's
+        // coarse bands, weighed at their own resolution, carry a few 1e-4 of the difference at
+        // the hole's edge 8 px away).
         for (x, y) in [(20, 15), (21, 16), (25, 19)] {
             let expect = still[y * w + x - 2];
             assert!(
-                (f.image[y * w + x] - expect).abs() < 1e-5,
+                (f.image[y * w + x] - expect).abs() < 1e-3,
                 "{} vs {expect}",
                 f.image[y * w + x]
             );
@@ -344,10 +458,12 @@ mod tests {
         let y = 4;
         for x in 11..10 + t {
             // All of it from the backward splat (the pixel n - t to the right), none from the
-            // still (the old blend gave half the still here: a light seam along the wall).
+            // still (the old blend gave half the still here, 0.4 off: a light seam along the
+            // wall); to 5e-3: the band blend weighs its coarse bands at their own resolution, so
+            // the band next to the hole's edge carries up to ~1e-3 of the stripes beyond it.
             let want = still[y * w + x + (n - t)];
             assert!(
-                (f.image[y * w + x] - want).abs() < 1e-5,
+                (f.image[y * w + x] - want).abs() < 5e-3,
                 "x = {x}: {} vs {want}",
                 f.image[y * w + x]
             );
@@ -410,7 +526,7 @@ mod tests {
         let plain: Vec<f32> = (0..3 * plane)
             .map(|i| {
                 let j = i % plane;
-                0.5 * sf[i] / sf[4 * plane + j] + 0.5 * sb[i] / sb[4 * plane + j]
+                0.5 * sf[i] / sf[WEIGHT * plane + j] + 0.5 * sb[i] / sb[WEIGHT * plane + j]
             })
             .collect();
         let (kept, blended) = (
@@ -426,5 +542,120 @@ mod tests {
             "kept {kept} vs photo {photo}"
         );
         assert!(f.image.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    /// The correlation of the luminance's high-pass part of `img` between each pixel of
+    /// `(x0..x1, y0..y1)` and the one `lag` pixels to its left: the share of the water shown
+    /// twice, `lag` apart.
+    fn double_image(
+        img: &[f32],
+        w: usize,
+        h: usize,
+        lag: usize,
+        (x0, x1, y0, y1): (usize, usize, usize, usize),
+    ) -> f32 {
+        let lum = luminance(img, w * h);
+        let mean = contrast::box_mean(&lum, w, h, WINDOW_RADIUS);
+        let hp: Vec<f32> = lum.iter().zip(&mean).map(|(l, m)| l - m).collect();
+        let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let (p, q) = (hp[y * w + x], hp[y * w + x - lag]);
+                ab += p * q;
+                aa += p * p;
+                bb += q * q;
+            }
+        }
+        ab / (aa * bb).sqrt()
+    }
+
+    #[test]
+    fn the_middle_of_the_loop_shows_the_water_mostly_once() {
+        // Noise drifting right by 1 px a frame: at t = n / 2 the forward and backward
+        // directions show each source n = 24 px apart. The plain blend shows all of it twice;
+        // the renderer's fine detail crosses at staggered times.
+        let (w, h, n) = (480, 96, 24);
+        let still = noise(w, h);
+        let mask = Mask::from_fn(w, h, |_, _| true);
+        let m = MotionField::from_fn(w, h, |_, _| [1.0, 0.0]);
+        let neg = MotionField::from_fn(w, h, |_, _| [-1.0, 0.0]);
+        let t = n / 2;
+        let src = PixelSources::new(&still, &mask);
+        let (fwd, bwd) = (
+            sim::euler_displacement(&m, t),
+            sim::euler_displacement(&neg, n - t),
+        );
+        let f = render_pixels(&still, &mask, &src, &fwd, &bwd, t, n);
+        let (sf, sb) = (splat(&still, &src, &fwd), splat(&still, &src, &bwd));
+        let plane = w * h;
+        // (The holes, outside the region measured, from the still.)
+        let plain: Vec<f32> = (0..3 * plane)
+            .map(|i| {
+                let j = i % plane;
+                let (wf, wb) = (sf[WEIGHT * plane + j], sb[WEIGHT * plane + j]);
+                if wf <= 1e-6 || wb <= 1e-6 {
+                    return still[i];
+                }
+                0.5 * sf[i] / wf + 0.5 * sb[i] / wb
+            })
+            .collect();
+        let region = (2 * n + 4, w - n, 4, h - 4);
+        let (ours, blended) = (
+            double_image(&f.image, w, h, n, region),
+            double_image(&plain, w, h, n, region),
+        );
+        assert!(blended > 0.4, "plain blend {blended}");
+        assert!(
+            ours < 0.6 * blended,
+            "renderer {ours} vs plain blend {blended}"
+        );
+    }
+
+    #[test]
+    fn a_hole_at_the_loop_s_end_is_filled_from_the_still() {
+        // Water moving right across the whole image: at t = n - 1 the backward direction (one
+        // frame from the still) has left the last column, which the forward direction fills with
+        // water from n - 1 px upstream. Frame n is the still, so the still takes most of it.
+        let (w, h, n) = (60, 8, 22);
+        let still = stripes(w, h);
+        let mask = Mask::from_fn(w, h, |_, _| true);
+        let m = MotionField::from_fn(w, h, |_, _| [1.0, 0.0]);
+        let neg = MotionField::from_fn(w, h, |_, _| [-1.0, 0.0]);
+        let t = n - 1;
+        let f = render_pixels(
+            &still,
+            &mask,
+            &PixelSources::new(&still, &mask),
+            &sim::euler_displacement(&m, t),
+            &sim::euler_displacement(&neg, n - t),
+            t,
+            n,
+        );
+        let (y, x) = (4, w - 1);
+        let (photo, upstream) = (still[y * w + x], still[y * w + x - t]);
+        assert!((photo - upstream).abs() > 0.5, "the two must differ here");
+        let still_weight = (f.image[y * w + x] - upstream) / (photo - upstream);
+        assert!(still_weight > 0.6, "{still_weight}");
+    }
+
+    #[test]
+    fn the_share_ramps_over_the_feather_radius_at_a_hole_edge() {
+        let (w, h) = (80, 3);
+        let v: Vec<f32> = (0..w * h)
+            .map(|i| if i % w < 30 { 0.0 } else { 1.0 })
+            .collect();
+        let area = Area {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        };
+        let f = feather(&v, w, area);
+        let at = |x: usize| f[w + x];
+        assert_eq!(at(10), 0.0);
+        assert!(at(30) < 0.05, "{}", at(30));
+        assert!(at(30 + FEATHER_RADIUS / 2) > 0.3 && at(30 + FEATHER_RADIUS / 2) < 0.7);
+        assert_eq!(at(30 + FEATHER_RADIUS + 1), 1.0);
+        assert!((31..50).all(|x| at(x) >= at(x - 1)));
     }
 }

@@ -123,7 +123,10 @@ mod tests {
             assert!(crate::cpu::native(&x));
             let diff = |a: Tensor<4>, b: Tensor<4>| {
                 assert_eq!(a.dims(), b.dims());
-                let (a, b) = (a.into_data().to_vec::<f32>(), b.into_data().to_vec::<f32>());
+                let (a, b) = (
+                    a.into_data().try_to_vec::<f32>(),
+                    b.into_data().try_to_vec::<f32>(),
+                );
                 let (a, b) = (a.unwrap(), b.unwrap());
                 a.iter()
                     .zip(&b)
