@@ -75,6 +75,12 @@ impl PixelSources {
 /// weights), then the weight received.
 const SPLAT_PLANES: usize = 6;
 
+/// The splat's plane of the local contrast.
+const CONTRAST: usize = 3;
+
+/// The splat's plane of the crossing phase.
+const PHASE: usize = 4;
+
 /// The splat's plane of received weight.
 const WEIGHT: usize = SPLAT_PLANES - 1;
 
@@ -106,8 +112,8 @@ fn splat(still: &[f32], src: &PixelSources, disp: &MotionField) -> Vec<f32> {
             for c in 0..3 {
                 acc[c * plane + j] += k * still[c * plane + i];
             }
-            acc[3 * plane + j] += k * src.contrast[i];
-            acc[4 * plane + j] += k * src.phase[i];
+            acc[CONTRAST * plane + j] += k * src.contrast[i];
+            acc[PHASE * plane + j] += k * src.phase[i];
             acc[WEIGHT * plane + j] += k;
         }
     }
@@ -126,7 +132,7 @@ fn splat(still: &[f32], src: &PixelSources, disp: &MotionField) -> Vec<f32> {
 ///    only where neither direction brought water. The reach `r_b = min(1, 4 t / n)`
 ///    (`r_f = min(1, 4 (n - t) / n)`) lets the still take the other direction's place in the
 ///    loop's first and last quarter, where that direction is nearly a whole loop away from the
-///    frame the loop starts from or returns to (the lake's loop-closing step went 1.28 -> 1.04).
+///    frame the loop starts from or returns to (the lake's loop-closing step went 1.31 -> 1.04).
 ///    (Before 2026-12-18 one blend filled the forward direction's holes by the still at weight
 ///    `a`: upstream of the water, half of the middle frames was the unmoving photo, a light seam
 ///    along the upstream edge.)
@@ -176,12 +182,12 @@ pub fn render_pixels(
         None => vec![0.0; plane],
     };
     let (valid_f, valid_b) = (validity(&fwd), validity(&bwd));
-    // The forward direction's share of the blend, feathered at the holes' edges.
     // How far each direction fills the other's holes: fully but in the loop's last quarter
     // (first quarter), where the forward (backward) splat is far from the frame the loop returns
     // to and the still takes its place.
     let (reach_f, reach_b) = ((4.0 * a).min(1.0), (4.0 * (1.0 - a)).min(1.0));
-    // (Over the mask's area; beyond it, where the frame is the still, `a`.)
+    // The forward direction's share of the blend, feathered at the holes' edges, over the
+    // mask's area (beyond it, where the frame is the still, `a`).
     let share: Vec<f32> = if both {
         let area = src.area;
         let (ff, fb) = (feather(&valid_f, w, area), feather(&valid_b, w, area));
@@ -207,7 +213,7 @@ pub fn render_pixels(
     let mut target = vec![0.0; plane];
     let mut phase = if both { vec![0.0; plane] } else { Vec::new() };
     for j in 0..plane {
-        // The normalised colour and contrast of one direction.
+        // The normalised colour, contrast and phase of one direction.
         let side = |acc: &Option<Vec<f32>>| -> [f32; WEIGHT] {
             match acc {
                 Some(acc) if acc[WEIGHT * plane + j] > 1e-6 => {
@@ -232,9 +238,9 @@ pub fn render_pixels(
                 fluid[c * plane + j] = bf + p * (ff - bf);
                 diff[c * plane + j] = ff - bf;
             }
-            let (ff, bf) = filled(3, src.contrast[j]);
+            let (ff, bf) = filled(CONTRAST, src.contrast[j]);
             target[j] = bf + p * (ff - bf);
-            let (ff, bf) = filled(4, src.phase[j]);
+            let (ff, bf) = filled(PHASE, src.phase[j]);
             phase[j] = bf + p * (ff - bf);
         } else {
             // One direction (frame 0 or n): its water where it has some, the still elsewhere.
@@ -242,7 +248,7 @@ pub fn render_pixels(
             for c in 0..3 {
                 fluid[c * plane + j] = v * x[c] + (1.0 - v) * still[c * plane + j];
             }
-            target[j] = v * x[3] + (1.0 - v) * src.contrast[j];
+            target[j] = v * x[CONTRAST] + (1.0 - v) * src.contrast[j];
         }
     }
     if both && src.area.x1 > src.area.x0 {
