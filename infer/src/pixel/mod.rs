@@ -138,9 +138,9 @@ fn splat(still: &[f32], src: &PixelSources, disp: &MotionField) -> Vec<f32> {
 ///    along the upstream edge.)
 /// 2. **Share.** The forward direction's share of the blend is `a` where both directions are
 ///    whole; at a hole's edge it is feathered, `p = a f_f / (a f_f + (1 - a) f_b)` with `f` the
-///    direction's feathered validity (0 in its holes, rising to 1 over [`FEATHER_RADIUS`] pixels), so
-///    that the frame passes from both directions to one over that distance instead of at a line
-///    (the seam parallel to a wall that the water leaves). `Y = B' + p (F' - B')`.
+///    direction's feathered validity (0 in its holes, rising to 1 over [`FEATHER_RADIUS`]
+///    pixels), so that the frame passes from both directions to one over that distance instead
+///    of at a line (the seam parallel to a wall that the water leaves). `Y = B' + p (F' - B')`.
 /// 3. **Bands.** [`scales::blend_by_scale`] takes `F' - B'` band by band: detail finer than the
 ///    distance between the two directions' places crosses within part of the loop at a time
 ///    that travels with the water (the pixels' [`PixelSources::phase`], splatted with them), so
