@@ -66,7 +66,7 @@ impl PixelSources {
             sources: interior(mask, SOURCE_MARGIN),
             contrast: local_std(&luminance(still, w * h), w, h, WINDOW_RADIUS),
             area: Area::around(mask, WINDOW_RADIUS),
-            phase: scales::phase_noise(w, h),
+            phase: scales::phase_noise(mask),
         }
     }
 }

@@ -32,6 +32,8 @@
 //! Spline with Application to Image Mosaics*, 1983, with the transition taken over time instead
 //! of space.)
 
+use sim::Mask;
+
 use super::Area;
 use super::contrast::luminance;
 
@@ -81,12 +83,14 @@ pub struct Blend<'a> {
     pub phase: &'a [f32],
 }
 
-/// A smooth noise over the image, uniformly distributed in [-1, 1]: value noise on a lattice of
-/// [`PHASE_CELLS`] cells along the longer side, at least [`MIN_PHASE_CELL`] px each (a fixed
-/// hash of the lattice point, smoothstep
-/// interpolation), mapped through its own ranks so that every crossing time is equally common.
-/// `[H, W]`, the same for every call of one size.
-pub fn phase_noise(w: usize, h: usize) -> Vec<f32> {
+/// A smooth noise over the image in [-1, 1], uniformly distributed over the pixels of `water`:
+/// value noise on a lattice of [`PHASE_CELLS`] cells along the longer side, at least
+/// [`MIN_PHASE_CELL`] px each (a fixed hash of the lattice point, smoothstep interpolation),
+/// mapped through its ranks among the water's pixels, so that every crossing time is equally
+/// common in the water (whatever part of the lattice it covers). `[H, W]`, the same for every
+/// call with one mask; an empty mask ranks over the whole image.
+pub fn phase_noise(water: &Mask) -> Vec<f32> {
+    let (w, h) = (water.width(), water.height());
     if w == 0 || h == 0 {
         return Vec::new();
     }
@@ -110,14 +114,24 @@ pub fn phase_noise(w: usize, h: usize) -> Vec<f32> {
             top + fy * (bottom - top)
         })
         .collect();
-    let mut order: Vec<usize> = (0..raw.len()).collect();
-    order.sort_by(|&a, &b| raw[a].total_cmp(&raw[b]));
-    let mut out = vec![0.0; raw.len()];
-    let last = (raw.len() - 1).max(1) as f32;
-    for (rank, k) in order.into_iter().enumerate() {
-        out[k] = 2.0 * rank as f32 / last - 1.0;
+    // The water's values, sorted; each pixel at its value's rank among them.
+    let mut sorted: Vec<f32> = raw
+        .iter()
+        .zip(water.as_slice())
+        .filter(|(_, m)| **m)
+        .map(|(v, _)| *v)
+        .collect();
+    if sorted.is_empty() {
+        sorted = raw.clone();
     }
-    out
+    sorted.sort_by(f32::total_cmp);
+    let last = (sorted.len() - 1).max(1) as f32;
+    raw.iter()
+        .map(|v| {
+            let rank = sorted.partition_point(|s| s < v).min(sorted.len() - 1);
+            2.0 * rank as f32 / last - 1.0
+        })
+        .collect()
 }
 
 /// Turns the linear blend `linear = B + a diff` (planar `[3, H, W]`; `diff = F - B`; `a` the
@@ -367,24 +381,35 @@ mod tests {
     }
 
     #[test]
-    fn the_phase_noise_is_uniform_smooth_and_fixed() {
-        let (w, h) = (300, 200);
-        let n = phase_noise(w, h);
-        assert_eq!(n, phase_noise(w, h));
+    fn the_phase_noise_is_uniform_in_the_water_smooth_and_fixed() {
+        let (w, h) = (400, 300);
+        // Water in the lower part of the image only.
+        let water = Mask::from_fn(w, h, |_, y| y >= 180);
+        let n = phase_noise(&water);
+        assert_eq!(n, phase_noise(&water));
         assert_eq!(n.len(), w * h);
         assert!(n.iter().all(|v| (-1.0..=1.0).contains(v)));
-        // Uniform: each quarter of [-1, 1] holds a quarter of the pixels.
+        // Uniform in the water: each quarter of [-1, 1] holds a quarter of its pixels.
+        let inside: Vec<f32> = (180 * w..h * w).map(|k| n[k]).collect();
         for q in 0..4 {
             let lo = -1.0 + 0.5 * q as f32;
-            let share = n.iter().filter(|&&v| v >= lo && v < lo + 0.5).count() as f32;
-            assert!((share / (w * h) as f32 - 0.25).abs() < 0.01, "quarter {q}");
+            let share = inside.iter().filter(|&&v| v >= lo && v < lo + 0.5).count() as f32;
+            assert!(
+                (share / inside.len() as f32 - 0.25).abs() < 0.01,
+                "quarter {q}"
+            );
         }
-        // Smooth: neighbours differ by a small part of the range.
-        let step = (0..h)
+        // Smooth: neighbours in the water differ by a small part of the range.
+        let steps: Vec<f32> = (180..h)
             .flat_map(|y| (1..w).map(move |x| (y, x)))
             .map(|(y, x)| (n[y * w + x] - n[y * w + x - 1]).abs())
-            .fold(0.0f32, f32::max);
-        assert!(step < 0.15, "{step}");
-        assert!(phase_noise(0, 5).is_empty());
+            .collect();
+        let max = steps.iter().copied().fold(0.0f32, f32::max);
+        let mean = steps.iter().sum::<f32>() / steps.len() as f32;
+        assert!(max < 0.2 && mean < 0.03, "{max} {mean}");
+        assert!(phase_noise(&Mask::filled(0, 5, true)).is_empty());
+        // An empty mask ranks over the whole image.
+        let all = phase_noise(&Mask::filled(w, h, false));
+        assert!(all.iter().any(|&v| v < -0.9) && all.iter().any(|&v| v > 0.9));
     }
 }
