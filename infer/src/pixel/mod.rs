@@ -507,36 +507,47 @@ mod tests {
         sum / c as f32
     }
 
-    #[test]
-    fn the_middle_of_the_loop_keeps_the_photo_s_contrast() {
-        // Water drifting right by 0.65 px a frame over noise: at t = n / 2 the two directions
-        // show different noise (and the bilinear splat blurs both). The plain blend keeps about
-        // half of the photo's local contrast; the renderer gives most of it back.
-        let (w, h, n) = (64, 32, 20);
+    /// Noise (`w x h`) drifting right by `speed` px a frame, at frame `n / 2` of `n`: the photo,
+    /// the renderer's frame and the plain blend `(F + B) / 2` of the two directions (a hole of
+    /// either from the still), each planar `[3, H, W]`.
+    fn mid_loop(w: usize, h: usize, n: usize, speed: f32) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
         let still = noise(w, h);
         let mask = Mask::from_fn(w, h, |_, _| true);
-        let m = MotionField::from_fn(w, h, |_, _| [0.65, 0.0]);
-        let neg = MotionField::from_fn(w, h, |_, _| [-0.65, 0.0]);
+        let m = MotionField::from_fn(w, h, |_, _| [speed, 0.0]);
+        let neg = MotionField::from_fn(w, h, |_, _| [-speed, 0.0]);
         let t = n / 2;
         let src = PixelSources::new(&still, &mask);
         let (fwd, bwd) = (
             sim::euler_displacement(&m, t),
             sim::euler_displacement(&neg, n - t),
         );
-        let f = render_pixels(&still, &mask, &src, &fwd, &bwd, t, n);
-        let region = (12, w - 12, 4, h - 4);
-        let photo = mean_contrast(&still, w, h, region);
-        // The plain blend of the two directions, for comparison.
+        let frame = render_pixels(&still, &mask, &src, &fwd, &bwd, t, n).image;
         let (sf, sb) = (splat(&still, &src, &fwd), splat(&still, &src, &bwd));
         let plane = w * h;
-        let plain: Vec<f32> = (0..3 * plane)
+        let plain = (0..3 * plane)
             .map(|i| {
                 let j = i % plane;
-                0.5 * sf[i] / sf[WEIGHT * plane + j] + 0.5 * sb[i] / sb[WEIGHT * plane + j]
+                let (wf, wb) = (sf[WEIGHT * plane + j], sb[WEIGHT * plane + j]);
+                if wf <= 1e-6 || wb <= 1e-6 {
+                    return still[i];
+                }
+                0.5 * sf[i] / wf + 0.5 * sb[i] / wb
             })
             .collect();
+        (still, frame, plain)
+    }
+
+    #[test]
+    fn the_middle_of_the_loop_keeps_the_photo_s_contrast() {
+        // Water drifting right by 0.65 px a frame over noise: at t = n / 2 the two directions
+        // show different noise (and the bilinear splat blurs both). The plain blend keeps about
+        // half of the photo's local contrast; the renderer gives most of it back.
+        let (w, h, n) = (64, 32, 20);
+        let (still, f, plain) = mid_loop(w, h, n, 0.65);
+        let region = (12, w - 12, 4, h - 4);
+        let photo = mean_contrast(&still, w, h, region);
         let (kept, blended) = (
-            mean_contrast(&f.image, w, h, region),
+            mean_contrast(&f, w, h, region),
             mean_contrast(&plain, w, h, region),
         );
         assert!(
@@ -547,7 +558,7 @@ mod tests {
             kept > 0.9 * photo && kept < 1.1 * photo,
             "kept {kept} vs photo {photo}"
         );
-        assert!(f.image.iter().all(|v| (0.0..=1.0).contains(v)));
+        assert!(f.iter().all(|v| (0.0..=1.0).contains(v)));
     }
 
     /// The correlation of the luminance's high-pass part of `img` between each pixel of
@@ -581,33 +592,10 @@ mod tests {
         // directions show each source n = 24 px apart. The plain blend shows all of it twice;
         // the renderer's fine detail crosses at staggered times.
         let (w, h, n) = (480, 96, 24);
-        let still = noise(w, h);
-        let mask = Mask::from_fn(w, h, |_, _| true);
-        let m = MotionField::from_fn(w, h, |_, _| [1.0, 0.0]);
-        let neg = MotionField::from_fn(w, h, |_, _| [-1.0, 0.0]);
-        let t = n / 2;
-        let src = PixelSources::new(&still, &mask);
-        let (fwd, bwd) = (
-            sim::euler_displacement(&m, t),
-            sim::euler_displacement(&neg, n - t),
-        );
-        let f = render_pixels(&still, &mask, &src, &fwd, &bwd, t, n);
-        let (sf, sb) = (splat(&still, &src, &fwd), splat(&still, &src, &bwd));
-        let plane = w * h;
-        // (The holes, outside the region measured, from the still.)
-        let plain: Vec<f32> = (0..3 * plane)
-            .map(|i| {
-                let j = i % plane;
-                let (wf, wb) = (sf[WEIGHT * plane + j], sb[WEIGHT * plane + j]);
-                if wf <= 1e-6 || wb <= 1e-6 {
-                    return still[i];
-                }
-                0.5 * sf[i] / wf + 0.5 * sb[i] / wb
-            })
-            .collect();
+        let (_, f, plain) = mid_loop(w, h, n, 1.0);
         let region = (2 * n + 4, w - n, 4, h - 4);
         let (ours, blended) = (
-            double_image(&f.image, w, h, n, region),
+            double_image(&f, w, h, n, region),
             double_image(&plain, w, h, n, region),
         );
         assert!(blended > 0.4, "plain blend {blended}");
