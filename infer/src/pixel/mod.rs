@@ -286,17 +286,18 @@ pub const FEATHER_RADIUS: usize = 24;
 /// hole, rising from 0 at a straight hole edge to 1 `FEATHER_RADIUS` pixels inside, 1 far
 /// from holes.
 fn feather(v: &[f32], w: usize, area: Area) -> Vec<f32> {
-    let Area { x0, y0, x1, y1 } = area;
-    let crop: Vec<f32> = (y0..y1)
-        .flat_map(|y| v[y * w + x0..y * w + x1].iter().copied())
-        .collect();
-    contrast::box_mean(&crop, x1 - x0, y1 - y0, FEATHER_RADIUS)
-        .into_iter()
-        .map(|m| {
-            let x = (2.0 * m - 1.0).clamp(0.0, 1.0);
-            x * x * (3.0 - 2.0 * x)
-        })
-        .collect()
+    contrast::box_mean(
+        &area.crop(v, w),
+        area.x1 - area.x0,
+        area.y1 - area.y0,
+        FEATHER_RADIUS,
+    )
+    .into_iter()
+    .map(|m| {
+        let x = (2.0 * m - 1.0).clamp(0.0, 1.0);
+        x * x * (3.0 - 2.0 * x)
+    })
+    .collect()
 }
 
 /// Step 2 of [`render_pixels`]: adds to `fluid` (planar `[3, H, W]`) inside `mask` the
@@ -345,6 +346,14 @@ pub struct Area {
 }
 
 impl Area {
+    /// The values of an `[H, W]` plane (`W = w`) inside the area, row-major
+    /// `[y1 - y0, x1 - x0]`.
+    pub fn crop(&self, plane: &[f32], w: usize) -> Vec<f32> {
+        (self.y0..self.y1)
+            .flat_map(|y| plane[y * w + self.x0..y * w + self.x1].iter().copied())
+            .collect()
+    }
+
     /// The bounding box of `mask`'s pixels grown by `r` (clipped to the image); empty (`x0 = x1`)
     /// for an empty mask.
     pub fn around(mask: &Mask, r: usize) -> Area {

@@ -147,11 +147,7 @@ pub fn blend_by_scale(linear: &mut [f32], diff: &[f32], blend: &Blend, area: Are
         return;
     }
     let plane = linear.len() / 3;
-    let crop = |src: &[f32]| -> Vec<f32> {
-        (y0..y1)
-            .flat_map(|y| src[y * w + x0..y * w + x1].iter().copied())
-            .collect()
-    };
+    let crop = |src: &[f32]| area.crop(src, w);
     let (offset, a, phase) = (crop(blend.offset), crop(blend.share), crop(blend.phase));
     // The pyramid of the luminance difference: levels (coarsest last) and their sizes.
     let mut levels = vec![(crop(&luminance(diff, plane)), cw, ch)];
