@@ -6,8 +6,9 @@
 //! - the ground: [`shape`] (a convolution's geometry), [`scratch`] (per-thread buffers and
 //!   outputs written once), [`gemm`] (the matrix product), [`bands`] (how work is cut and
 //!   summed in a fixed order), [`padding`] (the zero-padded input read in place);
-//! - the convolution algorithms: [`im2col`], [`winograd`] (F(2x2, 3x3) and F(4x4, 3x3) over one
-//!   driver), and the gradients' own paths, [`conv_grad`];
+//! - the convolution algorithms: [`im2col`], [`winograd`] (F(2x2, 3x3), F(4x4, 3x3) and
+//!   F(2x2, 5x5) over one driver), [`space_to_depth`] (a strided convolution as a stride-1 one),
+//!   and the gradients' own paths, [`conv_grad`];
 //! - [`dispatch`], which chooses among them for the forward and both gradients;
 //! - the other operators: [`pool`], [`resample`] (x2), [`resize`] (any size, by separable
 //!   taps), [`motion`] (the motion translator's fused passes), [`splat`] (softmax splatting),
@@ -31,6 +32,7 @@ pub mod shape;
 
 pub mod conv_grad;
 pub mod im2col;
+pub mod space_to_depth;
 pub mod winograd;
 
 pub mod dispatch;

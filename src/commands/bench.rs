@@ -356,9 +356,11 @@ fn displacements(w: usize, t: usize, n: usize, device: &Device) -> (Tensor<4>, T
 }
 
 /// Resets the process's peak resident memory to its current size (Linux 4.0+: `5` into
-/// `/proc/self/clear_refs`), after the heap's free pages went back to the system (the binary
-/// keeps freed memory, `train::keep_freed_memory`); elsewhere nothing.
+/// `/proc/self/clear_refs`), after the kept kernels of the networks that are gone were dropped
+/// and the heap's free pages went back to the system (the binary keeps freed memory,
+/// `train::keep_freed_memory`); elsewhere nothing.
 fn reset_host_peak() {
+    model::cpu::drop_unused_kernels();
     train::release_freed_memory();
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }

@@ -69,6 +69,21 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
         ([1, 2, 2, 1], 3, [5, 5], [1, 1], [2, 2], [1, 1]),
         ([1, 2, 1, 2], 2, [3, 3], [2, 2], [1, 1], [1, 1]),
         ([1, 3, 3, 3], 2, [11, 11], [4, 4], [4, 4], [1, 1]),
+        // F(2x2, 5x5) (5x5, stride 1, >= 32 channels): odd and even sizes, paddings 0..2,
+        // a padded input smaller than one 6x6 patch, batch 2, many bands (past 1024 tiles).
+        ([1, 32, 9, 11], 5, [5, 5], [1, 1], [2, 2], [1, 1]),
+        ([2, 64, 12, 7], 6, [5, 5], [1, 1], [1, 1], [1, 1]),
+        ([1, 40, 6, 8], 3, [5, 5], [1, 1], [0, 0], [1, 1]),
+        ([1, 32, 2, 3], 4, [5, 5], [1, 1], [2, 2], [1, 1]),
+        ([1, 33, 81, 63], 2, [5, 5], [1, 1], [2, 2], [1, 1]),
+        ([2, 64, 47, 63], 3, [5, 5], [1, 1], [2, 2], [1, 1]),
+        // Strided kernels whose space-to-depth form is 3x3 (the LPIPS AlexNet's conv1 at a
+        // smaller size, which the dispatch sends to F(4x4, 3x3); uneven strides and sizes, a
+        // kernel that is a multiple of the stride, no padding).
+        ([2, 3, 67, 90], 8, [11, 11], [4, 4], [2, 2], [1, 1]),
+        ([1, 3, 190, 170], 5, [11, 11], [4, 4], [2, 2], [1, 1]),
+        ([1, 4, 21, 18], 3, [5, 6], [2, 2], [1, 0], [1, 1]),
+        ([1, 2, 17, 23], 4, [6, 9], [2, 3], [0, 2], [1, 1]),
         // 32-63 channels (im2col): ragged edges, no padding, many bands.
         ([1, 32, 10, 13], 5, [3, 3], [1, 1], [0, 0], [1, 1]),
         ([1, 40, 70, 9], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
@@ -96,11 +111,51 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
                 let err = max_abs_diff(&got, &want);
                 assert!(err <= 4e-5 * scale, "F(4x4) {shape:?}: {err} ({scale})");
             }
+            if let Some(reduced) = space_to_depth::reduced(&shape) {
+                // Through im2col, so that only the rearrangement is checked here.
+                let phases = space_to_depth::input(&x, &shape, &reduced);
+                let kernel = space_to_depth::weight(&wt, &shape, &reduced);
+                let got = im2col::conv2d(&phases, &kernel, bias, &reduced);
+                let err = max_abs_diff(&got, &want);
+                assert!(
+                    err <= 1e-5 * scale,
+                    "space to depth {shape:?}: {err} ({scale})"
+                );
+            }
+            if f2k5::fits(&shape) {
+                let got = f2k5::conv2d(&x, &wt, bias, &shape);
+                let err = max_abs_diff(&got, &want);
+                assert!(
+                    err <= 4e-5 * scale,
+                    "F(2x2, 5x5) {shape:?}: {err} ({scale})"
+                );
+            }
+            // As inference computes it, with the kernel kept (F(4x4, 3x3) on smaller images).
+            let kept = kept_algorithm(&shape);
+            let kernel = transformed_kernel(&wt, &shape, kept);
+            let got = conv2d_with(kept, &x, &wt, kernel.as_deref(), bias, &shape);
+            let err = max_abs_diff(&got, &want);
+            let tolerance = if kept == Algorithm::WinogradF2 || kept == Algorithm::Im2col {
+                1e-5
+            } else {
+                4e-5
+            };
+            assert!(
+                err <= tolerance * scale,
+                "kept {kept:?} {shape:?}: {err} ({scale})"
+            );
             let got = conv2d(&x, &wt, bias, &shape);
             let err = max_abs_diff(&got, &want);
-            // Relative to the largest output: the rounding grows with it (F(4x4, 3x3)'s
-            // transforms round more).
-            let tolerance = if f4::applies(&shape) { 4e-5 } else { 1e-5 };
+            // Relative to the largest output: the rounding grows with it (F(4x4, 3x3)'s and
+            // F(2x2, 5x5)'s transforms round more).
+            let tolerance = if f4::applies(&shape)
+                || f2k5::applies(&shape)
+                || algorithm(&shape) == Algorithm::SpaceToDepth
+            {
+                4e-5
+            } else {
+                1e-5
+            };
             assert!(
                 err <= tolerance * scale,
                 "{shape:?}: max |diff| {err} (max |out| {scale})"
@@ -152,6 +207,68 @@ fn the_cases_cover_winograd_and_im2col() {
         ..shape(128, [3, 3], [1, 1])
     };
     assert!(f4::fits(&tiny) && !four(tiny) && applies(tiny) && !two(tiny));
+    // F(2x2, 5x5) from 32 channels on images of at least 256 tiles of 2x2 (over the batch):
+    // the LPIPS AlexNet's conv2 on a 384x512 pair, not its 3x3 layers or a 5x5 stride 2.
+    let five = |s| f2k5::applies(&s);
+    let lpips_conv2 = ConvShape {
+        input: [2, 64, 47, 63],
+        c_out: 192,
+        kernel: [5, 5],
+        padding: [2, 2],
+        ..shape(64, [5, 5], [1, 1])
+    };
+    assert!(five(lpips_conv2));
+    assert_eq!(algorithm(&lpips_conv2), Algorithm::WinogradF2K5);
+    assert!(!five(ConvShape {
+        stride: [2, 2],
+        ..lpips_conv2
+    }));
+    assert!(!five(ConvShape {
+        kernel: [3, 3],
+        ..lpips_conv2
+    }));
+    let narrow = ConvShape {
+        input: [2, f2k5::MIN_CHANNELS - 1, 47, 63],
+        ..lpips_conv2
+    };
+    assert!(!five(narrow) && !f2k5::fits(&narrow));
+    // 32x30 outputs are 240 tiles: im2col, as is a padded input of one tile.
+    let small = ConvShape {
+        input: [1, 64, 32, 30],
+        ..lpips_conv2
+    };
+    assert!(f2k5::fits(&small) && !five(small));
+    // The LPIPS AlexNet's conv1 on a 384x512 pair as 48 channels' 3x3 (F(4x4, 3x3)); a 4x4
+    // stride-2 convolution (the discriminators') reduces to 2x2 and stays on im2col.
+    let lpips_conv1 = ConvShape {
+        input: [2, 3, 384, 512],
+        c_out: 64,
+        kernel: [11, 11],
+        stride: [4, 4],
+        padding: [2, 2],
+        dilation: [1, 1],
+    };
+    let reduced = space_to_depth::reduced(&lpips_conv1).unwrap();
+    assert_eq!(reduced.input, [2, 48, 97, 129]);
+    assert_eq!(reduced.output(), lpips_conv1.output());
+    assert_eq!(algorithm(&reduced), Algorithm::WinogradF4);
+    assert_eq!(algorithm(&lpips_conv1), Algorithm::SpaceToDepth);
+    // The case of the forward test above that the dispatch computes that way.
+    let case = ConvShape {
+        input: [1, 3, 190, 170],
+        c_out: 5,
+        ..lpips_conv1
+    };
+    assert_eq!(algorithm(&case), Algorithm::SpaceToDepth);
+    let discriminator = ConvShape {
+        input: [1, 64, 128, 128],
+        kernel: [4, 4],
+        stride: [2, 2],
+        padding: [1, 1],
+        ..lpips_conv1
+    };
+    assert!(space_to_depth::reduced(&discriminator).is_none());
+    assert_eq!(algorithm(&discriminator), Algorithm::Im2col);
 }
 
 #[test]
@@ -225,6 +342,8 @@ fn both_gradients_match_the_definition_for_every_geometry_the_networks_use() {
         ([2, 128, 10, 9], 5, [3, 3], [1, 1], [1, 1], [1, 1]),
         ([1, 64, 4, 4], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
         ([1, 64, 90, 22], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
+        // A 5x5 layer whose input gradient (32 channels in, 270 tiles) takes F(2x2, 5x5).
+        ([1, 6, 36, 30], 32, [5, 5], [1, 1], [2, 2], [1, 1]),
         // Kernels wider or taller than the input (kernel columns that only read padding).
         ([1, 3, 1, 1], 4, [5, 5], [1, 1], [2, 2], [1, 1]),
         ([1, 2, 1, 3], 2, [3, 3], [1, 1], [1, 1], [1, 1]),

@@ -8,8 +8,9 @@
 //!
 //! F(4x4, 3x3) ([`super::f4`]) takes these convolutions on images of at least 128 of
 //! its 4x4 tiles (it needs 36 multiplications per channel pair for 16 outputs where this needs
-//! 64, but its kernel and tile transforms cost more, which small images do not repay); this
-//! one stays for smaller images and as the comparison (`SLR_CPU_KERNELS=winograd2`). A small image (fewer than
+//! 64, but its kernel and tile transforms cost more, which small images do not repay; in
+//! inference, whose transformed kernels are kept, from 16 tiles); this one stays for smaller
+//! images and as the comparison (`SLR_CPU_KERNELS=winograd2`). A small image (fewer than
 //! [`SMALL_TILES`] tiles) is one band whose gemms run side by side, instead of four narrow bands
 //! that would each pack all of the transformed kernels.
 //! On the machine of earlier sessions F(4x4, 3x3) measured no faster; on an AMD Zen 1 (256-bit
@@ -61,7 +62,9 @@ pub fn fits(shape: &ConvShape) -> bool {
 
 /// `U = G g G^T` for every (output, input) channel pair, as 16 matrices `[C_out, C_in]`: per
 /// output channel `[16, C_in]` (one task each), then copied row by row into place.
-fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
+///
+/// A weight used for many inputs is transformed once and given to [`forward`].
+pub fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
     let mut per_out = vec![0.0f32; c_out * 16 * c_in];
     per_out
         .par_chunks_mut(16 * c_in)
@@ -118,11 +121,17 @@ widest! {
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in, 3, 3]`, `bias [C_out]`, all row-major;
 /// returns `[B, C_out, OH, OW]` row-major.
 pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
+    let u = transform_kernels(weight, shape.c_out, shape.input[1]);
+    forward(x, &u, bias, shape)
+}
+
+/// [`conv2d`] with the kernels already transformed, `u = transform_kernels(weight, C_out,
+/// C_in)`.
+pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     // Tiles of 2x2 outputs; the padded image is extended with zeros to whole 4x4 patches.
     let (th, tw) = (oh.div_ceil(2), ow.div_ceil(2));
-    let u = transform_kernels(weight, c_out, c_in);
     let small = th * tw < SMALL_TILES;
     // A small image is one band, its 16 gemms side by side; a larger one about 512 tiles per
     // band (gemms wide enough for the widest microkernel), and at least four bands so that
@@ -148,7 +157,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
                 let m = m.get(16 * c_out * tiles);
                 transform_input(image, c_in, tw, r0, r1, v, rows.get(16 * (tw + 1)));
                 let gemm =
-                    |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], &u, v, m_xi);
+                    |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], u, v, m_xi);
                 let output =
                     |co: usize, dst: &mut [MaybeUninit<f32>], m: &[f32], pair: &mut [f32]| {
                         let add = bias.map_or(0.0, |b| b[co]);

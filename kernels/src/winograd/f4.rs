@@ -10,8 +10,9 @@
 //! Its transforms multiply by 2, 4, 5, 8 and by 1/6, 1/12, 1/24, so its rounding error is
 //! larger: relative to the largest output ~1e-6..1e-5 where F(2x2, 3x3) gives ~5e-7 (tested
 //! against the definition; the SLR parity intermediates moved from <= 2.9e-6 to <= 3.5e-6).
-//! Inference and training use it from [`MIN_CHANNELS`] input channels on images of at least
-//! [`MIN_TILES`] tiles (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere). Training
+//! Training uses it from [`MIN_CHANNELS`] input channels on images of at least [`MIN_TILES`]
+//! tiles, inference (which keeps each weight's transformed kernel, `model::cpu`) from
+//! [`KEPT_MIN_TILES`] (`SLR_CPU_KERNELS=winograd2` keeps F(2x2, 3x3) everywhere). Training
 //! with it converges as with F(2x2, 3x3): on the CPU presets' synthetic clips (seed 0) the
 //! held-out L1 fell by 33% / 28% / 27% (fluid / background / joint) against 35% / 28% / 26%,
 //! and by 32% / 28% / 29% once it took the 32-channel layers too. (Before small images went
@@ -63,6 +64,23 @@ pub fn fits(shape: &ConvShape) -> bool {
 /// 19.3 against 13.3.
 const MIN_TILES: usize = 128;
 
+/// Fewest 4x4 output tiles for which the dispatch takes a convolution whose transformed kernel
+/// the caller keeps ([`crate::dispatch::kept_algorithm`]): without the per-call kernel
+/// transform it is the faster form down to small images. Measured here, kernels transformed
+/// before, against F(2x2, 3x3): 256->256 at 32x32 (64 tiles) 3.1 against 4.2 ms, at 16x16
+/// (16 tiles) 1.13 against 1.17; 384->256 at 23x31, batch 2 (96 tiles) 5.8-6.0 against 8.4;
+/// 128->128 at 20x20, batch 2 (50 tiles) 0.77 against 0.94.
+pub const KEPT_MIN_TILES: usize = 16;
+
+/// [`applies`] for a caller that keeps the transformed kernel: from [`KEPT_MIN_TILES`] tiles.
+pub fn applies_kept(shape: &ConvShape) -> bool {
+    let [batch, ..] = shape.input;
+    fits(shape)
+        && shape
+            .output()
+            .is_some_and(|[_, _, oh, ow]| batch * oh.div_ceil(4) * ow.div_ceil(4) >= KEPT_MIN_TILES)
+}
+
 /// `G`, `[6, 3]`.
 const G: [[f64; 3]; 6] = [
     [0.25, 0.0, 0.0],
@@ -75,7 +93,7 @@ const G: [[f64; 3]; 6] = [
 
 /// `B^T d` for one column `d` of six values.
 #[inline(always)]
-fn bt([d0, d1, d2, d3, d4, d5]: [f32; 6]) -> [f32; 6] {
+pub(super) fn bt([d0, d1, d2, d3, d4, d5]: [f32; 6]) -> [f32; 6] {
     [
         4.0 * d0 - 5.0 * d2 + d4,
         d3 + d4 - 4.0 * (d1 + d2),
@@ -102,7 +120,9 @@ fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 4] {
 /// `U = G g G^T` for every (output, input) channel pair, as 36 matrices `[C_out, C_in]`
 /// (computed in f64): per output channel `[36, C_in]` (one task each), then copied row by row
 /// into place.
-fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
+///
+/// A weight used for many inputs is transformed once and given to [`forward`].
+pub fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
     let mut per_out = vec![0.0f32; c_out * 36 * c_in];
     per_out
         .par_chunks_mut(36 * c_in)
@@ -158,11 +178,17 @@ widest! {
 /// `x [B, C_in, H, W]`, `weight [C_out, C_in, 3, 3]`, `bias [C_out]`, all row-major;
 /// returns `[B, C_out, OH, OW]` row-major.
 pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
+    let u = transform_kernels(weight, shape.c_out, shape.input[1]);
+    forward(x, &u, bias, shape)
+}
+
+/// [`conv2d`] with the kernels already transformed, `u = transform_kernels(weight, C_out,
+/// C_in)`.
+pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
     // Tiles of 4x4 outputs, from 6x6 patches of the padded image (zeros past its end).
     let (th, tw) = (oh.div_ceil(4), ow.div_ceil(4));
-    let u = transform_kernels(weight, c_out, c_in);
     let small = th * tw < SMALL_TILES;
     // A small image is one band, its 36 gemms side by side; a larger one at least four bands
     // so that every core gets work.
@@ -188,7 +214,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
                 let work_len = 48 * (tw + 1);
                 transform_input(image, c_in, tw, r0, r1, v, work.get(work_len));
                 let gemm =
-                    |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], &u, v, m_xi);
+                    |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], u, v, m_xi);
                 let rows = (oh - 4 * r0).min(4 * (r1 - r0));
                 let output = |co: usize,
                               dst: &mut [MaybeUninit<f32>],

@@ -1,10 +1,11 @@
 //! Winograd's minimal filtering for the 3x3 stride-1 convolutions that make up most of the
-//! networks (Lavin & Gray, CVPR 2016): F(2x2, 3x3) ([`f2`]) and F(4x4, 3x3) ([`f4`]). Both
-//! share this driver: the kernel transforms' regrouping, the per-point gemms of the forward and
+//! networks (Lavin & Gray, CVPR 2016): F(2x2, 3x3) ([`f2`]) and F(4x4, 3x3) ([`f4`]); and for
+//! the 5x5 stride-1 ones, F(2x2, 5x5) ([`f2k5`], forward only). They share this driver: the kernel transforms' regrouping, the per-point gemms of the forward and
 //! of the weight gradient, and the band loop that runs the gemms and then the output transform.
 //! Which form takes a convolution is [`crate::dispatch`]'s choice.
 
 pub mod f2;
+pub mod f2k5;
 pub mod f4;
 
 use std::mem::MaybeUninit;

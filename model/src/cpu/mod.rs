@@ -9,6 +9,7 @@
 
 mod autodiff;
 mod batch_norm;
+mod kernel_cache;
 mod tracked;
 
 use burn::backend::Flex;
@@ -26,6 +27,12 @@ use kernels::{
     activation, attention, correlation, instance_norm, lpips, motion, pool, resample, resize, splat,
 };
 pub use kernels::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
+
+/// Drops the transformed kernels kept for weights that are gone (they are otherwise dropped at
+/// the next convolution): before a memory figure, or after a network is done with.
+pub fn drop_unused_kernels() {
+    kernel_cache::purge();
+}
 
 /// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).
 fn enabled() -> bool {
@@ -105,9 +112,16 @@ fn conv2d_then(
     if fits && native(&x) && native(&weight) && bias.as_ref().is_none_or(native) {
         let device = x.device();
         let bias = bias.map(flex_values);
-        let mut out = kernels::conv2d(
+        let weight = flex_values(weight);
+        // The weight's transformed kernel from the cache: inference convolves the same weights
+        // again and again (so the algorithm is chosen as for a kept kernel).
+        let algorithm = kernels::dispatch::kept_algorithm(&shape);
+        let kernel = kernel_cache::transformed(&weight, values(&weight), &shape, algorithm);
+        let mut out = kernels::dispatch::conv2d_with(
+            algorithm,
             values(&flex_values(x)),
-            values(&flex_values(weight)),
+            values(&weight),
+            kernel.as_ref().map(|k| &k[..]),
             bias.as_ref().map(values),
             &shape,
         );
@@ -123,6 +137,7 @@ fn conv2d_then(
         && x.device().is_autodiff()
         && let Some(out) = tracked::conv2d(&x, &weight, bias.as_ref(), &shape)
     {
+        kernel_cache::purge();
         return activate(out);
     }
     activate(burn::tensor::module::conv2d(x, weight, bias, options))

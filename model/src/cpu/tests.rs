@@ -107,6 +107,36 @@ fn the_native_convolution_equals_burns() {
 }
 
 #[test]
+fn a_weight_s_transformed_kernel_is_kept_while_it_lives_and_never_stale() {
+    let device = Device::flex();
+    // 64 -> 32 channels at 40x40: Winograd's F(2x2, 3x3), whose kernels the cache keeps.
+    let x = Tensor::<4>::random([1, 64, 40, 40], Distribution::Default, &device);
+    let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+    let reference =
+        |w: &Tensor<4>| burn::tensor::module::conv2d(x.clone(), w.clone(), None, options.clone());
+    let ours = |w: &Tensor<4>| conv2d(x.clone(), w.clone(), None, options.clone());
+    let held = |w: &Tensor<4>| kernel_cache::holds(&flex_values(w.clone()));
+    // Relative to the largest output (~150: 576 products of values in [0, 1)).
+    let close = |a: Tensor<4>, b: Tensor<4>| max_diff(a, b) < 1e-5 * 150.0;
+    let w = Tensor::<4>::random([32, 64, 3, 3], Distribution::Default, &device);
+    assert!(!held(&w));
+    let first = ours(&w).into_data().try_to_vec::<f32>().unwrap();
+    assert!(held(&w));
+    // The second call takes the kept kernel: the same values exactly.
+    assert_eq!(ours(&w).into_data().try_to_vec::<f32>().unwrap(), first);
+    let want = reference(&w).into_data().try_to_vec::<f32>().unwrap();
+    assert!(max_abs_diff(&first, &want) < 1e-5 * 150.0);
+    // The weight changed in place (flex writes into a uniquely held buffer): its storage is
+    // no longer the kept one, and the result is the new weight's.
+    let w = w.mul_scalar(-2.0);
+    assert!(!held(&w));
+    assert!(close(ours(&w), reference(&w)));
+    // Another weight of the same shape.
+    let other = Tensor::<4>::random([32, 64, 3, 3], Distribution::Default, &device);
+    assert!(close(ours(&other), reference(&other)));
+}
+
+#[test]
 fn the_tracked_convolution_has_burns_values_and_gradients() {
     let plain = Device::flex();
     let tracked = Device::flex().autodiff();
