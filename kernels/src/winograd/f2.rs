@@ -20,8 +20,8 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
-use super::{gemms_then_output, point_gemm, regroup, weight_gemms};
-use crate::bands::{band_tasks, sum_over_bands};
+use super::{Tiling, weight_gemms};
+use crate::bands::sum_over_bands;
 use crate::padding::PaddedImage;
 use crate::scratch;
 use crate::shape::ConvShape;
@@ -65,14 +65,7 @@ pub fn fits(shape: &ConvShape) -> bool {
 ///
 /// A weight used for many inputs is transformed once and given to [`forward`].
 pub fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
-    let mut per_out = vec![0.0f32; c_out * 16 * c_in];
-    per_out
-        .par_chunks_mut(16 * c_in)
-        .enumerate()
-        .for_each(|(co, dst)| {
-            kernel_rows(&weight[co * c_in * 9..(co + 1) * c_in * 9], c_in, dst);
-        });
-    regroup(&per_out, 16, c_out, c_in)
+    super::transform_kernels(weight, [c_out, c_in], [9, 16], kernel_rows)
 }
 
 /// Input channels per step of [`kernel_rows`] (its working arrays, on the stack).
@@ -128,70 +121,24 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
 /// [`conv2d`] with the kernels already transformed, `u = transform_kernels(weight, C_out,
 /// C_in)`.
 pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
-    let [batch, c_in, _, _] = shape.input;
-    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
-    // Tiles of 2x2 outputs; the padded image is extended with zeros to whole 4x4 patches.
-    let (th, tw) = (oh.div_ceil(2), ow.div_ceil(2));
-    let small = th * tw < SMALL_TILES;
-    // A small image is one band, its 16 gemms side by side; a larger one about 512 tiles per
-    // band (gemms wide enough for the widest microkernel), and at least four bands so that
-    // every core gets work.
-    let rows_per_band = if small {
-        th
-    } else {
-        (512 / tw).clamp(1, th.div_ceil(4))
+    // 2x2 outputs from 4x4 patches of the padded image; about 512 tiles per band of a larger
+    // image (gemms wide enough for the widest microkernel).
+    let tiling = Tiling {
+        tile: 2,
+        points: 16,
+        band_tiles: 512,
+        small_tiles: SMALL_TILES,
+        work: |tw| 16 * (tw + 1),
     };
-    let band_out = rows_per_band * 2 * ow;
-    // Each task writes output rows [2 * r0, 2 * r1) of every channel of one image.
-    // Every value is written by the output transform (not zero-filled first).
-    let write = |out: &mut [MaybeUninit<f32>]| {
-        let tasks = band_tasks(out, [c_out, oh * ow], band_out);
-        tasks.into_par_iter().for_each_init(
-            || std::array::from_fn::<_, 4, _>(|_| scratch::scratch()),
-            |[v, m, rows, pair], (b, band, mut planes)| {
-                let r0 = band * rows_per_band;
-                let r1 = (r0 + rows_per_band).min(th);
-                let tiles = (r1 - r0) * tw;
-                let image = PaddedImage::of(x, shape, b);
-                let v = v.get(16 * c_in * tiles);
-                let m = m.get(16 * c_out * tiles);
-                transform_input(image, c_in, tw, r0, r1, v, rows.get(16 * (tw + 1)));
-                let gemm =
-                    |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], u, v, m_xi);
-                let output =
-                    |co: usize, dst: &mut [MaybeUninit<f32>], m: &[f32], pair: &mut [f32]| {
-                        let add = bias.map_or(0.0, |b| b[co]);
-                        let out_rows = oh - 2 * r0;
-                        transform_output(
-                            m,
-                            co,
-                            c_out,
-                            tiles,
-                            tw,
-                            r1 - r0,
-                            ow,
-                            out_rows,
-                            add,
-                            dst,
-                            pair,
-                        );
-                    };
-                gemms_then_output(
-                    m,
-                    c_out * tiles,
-                    small,
-                    gemm,
-                    &mut planes,
-                    pair,
-                    8 * tw,
-                    output,
-                );
-            },
-        );
-    };
-    // SAFETY: the tasks cover every (image, band) slice of every channel plane, and each
-    // output transform writes all of its slice's rows.
-    unsafe { scratch::written_by(batch * c_out * oh * ow, write) }
+    super::forward(
+        x,
+        u,
+        bias,
+        shape,
+        &tiling,
+        transform_input,
+        transform_output,
+    )
 }
 
 /// Fewer tiles than this per image (smaller than 64x64) make [`conv2d`] take the image as one

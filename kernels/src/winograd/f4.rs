@@ -22,8 +22,8 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
-use super::{gemms_then_output, point_gemm, regroup, weight_gemms};
-use crate::bands::{band_tasks, sum_over_bands};
+use super::{Tiling, weight_gemms};
+use crate::bands::sum_over_bands;
 use crate::padding::PaddedImage;
 use crate::scratch;
 use crate::shape::ConvShape;
@@ -123,14 +123,7 @@ fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 4] {
 ///
 /// A weight used for many inputs is transformed once and given to [`forward`].
 pub fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
-    let mut per_out = vec![0.0f32; c_out * 36 * c_in];
-    per_out
-        .par_chunks_mut(36 * c_in)
-        .enumerate()
-        .for_each(|(co, dst)| {
-            kernel_rows(&weight[co * c_in * 9..(co + 1) * c_in * 9], c_in, dst);
-        });
-    regroup(&per_out, 36, c_out, c_in)
+    super::transform_kernels(weight, [c_out, c_in], [9, 36], kernel_rows)
 }
 
 /// Input channels per step of [`kernel_rows`] and [`back_transform_rows`] (their working
@@ -185,60 +178,23 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
 /// [`conv2d`] with the kernels already transformed, `u = transform_kernels(weight, C_out,
 /// C_in)`.
 pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
-    let [batch, c_in, _, _] = shape.input;
-    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
-    // Tiles of 4x4 outputs, from 6x6 patches of the padded image (zeros past its end).
-    let (th, tw) = (oh.div_ceil(4), ow.div_ceil(4));
-    let small = th * tw < SMALL_TILES;
-    // A small image is one band, its 36 gemms side by side; a larger one at least four bands
-    // so that every core gets work.
-    let rows_per_band = if small {
-        th
-    } else {
-        (BAND_TILES / tw).clamp(1, th.div_ceil(4))
+    // 4x4 outputs from 6x6 patches of the padded image.
+    let tiling = Tiling {
+        tile: 4,
+        points: 36,
+        band_tiles: BAND_TILES,
+        small_tiles: SMALL_TILES,
+        work: |tw| 48 * (tw + 1),
     };
-    let band_out = rows_per_band * 4 * ow;
-    // Each task writes output rows [4 * r0, 4 * r1) of every channel of one image.
-    // Every value is written by the output transform (not zero-filled first).
-    let write = |out: &mut [MaybeUninit<f32>]| {
-        let tasks = band_tasks(out, [c_out, oh * ow], band_out);
-        tasks.into_par_iter().for_each_init(
-            || std::array::from_fn::<_, 3, _>(|_| scratch::scratch()),
-            |[v, m, work], (b, band, mut planes)| {
-                let r0 = band * rows_per_band;
-                let r1 = (r0 + rows_per_band).min(th);
-                let tiles = (r1 - r0) * tw;
-                let image = PaddedImage::of(x, shape, b);
-                let v = v.get(36 * c_in * tiles);
-                let m = m.get(36 * c_out * tiles);
-                let work_len = 48 * (tw + 1);
-                transform_input(image, c_in, tw, r0, r1, v, work.get(work_len));
-                let gemm =
-                    |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], u, v, m_xi);
-                let rows = (oh - 4 * r0).min(4 * (r1 - r0));
-                let output = |co: usize,
-                              dst: &mut [MaybeUninit<f32>],
-                              m: &[f32],
-                              work: &mut [f32]| {
-                    let add = bias.map_or(0.0, |b| b[co]);
-                    transform_output(m, co, c_out, tiles, tw, r1 - r0, ow, rows, add, dst, work);
-                };
-                gemms_then_output(
-                    m,
-                    c_out * tiles,
-                    small,
-                    gemm,
-                    &mut planes,
-                    work,
-                    work_len,
-                    output,
-                );
-            },
-        );
-    };
-    // SAFETY: the tasks cover every (image, band) slice of every channel plane, and each
-    // output transform writes all of its slice's rows.
-    unsafe { scratch::written_by(batch * c_out * oh * ow, write) }
+    super::forward(
+        x,
+        u,
+        bias,
+        shape,
+        &tiling,
+        transform_input,
+        transform_output,
+    )
 }
 
 /// Fewer tiles than this per image make [`conv2d`] take the image as one band with its 36

@@ -1,7 +1,8 @@
 //! Winograd's minimal filtering for the 3x3 stride-1 convolutions that make up most of the
 //! networks (Lavin & Gray, CVPR 2016): F(2x2, 3x3) ([`f2`]) and F(4x4, 3x3) ([`f4`]); and for
-//! the 5x5 stride-1 ones, F(2x2, 5x5) ([`f2k5`], forward only). They share this driver: the kernel transforms' regrouping, the per-point gemms of the forward and
-//! of the weight gradient, and the band loop that runs the gemms and then the output transform.
+//! the 5x5 stride-1 ones, F(2x2, 5x5) ([`f2k5`], forward only). They share this driver: the
+//! kernel transforms' loop and regrouping, the forward's band loop ([`forward`]: input
+//! transform, per-point gemms, output transform), and the weight gradient's per-point gemms.
 //! Which form takes a convolution is [`crate::dispatch`]'s choice.
 
 pub mod f2;
@@ -12,8 +13,135 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
+use crate::bands::band_tasks;
 use crate::gemm::matmul;
+use crate::padding::PaddedImage;
 use crate::scratch::{self, Scratch};
+use crate::shape::ConvShape;
+
+/// `U = G g G^T` for every (output, input) channel pair, as `points` matrices `[C_out, C_in]`:
+/// `rows(g, C_in, dst)` transforms one output channel's kernels `g [C_in, taps]` into
+/// `dst [points, C_in]` (one task each), then the rows are regrouped into place.
+pub fn transform_kernels(
+    weight: &[f32],
+    [c_out, c_in]: [usize; 2],
+    [taps, points]: [usize; 2],
+    rows: fn(&[f32], usize, &mut [f32]),
+) -> Vec<f32> {
+    let mut per_out = vec![0.0f32; c_out * points * c_in];
+    per_out
+        .par_chunks_mut(points * c_in)
+        .enumerate()
+        .for_each(|(co, dst)| rows(&weight[co * c_in * taps..(co + 1) * c_in * taps], c_in, dst));
+    regroup(&per_out, points, c_out, c_in)
+}
+
+/// A Winograd form's tiling, as [`forward`] runs it.
+pub struct Tiling {
+    /// Outputs per tile side (`m` of F(m x m, r x r)).
+    pub tile: usize,
+    /// Transform points per tile, `(m + r - 1)^2`.
+    pub points: usize,
+    /// Tiles per band of tile rows on a larger image (the gemms' width).
+    pub band_tiles: usize,
+    /// Fewer tiles than this per image make the image one band whose gemms run side by side
+    /// (four bands of a few tiles each would pack all of `U` for gemms a few tiles wide).
+    pub small_tiles: usize,
+    /// Scratch values either transform may use, for `tw` tiles a row.
+    pub work: fn(usize) -> usize,
+}
+
+/// A form's input transform, `(image, C_in, tw, r0, r1, v, work)`: `V = B^T d B` of tile rows
+/// `r0..r1` into `v [points, C_in, (r1 - r0) tw]`.
+pub type InputTransform = fn(PaddedImage<'_>, usize, usize, usize, usize, &mut [f32], &mut [f32]);
+
+/// A form's output transform, `(m, co, C_out, tiles, tw, band_rows, ow, rows, add, dst, work)`:
+/// `Y = A^T M A + add` of output channel `co` from `m [points, C_out, tiles]` into the band's
+/// `rows` output rows `dst` of that channel.
+pub type OutputTransform = fn(
+    &[f32],
+    usize,
+    usize,
+    usize,
+    usize,
+    usize,
+    usize,
+    usize,
+    f32,
+    &mut [MaybeUninit<f32>],
+    &mut [f32],
+);
+
+/// `out = conv(x, weight) + bias` by a Winograd form, its kernels `u` transformed before: per
+/// (image, band of tile rows) task the form's `input` transform, the per-point gemms
+/// `M_xi = U_xi V_xi` over the channels, and its `output` transform of each channel's plane. A
+/// small image is one band, its gemms side by side; a larger one at least four bands so that
+/// every core gets work.
+///
+/// # Shapes
+/// `x [B, C_in, H, W]`, `u [points, C_out, C_in]`, `bias [C_out]`, all row-major; returns
+/// `[B, C_out, OH, OW]` row-major.
+pub fn forward(
+    x: &[f32],
+    u: &[f32],
+    bias: Option<&[f32]>,
+    shape: &ConvShape,
+    tiling: &Tiling,
+    input: InputTransform,
+    output: OutputTransform,
+) -> Vec<f32> {
+    let [batch, c_in, _, _] = shape.input;
+    let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
+    let (side, points) = (tiling.tile, tiling.points);
+    // Tiles of side x side outputs; the padded image reads zeros past its end.
+    let (th, tw) = (oh.div_ceil(side), ow.div_ceil(side));
+    let small = th * tw < tiling.small_tiles;
+    let rows_per_band = if small {
+        th
+    } else {
+        (tiling.band_tiles / tw).clamp(1, th.div_ceil(4))
+    };
+    let band_out = rows_per_band * side * ow;
+    let work_len = (tiling.work)(tw);
+    // Each task writes output rows [side r0, side r1) of every channel of one image.
+    // Every value is written by the output transform (not zero-filled first).
+    let write = |out: &mut [MaybeUninit<f32>]| {
+        let tasks = band_tasks(out, [c_out, oh * ow], band_out);
+        tasks.into_par_iter().for_each_init(
+            || std::array::from_fn::<_, 3, _>(|_| scratch::scratch()),
+            |[v, m, work], (b, band, mut planes)| {
+                let r0 = band * rows_per_band;
+                let r1 = (r0 + rows_per_band).min(th);
+                let tiles = (r1 - r0) * tw;
+                let image = PaddedImage::of(x, shape, b);
+                let v = v.get(points * c_in * tiles);
+                let m = m.get(points * c_out * tiles);
+                input(image, c_in, tw, r0, r1, v, work.get(work_len));
+                let gemm =
+                    |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], u, v, m_xi);
+                let rows = (oh - side * r0).min(side * (r1 - r0));
+                let plane =
+                    |co: usize, dst: &mut [MaybeUninit<f32>], m: &[f32], work: &mut [f32]| {
+                        let add = bias.map_or(0.0, |b| b[co]);
+                        output(m, co, c_out, tiles, tw, r1 - r0, ow, rows, add, dst, work);
+                    };
+                gemms_then_output(
+                    m,
+                    c_out * tiles,
+                    small,
+                    gemm,
+                    &mut planes,
+                    work,
+                    work_len,
+                    plane,
+                );
+            },
+        );
+    };
+    // SAFETY: the tasks cover every (image, band) slice of every channel plane, and each
+    // output transform writes all of its slice's rows.
+    unsafe { scratch::written_by(batch * c_out * oh * ow, write) }
+}
 
 /// `[C_out, n, C_in]` as `[n, C_out, C_in]` (both Winograd forms' kernel transforms), whole
 /// rows of `C_in` copied.
