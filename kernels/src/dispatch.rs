@@ -113,6 +113,18 @@ pub fn transformed_kernel(
     }
 }
 
+/// The form whose kernels [`transformed_kernel`] makes for `algorithm` on `shape`: for
+/// [`Algorithm::SpaceToDepth`] that of its stride-1 form (which depends on the input's size),
+/// otherwise `algorithm` itself. A cache of transformed kernels keys them by it.
+pub fn kernel_form(shape: &ConvShape, algorithm: Algorithm) -> Algorithm {
+    match algorithm {
+        Algorithm::SpaceToDepth => {
+            self::algorithm(&space_to_depth::reduced(shape).expect("chosen for it"))
+        }
+        other => other,
+    }
+}
+
 /// `out = conv(x, weight) + bias` by `algorithm` (one that [`algorithm`] or [`kept_algorithm`]
 /// chose for `shape`), with `kernel = transformed_kernel(weight, shape, algorithm)` made before,
 /// or `None` to have it made here. Panics when `kernel` is not of that algorithm's length.

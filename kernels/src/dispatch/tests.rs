@@ -253,6 +253,14 @@ fn the_cases_cover_winograd_and_im2col() {
     assert_eq!(reduced.output(), lpips_conv1.output());
     assert_eq!(algorithm(&reduced), Algorithm::WinogradF4);
     assert_eq!(algorithm(&lpips_conv1), Algorithm::SpaceToDepth);
+    assert_eq!(
+        kernel_form(&lpips_conv1, Algorithm::SpaceToDepth),
+        Algorithm::WinogradF4
+    );
+    assert_eq!(
+        kernel_form(&reduced, Algorithm::WinogradF4),
+        Algorithm::WinogradF4
+    );
     // The case of the forward test above that the dispatch computes that way.
     let case = ConvShape {
         input: [1, 3, 190, 170],

@@ -24,8 +24,9 @@ struct Entry {
     storage: Weak<dyn Any + Send + Sync>,
     /// The weight's values within it: (address, length).
     view: (usize, usize),
-    /// What the transform depends on: the algorithm, `C_out`, `C_in`, the kernel, the stride.
-    key: (Algorithm, usize, usize, [usize; 2], [usize; 2]),
+    /// What the transform depends on: the algorithm, the form its kernel is of
+    /// (`kernels::dispatch::kernel_form`), `C_out`, `C_in`, the kernel, the stride.
+    key: (Algorithm, Algorithm, usize, usize, [usize; 2], [usize; 2]),
     kernel: Arc<Vec<f32>>,
 }
 
@@ -46,6 +47,7 @@ pub(super) fn transformed(
     let view = (values.as_ptr() as usize, values.len());
     let key = (
         algorithm,
+        kernels::dispatch::kernel_form(shape, algorithm),
         shape.c_out,
         shape.input[1],
         shape.kernel,
