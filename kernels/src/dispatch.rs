@@ -1,7 +1,8 @@
 //! The one place that chooses a convolution's algorithm, for the forward and both gradients:
 //! Winograd's F(4x4, 3x3) for 3x3 stride-1 layers from 32 channels on images of enough tiles,
 //! F(2x2, 3x3) for those from 64 channels on smaller images, F(2x2, 5x5) for the 5x5 stride-1
-//! forwards from 32 channels, a strided forward whose space-to-depth form is a 3x3 convolution
+//! forwards from 32 channels, F(2, 5) along one axis for the 1x5 and 5x1 stride-1 forwards from
+//! 32 channels (RAFT's ConvGRU), a strided forward whose space-to-depth form is a 3x3 convolution
 //! that Winograd takes as that form ([`crate::space_to_depth`]), im2col + gemm for the rest (and
 //! a shifted-band gemm for the weight gradient of other stride-1 layers).
 //!
@@ -21,7 +22,7 @@ use crate::gemm::TILE_FLOATS;
 use crate::im2col;
 use crate::shape::ConvShape;
 use crate::space_to_depth;
-use crate::winograd::{f2, f2k5, f4};
+use crate::winograd::{f2, f2k5, f4, line};
 
 /// A convolution algorithm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -35,6 +36,9 @@ pub enum Algorithm {
     /// Winograd's F(2x2, 5x5) ([`crate::winograd::f2k5`]): the forward only; the weight
     /// gradient takes the shifted-band gemms.
     WinogradF2K5,
+    /// Winograd's F(2, 5) along one axis, for 1x5 and 5x1 kernels ([`crate::winograd::line`]):
+    /// the forward only; the weight gradient takes the shifted-band gemms.
+    WinogradLine,
     /// A strided convolution computed as the stride-1 3x3 one of its space-to-depth input
     /// ([`crate::space_to_depth`]), by Winograd; the forward only: its gradients are im2col's.
     SpaceToDepth,
@@ -48,7 +52,7 @@ fn setting() -> Option<&'static str> {
 }
 
 /// The algorithm that computes `shape` (forward and weight gradient alike, but for
-/// [`Algorithm::WinogradF2K5`] and [`Algorithm::SpaceToDepth`]).
+/// [`Algorithm::WinogradF2K5`], [`Algorithm::WinogradLine`] and [`Algorithm::SpaceToDepth`]).
 pub fn algorithm(shape: &ConvShape) -> Algorithm {
     choose(shape, f4::applies(shape))
 }
@@ -69,6 +73,8 @@ fn choose(shape: &ConvShape, four: bool) -> Algorithm {
         Algorithm::WinogradF2
     } else if winograd && f2k5::applies(shape) {
         Algorithm::WinogradF2K5
+    } else if winograd && line::applies(shape) {
+        Algorithm::WinogradLine
     } else if winograd
         && space_to_depth::reduced(shape)
             .is_some_and(|r| matches!(algorithm(&r), Algorithm::WinogradF2 | Algorithm::WinogradF4))
@@ -104,6 +110,7 @@ pub fn transformed_kernel(
         Algorithm::WinogradF4 => Some(f4::transform_kernels(weight, c_out, c_in)),
         Algorithm::WinogradF2 => Some(f2::transform_kernels(weight, c_out, c_in)),
         Algorithm::WinogradF2K5 => Some(f2k5::transform_kernels(weight, c_out, c_in)),
+        Algorithm::WinogradLine => Some(line::transform_kernels(weight, c_out, c_in)),
         Algorithm::SpaceToDepth => {
             let reduced = space_to_depth::reduced(shape).expect("chosen for it");
             let rearranged = space_to_depth::weight(weight, shape, &reduced);
@@ -146,12 +153,7 @@ pub fn conv2d_with(
         let u = transformed_kernel(weight, shape, algorithm).expect("a Winograd form");
         return conv2d_with(algorithm, x, weight, Some(&u), bias, shape);
     };
-    let points = if algorithm == Algorithm::WinogradF2 {
-        16
-    } else {
-        36
-    };
-    if algorithm != Algorithm::SpaceToDepth {
+    if let Some(points) = points(algorithm) {
         assert_eq!(
             u.len(),
             points * shape.c_out * shape.input[1],
@@ -162,6 +164,7 @@ pub fn conv2d_with(
         Algorithm::WinogradF4 => f4::forward(x, u, bias, shape),
         Algorithm::WinogradF2 => f2::forward(x, u, bias, shape),
         Algorithm::WinogradF2K5 => f2k5::forward(x, u, bias, shape),
+        Algorithm::WinogradLine => line::forward(x, u, bias, shape),
         Algorithm::SpaceToDepth => {
             let reduced = space_to_depth::reduced(shape).expect("chosen for it");
             let phases = space_to_depth::input(x, shape, &reduced);
@@ -176,6 +179,17 @@ pub fn conv2d_with(
             )
         }
         Algorithm::Im2col => unreachable!("returned above"),
+    }
+}
+
+/// The transform points per (output, input) channel pair of a Winograd form's kernels; `None`
+/// for im2col and for space to depth (whose kernels are those of its stride-1 form).
+fn points(algorithm: Algorithm) -> Option<usize> {
+    match algorithm {
+        Algorithm::WinogradF2 => Some(16),
+        Algorithm::WinogradF4 | Algorithm::WinogradF2K5 => Some(36),
+        Algorithm::WinogradLine => Some(6),
+        Algorithm::Im2col | Algorithm::SpaceToDepth => None,
     }
 }
 
@@ -203,15 +217,16 @@ pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
     match algorithm(shape) {
         Algorithm::WinogradF4 => f4::weight_grad(x, grad, shape),
         Algorithm::WinogradF2 => f2::weight_grad(x, grad, shape),
-        Algorithm::Im2col | Algorithm::WinogradF2K5
+        Algorithm::Im2col | Algorithm::WinogradF2K5 | Algorithm::WinogradLine
             if shape.stride == [1, 1] && !shape.pointwise() =>
         {
             // Both copies of a band together about 2 MiB.
             conv_grad::shifted_weight_grad(x, grad, shape, 4 * TILE_FLOATS)
         }
-        Algorithm::Im2col | Algorithm::WinogradF2K5 | Algorithm::SpaceToDepth => {
-            conv_grad::im2col_weight_grad(x, grad, shape)
-        }
+        Algorithm::Im2col
+        | Algorithm::WinogradF2K5
+        | Algorithm::WinogradLine
+        | Algorithm::SpaceToDepth => conv_grad::im2col_weight_grad(x, grad, shape),
     }
 }
 

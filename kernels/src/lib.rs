@@ -6,8 +6,8 @@
 //! - the ground: [`shape`] (a convolution's geometry), [`scratch`] (per-thread buffers and
 //!   outputs written once), [`gemm`] (the matrix product), [`bands`] (how work is cut and
 //!   summed in a fixed order), [`padding`] (the zero-padded input read in place);
-//! - the convolution algorithms: [`im2col`], [`winograd`] (F(2x2, 3x3), F(4x4, 3x3) and
-//!   F(2x2, 5x5) over one driver), [`space_to_depth`] (a strided convolution as a stride-1 one),
+//! - the convolution algorithms: [`im2col`], [`winograd`] (F(2x2, 3x3), F(4x4, 3x3),
+//!   F(2x2, 5x5) and F(2, 5) along one axis over one driver), [`space_to_depth`] (a strided convolution as a stride-1 one),
 //!   and the gradients' own paths, [`conv_grad`];
 //! - [`dispatch`], which chooses among them for the forward and both gradients;
 //! - the other operators: [`pool`], [`resample`] (x2), [`resize`] (any size, by separable

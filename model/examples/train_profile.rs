@@ -167,6 +167,19 @@ fn main() {
     time("disc(no_grad) G loss fwd+bwd", repeats, || {
         hinge_generator_loss(&frozen.forward(pred.clone())).backward()
     });
+    let vgg = model::Vgg19::random(7, &device).unwrap().no_grad();
+    let vgg_weights = model::PerceptualConfig::official();
+    time("vgg19 target fwd (untracked)", repeats, || {
+        vgg.forward(target.clone().detach())
+            .pop()
+            .unwrap()
+            .into_data()
+    });
+    time("vgg19 perceptual fwd+bwd", repeats, || {
+        let p = vgg.forward(pred.clone());
+        let t = vgg.forward(target.clone().detach());
+        vgg_weights.distance(&p, &t).backward()
+    });
     if let Some(path) = testkit::shared_for_test("weights/lpips_alex_v0.1.safetensors") {
         let alex = LpipsAlex::load(&Checkpoint::open(&path).unwrap(), &device)
             .unwrap()

@@ -77,6 +77,20 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
         ([1, 32, 2, 3], 4, [5, 5], [1, 1], [2, 2], [1, 1]),
         ([1, 33, 81, 63], 2, [5, 5], [1, 1], [2, 2], [1, 1]),
         ([2, 64, 47, 63], 3, [5, 5], [1, 1], [2, 2], [1, 1]),
+        // F(2, 5) along one axis (1x5 and 5x1, stride 1, >= 32 channels): RAFT's ConvGRU
+        // geometry (padding along the kernel's axis only) at a smaller size, odd and even
+        // sizes, paddings 0..2 on either axis, batch 2, one band and many, an input shorter
+        // than the kernel along its axis.
+        ([1, 48, 32, 56], 16, [1, 5], [1, 1], [0, 2], [1, 1]),
+        ([1, 48, 32, 56], 16, [5, 1], [1, 1], [2, 0], [1, 1]),
+        ([2, 32, 9, 11], 5, [1, 5], [1, 1], [1, 2], [1, 1]),
+        ([2, 32, 11, 9], 5, [5, 1], [1, 1], [2, 1], [1, 1]),
+        ([1, 40, 7, 6], 3, [1, 5], [1, 1], [0, 0], [1, 1]),
+        ([1, 40, 6, 7], 3, [5, 1], [1, 1], [0, 0], [1, 1]),
+        ([1, 32, 3, 2], 4, [1, 5], [1, 1], [0, 2], [1, 1]),
+        ([1, 32, 2, 3], 4, [5, 1], [1, 1], [2, 0], [1, 1]),
+        ([1, 33, 75, 61], 2, [1, 5], [1, 1], [0, 2], [1, 1]),
+        ([1, 33, 61, 75], 2, [5, 1], [1, 1], [2, 0], [1, 1]),
         // Strided kernels whose space-to-depth form is 3x3 (the LPIPS AlexNet's conv1 at a
         // smaller size, which the dispatch sends to F(4x4, 3x3); uneven strides and sizes, a
         // kernel that is a multiple of the stride, no padding).
@@ -130,6 +144,11 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
                     "F(2x2, 5x5) {shape:?}: {err} ({scale})"
                 );
             }
+            if line::fits(&shape) {
+                let got = line::conv2d(&x, &wt, bias, &shape);
+                let err = max_abs_diff(&got, &want);
+                assert!(err <= 4e-5 * scale, "F(2, 5) {shape:?}: {err} ({scale})");
+            }
             // As inference computes it, with the kernel kept (F(4x4, 3x3) on smaller images).
             let kept = kept_algorithm(&shape);
             let kernel = transformed_kernel(&wt, &shape, kept);
@@ -150,6 +169,7 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
             // F(2x2, 5x5)'s transforms round more).
             let tolerance = if f4::applies(&shape)
                 || f2k5::applies(&shape)
+                || line::applies(&shape)
                 || algorithm(&shape) == Algorithm::SpaceToDepth
             {
                 4e-5
@@ -277,6 +297,45 @@ fn the_cases_cover_winograd_and_im2col() {
     };
     assert!(space_to_depth::reduced(&discriminator).is_none());
     assert_eq!(algorithm(&discriminator), Algorithm::Im2col);
+    // F(2, 5) along one axis: RAFT's ConvGRU at `slr bench`'s size (a 32x56 map, 384 input
+    // channels), both axes, kept kernel or not; not below 32 channels, at a stride or on a
+    // map of fewer than 128 output pairs.
+    let gru = ConvShape {
+        input: [1, 384, 32, 56],
+        c_out: 256,
+        kernel: [1, 5],
+        stride: [1, 1],
+        padding: [0, 2],
+        dilation: [1, 1],
+    };
+    let vertical = ConvShape {
+        kernel: [5, 1],
+        padding: [2, 0],
+        ..gru
+    };
+    for s in [gru, vertical] {
+        assert_eq!(algorithm(&s), Algorithm::WinogradLine);
+        assert_eq!(kept_algorithm(&s), Algorithm::WinogradLine);
+        assert_eq!(
+            kernel_form(&s, Algorithm::WinogradLine),
+            Algorithm::WinogradLine
+        );
+    }
+    let line_narrow = ConvShape {
+        input: [1, line::MIN_CHANNELS - 1, 32, 56],
+        ..gru
+    };
+    assert!(!line::fits(&line_narrow) && algorithm(&line_narrow) == Algorithm::Im2col);
+    assert!(!line::fits(&ConvShape {
+        stride: [1, 2],
+        ..gru
+    }));
+    let line_small = ConvShape {
+        input: [1, 384, 8, 30],
+        ..gru
+    };
+    assert!(line::fits(&line_small) && !line::applies(&line_small));
+    assert_eq!(algorithm(&line_small), Algorithm::Im2col);
 }
 
 #[test]
@@ -352,6 +411,10 @@ fn both_gradients_match_the_definition_for_every_geometry_the_networks_use() {
         ([1, 64, 90, 22], 4, [3, 3], [1, 1], [1, 1], [1, 1]),
         // A 5x5 layer whose input gradient (32 channels in, 270 tiles) takes F(2x2, 5x5).
         ([1, 6, 36, 30], 32, [5, 5], [1, 1], [2, 2], [1, 1]),
+        // 1x5 and 5x1 layers (RAFT's ConvGRU) whose input gradients (40 channels in) take
+        // F(2, 5) along one axis, and whose forwards take it too.
+        ([1, 48, 20, 26], 40, [1, 5], [1, 1], [0, 2], [1, 1]),
+        ([1, 48, 26, 20], 40, [5, 1], [1, 1], [2, 0], [1, 1]),
         // Kernels wider or taller than the input (kernel columns that only read padding).
         ([1, 3, 1, 1], 4, [5, 5], [1, 1], [2, 2], [1, 1]),
         ([1, 2, 1, 3], 2, [3, 3], [1, 1], [1, 1], [1, 1]),

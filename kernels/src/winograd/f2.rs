@@ -124,7 +124,7 @@ pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) ->
     // 2x2 outputs from 4x4 patches of the padded image; about 512 tiles per band of a larger
     // image (gemms wide enough for the widest microkernel).
     let tiling = Tiling {
-        tile: 2,
+        tile: [2, 2],
         points: 16,
         band_tiles: 512,
         small_tiles: SMALL_TILES,

@@ -47,7 +47,7 @@ pub fn fits(shape: &ConvShape) -> bool {
 
 /// `G`, `[6, 5]`: row `i` is `f_i (1, p_i, p_i^2, p_i^3, p_i^4)` for the finite points
 /// `p = 0, 1, -1, 2, -2` (`f` as in F(4x4, 3x3)'s `G`), and `(0, 0, 0, 0, 1)` for infinity.
-const G: [[f64; 5]; 6] = [
+pub(super) const G: [[f64; 5]; 6] = [
     [0.25, 0.0, 0.0, 0.0, 0.0],
     [-1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0],
     [-1.0 / 6.0, 1.0 / 6.0, -1.0 / 6.0, 1.0 / 6.0, -1.0 / 6.0],
@@ -64,7 +64,7 @@ const G: [[f64; 5]; 6] = [
 
 /// `A^T m` for one column `m` of six values: `A^T = [[1, 1, 1, 1, 1, 0], [0, 1, -1, 2, -2, 1]]`.
 #[inline(always)]
-fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 2] {
+pub(super) fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 2] {
     [m0 + m1 + m2 + m3 + m4, m1 - m2 + 2.0 * (m3 - m4) + m5]
 }
 
@@ -145,7 +145,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
 pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
     // 2x2 outputs from 6x6 patches of the padded image.
     let tiling = Tiling {
-        tile: 2,
+        tile: [2, 2],
         points: 36,
         band_tiles: BAND_TILES,
         small_tiles: SMALL_TILES,

@@ -180,7 +180,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
 pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) -> Vec<f32> {
     // 4x4 outputs from 6x6 patches of the padded image.
     let tiling = Tiling {
-        tile: 4,
+        tile: [4, 4],
         points: 36,
         band_tiles: BAND_TILES,
         small_tiles: SMALL_TILES,

@@ -1,6 +1,7 @@
 //! Winograd's minimal filtering for the 3x3 stride-1 convolutions that make up most of the
 //! networks (Lavin & Gray, CVPR 2016): F(2x2, 3x3) ([`f2`]) and F(4x4, 3x3) ([`f4`]); and for
-//! the 5x5 stride-1 ones, F(2x2, 5x5) ([`f2k5`], forward only). They share this driver: the
+//! the 5x5 stride-1 ones, F(2x2, 5x5) ([`f2k5`], forward only); for the 1x5 and 5x1 ones,
+//! F(2, 5) along one axis ([`line`], forward only). They share this driver: the
 //! kernel transforms' loop and regrouping, the forward's band loop ([`forward`]: input
 //! transform, per-point gemms, output transform), and the weight gradient's per-point gemms.
 //! Which form takes a convolution is [`crate::dispatch`]'s choice.
@@ -8,6 +9,7 @@
 pub mod f2;
 pub mod f2k5;
 pub mod f4;
+pub mod line;
 
 use std::mem::MaybeUninit;
 
@@ -38,8 +40,9 @@ pub fn transform_kernels(
 
 /// A Winograd form's tiling, as [`forward`] runs it.
 pub struct Tiling {
-    /// Outputs per tile side (`m` of F(m x m, r x r)).
-    pub tile: usize,
+    /// Outputs per tile, `[rows, columns]` (`[m, m]` of F(m x m, r x r); `[1, m]` or `[m, 1]`
+    /// of a form along one axis).
+    pub tile: [usize; 2],
     /// Transform points per tile, `(m + r - 1)^2`.
     pub points: usize,
     /// Tiles per band of tile rows on a larger image (the gemms' width).
@@ -92,9 +95,9 @@ pub fn forward(
 ) -> Vec<f32> {
     let [batch, c_in, _, _] = shape.input;
     let [_, c_out, oh, ow] = shape.output().expect("checked by the caller");
-    let (side, points) = (tiling.tile, tiling.points);
-    // Tiles of side x side outputs; the padded image reads zeros past its end.
-    let (th, tw) = (oh.div_ceil(side), ow.div_ceil(side));
+    let ([side, across], points) = (tiling.tile, tiling.points);
+    // Tiles of side x across outputs; the padded image reads zeros past its end.
+    let (th, tw) = (oh.div_ceil(side), ow.div_ceil(across));
     let small = th * tw < tiling.small_tiles;
     let rows_per_band = if small {
         th
