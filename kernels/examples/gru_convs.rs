@@ -1,5 +1,5 @@
 //! Times RAFT's ConvGRU convolutions (1x5 and 5x1, 384 input channels, at `slr bench`'s
-//! 256x448 pair: a 32x56 map) by F(2, 5) along one axis, kernels transformed before as
+//! 256x448 pair: a 32x56 map) by F(4, 5) along one axis, kernels transformed before as
 //! inference keeps them, against im2col + gemm: `cargo run -p kernels --release --example
 //! gru_convs -- [REPEATS] [BAND TILES]`.
 use std::time::Instant;
@@ -48,14 +48,30 @@ fn main() {
             std::hint::black_box(conv2d_with(Algorithm::Im2col, &x, &w, None, None, &shape));
             im2col.push(t.elapsed().as_secs_f64() * 1e3);
         }
+        let a = conv2d_with(
+            Algorithm::WinogradLine,
+            &x,
+            &w,
+            kept.as_deref(),
+            None,
+            &shape,
+        );
+        let b = conv2d_with(Algorithm::Im2col, &x, &w, None, None, &shape);
+        let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let diff = a
+            .iter()
+            .zip(&b)
+            .fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
         let median = |mut v: Vec<f64>| {
             v.sort_by(f64::total_cmp);
             v[v.len() / 2]
         };
         println!(
-            "384->{c_out} {kernel:?}: F(2, 5) {:.2} ms, im2col {:.2} ms (medians of {repeats}, interleaved)",
+            "384->{c_out} {kernel:?}: F(4, 5) {:.2} ms, im2col {:.2} ms (medians of {repeats}, \
+             interleaved); max |diff| / max |out| {:.1e}",
             median(line),
-            median(im2col)
+            median(im2col),
+            diff / scale
         );
     }
 }

@@ -1,7 +1,7 @@
 //! The one place that chooses a convolution's algorithm, for the forward and both gradients:
 //! Winograd's F(4x4, 3x3) for 3x3 stride-1 layers from 32 channels on images of enough tiles,
 //! F(2x2, 3x3) for those from 64 channels on smaller images, F(2x2, 5x5) for the 5x5 stride-1
-//! forwards from 32 channels, F(2, 5) along one axis for the 1x5 and 5x1 stride-1 forwards from
+//! forwards from 32 channels, F(4, 5) along one axis for the 1x5 and 5x1 stride-1 forwards from
 //! 32 channels (RAFT's ConvGRU), a strided forward whose space-to-depth form is a 3x3 convolution
 //! that Winograd takes as that form ([`crate::space_to_depth`]), im2col + gemm for the rest (and
 //! a shifted-band gemm for the weight gradient of other stride-1 layers).
@@ -36,7 +36,7 @@ pub enum Algorithm {
     /// Winograd's F(2x2, 5x5) ([`crate::winograd::f2k5`]): the forward only; the weight
     /// gradient takes the shifted-band gemms.
     WinogradF2K5,
-    /// Winograd's F(2, 5) along one axis, for 1x5 and 5x1 kernels ([`crate::winograd::line`]):
+    /// Winograd's F(4, 5) along one axis, for 1x5 and 5x1 kernels ([`crate::winograd::line`]):
     /// the forward only; the weight gradient takes the shifted-band gemms.
     WinogradLine,
     /// A strided convolution computed as the stride-1 3x3 one of its space-to-depth input
@@ -188,7 +188,7 @@ fn points(algorithm: Algorithm) -> Option<usize> {
     match algorithm {
         Algorithm::WinogradF2 => Some(16),
         Algorithm::WinogradF4 | Algorithm::WinogradF2K5 => Some(36),
-        Algorithm::WinogradLine => Some(6),
+        Algorithm::WinogradLine => Some(8),
         Algorithm::Im2col | Algorithm::SpaceToDepth => None,
     }
 }

@@ -7,7 +7,7 @@
 //!   outputs written once), [`gemm`] (the matrix product), [`bands`] (how work is cut and
 //!   summed in a fixed order), [`padding`] (the zero-padded input read in place);
 //! - the convolution algorithms: [`im2col`], [`winograd`] (F(2x2, 3x3), F(4x4, 3x3),
-//!   F(2x2, 5x5) and F(2, 5) along one axis over one driver), [`space_to_depth`] (a strided convolution as a stride-1 one),
+//!   F(2x2, 5x5) and F(4, 5) along one axis over one driver), [`space_to_depth`] (a strided convolution as a stride-1 one),
 //!   and the gradients' own paths, [`conv_grad`];
 //! - [`dispatch`], which chooses among them for the forward and both gradients;
 //! - the other operators: [`pool`], [`resample`] (x2), [`resize`] (any size, by separable

@@ -77,7 +77,7 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
         ([1, 32, 2, 3], 4, [5, 5], [1, 1], [2, 2], [1, 1]),
         ([1, 33, 81, 63], 2, [5, 5], [1, 1], [2, 2], [1, 1]),
         ([2, 64, 47, 63], 3, [5, 5], [1, 1], [2, 2], [1, 1]),
-        // F(2, 5) along one axis (1x5 and 5x1, stride 1, >= 32 channels): RAFT's ConvGRU
+        // F(4, 5) along one axis (1x5 and 5x1, stride 1, >= 32 channels): RAFT's ConvGRU
         // geometry (padding along the kernel's axis only) at a smaller size, odd and even
         // sizes, paddings 0..2 on either axis, batch 2, one band and many, an input shorter
         // than the kernel along its axis.
@@ -147,7 +147,7 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
             if line::fits(&shape) {
                 let got = line::conv2d(&x, &wt, bias, &shape);
                 let err = max_abs_diff(&got, &want);
-                assert!(err <= 4e-5 * scale, "F(2, 5) {shape:?}: {err} ({scale})");
+                assert!(err <= 4e-5 * scale, "F(4, 5) {shape:?}: {err} ({scale})");
             }
             // As inference computes it, with the kernel kept (F(4x4, 3x3) on smaller images).
             let kept = kept_algorithm(&shape);
@@ -297,7 +297,7 @@ fn the_cases_cover_winograd_and_im2col() {
     };
     assert!(space_to_depth::reduced(&discriminator).is_none());
     assert_eq!(algorithm(&discriminator), Algorithm::Im2col);
-    // F(2, 5) along one axis: RAFT's ConvGRU at `slr bench`'s size (a 32x56 map, 384 input
+    // F(4, 5) along one axis: RAFT's ConvGRU at `slr bench`'s size (a 32x56 map, 384 input
     // channels), both axes, kept kernel or not; not below 32 channels, at a stride or on a
     // map of fewer than 128 output pairs.
     let gru = ConvShape {
@@ -412,7 +412,7 @@ fn both_gradients_match_the_definition_for_every_geometry_the_networks_use() {
         // A 5x5 layer whose input gradient (32 channels in, 270 tiles) takes F(2x2, 5x5).
         ([1, 6, 36, 30], 32, [5, 5], [1, 1], [2, 2], [1, 1]),
         // 1x5 and 5x1 layers (RAFT's ConvGRU) whose input gradients (40 channels in) take
-        // F(2, 5) along one axis, and whose forwards take it too.
+        // F(4, 5) along one axis, and whose forwards take it too.
         ([1, 48, 20, 26], 40, [1, 5], [1, 1], [0, 2], [1, 1]),
         ([1, 48, 26, 20], 40, [5, 1], [1, 1], [2, 0], [1, 1]),
         // Kernels wider or taller than the input (kernel columns that only read padding).

@@ -1,32 +1,30 @@
-//! Winograd's F(2, 5) along one axis, for the 1x5 and 5x1 stride-1 convolutions (RAFT's
-//! separable ConvGRU, whose six such layers are about a third of its work): each pair of
-//! outputs along the kernel's axis from its six inputs with 6 multiplications per (input,
-//! output) channel pair instead of 10.
+//! Winograd's F(4, 5) along one axis, for the 1x5 and 5x1 stride-1 convolutions (RAFT's
+//! separable ConvGRU, whose six such layers are about a third of its work): each four outputs
+//! along the kernel's axis from their eight inputs with 8 multiplications per (input, output)
+//! channel pair instead of 20.
 //!
-//! It is F(2x2, 5x5) ([`super::f2k5`]) along one axis only: the same points (0, 1, -1, 2, -2
-//! and infinity), so F(4x4, 3x3)'s `B^T` ([`super::f4`]), F(2x2, 5x5)'s `G` `[6, 5]` and
-//! `A^T` `[2, 6]`. A 1x5 kernel's tiles are 1x2 outputs from a 1x6 patch, a 5x1 kernel's 2x1
-//! from a 6x1 patch; both run on the shared driver ([`super::forward`]): per band of tile rows
-//! `V = B^T d`, 6 gemms `M_xi = U_xi V_xi` over the channels with `U = G g` (in f64), and
-//! `Y = A^T M`. Forward only: the weight gradient of such a layer stays on the shifted-band
-//! gemms ([`crate::dispatch`]); its input gradient, a forward 1x5 or 5x1 convolution, comes
-//! here.
+//! It interpolates at 0, 1, -1, 2, -2, 1/2, -1/2 and infinity (the points of F(6x6, 3x3)):
+//! `B^T` is `[8, 8]`, `G` `[8, 5]` and `A^T` `[4, 8]`, derived by Toom-Cook in exact rational
+//! arithmetic and checked against the definition before they were written here. A 1x5
+//! kernel's tiles are 1x4 outputs from a 1x8 patch, a 5x1 kernel's 4x1 from an 8x1 patch;
+//! both run on the shared driver ([`super::forward`]): per band of tile rows `V = B^T d`, 8
+//! gemms `M_xi = U_xi V_xi` over the channels with `U = G g` (in f64), and `Y = A^T M`.
+//! Forward only: the weight gradient of such a layer stays on the shifted-band gemms
+//! ([`crate::dispatch`]); its input gradient, a forward 1x5 or 5x1 convolution, comes here.
 //!
-//! Its transforms multiply by up to 5 and 16/24: relative to the largest output it rounds
-//! ~1e-7..1e-6 (tested against the definition).
+//! Its transforms multiply by up to 8 and 21/4, along one axis only: relative to the largest
+//! output it rounds ~1e-6 (tested against the definition).
 
 use std::mem::MaybeUninit;
 
 use super::Tiling;
-use super::f2k5::{G, at};
-use super::f4::bt;
 use crate::padding::PaddedImage;
 use crate::shape::ConvShape;
 
 /// Fewest input channels for which the dispatch takes a convolution.
 pub const MIN_CHANNELS: usize = 32;
 
-/// Fewest output tiles (pairs of outputs, over the batch) for which the dispatch takes a
+/// Fewest output tiles (of four outputs, over the batch) for which the dispatch takes a
 /// convolution.
 pub const MIN_TILES: usize = 128;
 
@@ -53,9 +51,13 @@ pub fn axis(shape: &ConvShape) -> Option<Axis> {
 pub fn applies(shape: &ConvShape) -> bool {
     let [batch, ..] = shape.input;
     fits(shape)
-        && shape
-            .output()
-            .is_some_and(|[_, _, oh, ow]| batch * oh * ow.div_ceil(2) >= MIN_TILES)
+        && shape.output().is_some_and(|[_, _, oh, ow]| {
+            let tiles = match axis(shape) {
+                Some(Axis::Row) => oh * ow.div_ceil(4),
+                _ => oh.div_ceil(4) * ow,
+            };
+            batch * tiles >= MIN_TILES
+        })
 }
 
 /// Whether [`conv2d`] computes this convolution: 1x5 or 5x1, stride 1, no dilation, at least
@@ -68,16 +70,71 @@ pub fn fits(shape: &ConvShape) -> bool {
         && shape.output().is_some()
 }
 
-/// `U = G g` for every (output, input) channel pair, as 6 matrices `[C_out, C_in]` (computed
+/// `G`, `[8, 5]`: row `i` is `(1, p_i, p_i^2, p_i^3, p_i^4) / prod_{l != i} (p_i - p_l)` for
+/// the finite points `p = 0, 1, -1, 2, -2, 1/2, -1/2`, and `(0, 0, 0, 0, 1)` for infinity.
+const G: [[f64; 5]; 8] = [
+    [-1.0, 0.0, 0.0, 0.0, 0.0],
+    [-2.0 / 9.0, -2.0 / 9.0, -2.0 / 9.0, -2.0 / 9.0, -2.0 / 9.0],
+    [-2.0 / 9.0, 2.0 / 9.0, -2.0 / 9.0, 2.0 / 9.0, -2.0 / 9.0],
+    [1.0 / 90.0, 1.0 / 45.0, 2.0 / 45.0, 4.0 / 45.0, 8.0 / 45.0],
+    [1.0 / 90.0, -1.0 / 45.0, 2.0 / 45.0, -4.0 / 45.0, 8.0 / 45.0],
+    [32.0 / 45.0, 16.0 / 45.0, 8.0 / 45.0, 4.0 / 45.0, 2.0 / 45.0],
+    [
+        32.0 / 45.0,
+        -16.0 / 45.0,
+        8.0 / 45.0,
+        -4.0 / 45.0,
+        2.0 / 45.0,
+    ],
+    [0.0, 0.0, 0.0, 0.0, 1.0],
+];
+
+/// `B^T d` for one patch `d` of eight values.
+#[inline(always)]
+fn bt([d0, d1, d2, d3, d4, d5, d6, d7]: [f32; 8]) -> [f32; 8] {
+    let a = d2 - 4.25 * d4 + d6;
+    let b = d1 - 4.25 * d3 + d5;
+    let c = 0.25 * d2 - 1.25 * d4 + d6;
+    let e = 0.5 * d1 - 2.5 * d3 + 2.0 * d5;
+    let f = 4.0 * d2 - 5.0 * d4 + d6;
+    let h = 2.0 * d1 - 2.5 * d3 + 0.5 * d5;
+    [
+        d6 - d0 + 5.25 * (d2 - d4),
+        a + b,
+        a - b,
+        c + e,
+        c - e,
+        f + h,
+        f - h,
+        d7 - d1 + 5.25 * (d3 - d5),
+    ]
+}
+
+/// `A^T m` for one column `m` of eight values: `A^T` is `[4, 8]`, row `j` the powers `p^j` of
+/// the finite points, then `(0, 0, 0, 1)` for infinity.
+#[inline(always)]
+fn at([m0, m1, m2, m3, m4, m5, m6, m7]: [f32; 8]) -> [f32; 4] {
+    let (s12, d12) = (m1 + m2, m1 - m2);
+    let (s34, d34) = (m3 + m4, m3 - m4);
+    let (s56, d56) = (m5 + m6, m5 - m6);
+    [
+        m0 + s12 + s34 + s56,
+        d12 + 2.0 * d34 + 0.5 * d56,
+        s12 + 4.0 * s34 + 0.25 * s56,
+        d12 + 8.0 * d34 + 0.125 * d56 + m7,
+    ]
+}
+
+/// `U = G g` for every (output, input) channel pair, as 8 matrices `[C_out, C_in]` (computed
 /// in f64): per output channel `[6, C_in]` (one task each), then copied row by row into
 /// place. Both axes' kernels hold their five taps contiguously, so one transform serves both.
 ///
 /// A weight used for many inputs is transformed once and given to [`forward`].
 pub fn transform_kernels(weight: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
-    super::transform_kernels(weight, [c_out, c_in], [5, 6], kernel_rows)
+    super::transform_kernels(weight, [c_out, c_in], [5, 8], kernel_rows)
 }
 
-/// `U = G g` of one output channel's kernels `g [C_in, 5]` into `dst [6, C_in]`, in f64.
+/// `U = G g` of one output channel's kernels `g [C_in, 5]` into `dst [8, C_in]`, in f64.
 fn kernel_rows(g: &[f32], c_in: usize, dst: &mut [f32]) {
     for (c, taps) in g.chunks_exact(5).enumerate() {
         for (i, gi) in G.iter().enumerate() {
@@ -87,10 +144,11 @@ fn kernel_rows(g: &[f32], c_in: usize, dst: &mut [f32]) {
     }
 }
 
-/// Tiles per band of tile rows on a larger image (the gemms' width).
+/// Tiles per band of tile rows on a larger image (the gemms' width). On RAFT's 32x56 map 64,
+/// 128 and 256 make the same four bands of the 448 tiles, and measured the same.
 const BAND_TILES: usize = 128;
 
-/// Fewer tiles than this per image make [`conv2d`] take the image as one band with its 6 gemms
+/// Fewer tiles than this per image make [`conv2d`] take the image as one band with its 8 gemms
 /// in parallel.
 const SMALL_TILES: usize = 256;
 
@@ -110,15 +168,15 @@ pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) ->
     let axis = axis(shape).expect("a 1x5 or 5x1 kernel");
     let tiling = Tiling {
         tile: match axis {
-            Axis::Row => [1, 2],
-            Axis::Column => [2, 1],
+            Axis::Row => [1, 4],
+            Axis::Column => [4, 1],
         },
-        points: 6,
+        points: 8,
         band_tiles: BAND_TILES,
         small_tiles: SMALL_TILES,
         work: match axis {
-            Axis::Row => |tw| 4 * (tw + 2),
-            Axis::Column => |tw| 6 * tw,
+            Axis::Row => |tw| 8 * (tw + 1),
+            Axis::Column => |tw| 8 * tw,
         },
     };
     match axis {
@@ -128,12 +186,12 @@ pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) ->
 }
 
 widest! {
-    /// `V = B^T d` for the 1x2 tiles of rows `r0..r1` of one image `[C_in, H, W]`, read padded
-    /// (the patch of tile `(ty, tx)` is padded row `ty`, columns `2 tx .. 2 tx + 5`), into
-    /// `v [6, C_in, (r1 - r0) tw]`; `work` is scratch of `4 (tw + 2)` values.
+    /// `V = B^T d` for the 1x4 tiles of rows `r0..r1` of one image `[C_in, H, W]`, read padded
+    /// (the patch of tile `(ty, tx)` is padded row `ty`, columns `4 tx .. 4 tx + 7`), into
+    /// `v [8, C_in, (r1 - r0) tw]`; `work` is scratch of `8 (tw + 1)` values.
     ///
-    /// Each row is copied out padded and split into its even and odd columns, so that `B^T`
-    /// is a loop along the row with unit stride.
+    /// Each row is copied out padded and split into its four column phases (columns `4 j + r`),
+    /// so that `B^T` is a loop along the row with unit stride.
     fn row_input(
         image: PaddedImage<'_>,
         c_in: usize,
@@ -145,25 +203,30 @@ widest! {
     ) {
         let tiles = (r1 - r0) * tw;
         let chunk = c_in * tiles;
-        let n = tw + 2;
-        let (row, phases) = work[..4 * n].split_at_mut(2 * n);
-        let (even, odd) = phases.split_at_mut(n);
+        let n = tw + 1;
+        let (row, phases) = work[..8 * n].split_at_mut(4 * n);
+        let (p01, p23) = phases.split_at_mut(2 * n);
+        let (p0, p1) = p01.split_at_mut(n);
+        let (p2, p3) = p23.split_at_mut(n);
         for c in 0..c_in {
             for ty in r0..r1 {
                 image.copy_row(c, ty, row);
-                for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(row.chunks_exact(2)) {
-                    (*e, *o) = (pair[0], pair[1]);
+                let (quads, _) = row.as_chunks::<4>();
+                for (j, &[a, b, c, d]) in quads[..n].iter().enumerate() {
+                    (p0[j], p1[j], p2[j], p3[j]) = (a, b, c, d);
                 }
-                // Columns 2 tx .. 2 tx + 5 are the even and odd columns at tx, tx + 1, tx + 2.
-                let (q0, q1, q2, q3, q4, q5) =
-                    (&even[..tw], &odd[..tw], &even[1..=tw], &odd[1..=tw], &even[2..], &odd[2..]);
+                // Columns 4 tx .. 4 tx + 7 are the four phases at tx, then at tx + 1.
+                let (q0, q1, q2, q3) = (&p0[..tw], &p1[..tw], &p2[..tw], &p3[..tw]);
+                let (q4, q5, q6, q7) = (&p0[1..], &p1[1..], &p2[1..], &p3[1..]);
                 let off = c * tiles + (ty - r0) * tw;
                 let mut outs = v.chunks_exact_mut(chunk).map(|part| &mut part[off..off + tw]);
-                let mut next = || outs.next().expect("six points");
-                let (d0, d1, d2, d3, d4, d5) = (next(), next(), next(), next(), next(), next());
+                let mut next = || outs.next().expect("eight points");
+                let (d0, d1, d2, d3) = (next(), next(), next(), next());
+                let (d4, d5, d6, d7) = (next(), next(), next(), next());
                 for tx in 0..tw {
-                    let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx]]);
-                    (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
+                    let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx], q6[tx], q7[tx]]);
+                    (d0[tx], d1[tx], d2[tx], d3[tx]) = (t[0], t[1], t[2], t[3]);
+                    (d4[tx], d5[tx], d6[tx], d7[tx]) = (t[4], t[5], t[6], t[7]);
                 }
             }
         }
@@ -171,7 +234,7 @@ widest! {
 }
 
 widest! {
-    /// `Y = A^T M` for output channel `co` of a band of 1x2 tiles: `m [6, C_out, band_rows tw]`
+    /// `Y = A^T M` for output channel `co` of a band of 1x4 tiles: `m [8, C_out, band_rows tw]`
     /// into `dst`, the band's `rows` output rows of that channel (of `ow` each), plus `add`.
     fn row_output(
         m: &[f32],
@@ -186,34 +249,36 @@ widest! {
         dst: &mut [MaybeUninit<f32>],
         _work: &mut [f32],
     ) {
-        let full = ow / 2;
+        let full = ow / 4;
         for y in 0..band_rows.min(rows) {
             let g = |xi: usize| {
                 let start = (xi * c_out + co) * tiles + y * tw;
                 &m[start..start + tw]
             };
-            let (m0, m1, m2, m3, m4, m5) = (g(0), g(1), g(2), g(3), g(4), g(5));
+            let (m0, m1, m2, m3) = (g(0), g(1), g(2), g(3));
+            let (m4, m5, m6, m7) = (g(4), g(5), g(6), g(7));
             let out = &mut dst[y * ow..(y + 1) * ow];
-            let (pairs, last) = out.split_at_mut(2 * full);
-            for (tx, p) in pairs.chunks_exact_mut(2).enumerate() {
-                let y2 = at([m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx]]);
-                p[0] = MaybeUninit::new(y2[0] + add);
-                p[1] = MaybeUninit::new(y2[1] + add);
+            let (quads, rest) = out.as_chunks_mut::<4>();
+            for (tx, q) in quads[..full].iter_mut().enumerate() {
+                let y4 = at([m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx], m6[tx], m7[tx]]);
+                *q = y4.map(|v| MaybeUninit::new(v + add));
             }
-            // The tile partly past the right edge (an odd ow).
-            if let Some(x) = last.first_mut() {
+            // The tile partly past the right edge (when ow is no multiple of 4).
+            if !rest.is_empty() {
                 let tx = full;
-                let y2 = at([m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx]]);
-                *x = MaybeUninit::new(y2[0] + add);
+                let y4 = at([m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx], m6[tx], m7[tx]]);
+                for (o, v) in rest.iter_mut().zip(y4) {
+                    *o = MaybeUninit::new(v + add);
+                }
             }
         }
     }
 }
 
 widest! {
-    /// `V = B^T d` for the 2x1 tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
-    /// padded (the patch of tile `(ty, tx)` is padded rows `2 ty .. 2 ty + 5`, column `tx`),
-    /// into `v [6, C_in, (r1 - r0) tw]`; `work` is scratch of `6 tw` values.
+    /// `V = B^T d` for the 4x1 tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
+    /// padded (the patch of tile `(ty, tx)` is padded rows `4 ty .. 4 ty + 7`, column `tx`),
+    /// into `v [8, C_in, (r1 - r0) tw]`; `work` is scratch of `8 tw` values.
     fn column_input(
         image: PaddedImage<'_>,
         c_in: usize,
@@ -225,25 +290,24 @@ widest! {
     ) {
         let tiles = (r1 - r0) * tw;
         let chunk = c_in * tiles;
-        let mut lines = work[..6 * tw].chunks_exact_mut(tw);
-        let mut next = || lines.next().expect("six rows");
-        let (l0, l1, l2, l3, l4, l5) = (next(), next(), next(), next(), next(), next());
+        let lines = &mut work[..8 * tw];
         for c in 0..c_in {
             for ty in r0..r1 {
-                for (k, line) in [&mut *l0, &mut *l1, &mut *l2, &mut *l3, &mut *l4, &mut *l5]
-                    .into_iter()
-                    .enumerate()
-                {
-                    image.copy_row(c, 2 * ty + k, line);
+                for (k, line) in lines.chunks_exact_mut(tw).enumerate() {
+                    image.copy_row(c, 4 * ty + k, line);
                 }
+                let l = |k: usize| &lines[k * tw..(k + 1) * tw];
+                let (q0, q1, q2, q3, q4, q5, q6, q7) =
+                    (l(0), l(1), l(2), l(3), l(4), l(5), l(6), l(7));
                 let off = c * tiles + (ty - r0) * tw;
                 let mut outs = v.chunks_exact_mut(chunk).map(|part| &mut part[off..off + tw]);
-                let mut next = || outs.next().expect("six points");
-                let (d0, d1, d2, d3, d4, d5) = (next(), next(), next(), next(), next(), next());
-                let (q0, q1, q2, q3, q4, q5) = (&*l0, &*l1, &*l2, &*l3, &*l4, &*l5);
+                let mut next = || outs.next().expect("eight points");
+                let (d0, d1, d2, d3) = (next(), next(), next(), next());
+                let (d4, d5, d6, d7) = (next(), next(), next(), next());
                 for tx in 0..tw {
-                    let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx]]);
-                    (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
+                    let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx], q6[tx], q7[tx]]);
+                    (d0[tx], d1[tx], d2[tx], d3[tx]) = (t[0], t[1], t[2], t[3]);
+                    (d4[tx], d5[tx], d6[tx], d7[tx]) = (t[4], t[5], t[6], t[7]);
                 }
             }
         }
@@ -251,7 +315,7 @@ widest! {
 }
 
 widest! {
-    /// `Y = A^T M` for output channel `co` of a band of 2x1 tiles: `m [6, C_out, band_rows tw]`
+    /// `Y = A^T M` for output channel `co` of a band of 4x1 tiles: `m [8, C_out, band_rows tw]`
     /// into `dst`, the band's `rows` output rows of that channel (of `ow = tw` each), plus `add`.
     fn column_output(
         m: &[f32],
@@ -271,22 +335,27 @@ widest! {
                 let start = (xi * c_out + co) * tiles + r * tw;
                 &m[start..start + ow]
             };
-            let (m0, m1, m2, m3, m4, m5) = (g(0), g(1), g(2), g(3), g(4), g(5));
-            let (top, rest) = dst[2 * r * ow..].split_at_mut(ow);
-            // The second row of the band's last tile row lies past the output when `rows` is odd.
-            let below = (2 * r + 1 < rows).then(|| &mut rest[..ow]);
-            match below {
-                Some(bottom) => {
-                    for x in 0..ow {
-                        let y2 = at([m0[x], m1[x], m2[x], m3[x], m4[x], m5[x]]);
-                        top[x] = MaybeUninit::new(y2[0] + add);
-                        bottom[x] = MaybeUninit::new(y2[1] + add);
-                    }
+            let (m0, m1, m2, m3) = (g(0), g(1), g(2), g(3));
+            let (m4, m5, m6, m7) = (g(4), g(5), g(6), g(7));
+            // The band's last tile row may reach past the output (rows no multiple of 4).
+            let present = (rows - 4 * r).min(4);
+            let block = &mut dst[4 * r * ow..(4 * r + present) * ow];
+            if present == 4 {
+                let (o0, rest) = block.split_at_mut(ow);
+                let (o1, rest) = rest.split_at_mut(ow);
+                let (o2, o3) = rest.split_at_mut(ow);
+                for x in 0..ow {
+                    let y4 = at([m0[x], m1[x], m2[x], m3[x], m4[x], m5[x], m6[x], m7[x]]);
+                    o0[x] = MaybeUninit::new(y4[0] + add);
+                    o1[x] = MaybeUninit::new(y4[1] + add);
+                    o2[x] = MaybeUninit::new(y4[2] + add);
+                    o3[x] = MaybeUninit::new(y4[3] + add);
                 }
-                None => {
-                    for x in 0..ow {
-                        let y2 = at([m0[x], m1[x], m2[x], m3[x], m4[x], m5[x]]);
-                        top[x] = MaybeUninit::new(y2[0] + add);
+            } else {
+                for x in 0..ow {
+                    let y4 = at([m0[x], m1[x], m2[x], m3[x], m4[x], m5[x], m6[x], m7[x]]);
+                    for (l, v) in y4[..present].iter().enumerate() {
+                        block[l * ow + x] = MaybeUninit::new(v + add);
                     }
                 }
             }

@@ -1,7 +1,7 @@
 //! Winograd's minimal filtering for the 3x3 stride-1 convolutions that make up most of the
 //! networks (Lavin & Gray, CVPR 2016): F(2x2, 3x3) ([`f2`]) and F(4x4, 3x3) ([`f4`]); and for
 //! the 5x5 stride-1 ones, F(2x2, 5x5) ([`f2k5`], forward only); for the 1x5 and 5x1 ones,
-//! F(2, 5) along one axis ([`line`], forward only). They share this driver: the
+//! F(4, 5) along one axis ([`line`], forward only). They share this driver: the
 //! kernel transforms' loop and regrouping, the forward's band loop ([`forward`]: input
 //! transform, per-point gemms, output transform), and the weight gradient's per-point gemms.
 //! Which form takes a convolution is [`crate::dispatch`]'s choice.
