@@ -126,7 +126,7 @@ fn at([m0, m1, m2, m3, m4, m5, m6, m7]: [f32; 8]) -> [f32; 4] {
 }
 
 /// `U = G g` for every (output, input) channel pair, as 8 matrices `[C_out, C_in]` (computed
-/// in f64): per output channel `[6, C_in]` (one task each), then copied row by row into
+/// in f64): per output channel `[8, C_in]` (one task each), then copied row by row into
 /// place. Both axes' kernels hold their five taps contiguously, so one transform serves both.
 ///
 /// A weight used for many inputs is transformed once and given to [`forward`].
@@ -212,8 +212,8 @@ widest! {
             for ty in r0..r1 {
                 image.copy_row(c, ty, row);
                 let (quads, _) = row.as_chunks::<4>();
-                for (j, &[a, b, c, d]) in quads[..n].iter().enumerate() {
-                    (p0[j], p1[j], p2[j], p3[j]) = (a, b, c, d);
+                for (j, &[e0, e1, e2, e3]) in quads[..n].iter().enumerate() {
+                    (p0[j], p1[j], p2[j], p3[j]) = (e0, e1, e2, e3);
                 }
                 // Columns 4 tx .. 4 tx + 7 are the four phases at tx, then at tx + 1.
                 let (q0, q1, q2, q3) = (&p0[..tw], &p1[..tw], &p2[..tw], &p3[..tw]);
