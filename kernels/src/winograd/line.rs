@@ -185,6 +185,27 @@ pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) ->
     }
 }
 
+/// `V = B^T d` of `tw` tiles whose patches' eight values lie in `patch` (value `k` of tile `tx`
+/// at `patch[k][tx]`), written at `off` of each of the eight points' `chunk`-long parts of `v`:
+/// the tail both axes' input transforms share (inlined into their vectorised bodies).
+#[inline(always)]
+fn transform_into(patch: [&[f32]; 8], v: &mut [f32], chunk: usize, off: usize, tw: usize) {
+    let [q0, q1, q2, q3, q4, q5, q6, q7] = patch.map(|q| &q[..tw]);
+    let mut outs = v
+        .chunks_exact_mut(chunk)
+        .map(|part| &mut part[off..off + tw]);
+    let mut next = || outs.next().expect("eight points");
+    let (d0, d1, d2, d3) = (next(), next(), next(), next());
+    let (d4, d5, d6, d7) = (next(), next(), next(), next());
+    for tx in 0..tw {
+        let t = bt([
+            q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx], q6[tx], q7[tx],
+        ]);
+        (d0[tx], d1[tx], d2[tx], d3[tx]) = (t[0], t[1], t[2], t[3]);
+        (d4[tx], d5[tx], d6[tx], d7[tx]) = (t[4], t[5], t[6], t[7]);
+    }
+}
+
 widest! {
     /// `V = B^T d` for the 1x4 tiles of rows `r0..r1` of one image `[C_in, H, W]`, read padded
     /// (the patch of tile `(ty, tx)` is padded row `ty`, columns `4 tx .. 4 tx + 7`), into
@@ -216,18 +237,8 @@ widest! {
                     (p0[j], p1[j], p2[j], p3[j]) = (e0, e1, e2, e3);
                 }
                 // Columns 4 tx .. 4 tx + 7 are the four phases at tx, then at tx + 1.
-                let (q0, q1, q2, q3) = (&p0[..tw], &p1[..tw], &p2[..tw], &p3[..tw]);
-                let (q4, q5, q6, q7) = (&p0[1..], &p1[1..], &p2[1..], &p3[1..]);
-                let off = c * tiles + (ty - r0) * tw;
-                let mut outs = v.chunks_exact_mut(chunk).map(|part| &mut part[off..off + tw]);
-                let mut next = || outs.next().expect("eight points");
-                let (d0, d1, d2, d3) = (next(), next(), next(), next());
-                let (d4, d5, d6, d7) = (next(), next(), next(), next());
-                for tx in 0..tw {
-                    let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx], q6[tx], q7[tx]]);
-                    (d0[tx], d1[tx], d2[tx], d3[tx]) = (t[0], t[1], t[2], t[3]);
-                    (d4[tx], d5[tx], d6[tx], d7[tx]) = (t[4], t[5], t[6], t[7]);
-                }
+                let patch = [&*p0, &*p1, &*p2, &*p3, &p0[1..], &p1[1..], &p2[1..], &p3[1..]];
+                transform_into(patch, v, chunk, c * tiles + (ty - r0) * tw, tw);
             }
         }
     }
@@ -296,19 +307,8 @@ widest! {
                 for (k, line) in lines.chunks_exact_mut(tw).enumerate() {
                     image.copy_row(c, 4 * ty + k, line);
                 }
-                let l = |k: usize| &lines[k * tw..(k + 1) * tw];
-                let (q0, q1, q2, q3, q4, q5, q6, q7) =
-                    (l(0), l(1), l(2), l(3), l(4), l(5), l(6), l(7));
-                let off = c * tiles + (ty - r0) * tw;
-                let mut outs = v.chunks_exact_mut(chunk).map(|part| &mut part[off..off + tw]);
-                let mut next = || outs.next().expect("eight points");
-                let (d0, d1, d2, d3) = (next(), next(), next(), next());
-                let (d4, d5, d6, d7) = (next(), next(), next(), next());
-                for tx in 0..tw {
-                    let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx], q6[tx], q7[tx]]);
-                    (d0[tx], d1[tx], d2[tx], d3[tx]) = (t[0], t[1], t[2], t[3]);
-                    (d4[tx], d5[tx], d6[tx], d7[tx]) = (t[4], t[5], t[6], t[7]);
-                }
+                let patch = std::array::from_fn(|k| &lines[k * tw..(k + 1) * tw]);
+                transform_into(patch, v, chunk, c * tiles + (ty - r0) * tw, tw);
             }
         }
     }
