@@ -1,4 +1,5 @@
-//! Pointwise activations over whole buffers, in place and in parallel: GELU, sigmoid, tanh.
+//! Pointwise activations over whole buffers, in place and in parallel: GELU, sigmoid, tanh (the
+//! last two also of a sum, in the same pass).
 
 use rayon::prelude::*;
 
@@ -30,13 +31,45 @@ pub fn tanh_in_place(values: &mut [f32]) {
     values.par_chunks_mut(CHUNK).for_each(tanh_chunk);
 }
 
+/// `x <- 1 / (1 + e^-(x + y))` with `y` the same length as `x` (panics otherwise): one pass
+/// where an addition and [`sigmoid_in_place`] would take two.
+pub fn sigmoid_of_sum_in_place(values: &mut [f32], addend: &[f32]) {
+    assert_eq!(values.len(), addend.len(), "one addend per value");
+    values
+        .par_chunks_mut(CHUNK)
+        .zip(addend.par_chunks(CHUNK))
+        .for_each(|(x, y)| sigmoid_sum_chunk(x, y));
+}
+
+/// `x <- tanh(x + y)`, as [`sigmoid_of_sum_in_place`].
+pub fn tanh_of_sum_in_place(values: &mut [f32], addend: &[f32]) {
+    assert_eq!(values.len(), addend.len(), "one addend per value");
+    values
+        .par_chunks_mut(CHUNK)
+        .zip(addend.par_chunks(CHUNK))
+        .for_each(|(x, y)| tanh_sum_chunk(x, y));
+}
+
+/// `1 / (1 + e^-x)`: with `e = e^-|x| <= 1`, `1 / (1 + e)` for `x >= 0` and `e / (1 + e)` below,
+/// with no overflow.
+#[inline(always)]
+fn sigmoid(x: f32) -> f32 {
+    let e = exp_neg(-x.abs());
+    let s = 1.0 / (1.0 + e);
+    if x >= 0.0 { s } else { e * s }
+}
+
+/// `tanh x`: `tanh |x| = (1 - e) / (1 + e)` with `e = e^(-2 |x|) <= 1`, the sign put back.
+#[inline(always)]
+fn tanh(x: f32) -> f32 {
+    let e = exp_neg(-2.0 * x.abs());
+    ((1.0 - e) / (1.0 + e)).copysign(x)
+}
+
 widest! {
     fn sigmoid_chunk(values: &mut [f32]) {
         for x in values.iter_mut() {
-            // e = e^-|x| <= 1: 1 / (1 + e) for x >= 0, e / (1 + e) below, with no overflow.
-            let e = exp_neg(-x.abs());
-            let s = 1.0 / (1.0 + e);
-            *x = if *x >= 0.0 { s } else { e * s };
+            *x = sigmoid(*x);
         }
     }
 }
@@ -44,9 +77,25 @@ widest! {
 widest! {
     fn tanh_chunk(values: &mut [f32]) {
         for x in values.iter_mut() {
-            // tanh |x| = (1 - e) / (1 + e) with e = e^(-2 |x|) <= 1, the sign put back.
-            let e = exp_neg(-2.0 * x.abs());
-            *x = ((1.0 - e) / (1.0 + e)).copysign(*x);
+            *x = tanh(*x);
+        }
+    }
+}
+
+widest! {
+    fn sigmoid_sum_chunk(values: &mut [f32], addend: &[f32]) {
+        let addend = &addend[..values.len()];
+        for (x, y) in values.iter_mut().zip(addend) {
+            *x = sigmoid(*x + *y);
+        }
+    }
+}
+
+widest! {
+    fn tanh_sum_chunk(values: &mut [f32], addend: &[f32]) {
+        let addend = &addend[..values.len()];
+        for (x, y) in values.iter_mut().zip(addend) {
+            *x = tanh(*x + *y);
         }
     }
 }
@@ -89,5 +138,26 @@ mod tests {
                 "tanh {x}: {t} vs {want_t}"
             );
         }
+    }
+
+    #[test]
+    fn the_activations_of_a_sum_are_those_of_the_sum() {
+        // Over several chunks, with a partial last one.
+        let n = 3 * CHUNK + 77;
+        let x: Vec<f32> = (0..n)
+            .map(|i| ((i * 7919) % 4001) as f32 / 100.0 - 20.0)
+            .collect();
+        let y: Vec<f32> = (0..n)
+            .map(|i| ((i * 104729) % 3001) as f32 / 500.0 - 3.0)
+            .collect();
+        let sum: Vec<f32> = x.iter().zip(&y).map(|(a, b)| a + b).collect();
+        let (mut s, mut t) = (sum.clone(), sum);
+        sigmoid_in_place(&mut s);
+        tanh_in_place(&mut t);
+        let (mut fs, mut ft) = (x.clone(), x);
+        sigmoid_of_sum_in_place(&mut fs, &y);
+        tanh_of_sum_in_place(&mut ft, &y);
+        assert_eq!(fs, s);
+        assert_eq!(ft, t);
     }
 }

@@ -43,12 +43,12 @@ fn main() {
     });
     let corr = pyramid.lookup(coords.clone());
     let hidden = ctx.clone().narrow(1, 0, 128);
-    let context = ctx.narrow(1, 128, 128);
+    let context = raft.update.context(ctx.narrow(1, 128, 128));
     let flow = rand([1, 2, 32, 56]);
     time("update", || {
-        let (h, f) =
-            raft.update
-                .forward(hidden.clone(), context.clone(), corr.clone(), flow.clone());
+        let (h, f) = raft
+            .update
+            .forward(hidden.clone(), &context, corr.clone(), flow.clone());
         let _ = (h.into_data(), f.into_data());
     });
     time("mask + upsample", || {
@@ -69,10 +69,10 @@ fn main() {
     });
     let h128 = rand([1, 128, 32, 56]);
     time("sigmoid 128x32x56", || {
-        let _ = burn::tensor::activation::sigmoid(h128.clone()).into_data();
+        let _ = model::cpu::sigmoid(h128.clone()).into_data();
     });
     time("tanh 128x32x56", || {
-        let _ = burn::tensor::activation::tanh(h128.clone()).into_data();
+        let _ = model::cpu::tanh(h128.clone()).into_data();
     });
     time("cat [128, 256] x 32x56", || {
         let _ = Tensor::cat(vec![h128.clone(), x256.clone()], 1).into_data();

@@ -437,6 +437,25 @@ pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     update_in_place(x, activation::tanh_in_place)
 }
 
+/// `sigmoid(x + y)` of two tensors of one shape: natively on the plain flex device in one pass
+/// (in place when `x` owns its values), elsewhere Burn's operators.
+pub fn sigmoid_of_sum<const D: usize>(x: Tensor<D>, y: Tensor<D>) -> Tensor<D> {
+    if !native(&x) || !native(&y) || x.dims() != y.dims() {
+        return burn::tensor::activation::sigmoid(x + y);
+    }
+    let y = flex_values(y);
+    update_in_place(x, |v| activation::sigmoid_of_sum_in_place(v, values(&y)))
+}
+
+/// `tanh(x + y)`, as [`sigmoid_of_sum`].
+pub fn tanh_of_sum<const D: usize>(x: Tensor<D>, y: Tensor<D>) -> Tensor<D> {
+    if !native(&x) || !native(&y) || x.dims() != y.dims() {
+        return burn::tensor::activation::tanh(x + y);
+    }
+    let y = flex_values(y);
+    update_in_place(x, |v| activation::tanh_of_sum_in_place(v, values(&y)))
+}
+
 /// `x * scale + shift` with one scale and one shift per channel, then a ReLU when `relu`
 /// (the eval-mode batch norm and activation of the networks' blocks), natively on the plain
 /// flex device: one pass, in place when `x` owns its values.

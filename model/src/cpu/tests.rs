@@ -269,6 +269,26 @@ fn the_native_channel_affine_equals_burns_in_place_or_not() {
 }
 
 #[test]
+fn the_activations_of_a_sum_equal_burns_and_leave_the_addend() {
+    let device = Device::flex();
+    let x = Tensor::<4>::random([2, 3, 5, 7], Distribution::Normal(0.0, 4.0), &device);
+    let y = Tensor::<4>::random([2, 3, 5, 7], Distribution::Normal(0.0, 4.0), &device);
+    let (x_before, y_before) = (x.to_data(), y.to_data());
+    let sum = x.clone() + y.clone();
+    let want_s = burn::tensor::activation::sigmoid(sum.clone());
+    let want_t = burn::tensor::activation::tanh(sum);
+    assert!(max_diff(sigmoid_of_sum(x.clone(), y.clone()), want_s) < 3e-7);
+    assert!(max_diff(tanh_of_sum(x.clone(), y.clone()), want_t) < 3e-7);
+    // The shared `x` (computed on a copy) and the addend are unchanged.
+    assert_eq!(x.to_data(), x_before);
+    assert_eq!(y.to_data(), y_before);
+    // Shapes that differ take Burn's (broadcasting) operators.
+    let row = Tensor::<4>::random([1, 3, 1, 1], Distribution::Default, &device);
+    let want = burn::tensor::activation::sigmoid(x.clone() + row.clone());
+    assert!(max_diff(sigmoid_of_sum(x, row), want) < 3e-7);
+}
+
+#[test]
 fn the_native_bilinear_upsampling_is_bit_identical_to_the_tensor_one() {
     let plain = Device::flex();
     let tracked = Device::flex().autodiff();

@@ -19,7 +19,7 @@ use burn::prelude::*;
 
 pub use corr::CorrPyramid;
 pub use encoder::{FeatureEncoder, NormKind};
-pub use update::{UpdateBlock, upsample_convex};
+pub use update::{UpdateBlock, UpdateContext, upsample_convex};
 
 use crate::{Checkpoint, Error, Result, tensor_from_vec, tensor_to_vec};
 
@@ -126,15 +126,20 @@ impl Raft {
         let pyramid = CorrPyramid::new(fmap1, fmap2, CORR_LEVELS, CORR_RADIUS);
         let c = context.dims()[1];
         let mut hidden = crate::cpu::tanh(context.clone().narrow(1, 0, update::HIDDEN));
-        let context =
-            burn::tensor::activation::relu(context.narrow(1, update::HIDDEN, c - update::HIDDEN));
+        let context = self
+            .update
+            .context(burn::tensor::activation::relu(context.narrow(
+                1,
+                update::HIDDEN,
+                c - update::HIDDEN,
+            )));
         let coords0 = coords_grid(b, h, w, &device);
         let mut coords1 = coords0.clone();
         let mut out = Vec::with_capacity(if all { iters } else { 1 });
         for i in 0..iters {
             let corr = pyramid.lookup(coords1.clone());
             let flow = coords1.clone() - coords0.clone();
-            let (next, delta) = self.update.forward(hidden, context.clone(), corr, flow);
+            let (next, delta) = self.update.forward(hidden, &context, corr, flow);
             hidden = next;
             coords1 = coords1 + delta;
             if all || i + 1 == iters {

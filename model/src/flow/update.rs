@@ -5,7 +5,7 @@ use burn::module::Param;
 use burn::prelude::*;
 use burn::tensor::activation::{relu, softmax};
 
-use crate::cpu::{sigmoid, tanh};
+use crate::cpu::{sigmoid_of_sum, tanh_of_sum};
 
 use crate::layers::{Conv, ConvSpec};
 use crate::{Checkpoint, Result};
@@ -20,55 +20,110 @@ struct MotionEncoder {
     conv: Conv,
 }
 
-/// A `ConvGRU` with one kernel shape.
+/// A `ConvGRU` with one kernel shape. Its input `x` is `[context, motion]`, and the context is
+/// the same at every update: each convolution is split by input channels into its part over the
+/// hidden state and the motion features, run at every update, and its part over the context,
+/// run once per pair of frames ([`UpdateBlock::context`]). Their sum is torchvision's
+/// convolution of the concatenation in another summation order (equal to rounding), and an
+/// update's convolutions read 256 of the 384 input channels.
 #[derive(Module, Debug)]
 struct ConvGru {
-    /// `convz` and `convr` as one convolution (their weights stacked, `z` first): both read
-    /// the same input, and one product of twice the width runs faster than two.
+    /// `convz` and `convr` as one convolution (their weights stacked, `z` first) over
+    /// `[h, motion]`, without bias: both read the same input, and one product of twice the
+    /// width runs faster than two.
     convzr: Conv,
+    /// The same over the context, with both biases.
+    convzr_context: Conv,
+    /// `convq` over `[r h, motion]`, without bias.
     convq: Conv,
+    /// `convq` over the context, with its bias.
+    convq_context: Conv,
+}
+
+/// One ConvGRU's context terms: its convolutions' parts over the context, biases included.
+#[derive(Clone, Debug)]
+struct GruContext {
+    /// `[B, 2 hidden, h, w]` (`z` then `r`).
+    zr: Tensor<4>,
+    /// `[B, hidden, h, w]`.
+    q: Tensor<4>,
+}
+
+/// The context's contribution to both ConvGRUs' convolutions, the same at every update of a
+/// pair of frames ([`UpdateBlock::context`]).
+#[derive(Clone, Debug)]
+pub struct UpdateContext {
+    gru1: GruContext,
+    gru2: GruContext,
 }
 
 impl ConvGru {
+    /// Loads `prefix.convz`, `.convr` and `.convq` over `[hidden, context, motion]` input
+    /// channels and splits them (see the type's doc).
     fn load(
         ckpt: &Checkpoint,
         prefix: &str,
-        [c_in, hidden]: [usize; 2],
+        [hidden, context, motion]: [usize; 3],
         kernel: [usize; 2],
         device: &Device,
     ) -> Result<Self> {
-        let spec = ConvSpec::same(hidden + c_in, hidden, 1)
+        let spec = ConvSpec::same(hidden + context + motion, hidden, 1)
             .kernel(kernel)
             .padding([kernel[0] / 2, kernel[1] / 2]);
         let conv = |name: &str| Conv::load(ckpt, &format!("{prefix}.{name}"), spec, device);
-        let (z, r) = (conv("convz")?, conv("convr")?);
-        let bias = match (z.bias, r.bias) {
-            (Some(bz), Some(br)) => {
-                Some(Param::from_tensor(Tensor::cat(vec![bz.val(), br.val()], 0)))
-            }
+        let (z, r, q) = (conv("convz")?, conv("convr")?, conv("convq")?);
+        // [C_out, hidden + context + motion, kh, kw] -> over [hidden, motion], over context.
+        let split = |w: Tensor<4>| {
+            let own = Tensor::cat(
+                vec![
+                    w.clone().narrow(1, 0, hidden),
+                    w.clone().narrow(1, hidden + context, motion),
+                ],
+                1,
+            );
+            (own, w.narrow(1, hidden, context))
+        };
+        let layer = |weight: Tensor<4>, bias: Option<Tensor<1>>| Conv {
+            weight: Param::from_tensor(weight),
+            bias: bias.map(Param::from_tensor),
+            stride: spec.stride,
+            padding: spec.padding,
+        };
+        let bias = match (&z.bias, &r.bias) {
+            (Some(bz), Some(br)) => Some(Tensor::cat(vec![bz.val(), br.val()], 0)),
             _ => None,
         };
+        let (zr_own, zr_context) = split(Tensor::cat(vec![z.weight.val(), r.weight.val()], 0));
+        let (q_own, q_context) = split(q.weight.val());
         Ok(Self {
-            convzr: Conv {
-                weight: Param::from_tensor(Tensor::cat(vec![z.weight.val(), r.weight.val()], 0)),
-                bias,
-                ..z
-            },
-            convq: conv("convq")?,
+            convzr: layer(zr_own, None),
+            convzr_context: layer(zr_context, bias),
+            convq: layer(q_own, None),
+            convq_context: layer(q_context, q.bias.map(|b| b.val())),
         })
     }
 
     /// # Shapes
-    /// `h [B, hidden, h, w]`, `x [B, in, h, w] -> [B, hidden, h, w]`
-    fn forward(&self, h: Tensor<4>, x: Tensor<4>) -> Tensor<4> {
+    /// `[B, context, h, w] -> GruContext`
+    fn context(&self, context: Tensor<4>) -> GruContext {
+        GruContext {
+            zr: self.convzr_context.forward(context.clone()),
+            q: self.convq_context.forward(context),
+        }
+    }
+
+    /// # Shapes
+    /// `h [B, hidden, h, w]`, `motion [B, motion, h, w] -> [B, hidden, h, w]`
+    fn forward(&self, h: Tensor<4>, motion: Tensor<4>, context: &GruContext) -> Tensor<4> {
         let hidden = h.dims()[1];
-        let hx = Tensor::cat(vec![h.clone(), x.clone()], 1);
-        let zr = sigmoid(self.convzr.forward(hx));
+        let hm = Tensor::cat(vec![h.clone(), motion.clone()], 1);
+        let zr = sigmoid_of_sum(self.convzr.forward(hm), context.zr.clone());
         let (z, r) = (
             zr.clone().narrow(1, 0, hidden),
             zr.narrow(1, hidden, hidden),
         );
-        let q = tanh(self.convq.forward(Tensor::cat(vec![r * h.clone(), x], 1)));
+        let rh = Tensor::cat(vec![r * h.clone(), motion], 1);
+        let q = tanh_of_sum(self.convq.forward(rh), context.q.clone());
         h.clone() + z * (q - h)
     }
 }
@@ -87,6 +142,9 @@ pub struct UpdateBlock {
 
 /// The hidden state's channels (`recurrent_block_hidden_state_size`).
 pub const HIDDEN: usize = 128;
+
+/// The motion encoder's output channels (its features and the flow).
+const MOTION: usize = 128;
 
 impl UpdateBlock {
     /// Loads `update_block.` and `mask_predictor.` for correlation features of
@@ -107,26 +165,17 @@ impl UpdateBlock {
             convcorr2: conv(&format!("{m}.convcorr2.0"), ConvSpec::same(256, 192, 3))?,
             convflow1: conv(&format!("{m}.convflow1.0"), ConvSpec::same(2, 128, 7))?,
             convflow2: conv(&format!("{m}.convflow2.0"), ConvSpec::same(128, 64, 3))?,
-            conv: conv(&format!("{m}.conv.0"), ConvSpec::same(192 + 64, 128 - 2, 3))?,
+            conv: conv(
+                &format!("{m}.conv.0"),
+                ConvSpec::same(192 + 64, MOTION - 2, 3),
+            )?,
         };
         let g = "update_block.recurrent_block";
-        let input = 128 + context;
+        let channels = [HIDDEN, context, MOTION];
         Ok(Self {
             motion,
-            gru1: ConvGru::load(
-                ckpt,
-                &format!("{g}.convgru1"),
-                [input, HIDDEN],
-                [1, 5],
-                device,
-            )?,
-            gru2: ConvGru::load(
-                ckpt,
-                &format!("{g}.convgru2"),
-                [input, HIDDEN],
-                [5, 1],
-                device,
-            )?,
+            gru1: ConvGru::load(ckpt, &format!("{g}.convgru1"), channels, [1, 5], device)?,
+            gru2: ConvGru::load(ckpt, &format!("{g}.convgru2"), channels, [5, 1], device)?,
             head1: conv(
                 "update_block.flow_head.conv1",
                 ConvSpec::same(HIDDEN, 256, 3),
@@ -137,15 +186,28 @@ impl UpdateBlock {
         })
     }
 
-    /// One update: the new hidden state and the flow's increment.
+    /// The context's part of both ConvGRUs' convolutions, the same at every update of a pair
+    /// of frames: computed once and given to each [`Self::forward`].
     ///
     /// # Shapes
-    /// `hidden [B, 128, h, w]`, `context [B, C, h, w]`, `corr [B, K, h, w]`,
-    /// `flow [B, 2, h, w]` `-> ([B, 128, h, w], [B, 2, h, w])`
+    /// `context [B, C, h, w]`
+    pub fn context(&self, context: Tensor<4>) -> UpdateContext {
+        UpdateContext {
+            gru1: self.gru1.context(context.clone()),
+            gru2: self.gru2.context(context),
+        }
+    }
+
+    /// One update: the new hidden state and the flow's increment, the context given as
+    /// [`Self::context`] of it.
+    ///
+    /// # Shapes
+    /// `hidden [B, 128, h, w]`, `corr [B, K, h, w]`, `flow [B, 2, h, w]`
+    /// `-> ([B, 128, h, w], [B, 2, h, w])`
     pub fn forward(
         &self,
         hidden: Tensor<4>,
-        context: Tensor<4>,
+        context: &UpdateContext,
         corr: Tensor<4>,
         flow: Tensor<4>,
     ) -> (Tensor<4>, Tensor<4>) {
@@ -156,9 +218,8 @@ impl UpdateBlock {
             .forward_relu(m.convflow1.forward_relu(flow.clone()));
         let cf = m.conv.forward_relu(Tensor::cat(vec![c, f], 1));
         let motion = Tensor::cat(vec![cf, flow], 1);
-        let x = Tensor::cat(vec![context, motion], 1);
-        let hidden = self.gru1.forward(hidden, x.clone());
-        let hidden = self.gru2.forward(hidden, x);
+        let hidden = self.gru1.forward(hidden, motion.clone(), &context.gru1);
+        let hidden = self.gru2.forward(hidden, motion, &context.gru2);
         let delta = self.head2.forward(relu(self.head1.forward(hidden.clone())));
         (hidden, delta)
     }
