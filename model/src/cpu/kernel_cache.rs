@@ -8,6 +8,10 @@
 //! values cannot change in place: flex writes through `Arc::make_mut` or `Arc::get_mut`, which
 //! move a uniquely held buffer away from its weak references (or refuse) before writing. So a
 //! live entry's storage, the same view of it and the same geometry mean the same kernel.
+//!
+//! An entry may also be the kernel of several weights stacked along the output channels (the
+//! one convolution of SPADE's `gamma` and `beta`, [`super::conv2d_stacked`]): it then holds a
+//! weak reference to each, and is the same kernel while all of them live.
 
 use std::any::Any;
 use std::sync::{Arc, Mutex, PoisonError, Weak};
@@ -18,33 +22,48 @@ use kernels::{Algorithm, ConvShape};
 /// Most transformed values kept (1 GiB); past it the oldest entries go first.
 const CAPACITY: usize = 1 << 28;
 
-/// One weight's transformed kernel.
+/// One weight's transformed kernel, or that of several stacked along the output channels.
 struct Entry {
-    /// The weight's storage (only its identity and liveness are read).
-    storage: Weak<dyn Any + Send + Sync>,
-    /// The weight's values within it: (address, length).
-    view: (usize, usize),
+    /// The weights, in stacking order.
+    sources: Vec<Source>,
     /// What the transform depends on: the algorithm, the form its kernel is of
     /// (`kernels::dispatch::kernel_form`), `C_out`, `C_in`, the kernel, the stride.
     key: (Algorithm, Algorithm, usize, usize, [usize; 2], [usize; 2]),
     kernel: Arc<Vec<f32>>,
 }
 
+/// One weight of an entry.
+struct Source {
+    /// The weight's storage (only its identity and liveness are read).
+    storage: Weak<dyn Any + Send + Sync>,
+    /// The weight's values within it: (address, length).
+    view: (usize, usize),
+}
+
 static CACHE: Mutex<Vec<Entry>> = Mutex::new(Vec::new());
 
-/// The transformed kernel of `weight` (whose values are `values`) for `algorithm` on `shape`,
-/// from the cache or made and kept; `None` where the algorithm has none (im2col).
+/// The transformed kernel of `weights` stacked along the output channels (one weight: its
+/// own) for `algorithm` on `shape` (whose `C_out` is theirs together), from the cache or made
+/// and kept; `None` where the algorithm has none (im2col).
 pub(super) fn transformed(
-    weight: &FlexTensor,
-    values: &[f32],
+    weights: &[&FlexTensor],
     shape: &ConvShape,
     algorithm: Algorithm,
 ) -> Option<Arc<Vec<f32>>> {
     if algorithm == Algorithm::Im2col {
         return None;
     }
-    let storage: Arc<dyn Any + Send + Sync> = weight.data_arc();
-    let view = (values.as_ptr() as usize, values.len());
+    let storages: Vec<Arc<dyn Any + Send + Sync>> = weights
+        .iter()
+        .map(|w| -> Arc<dyn Any + Send + Sync> { w.data_arc() })
+        .collect();
+    let views: Vec<(usize, usize)> = weights
+        .iter()
+        .map(|w| {
+            let values = super::values(w);
+            (values.as_ptr() as usize, values.len())
+        })
+        .collect();
     let key = (
         algorithm,
         kernels::dispatch::kernel_form(shape, algorithm),
@@ -55,8 +74,14 @@ pub(super) fn transformed(
     );
     let same = |e: &Entry| {
         e.key == key
-            && e.view == view
-            && std::ptr::addr_eq(e.storage.as_ptr(), Arc::as_ptr(&storage))
+            && e.sources.len() == storages.len()
+            && e.sources
+                .iter()
+                .zip(&storages)
+                .zip(&views)
+                .all(|((s, storage), view)| {
+                    s.view == *view && std::ptr::addr_eq(s.storage.as_ptr(), Arc::as_ptr(storage))
+                })
     };
     {
         let mut cache = CACHE.lock().unwrap_or_else(PoisonError::into_inner);
@@ -65,14 +90,29 @@ pub(super) fn transformed(
             return Some(entry.kernel.clone());
         }
     }
-    let kernel = Arc::new(kernels::dispatch::transformed_kernel(
-        values, shape, algorithm,
-    )?);
+    let kernel = match weights {
+        [weight] => kernels::dispatch::transformed_kernel(super::values(weight), shape, algorithm),
+        _ => {
+            let stacked: Vec<f32> = weights
+                .iter()
+                .flat_map(|w| super::values(w))
+                .copied()
+                .collect();
+            kernels::dispatch::transformed_kernel(&stacked, shape, algorithm)
+        }
+    };
+    let kernel = Arc::new(kernel?);
     let mut cache = CACHE.lock().unwrap_or_else(PoisonError::into_inner);
     if !cache.iter().any(same) {
         cache.push(Entry {
-            storage: Arc::downgrade(&storage),
-            view,
+            sources: storages
+                .iter()
+                .zip(views)
+                .map(|(storage, view)| Source {
+                    storage: Arc::downgrade(storage),
+                    view,
+                })
+                .collect(),
             key,
             kernel: kernel.clone(),
         });
@@ -94,7 +134,7 @@ pub(super) fn purge() {
 
 fn drop_dead(cache: &mut Vec<Entry>) {
     if !cache.is_empty() {
-        cache.retain(|e| e.storage.strong_count() > 0);
+        cache.retain(|e| e.sources.iter().all(|s| s.storage.strong_count() > 0));
     }
 }
 
@@ -103,7 +143,9 @@ fn drop_dead(cache: &mut Vec<Entry>) {
 pub(super) fn holds(weight: &FlexTensor) -> bool {
     let storage: Arc<dyn Any + Send + Sync> = weight.data_arc();
     let cache = CACHE.lock().unwrap_or_else(PoisonError::into_inner);
-    cache
-        .iter()
-        .any(|e| std::ptr::addr_eq(e.storage.as_ptr(), Arc::as_ptr(&storage)))
+    cache.iter().any(|e| {
+        e.sources
+            .iter()
+            .any(|s| std::ptr::addr_eq(s.storage.as_ptr(), Arc::as_ptr(&storage)))
+    })
 }

@@ -110,28 +110,7 @@ fn conv2d_then(
     let fits =
         enabled() && options.groups == 1 && c_w == c_in && symmetric && shape.output().is_some();
     if fits && native(&x) && native(&weight) && bias.as_ref().is_none_or(native) {
-        let device = x.device();
-        let bias = bias.map(flex_values);
-        let weight = flex_values(weight);
-        // The weight's transformed kernel from the cache: inference convolves the same weights
-        // again and again (so the algorithm is chosen as for a kept kernel).
-        let algorithm = kernels::dispatch::kept_algorithm(&shape);
-        let kernel = kernel_cache::transformed(&weight, values(&weight), &shape, algorithm);
-        let mut out = kernels::dispatch::conv2d_with(
-            algorithm,
-            values(&flex_values(x)),
-            values(&weight),
-            kernel.as_ref().map(|k| &k[..]),
-            bias.as_ref().map(values),
-            &shape,
-        );
-        if relu {
-            use rayon::prelude::*;
-            out.par_chunks_mut(1 << 14)
-                .for_each(|chunk| chunk.iter_mut().for_each(|v| *v = v.max(0.0)));
-        }
-        let dims = shape.output().expect("checked above");
-        return Tensor::from_data(TensorData::new(out, dims), &device);
+        return native_conv2d(x, &[flex_values(weight)], bias, &shape, relu);
     }
     if fits
         && x.device().is_autodiff()
@@ -141,6 +120,93 @@ fn conv2d_then(
         return activate(out);
     }
     activate(burn::tensor::module::conv2d(x, weight, bias, options))
+}
+
+/// `conv2d(x, cat(weights, 0), bias, options)`: one convolution by the weights stacked along
+/// the output channels (the outputs of each weight in turn), their concatenation never made on
+/// the CPU, where the transformed kernel of the stack is kept while all of them live (as
+/// [`conv2d`] keeps one weight's).
+///
+/// # Shapes
+/// `x [B, C_in, H, W]`, `weights[i] [C_i, C_in, kh, kw]`, `bias [sum C_i]`
+/// `-> [B, sum C_i, OH, OW]`
+pub fn conv2d_stacked(
+    x: Tensor<4>,
+    weights: &[Tensor<4>],
+    bias: Option<Tensor<1>>,
+    options: ConvOptions<2>,
+) -> Tensor<4> {
+    let [b, c_in, h, w] = x.dims();
+    let kernel = weights.first().map(|w| [w.dims()[2], w.dims()[3]]);
+    let alike = weights
+        .iter()
+        .all(|w| w.dims()[1] == c_in && Some([w.dims()[2], w.dims()[3]]) == kernel);
+    let symmetric = options.padding.iter().all(|(begin, end)| begin == end);
+    let shape = ConvShape {
+        input: [b, c_in, h, w],
+        c_out: weights.iter().map(|w| w.dims()[0]).sum(),
+        kernel: kernel.unwrap_or([1, 1]),
+        stride: options.stride,
+        padding: options.padding.map(|(begin, _)| begin),
+        dilation: options.dilation,
+    };
+    if enabled()
+        && alike
+        && !weights.is_empty()
+        && options.groups == 1
+        && symmetric
+        && shape.output().is_some()
+        && native(&x)
+        && weights.iter().all(native)
+        && bias.as_ref().is_none_or(native)
+    {
+        let weights: Vec<_> = weights.iter().map(|w| flex_values(w.clone())).collect();
+        return native_conv2d(x, &weights, bias, &shape, false);
+    }
+    conv2d(x, Tensor::cat(weights.to_vec(), 0), bias, options)
+}
+
+/// The native inference convolution of [`conv2d_then`] and [`conv2d_stacked`]: `weights`
+/// stacked along the output channels (one weight: its own), the transformed kernel from the
+/// cache (inference convolves the same weights again and again, so the algorithm is chosen as
+/// for a kept kernel).
+fn native_conv2d(
+    x: Tensor<4>,
+    weights: &[FlexTensor],
+    bias: Option<Tensor<1>>,
+    shape: &ConvShape,
+    relu: bool,
+) -> Tensor<4> {
+    let device = x.device();
+    let bias = bias.map(flex_values);
+    let algorithm = kernels::dispatch::kept_algorithm(shape);
+    let refs: Vec<&FlexTensor> = weights.iter().collect();
+    let kernel = kernel_cache::transformed(&refs, shape, algorithm);
+    // The stacked values only where the algorithm reads them (im2col, or no kernel).
+    let stacked: Vec<f32>;
+    let weight: &[f32] = match (&kernel, weights) {
+        (Some(_), _) => &[],
+        (None, [one]) => values(one),
+        (None, _) => {
+            stacked = weights.iter().flat_map(|w| values(w)).copied().collect();
+            &stacked
+        }
+    };
+    let mut out = kernels::dispatch::conv2d_with(
+        algorithm,
+        values(&flex_values(x)),
+        weight,
+        kernel.as_ref().map(|k| &k[..]),
+        bias.as_ref().map(values),
+        shape,
+    );
+    if relu {
+        use rayon::prelude::*;
+        out.par_chunks_mut(1 << 14)
+            .for_each(|chunk| chunk.iter_mut().for_each(|v| *v = v.max(0.0)));
+    }
+    let dims = shape.output().expect("checked by the caller");
+    Tensor::from_data(TensorData::new(out, dims), &device)
 }
 
 /// `burn::tensor::module::max_pool2d` with a square window (no dilation, floor mode),

@@ -137,6 +137,42 @@ fn a_weight_s_transformed_kernel_is_kept_while_it_lives_and_never_stale() {
 }
 
 #[test]
+fn stacked_weights_convolve_as_their_concatenation_and_their_kernel_is_kept_while_all_live() {
+    let device = Device::flex();
+    let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+    // 64 channels at 40x40 take F(4x4, 3x3) with a kept kernel; at 3x3, im2col (no kernel).
+    for side in [40, 3] {
+        let x = Tensor::<4>::random([1, 64, side, side], Distribution::Default, &device);
+        let g = Tensor::<4>::random([24, 64, 3, 3], Distribution::Default, &device);
+        let b = Tensor::<4>::random([8, 64, 3, 3], Distribution::Default, &device);
+        let bias = Tensor::<1>::random([32], Distribution::Default, &device);
+        let reference = |g: &Tensor<4>, b: &Tensor<4>| {
+            let w = Tensor::cat(vec![g.clone(), b.clone()], 0);
+            burn::tensor::module::conv2d(x.clone(), w, Some(bias.clone()), options.clone())
+        };
+        let ours = |g: &Tensor<4>, b: &Tensor<4>| {
+            conv2d_stacked(
+                x.clone(),
+                &[g.clone(), b.clone()],
+                Some(bias.clone()),
+                options.clone(),
+            )
+        };
+        let close = |a: Tensor<4>, b: Tensor<4>| max_diff(a, b) < 1e-5 * 150.0;
+        let first = ours(&g, &b);
+        assert_eq!(first.dims(), [1, 32, side, side]);
+        assert!(close(first.clone(), reference(&g, &b)), "{side}");
+        // Kept (where the algorithm has a kernel): the second call gives the same values.
+        let held = |w: &Tensor<4>| kernel_cache::holds(&flex_values(w.clone()));
+        assert_eq!(held(&g), side == 40);
+        assert_eq!(max_diff(ours(&g, &b), first), 0.0);
+        // One of the weights changed: the stack's kernel is not the kept one.
+        let b = b.mul_scalar(-2.0);
+        assert!(close(ours(&g, &b), reference(&g, &b)), "{side}");
+    }
+}
+
+#[test]
 fn the_tracked_convolution_has_burns_values_and_gradients() {
     let plain = Device::flex();
     let tracked = Device::flex().autodiff();

@@ -79,22 +79,19 @@ impl Spade {
         if crate::cpu::native(&actv) {
             // Inference on the CPU: gamma and beta feed one fused normalisation pass. Where
             // the image is larger than a filter (`128 x 3 x 3` values), they are one convolution
-            // (one input transform, one wider gemm) of the concatenated filters; on small images,
-            // where the filters are most of the work, two convolutions and their outputs joined.
+            // (one input transform, one wider gemm) of the stacked filters, whose transformed
+            // kernel is kept; on small images, where the filters are most of the work, two
+            // convolutions and their outputs joined.
             let [c_out, c_in, kh, kw] = self.mlp_gamma.weight.dims();
             let gamma_beta = if hh * ww > c_in * kh * kw {
-                let weight = Tensor::cat(
-                    vec![self.mlp_gamma.weight.val(), self.mlp_beta.weight.val()],
-                    0,
-                );
                 let bias = match (&self.mlp_gamma.bias, &self.mlp_beta.bias) {
                     (Some(g), Some(b)) => Some(Tensor::cat(vec![g.val(), b.val()], 0)),
                     _ => None,
                 };
                 let (p, st) = (self.mlp_gamma.padding, self.mlp_gamma.stride);
-                crate::cpu::conv2d(
+                crate::cpu::conv2d_stacked(
                     actv,
-                    weight,
+                    &[self.mlp_gamma.weight.val(), self.mlp_beta.weight.val()],
                     bias,
                     burn::tensor::ops::ConvOptions::new([st, st], [p, p], [1, 1], 1),
                 )
