@@ -188,7 +188,7 @@ fn native_conv2d(
         (Some(_), _) => &[],
         (None, [one]) => values(one),
         (None, _) => {
-            stacked = weights.iter().flat_map(|w| values(w)).copied().collect();
+            stacked = weights.iter().flat_map(values).copied().collect();
             &stacked
         }
     };
