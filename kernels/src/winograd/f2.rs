@@ -17,10 +17,11 @@
 //! AVX2 at half rate), where the gemms dominate, it is 1.3-1.45x faster at 64-128 channels.
 
 use std::mem::MaybeUninit;
+use std::ops::Range;
 
 use rayon::prelude::*;
 
-use super::{Tiling, weight_gemms};
+use super::{Tiling, point_parts, point_rows, weight_gemms};
 use crate::bands::sum_over_bands;
 use crate::padding::PaddedImage;
 use crate::scratch;
@@ -172,7 +173,15 @@ pub fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
         let v = v.get(16 * c_in * tiles);
         let p = p.get(16 * c_out * tiles);
         let work = work.get(16 * (tw + 1));
-        transform_input(image, c_in, tw, r0, r1, v, work);
+        transform_input(
+            image,
+            0..c_in,
+            tw,
+            r0,
+            r1,
+            &mut point_parts(v, 16, c_in * tiles),
+            work,
+        );
         transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
         weight_gemms(16, [c_out, c_in, tiles], p, v, acc, accumulate);
     });
@@ -203,25 +212,25 @@ pub fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
 widest! {
     /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
     /// padded (the patch of tile `(ty, tx)` is padded rows `2 ty .. 2 ty + 3`, columns
-    /// `2 tx .. 2 tx + 3`), into `v [16, C_in, (r1 - r0) tw]`; `rows` is scratch of
-    /// `16 (tw + 1)` values.
+    /// `2 tx .. 2 tx + 3`), of `channels`, into the 16 points' parts
+    /// `v[xi] [channels.len(), (r1 - r0) tw]`; `rows` is scratch of `16 (tw + 1)` values.
     ///
     /// Every loop runs along a row with unit stride (the patch rows are copied out padded, the
     /// even and odd columns split apart), so that the compiler vectorises all of it.
     fn transform_input(
         image: PaddedImage<'_>,
-        c_in: usize,
+        channels: Range<usize>,
         tw: usize,
         r0: usize,
         r1: usize,
-        v: &mut [f32],
+        v: &mut [&mut [f32]],
         rows: &mut [f32],
     ) {
         let tiles = (r1 - r0) * tw;
-        let chunk = c_in * tiles;
         let half = tw + 1;
         let (rows, patch_rows) = rows[..16 * half].split_at_mut(8 * half);
-        for c in 0..c_in {
+        let c_first = channels.start;
+        for c in channels {
             for ty in r0..r1 {
                 // The tile row's four padded input rows, `2 tw + 2` values each.
                 for (k, dst) in patch_rows.chunks_exact_mut(2 * half).enumerate() {
@@ -253,17 +262,12 @@ widest! {
                 }
                 // B along each combination's row: columns (2tx, 2tx+1, 2tx+2, 2tx+3) are
                 // (even[tx], odd[tx], even[tx+1], odd[tx+1]).
-                let off = c * tiles + (ty - r0) * tw;
+                let off = (c - c_first) * tiles + (ty - r0) * tw;
                 for (i, (e, o)) in [(&*e0, &*o0), (&*e1, &*o1), (&*e2, &*o2), (&*e3, &*o3)]
                     .into_iter()
                     .enumerate()
                 {
-                    let group = &mut v[i * 4 * chunk..(i + 1) * 4 * chunk];
-                    let (v0, rest) = group.split_at_mut(chunk);
-                    let (v1, rest) = rest.split_at_mut(chunk);
-                    let (v2, v3) = rest.split_at_mut(chunk);
-                    let (v0, v1) = (&mut v0[off..off + tw], &mut v1[off..off + tw]);
-                    let (v2, v3) = (&mut v2[off..off + tw], &mut v3[off..off + tw]);
+                    let [v0, v1, v2, v3] = point_rows(&mut v[i * 4..], off, tw);
                     let (ea, eb) = (&e[..tw], &e[1..=tw]);
                     let (oa, ob) = (&o[..tw], &o[1..=tw]);
                     for tx in 0..tw {

@@ -13,9 +13,10 @@
 //! output it rounds ~1e-6..1e-5 (tested against the definition).
 
 use std::mem::MaybeUninit;
+use std::ops::Range;
 
-use super::Tiling;
 use super::f4::bt;
+use super::{Tiling, point_rows};
 use crate::padding::PaddedImage;
 use crate::shape::ConvShape;
 
@@ -165,27 +166,27 @@ pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) ->
 widest! {
     /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
     /// padded (the patch of tile `(ty, tx)` is padded rows `2 ty .. 2 ty + 5`, columns
-    /// `2 tx .. 2 tx + 5`), into `v [36, C_in, (r1 - r0) tw]`; `work` is scratch of
-    /// `26 (tw + 2)` values.
+    /// `2 tx .. 2 tx + 5`), of `channels`, into the 36 points' parts
+    /// `v[xi] [channels.len(), (r1 - r0) tw]`; `work` is scratch of `26 (tw + 2)` values.
     ///
     /// Each of the six input rows of a tile row is copied out padded and split into its even
     /// and odd columns, so that `B^T` over the rows and `B` over the columns are loops along a
     /// row with unit stride.
     fn transform_input(
         image: PaddedImage<'_>,
-        c_in: usize,
+        channels: Range<usize>,
         tw: usize,
         r0: usize,
         r1: usize,
-        v: &mut [f32],
+        v: &mut [&mut [f32]],
         work: &mut [f32],
     ) {
         let tiles = (r1 - r0) * tw;
-        let chunk = c_in * tiles;
         let n = tw + 2;
         let (row, rest) = work[..26 * n].split_at_mut(2 * n);
         let (phases, combos) = rest.split_at_mut(12 * n);
-        for c in 0..c_in {
+        let c0 = channels.start;
+        for c in channels {
             for ty in r0..r1 {
                 // phases[(2 k + r) n + j] = padded row 2 ty + k, column 2 j + r.
                 for k in 0..6 {
@@ -209,15 +210,12 @@ widest! {
                 }
                 // B over the columns: columns 2 tx .. 2 tx + 5 are the even and odd columns at
                 // tx, tx + 1 and tx + 2.
-                let off = c * tiles + (ty - r0) * tw;
+                let off = (c - c0) * tiles + (ty - r0) * tw;
                 for i in 0..6 {
                     let (e, o) = combos[2 * i * n..(2 * i + 2) * n].split_at(n);
                     let (q0, q1, q2, q3, q4, q5) =
                         (&e[..tw], &o[..tw], &e[1..=tw], &o[1..=tw], &e[2..], &o[2..]);
-                    let group = &mut v[i * 6 * chunk..(i + 1) * 6 * chunk];
-                    let mut outs = group.chunks_exact_mut(chunk).map(|part| &mut part[off..off + tw]);
-                    let mut next = || outs.next().expect("six points");
-                    let (d0, d1, d2, d3, d4, d5) = (next(), next(), next(), next(), next(), next());
+                    let [d0, d1, d2, d3, d4, d5] = point_rows(&mut v[i * 6..], off, tw);
                     for tx in 0..tw {
                         let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx]]);
                         (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);

@@ -22,7 +22,9 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
-use super::{Tiling, weight_gemms};
+use std::ops::Range;
+
+use super::{Tiling, point_parts, point_rows, weight_gemms};
 use crate::bands::sum_over_bands;
 use crate::padding::PaddedImage;
 use crate::scratch;
@@ -230,7 +232,15 @@ pub fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
             let v = v.get(36 * c_in * tiles);
             let p = p.get(36 * c_out * tiles);
             let work = work.get(48 * (tw + 1));
-            transform_input(image, c_in, tw, r0, r1, v, work);
+            transform_input(
+                image,
+                0..c_in,
+                tw,
+                r0,
+                r1,
+                &mut point_parts(v, 36, c_in * tiles),
+                work,
+            );
             transform_grad(g, c_out, oh, ow, tw, r0, r1, p, work);
             weight_gemms(36, [c_out, c_in, tiles], p, v, acc, accumulate);
         },
@@ -344,28 +354,28 @@ fn split_phases(quads: &[f32], [f0, f1, f2, f3]: [&mut [f32]; 4]) {
 }
 
 widest! {
-    /// `V = B^T d B` for the tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
-    /// padded (the patch of tile `(ty, tx)` is padded rows `4 ty .. 4 ty + 5`, columns
-    /// `4 tx .. 4 tx + 5`), into `v [36, C_in, (r1 - r0) tw]`; `work` is scratch of
-    /// `48 (tw + 1)` values.
+    /// `V = B^T d B` for the tiles of tile rows `r0..r1` of `channels` of one image
+    /// `[C_in, H, W]`, read padded (the patch of tile `(ty, tx)` is padded rows
+    /// `4 ty .. 4 ty + 5`, columns `4 tx .. 4 tx + 5`), into the 36 points' parts
+    /// `v[xi] [channels.len(), (r1 - r0) tw]`; `work` is scratch of `48 (tw + 1)` values.
     ///
     /// The six input rows of a tile row are first split into their four column phases
     /// (columns `4 k + r`), so that `B^T` over the rows and `B` over the columns are loops along
     /// a row with unit stride.
     fn transform_input(
         image: PaddedImage<'_>,
-        c_in: usize,
+        channels: Range<usize>,
         tw: usize,
         r0: usize,
         r1: usize,
-        v: &mut [f32],
+        v: &mut [&mut [f32]],
         work: &mut [f32],
     ) {
         let tiles = (r1 - r0) * tw;
-        let chunk = c_in * tiles;
         let n = tw + 1;
         let (phases, combos) = work[..48 * n].split_at_mut(24 * n);
-        for c in 0..c_in {
+        let c0 = channels.start;
+        for c in channels {
             for ty in r0..r1 {
                 // phases[(k * 4 + r) n + j] = padded row 4 ty + k, column 4 j + r (columns
                 // 4 tw + 2 and 4 tw + 3 lie past the patches: zero, as any column past the
@@ -402,12 +412,11 @@ widest! {
                 }
                 // B over the columns: columns 4 tx .. 4 tx + 5 are phases 0..3 at tx and
                 // phases 0, 1 at tx + 1.
-                let off = c * tiles + (ty - r0) * tw;
+                let off = (c - c0) * tiles + (ty - r0) * tw;
                 for i in 0..6 {
                     let q = &combos[i * 4 * n..(i + 1) * 4 * n];
                     let (q0, q1, q2, q3) = (&q[..n], &q[n..2 * n], &q[2 * n..3 * n], &q[3 * n..]);
-                    let group = &mut v[i * 6 * chunk..(i + 1) * 6 * chunk];
-                    let [d0, d1, d2, d3, d4, d5] = parts_mut(group, chunk, off, tw);
+                    let [d0, d1, d2, d3, d4, d5] = point_rows(&mut v[i * 6..], off, tw);
                     let (q4, q5) = (&q0[1..], &q1[1..]);
                     exact!(tw; q0, q1, q2, q3, q4, q5);
                     exact!(mut tw; d0, d1, d2, d3, d4, d5);

@@ -16,8 +16,9 @@
 //! output it rounds ~1e-6 (tested against the definition).
 
 use std::mem::MaybeUninit;
+use std::ops::Range;
 
-use super::Tiling;
+use super::{Tiling, point_rows};
 use crate::padding::PaddedImage;
 use crate::shape::ConvShape;
 
@@ -186,17 +187,12 @@ pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) ->
 }
 
 /// `V = B^T d` of `tw` tiles whose patches' eight values lie in `patch` (value `k` of tile `tx`
-/// at `patch[k][tx]`), written at `off` of each of the eight points' `chunk`-long parts of `v`:
-/// the tail both axes' input transforms share (inlined into their vectorised bodies).
+/// at `patch[k][tx]`), written at `off` of each of the eight points' parts `v[xi]`: the tail
+/// both axes' input transforms share (inlined into their vectorised bodies).
 #[inline(always)]
-fn transform_into(patch: [&[f32]; 8], v: &mut [f32], chunk: usize, off: usize, tw: usize) {
+fn transform_into(patch: [&[f32]; 8], v: &mut [&mut [f32]], off: usize, tw: usize) {
     let [q0, q1, q2, q3, q4, q5, q6, q7] = patch.map(|q| &q[..tw]);
-    let mut outs = v
-        .chunks_exact_mut(chunk)
-        .map(|part| &mut part[off..off + tw]);
-    let mut next = || outs.next().expect("eight points");
-    let (d0, d1, d2, d3) = (next(), next(), next(), next());
-    let (d4, d5, d6, d7) = (next(), next(), next(), next());
+    let [d0, d1, d2, d3, d4, d5, d6, d7] = point_rows(v, off, tw);
     for tx in 0..tw {
         let t = bt([
             q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx], q6[tx], q7[tx],
@@ -208,28 +204,29 @@ fn transform_into(patch: [&[f32]; 8], v: &mut [f32], chunk: usize, off: usize, t
 
 widest! {
     /// `V = B^T d` for the 1x4 tiles of rows `r0..r1` of one image `[C_in, H, W]`, read padded
-    /// (the patch of tile `(ty, tx)` is padded row `ty`, columns `4 tx .. 4 tx + 7`), into
-    /// `v [8, C_in, (r1 - r0) tw]`; `work` is scratch of `8 (tw + 1)` values.
+    /// (the patch of tile `(ty, tx)` is padded row `ty`, columns `4 tx .. 4 tx + 7`), of
+    /// `channels`, into the 8 points' parts `v[xi] [channels.len(), (r1 - r0) tw]`; `work` is
+    /// scratch of `8 (tw + 1)` values.
     ///
     /// Each row is copied out padded and split into its four column phases (columns `4 j + r`),
     /// so that `B^T` is a loop along the row with unit stride.
     fn row_input(
         image: PaddedImage<'_>,
-        c_in: usize,
+        channels: Range<usize>,
         tw: usize,
         r0: usize,
         r1: usize,
-        v: &mut [f32],
+        v: &mut [&mut [f32]],
         work: &mut [f32],
     ) {
         let tiles = (r1 - r0) * tw;
-        let chunk = c_in * tiles;
         let n = tw + 1;
         let (row, phases) = work[..8 * n].split_at_mut(4 * n);
         let (p01, p23) = phases.split_at_mut(2 * n);
         let (p0, p1) = p01.split_at_mut(n);
         let (p2, p3) = p23.split_at_mut(n);
-        for c in 0..c_in {
+        let c0 = channels.start;
+        for c in channels {
             for ty in r0..r1 {
                 image.copy_row(c, ty, row);
                 let (quads, _) = row.as_chunks::<4>();
@@ -238,7 +235,7 @@ widest! {
                 }
                 // Columns 4 tx .. 4 tx + 7 are the four phases at tx, then at tx + 1.
                 let patch = [&*p0, &*p1, &*p2, &*p3, &p0[1..], &p1[1..], &p2[1..], &p3[1..]];
-                transform_into(patch, v, chunk, c * tiles + (ty - r0) * tw, tw);
+                transform_into(patch, v, (c - c0) * tiles + (ty - r0) * tw, tw);
             }
         }
     }
@@ -289,26 +286,27 @@ widest! {
 widest! {
     /// `V = B^T d` for the 4x1 tiles of tile rows `r0..r1` of one image `[C_in, H, W]`, read
     /// padded (the patch of tile `(ty, tx)` is padded rows `4 ty .. 4 ty + 7`, column `tx`),
-    /// into `v [8, C_in, (r1 - r0) tw]`; `work` is scratch of `8 tw` values.
+    /// of `channels`, into the 8 points' parts `v[xi] [channels.len(), (r1 - r0) tw]`; `work`
+    /// is scratch of `8 tw` values.
     fn column_input(
         image: PaddedImage<'_>,
-        c_in: usize,
+        channels: Range<usize>,
         tw: usize,
         r0: usize,
         r1: usize,
-        v: &mut [f32],
+        v: &mut [&mut [f32]],
         work: &mut [f32],
     ) {
         let tiles = (r1 - r0) * tw;
-        let chunk = c_in * tiles;
         let lines = &mut work[..8 * tw];
-        for c in 0..c_in {
+        let c0 = channels.start;
+        for c in channels {
             for ty in r0..r1 {
                 for (k, line) in lines.chunks_exact_mut(tw).enumerate() {
                     image.copy_row(c, 4 * ty + k, line);
                 }
                 let patch = std::array::from_fn(|k| &lines[k * tw..(k + 1) * tw]);
-                transform_into(patch, v, chunk, c * tiles + (ty - r0) * tw, tw);
+                transform_into(patch, v, (c - c0) * tiles + (ty - r0) * tw, tw);
             }
         }
     }

@@ -4,6 +4,8 @@
 //! F(4, 5) along one axis ([`line`], forward only). They share this driver: the
 //! kernel transforms' loop and regrouping, the forward's band loop ([`forward`]: input
 //! transform, per-point gemms, output transform), and the weight gradient's per-point gemms.
+//! A small image is one band whose input transform runs by groups of channels and whose gemms
+//! and output transforms run side by side.
 //! Which form takes a convolution is [`crate::dispatch`]'s choice.
 
 pub mod f2;
@@ -12,11 +14,12 @@ pub mod f4;
 pub mod line;
 
 use std::mem::MaybeUninit;
+use std::ops::Range;
 
 use rayon::prelude::*;
 
 use crate::bands::band_tasks;
-use crate::gemm::matmul;
+use crate::gemm::{SharedMut, matmul};
 use crate::padding::PaddedImage;
 use crate::scratch::{self, Scratch};
 use crate::shape::ConvShape;
@@ -54,9 +57,71 @@ pub struct Tiling {
     pub work: fn(usize) -> usize,
 }
 
-/// A form's input transform, `(image, C_in, tw, r0, r1, v, work)`: `V = B^T d B` of tile rows
-/// `r0..r1` into `v [points, C_in, (r1 - r0) tw]`.
-pub type InputTransform = fn(PaddedImage<'_>, usize, usize, usize, usize, &mut [f32], &mut [f32]);
+/// A form's input transform, `(image, channels, tw, r0, r1, v, work)`: `V = B^T d B` of the
+/// image's `channels` over tile rows `r0..r1`, into `v[xi] [channels.len(), (r1 - r0) tw]` for
+/// each transform point `xi` (the rows of those channels in `V_xi`, [`point_parts`]).
+pub type InputTransform =
+    fn(PaddedImage<'_>, Range<usize>, usize, usize, usize, &mut [&mut [f32]], &mut [f32]);
+
+/// `v [points, C, tiles]` as its `points` parts `[C, tiles]`, the `v` argument of an
+/// [`InputTransform`] of all `C` channels.
+pub fn point_parts(v: &mut [f32], points: usize, part: usize) -> Vec<&mut [f32]> {
+    v[..points * part].chunks_exact_mut(part).collect()
+}
+
+/// The rows `off..off + len` of the first `N` of `points` (panics when there are fewer), as
+/// slices of exactly `len` (so that loops over them need no bounds checks and vectorise). A
+/// plain loop, which inlines.
+#[inline(always)]
+pub(super) fn point_rows<'a, const N: usize>(
+    points: &'a mut [&mut [f32]],
+    off: usize,
+    len: usize,
+) -> [&'a mut [f32]; N] {
+    let mut rows: [&mut [f32]; N] = std::array::from_fn(|_| <&mut [f32]>::default());
+    for (row, point) in rows.iter_mut().zip(&mut points[..N]) {
+        *row = &mut point[off..off + len];
+    }
+    rows
+}
+
+/// `input` of all `C_in` channels of `image` into `v [points, C_in, tiles]` by groups of
+/// channels side by side on the pool: a small image's one band, whose input transform would
+/// otherwise run on one core while the others wait for its gemms.
+#[allow(clippy::too_many_arguments)]
+fn input_by_channels(
+    input: InputTransform,
+    image: PaddedImage<'_>,
+    [c_in, points]: [usize; 2],
+    tw: usize,
+    [r0, r1]: [usize; 2],
+    v: &mut [f32],
+    work_len: usize,
+) {
+    let tiles = (r1 - r0) * tw;
+    let v = &mut v[..points * c_in * tiles];
+    let groups = (2 * rayon::current_num_threads()).clamp(1, c_in.max(1));
+    let base = SharedMut(v.as_mut_ptr());
+    (0..groups)
+        .into_par_iter()
+        .for_each_init(scratch::scratch, |work, g| {
+            let (c0, c1) = (g * c_in / groups, (g + 1) * c_in / groups);
+            let mut parts: Vec<&mut [f32]> = (0..points)
+                .map(|xi| {
+                    // SAFETY: `v`, borrowed mutably for this whole loop, holds the `points`
+                    // matrices `[C_in, tiles]`; group g's part of each is its rows c0..c1,
+                    // which no other group's part overlaps.
+                    unsafe {
+                        std::slice::from_raw_parts_mut(
+                            base.get().add((xi * c_in + c0) * tiles),
+                            (c1 - c0) * tiles,
+                        )
+                    }
+                })
+                .collect();
+            input(image, c0..c1, tw, r0, r1, &mut parts, work.get(work_len));
+        });
+}
 
 /// A form's output transform, `(m, co, C_out, tiles, tw, band_rows, ow, rows, add, dst, work)`:
 /// `Y = A^T M A + add` of output channel `co` from `m [points, C_out, tiles]` into the band's
@@ -119,7 +184,12 @@ pub fn forward(
                 let image = PaddedImage::of(x, shape, b);
                 let v = v.get(points * c_in * tiles);
                 let m = m.get(points * c_out * tiles);
-                input(image, c_in, tw, r0, r1, v, work.get(work_len));
+                if small {
+                    input_by_channels(input, image, [c_in, points], tw, [r0, r1], v, work_len);
+                } else {
+                    let mut parts = point_parts(v, points, c_in * tiles);
+                    input(image, 0..c_in, tw, r0, r1, &mut parts, work.get(work_len));
+                }
                 let gemm =
                     |xi: usize, m_xi: &mut [f32]| point_gemm(xi, [c_out, c_in, tiles], u, v, m_xi);
                 let rows = (oh - side * r0).min(side * (r1 - r0));
