@@ -119,6 +119,8 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
     // Without a bias gemm overwrites the output (it never reads it): the output is left
     // unwritten until then instead of being zero-filled first.
     let read_dst = bias.is_some();
+    // Fewer tasks than cores (a small image): each task's gemm uses the pool itself.
+    let parallel_gemm = batch * tiles < rayon::current_num_threads();
     let write = |out: &mut [MaybeUninit<f32>]| {
         if let Some(bias) = bias {
             out.par_chunks_mut(spatial.max(1))
@@ -157,7 +159,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
                         read_dst,
                         (weight.as_ptr(), k, 1),
                         (rhs.as_ptr(), rhs_rs, 1),
-                        false,
+                        parallel_gemm,
                     );
                 }
             });
