@@ -9,6 +9,7 @@
 
 mod autodiff;
 mod batch_norm;
+mod derived;
 mod kernel_cache;
 mod tracked;
 
@@ -22,6 +23,7 @@ use burn::tensor::{DType, TensorData};
 use tracked::values;
 
 pub(crate) use batch_norm::noise_bn;
+pub use derived::{Source, derived, source};
 pub use kernels::{ConvShape, PoolKind, PoolShape};
 use kernels::{
     activation, attention, correlation, instance_norm, lpips, motion, pool, resample, resize, splat,
@@ -32,6 +34,7 @@ pub use kernels::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 /// the next convolution): before a memory figure, or after a network is done with.
 pub fn drop_unused_kernels() {
     kernel_cache::purge();
+    derived::purge();
 }
 
 /// Whether the native kernels are on (`SLR_CPU_KERNELS` is not `burn`).

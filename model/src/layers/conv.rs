@@ -174,11 +174,28 @@ impl Conv2d {
 
     /// The weight the convolution applies (`weight_orig / sigma` with spectral norm). In
     /// training mode this runs the power iteration: call it once per forward.
+    ///
+    /// In inference on the CPU the normalised weight depends on the stored values alone: it is
+    /// made once and kept while they live ([`crate::cpu::derived`]), so that its transformed
+    /// kernel is kept too.
     pub fn effective_weight(&self) -> Tensor<4> {
         match &self.spectral {
-            Some(sn) => sn.normalize(self.weight.val()),
+            Some(sn) => crate::cpu::derived("W / sigma", &self.spectral_sources(), || {
+                sn.normalize(self.weight.val())
+            }),
             None => self.weight.val(),
         }
+    }
+
+    /// What the spectral normalisation depends on: the weight and the stored vectors (`None`
+    /// for each that is not a plain flex tensor, which keeps nothing: training).
+    fn spectral_sources(&self) -> Vec<Option<crate::cpu::Source>> {
+        let mut sources = vec![crate::cpu::source(&self.weight.val())];
+        if let Some(sn) = &self.spectral {
+            sources.push(crate::cpu::source(&sn.u.value()));
+            sources.push(crate::cpu::source(&sn.v.value()));
+        }
+        sources
     }
 
     /// Output channels.
@@ -223,7 +240,9 @@ impl Conv2d {
             let (p, s) = (self.padding, self.stride);
             let out = |n: usize, k: usize| (n + 2 * p).saturating_sub(k) / s + 1;
             if b * c_out * out(h, kh) * out(w, kw) < c_out * c_in * kh * kw {
-                let inv = sn.sigma(self.weight.val()).recip().repeat_dim(0, c_out);
+                let inv = crate::cpu::derived("1 / sigma", &self.spectral_sources(), || {
+                    sn.sigma(self.weight.val()).recip().repeat_dim(0, c_out)
+                });
                 let shift = match &self.bias {
                     Some(bias) => bias.val(),
                     None => Tensor::zeros([c_out], &x.device()),
