@@ -12,7 +12,7 @@
 //! - [`dispatch`], which chooses among them for the forward and both gradients;
 //! - the other operators: [`pool`], [`resample`] (x2), [`resize`] (any size, by separable
 //!   taps), [`motion`] (the motion translator's fused passes), [`splat`] (softmax splatting),
-//!   [`batch_norm`], [`instance_norm`], [`correlation`] (RAFT's lookup), [`lpips`],
+//!   [`batch_norm`], [`instance_norm`], [`correlation`] (RAFT's lookup), [`lpips`], [`linear`], [`layer_norm`],
 //!   [`attention`], [`activation`] (GELU, sigmoid, tanh), over `math`'s vectorisable `exp`
 //!   and `erf`.
 //!
@@ -42,6 +42,8 @@ pub mod attention;
 pub mod batch_norm;
 pub mod correlation;
 pub mod instance_norm;
+pub mod layer_norm;
+pub mod linear;
 pub mod lpips;
 pub mod motion;
 pub mod pool;

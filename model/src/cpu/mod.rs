@@ -506,6 +506,45 @@ pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     update_in_place(x, activation::tanh_in_place)
 }
 
+/// `x w + bias` (`x [N, in]`, `w [in, out]`, `bias [out]` -> `[N, out]`): natively on the plain
+/// flex device, one parallel gemm into the output filled with the bias (no copy of the operands
+/// and no second pass for the bias); elsewhere Burn's operators.
+pub fn linear(x: Tensor<2>, w: Tensor<2>, bias: Option<Tensor<1>>) -> Tensor<2> {
+    let ([n, k], [k_w, m]) = (x.dims(), w.dims());
+    if k != k_w || !native(&x) || !native(&w) || !bias.as_ref().is_none_or(native) {
+        let y = x.matmul(w);
+        return match bias {
+            Some(b) => y + b.reshape([1, m]),
+            None => y,
+        };
+    }
+    let device = x.device();
+    let (x, w) = (flex_values(x), flex_values(w));
+    let bias = bias.map(flex_values);
+    let out = kernels::linear::linear(values(&x), values(&w), bias.as_ref().map(values), [n, k, m]);
+    Tensor::from_data(TensorData::new(out, [n, m]), &device)
+}
+
+/// `nn.LayerNorm` over the last dimension of `x [B, N, C]` with `weight, bias [C]` (biased
+/// variance): natively on the plain flex device in one parallel pass, elsewhere Burn's
+/// operators.
+pub fn layer_norm(x: Tensor<3>, weight: Tensor<1>, bias: Tensor<1>, eps: f64) -> Tensor<3> {
+    let dims = x.dims();
+    let c = dims[2];
+    if !native(&x) || !native(&weight) || !native(&bias) || weight.dims()[0] != c || c == 0 {
+        let mean = x.clone().mean_dim(2);
+        let centred = x - mean;
+        let var = centred.clone().powi_scalar(2).mean_dim(2);
+        let y = centred / (var + eps).sqrt();
+        return y * weight.reshape([1, 1, c]) + bias.reshape([1, 1, c]);
+    }
+    let device = x.device();
+    let (x, weight, bias) = (flex_values(x), flex_values(weight), flex_values(bias));
+    let out =
+        kernels::layer_norm::layer_norm(values(&x), values(&weight), values(&bias), eps as f32);
+    Tensor::from_data(TensorData::new(out, dims), &device)
+}
+
 /// `sigmoid(x + y)` of two tensors of one shape: natively on the plain flex device in one pass
 /// (in place when `x` owns its values), elsewhere Burn's operators.
 pub fn sigmoid_of_sum<const D: usize>(x: Tensor<D>, y: Tensor<D>) -> Tensor<D> {

@@ -325,6 +325,52 @@ fn the_activations_of_a_sum_equal_burns_and_leave_the_addend() {
 }
 
 #[test]
+fn the_native_linear_and_layer_norm_equal_burns() {
+    let device = Device::flex();
+    let x = Tensor::<2>::random([37, 24], Distribution::Normal(0.0, 2.0), &device);
+    let w = Tensor::<2>::random([24, 40], Distribution::Default, &device);
+    let b = Tensor::<1>::random([40], Distribution::Default, &device);
+    let diff = |a: Tensor<2>, b: Tensor<2>| {
+        let (a, b) = (a.into_data(), b.into_data());
+        max_abs_diff(
+            &a.try_to_vec::<f32>().unwrap(),
+            &b.try_to_vec::<f32>().unwrap(),
+        )
+    };
+    let want = x.clone().matmul(w.clone()) + b.clone().reshape([1, 40]);
+    assert!(diff(linear(x.clone(), w.clone(), Some(b.clone())), want) < 1e-5);
+    assert!(
+        diff(
+            linear(x.clone(), w.clone(), None),
+            x.clone().matmul(w.clone())
+        ) < 1e-5
+    );
+    // A transposed view is read as its values.
+    let wt = Tensor::<2>::random([40, 24], Distribution::Default, &device);
+    let want = x.clone().matmul(wt.clone().transpose());
+    assert!(diff(linear(x.clone(), wt.transpose(), None), want) < 1e-5);
+
+    let x = Tensor::<3>::random([2, 37, 24], Distribution::Normal(1.0, 3.0), &device);
+    let (g, b) = (
+        Tensor::<1>::random([24], Distribution::Default, &device),
+        Tensor::<1>::random([24], Distribution::Default, &device),
+    );
+    let mean = x.clone().mean_dim(2);
+    let centred = x.clone() - mean;
+    let var = centred.clone().powi_scalar(2).mean_dim(2);
+    let want = centred / (var + 1e-6).sqrt() * g.clone().reshape([1, 1, 24])
+        + b.clone().reshape([1, 1, 24]);
+    let got = layer_norm(x, g, b, 1e-6);
+    let (got, want) = (got.into_data(), want.into_data());
+    assert!(
+        max_abs_diff(
+            &got.try_to_vec::<f32>().unwrap(),
+            &want.try_to_vec::<f32>().unwrap()
+        ) < 1e-5
+    );
+}
+
+#[test]
 fn the_native_bilinear_upsampling_is_bit_identical_to_the_tensor_one() {
     let plain = Device::flex();
     let tracked = Device::flex().autodiff();

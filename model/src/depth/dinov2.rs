@@ -175,20 +175,19 @@ impl Layer {
             let w = ckpt.get(&format!("{p}.mlp.weights_in.weight"), &[2 * mlp_hidden, ch])?;
             let b = ckpt.get(&format!("{p}.mlp.weights_in.bias"), &[2 * mlp_hidden])?;
             let half = |t: &[f32], part: usize, n: usize| t[part * n..(part + 1) * n].to_vec();
-            let make = |part: usize| Linear {
-                weight_t: Param::from_tensor(
+            let make = |part: usize| {
+                Linear::new(
                     tensor_from_vec(
                         half(&w.data, part, mlp_hidden * ch),
                         [mlp_hidden, ch],
                         device,
-                    )
-                    .transpose(),
-                ),
-                bias: Some(Param::from_tensor(tensor_from_vec(
-                    half(&b.data, part, mlp_hidden),
-                    [mlp_hidden],
-                    device,
-                ))),
+                    ),
+                    Some(Param::from_tensor(tensor_from_vec(
+                        half(&b.data, part, mlp_hidden),
+                        [mlp_hidden],
+                        device,
+                    ))),
+                )
             };
             FeedForward {
                 first: make(0),

@@ -12,7 +12,8 @@ use crate::{Checkpoint, Result};
 /// `nn.Linear(in, out)`: `y = x W^T + b`.
 #[derive(Module, Debug)]
 pub struct Linear {
-    /// `[in, out]` (the checkpoint's `[out, in]`, transposed once at load).
+    /// `[in, out]` (the checkpoint's `[out, in]`, transposed once at load into its own
+    /// row-major values: [`Linear::new`]).
     pub weight_t: Param<Tensor<2>>,
     /// `[out]`.
     pub bias: Option<Param<Tensor<1>>>,
@@ -33,10 +34,18 @@ impl Linear {
         } else {
             None
         };
-        Ok(Self {
-            weight_t: Param::from_tensor(w.val().transpose()),
+        Ok(Self::new(w.val(), bias))
+    }
+
+    /// The layer of `weight [out, in]` and `bias [out]`: the weight transposed into row-major
+    /// values of its own (a transposed view would be copied at every product).
+    pub fn new(weight: Tensor<2>, bias: Option<Param<Tensor<1>>>) -> Self {
+        let device = weight.device();
+        let weight_t = Tensor::from_data(weight.transpose().into_data(), &device);
+        Self {
+            weight_t: Param::from_tensor(weight_t),
             bias,
-        })
+        }
     }
 
     /// # Shapes
@@ -45,11 +54,11 @@ impl Linear {
         let [b, n, c] = x.dims();
         let w = self.weight_t.val();
         let out = w.dims()[1];
-        let y = x.reshape([b * n, c]).matmul(w);
-        let y = match &self.bias {
-            Some(bias) => y + bias.val().reshape([1, out]),
-            None => y,
-        };
+        let y = crate::cpu::linear(
+            x.reshape([b * n, c]),
+            w,
+            self.bias.as_ref().map(|b| b.val()),
+        );
         y.reshape([b, n, out])
     }
 }
@@ -85,12 +94,7 @@ impl LayerNorm {
     /// # Shapes
     /// `[B, N, C] -> [B, N, C]`
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let c = x.dims()[2];
-        let mean = x.clone().mean_dim(2);
-        let centred = x - mean;
-        let var = centred.clone().powi_scalar(2).mean_dim(2);
-        let y = centred / (var + self.eps).sqrt();
-        y * self.weight.val().reshape([1, 1, c]) + self.bias.val().reshape([1, 1, c])
+        crate::cpu::layer_norm(x, self.weight.val(), self.bias.val(), self.eps)
     }
 }
 
