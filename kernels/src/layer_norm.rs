@@ -12,7 +12,7 @@ const ROWS: usize = 64;
 pub fn layer_norm(x: &[f32], weight: &[f32], bias: &[f32], eps: f32) -> Vec<f32> {
     let c = weight.len();
     assert!(
-        c > 0 && bias.len() == c && x.len() % c == 0,
+        c > 0 && bias.len() == c && x.len().is_multiple_of(c),
         "rows of weight.len() values"
     );
     let mut out = vec![0.0f32; x.len()];
