@@ -6,6 +6,11 @@
 //! doc), so a live entry is the value of the same inputs. A derived tensor that is kept also
 //! keeps its own storage, so the convolutions that use it find their transformed kernels in
 //! the kernel cache.
+//!
+//! A value is kept from the second time it is asked for with the same live sources: a pass
+//! whose weights are new at every step (a training step's passes on the plain device over
+//! copies of the weights) would otherwise keep a copy of every normalised weight until the
+//! step ends (200 MB more peak memory in `slr bench`'s training step) and never use one.
 
 use std::any::Any;
 use std::sync::{Arc, Mutex, PoisonError, Weak};
@@ -39,7 +44,8 @@ pub fn source<const D: usize>(t: &Tensor<D>) -> Option<Source> {
 struct Entry {
     what: &'static str,
     sources: Vec<(Weak<dyn Any + Send + Sync>, (usize, usize))>,
-    value: Box<dyn Any + Send + Sync>,
+    /// Kept from the second request on.
+    value: Option<Box<dyn Any + Send + Sync>>,
 }
 
 static DERIVED: Mutex<Vec<Entry>> = Mutex::new(Vec::new());
@@ -72,24 +78,32 @@ pub fn derived<T: Clone + Send + Sync + 'static>(
         if let Some(value) = store
             .iter()
             .find(|e| same(e))
-            .and_then(|e| e.value.downcast_ref::<T>())
+            .and_then(|e| e.value.as_ref()?.downcast_ref::<T>())
         {
             return value.clone();
         }
     }
     let value = make();
     let mut store = DERIVED.lock().unwrap_or_else(PoisonError::into_inner);
-    if !store.iter().any(same) {
-        store.push(Entry {
-            what,
-            sources: sources
-                .iter()
-                .map(|s| (Arc::downgrade(&s.storage), s.view))
-                .collect(),
-            value: Box::new(value.clone()),
-        });
-        if store.len() > CAPACITY {
-            store.remove(0);
+    match store.iter_mut().find(|e| same(e)) {
+        // Asked for before: kept from now on.
+        Some(entry) => {
+            if entry.value.is_none() {
+                entry.value = Some(Box::new(value.clone()));
+            }
+        }
+        None => {
+            store.push(Entry {
+                what,
+                sources: sources
+                    .iter()
+                    .map(|s| (Arc::downgrade(&s.storage), s.view))
+                    .collect(),
+                value: None,
+            });
+            if store.len() > CAPACITY {
+                store.remove(0);
+            }
         }
     }
     value
@@ -122,11 +136,14 @@ mod tests {
         };
         let first = twice(&w).into_data();
         assert_eq!(twice(&w).into_data(), first);
-        assert_eq!(made.get(), 1, "kept");
+        assert_eq!(made.get(), 2, "made the first two times");
+        assert_eq!(twice(&w).into_data(), first);
+        assert_eq!(twice(&w).into_data(), first);
+        assert_eq!(made.get(), 2, "kept from the second time on");
         // A weight changed in place is another storage: made again, the new value.
         let w = w.mul_scalar(3.0);
         let again = twice(&w);
-        assert_eq!(made.get(), 2);
+        assert_eq!(made.get(), 3);
         assert_eq!(again.into_data(), (w.clone() * 2.0).into_data());
         // Not on the plain flex device: made at every call.
         let tracked = Tensor::<2>::from_data(w.to_data(), &Device::flex().autodiff());
@@ -135,6 +152,6 @@ mod tests {
             made.set(made.get() + 1);
             tracked.clone() * 2.0
         });
-        assert_eq!(made.get(), 3);
+        assert_eq!(made.get(), 4);
     }
 }
