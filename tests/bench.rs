@@ -9,6 +9,9 @@ use common::{err, ok};
 fn figures(json: &str) -> Vec<serde_json::Value> {
     let report: serde_json::Value = serde_json::from_str(json).expect("one JSON object");
     assert_eq!(report["device"], "cpu");
+    // How the binary was built (a `cargo test` build of the workspace poisons the kernels).
+    assert!(matches!(report["build"].as_str(), Some("dev" | "release")));
+    assert!(report["kernels_poisoned"].is_boolean());
     report["figures"].as_array().expect("figures").clone()
 }
 

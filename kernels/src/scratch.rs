@@ -48,6 +48,11 @@ impl Drop for Scratch {
     }
 }
 
+/// Whether [`written_by`] NaN-fills its room first (under test, or with the `poison` feature,
+/// which the tests of `model` turn on). Such kernels are slower than a user's build (each output
+/// is filled once more, on the calling thread): `slr bench` says so.
+pub const POISONED: bool = cfg!(any(test, feature = "poison"));
+
 /// A vector of `len` values that `write` writes, every one of them, into room that was never
 /// initialised, for a kernel that would otherwise zero-fill memory it then overwrites. Under
 /// test the room is filled with NaN first, so that a value `write` leaves out shows in the

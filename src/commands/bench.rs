@@ -58,6 +58,11 @@ struct Report {
     device: &'static str,
     devices: usize,
     threads: usize,
+    /// `release`, or `dev` (slr's own crates at opt-level 1, the kernels at 3).
+    build: &'static str,
+    /// Whether the kernels NaN-fill each output first (built with their `poison` feature, as
+    /// for the tests): such figures are slower than a user's build.
+    kernels_poisoned: bool,
     figures: Vec<Figure>,
 }
 
@@ -86,6 +91,13 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         );
     }
     let device = crate::commands::device(&args.device)?;
+    if model::cpu::POISONED {
+        tracing::warn!(
+            "this binary's kernels were built with their `poison` feature (as for the \
+             tests): they NaN-fill every output first, so its figures are slower than a user's \
+             build; time a `cargo build --release` binary"
+        );
+    }
     let wants = |f: BenchFigure| args.only.is_empty() || args.only.contains(&f);
     let mut bench = Bench {
         device: device.clone(),
@@ -181,6 +193,12 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         device: args.device.kind.name(),
         devices: args.devices,
         threads: rayon::current_num_threads(),
+        build: if cfg!(debug_assertions) {
+            "dev"
+        } else {
+            "release"
+        },
+        kernels_poisoned: model::cpu::POISONED,
         figures: bench.figures,
     };
     if args.json {
