@@ -48,7 +48,7 @@ pub fn fits(shape: &ConvShape) -> bool {
 
 /// `G`, `[6, 5]`: row `i` is `f_i (1, p_i, p_i^2, p_i^3, p_i^4)` for the finite points
 /// `p = 0, 1, -1, 2, -2` (`f` as in F(4x4, 3x3)'s `G`), and `(0, 0, 0, 0, 1)` for infinity.
-pub(super) const G: [[f64; 5]; 6] = [
+const G: [[f64; 5]; 6] = [
     [0.25, 0.0, 0.0, 0.0, 0.0],
     [-1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0],
     [-1.0 / 6.0, 1.0 / 6.0, -1.0 / 6.0, 1.0 / 6.0, -1.0 / 6.0],
@@ -65,7 +65,7 @@ pub(super) const G: [[f64; 5]; 6] = [
 
 /// `A^T m` for one column `m` of six values: `A^T = [[1, 1, 1, 1, 1, 0], [0, 1, -1, 2, -2, 1]]`.
 #[inline(always)]
-pub(super) fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 2] {
+fn at([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 2] {
     [m0 + m1 + m2 + m3 + m4, m1 - m2 + 2.0 * (m3 - m4) + m5]
 }
 

@@ -90,17 +90,8 @@ pub(super) fn transformed(
             return Some(entry.kernel.clone());
         }
     }
-    let kernel = match weights {
-        [weight] => kernels::dispatch::transformed_kernel(super::values(weight), shape, algorithm),
-        _ => {
-            let stacked: Vec<f32> = weights
-                .iter()
-                .flat_map(|w| super::values(w))
-                .copied()
-                .collect();
-            kernels::dispatch::transformed_kernel(&stacked, shape, algorithm)
-        }
-    };
+    let kernel =
+        kernels::dispatch::transformed_kernel(&super::stacked_values(weights), shape, algorithm);
     let kernel = Arc::new(kernel?);
     let mut cache = CACHE.lock().unwrap_or_else(PoisonError::into_inner);
     if !cache.iter().any(same) {

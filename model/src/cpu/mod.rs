@@ -13,6 +13,8 @@ mod derived;
 mod kernel_cache;
 mod tracked;
 
+use std::borrow::Cow;
+
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
 use burn::prelude::*;
@@ -100,8 +102,35 @@ fn conv2d_then(
     relu: bool,
 ) -> Tensor<4> {
     let activate = |t| relu_if(t, relu);
-    let [b, c_in, h, w] = x.dims();
     let [c_out, c_w, kh, kw] = weight.dims();
+    let shape = enabled()
+        .then(|| native_shape(x.dims(), c_out, [c_w, kh, kw], &options))
+        .flatten();
+    if let Some(shape) = &shape
+        && native(&x)
+        && native(&weight)
+        && bias.as_ref().is_none_or(native)
+    {
+        return native_conv2d(x, &[flex_values(weight)], bias, shape, relu);
+    }
+    if let Some(shape) = &shape
+        && x.device().is_autodiff()
+        && let Some(out) = tracked::conv2d(&x, &weight, bias.as_ref(), shape)
+    {
+        kernel_cache::purge();
+        return activate(out);
+    }
+    activate(burn::tensor::module::conv2d(x, weight, bias, options))
+}
+
+/// The geometry of a convolution the native kernels compute (one group, the weight's `c_w`
+/// input channels those of `x`, symmetric padding, an output), `None` for any other.
+fn native_shape(
+    [b, c_in, h, w]: [usize; 4],
+    c_out: usize,
+    [c_w, kh, kw]: [usize; 3],
+    options: &ConvOptions<2>,
+) -> Option<ConvShape> {
     let symmetric = options.padding.iter().all(|(begin, end)| begin == end);
     let shape = ConvShape {
         input: [b, c_in, h, w],
@@ -111,19 +140,7 @@ fn conv2d_then(
         padding: options.padding.map(|(begin, _)| begin),
         dilation: options.dilation,
     };
-    let fits =
-        enabled() && options.groups == 1 && c_w == c_in && symmetric && shape.output().is_some();
-    if fits && native(&x) && native(&weight) && bias.as_ref().is_none_or(native) {
-        return native_conv2d(x, &[flex_values(weight)], bias, &shape, relu);
-    }
-    if fits
-        && x.device().is_autodiff()
-        && let Some(out) = tracked::conv2d(&x, &weight, bias.as_ref(), &shape)
-    {
-        kernel_cache::purge();
-        return activate(out);
-    }
-    activate(burn::tensor::module::conv2d(x, weight, bias, options))
+    (options.groups == 1 && c_w == c_in && symmetric && shape.output().is_some()).then_some(shape)
 }
 
 /// `conv2d(x, cat(weights, 0), bias, options)`: one convolution by the weights stacked along
@@ -140,26 +157,15 @@ pub fn conv2d_stacked(
     bias: Option<Tensor<1>>,
     options: ConvOptions<2>,
 ) -> Tensor<4> {
-    let [b, c_in, h, w] = x.dims();
-    let kernel = weights.first().map(|w| [w.dims()[2], w.dims()[3]]);
-    let alike = weights
-        .iter()
-        .all(|w| w.dims()[1] == c_in && Some([w.dims()[2], w.dims()[3]]) == kernel);
-    let symmetric = options.padding.iter().all(|(begin, end)| begin == end);
-    let shape = ConvShape {
-        input: [b, c_in, h, w],
-        c_out: weights.iter().map(|w| w.dims()[0]).sum(),
-        kernel: kernel.unwrap_or([1, 1]),
-        stride: options.stride,
-        padding: options.padding.map(|(begin, _)| begin),
-        dilation: options.dilation,
-    };
+    let c_in = x.dims()[1];
+    let [_, c_w, kh, kw] = weights.first().map_or([0; 4], |w| w.dims());
+    let alike = weights.iter().all(|w| w.dims()[1..] == [c_w, kh, kw]);
+    let c_out = weights.iter().map(|w| w.dims()[0]).sum();
     if enabled()
-        && alike
         && !weights.is_empty()
-        && options.groups == 1
-        && symmetric
-        && shape.output().is_some()
+        && alike
+        && c_w == c_in
+        && let Some(shape) = native_shape(x.dims(), c_out, [c_w, kh, kw], &options)
         && native(&x)
         && weights.iter().all(native)
         && bias.as_ref().is_none_or(native)
@@ -168,6 +174,15 @@ pub fn conv2d_stacked(
         return native_conv2d(x, &weights, bias, &shape, false);
     }
     conv2d(x, Tensor::cat(weights.to_vec(), 0), bias, options)
+}
+
+/// The values of `weights` one after another (one weight: its own, not copied): the weight
+/// of their stack along the output channels.
+fn stacked_values<'a>(weights: &[&'a FlexTensor]) -> Cow<'a, [f32]> {
+    match weights {
+        [one] => Cow::Borrowed(values(one)),
+        _ => Cow::Owned(weights.iter().flat_map(|w| values(w)).copied().collect()),
+    }
 }
 
 /// The native inference convolution of [`conv2d_then`] and [`conv2d_stacked`]: `weights`
@@ -187,15 +202,11 @@ fn native_conv2d(
     let refs: Vec<&FlexTensor> = weights.iter().collect();
     let kernel = kernel_cache::transformed(&refs, shape, algorithm);
     // The stacked values only where the algorithm reads them (im2col, or no kernel).
-    let stacked: Vec<f32>;
-    let weight: &[f32] = match (&kernel, weights) {
-        (Some(_), _) => &[],
-        (None, [one]) => values(one),
-        (None, _) => {
-            stacked = weights.iter().flat_map(values).copied().collect();
-            &stacked
-        }
+    let stacked = match kernel {
+        Some(_) => Cow::Borrowed(&[][..]),
+        None => stacked_values(&refs),
     };
+    let weight: &[f32] = &stacked;
     let mut out = kernels::dispatch::conv2d_with(
         algorithm,
         values(&flex_values(x)),
