@@ -49,8 +49,7 @@ pub fn up_cat_relu(parts: &[(&[f32], usize)], [b, h, w]: [usize; 3]) -> Vec<f32>
                     return;
                 }
                 // As `resample::bilinear_up2`, each value then through the ReLU.
-                let relu = |v: f32| v.max(0.0);
-                crate::resample::bilinear_up2_plane(src, [h, w], rows.get(2 * plane), dst, relu);
+                crate::resample::bilinear_up2_plane(src, [h, w], rows.get(2 * plane), dst, true);
             })
     };
     // SAFETY: every output plane's 2H rows of 2W values are written (both branches).

@@ -13,7 +13,7 @@ pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
         out.par_chunks_mut((4 * h * w).max(1))
             .zip(x.par_chunks((h * w).max(1)))
             .for_each_init(crate::scratch::scratch, |rows, (dst, plane)| {
-                bilinear_up2_plane(plane, [h, w], rows.get(2 * h * w), dst, |v| v)
+                bilinear_up2_plane(plane, [h, w], rows.get(2 * h * w), dst, false)
             })
     };
     // SAFETY: each plane's `2H` rows of `2W` are written, and the planes pair up one to one
@@ -22,21 +22,70 @@ pub fn bilinear_up2(x: &[f32], [_, _, h, w]: [usize; 4]) -> Vec<f32> {
 }
 
 /// One plane `[H, W]` upsampled into `dst [2H, 2W]` (every value written), each output value
-/// passed through `then` (the identity, or a fused ReLU); `rows` is scratch of `2 H W` values.
-#[inline(always)]
+/// through a ReLU when `relu`; `rows` is scratch of `2 H W` values.
 pub fn bilinear_up2_plane(
+    plane: &[f32],
+    size: [usize; 2],
+    rows: &mut [f32],
+    dst: &mut [MaybeUninit<f32>],
+    relu: bool,
+) {
+    if relu {
+        up2_plane_relu(plane, size, rows, dst)
+    } else {
+        up2_plane(plane, size, rows, dst)
+    }
+}
+
+widest! {
+    /// [`bilinear_up2_plane`] without the ReLU.
+    fn up2_plane(plane: &[f32], size: [usize; 2], rows: &mut [f32], dst: &mut [MaybeUninit<f32>]) {
+        up2_plane_then(plane, size, rows, dst, |v| v)
+    }
+}
+
+widest! {
+    /// [`bilinear_up2_plane`] with the ReLU.
+    fn up2_plane_relu(
+        plane: &[f32],
+        size: [usize; 2],
+        rows: &mut [f32],
+        dst: &mut [MaybeUninit<f32>],
+    ) {
+        up2_plane_then(plane, size, rows, dst, |v: f32| v.max(0.0))
+    }
+}
+
+/// [`bilinear_up2_plane`] with each output value passed through `then`.
+#[inline(always)]
+fn up2_plane_then(
     plane: &[f32],
     [h, w]: [usize; 2],
     rows: &mut [f32],
     dst: &mut [MaybeUninit<f32>],
     then: impl Fn(f32) -> f32,
 ) {
-    // Horizontal: rows [H, 2W].
+    // Horizontal: rows [H, 2W]; the two edge columns clamped, the columns between them
+    // without clamps, so that their loop vectorises.
     for (src, row) in plane.chunks_exact(w).zip(rows.chunks_exact_mut(2 * w)) {
-        for j in 0..w {
+        let (pairs, _) = row.as_chunks_mut::<2>();
+        let edge = |j: usize| {
             let (prev, next) = (src[j.saturating_sub(1)], src[(j + 1).min(w - 1)]);
-            row[2 * j] = prev * 0.25 + src[j] * 0.75;
-            row[2 * j + 1] = src[j] * 0.75 + next * 0.25;
+            [prev * 0.25 + src[j] * 0.75, src[j] * 0.75 + next * 0.25]
+        };
+        pairs[0] = edge(0);
+        if w > 1 {
+            pairs[w - 1] = edge(w - 1);
+        }
+        if w > 2 {
+            let inner = &mut pairs[1..w - 1];
+            let (prev, cur, next) = (&src[..w - 2], &src[1..w - 1], &src[2..]);
+            for j in 0..w - 2 {
+                inner[j] = [
+                    prev[j] * 0.25 + cur[j] * 0.75,
+                    cur[j] * 0.75 + next[j] * 0.25,
+                ];
+            }
         }
     }
     // Vertical: output rows 2i and 2i + 1 from rows i - 1, i, i + 1 (clamped).

@@ -45,7 +45,13 @@ fn the_motion_translators_fused_passes_equal_burns_operators() {
         }
         Tensor::cat(parts, 1)
     };
-    for ([b, h, w], ca, cb) in [([1, 5, 7], 6, 5), ([2, 1, 1], 3, 8), ([1, 4, 4], 2, 4)] {
+    for ([b, h, w], ca, cb) in [
+        ([1, 5, 7], 6, 5),
+        ([2, 1, 1], 3, 8),
+        ([1, 4, 4], 2, 4),
+        ([1, 3, 2], 5, 1),
+        ([1, 9, 37], 4, 6),
+    ] {
         let a = Tensor::<4>::random([b, ca, h, w], Distribution::Default, &device) - 0.5;
         let c = Tensor::<4>::random([b, cb, h, w], Distribution::Default, &device) - 0.5;
         let ours = up_cat_relu(&[a.clone(), c.clone()]).expect("native");
@@ -374,7 +380,14 @@ fn the_native_linear_and_layer_norm_equal_burns() {
 fn the_native_bilinear_upsampling_is_bit_identical_to_the_tensor_one() {
     let plain = Device::flex();
     let tracked = Device::flex().autodiff();
-    for dims in [[2, 3, 5, 7], [1, 2, 1, 4], [1, 1, 3, 1], [1, 4, 16, 16]] {
+    for dims in [
+        [2, 3, 5, 7],
+        [1, 2, 1, 4],
+        [1, 1, 3, 1],
+        [1, 4, 16, 16],
+        [1, 2, 3, 2],
+        [1, 3, 9, 37],
+    ] {
         let x = Tensor::<4>::random(dims, Distribution::Normal(0.0, 1.0), &plain);
         let ours = crate::layers::bilinear_up2(x.clone());
         let generic = crate::layers::bilinear_up2_tensor(x.clone());
