@@ -62,6 +62,9 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
         ([1, 160, 13, 7], 6, [3, 3], [1, 1], [0, 0], [1, 1]),
         ([1, 128, 70, 10], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
         ([1, 256, 16, 16], 20, [3, 3], [1, 1], [1, 1], [1, 1]),
+        // Rows of 35 column groups (the phase split's blocks of eight and its tail), one
+        // tile row per band.
+        ([1, 64, 21, 134], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
         // Kernels wider or taller than the input (LPIPS's 5x5 conv on a 1x1 map, 3x3 on
         // 1xN): kernel columns that only ever read padding.
         ([1, 3, 1, 1], 4, [5, 5], [1, 1], [2, 2], [1, 1]),

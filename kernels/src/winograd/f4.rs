@@ -24,7 +24,7 @@ use rayon::prelude::*;
 
 use std::ops::Range;
 
-use super::{Tiling, point_parts, point_rows, weight_gemms};
+use super::{Tiling, point_parts, point_rows, split_phases, weight_gemms};
 use crate::bands::sum_over_bands;
 use crate::padding::PaddedImage;
 use crate::scratch;
@@ -36,8 +36,14 @@ use crate::shape::ConvShape;
 /// 8-10 ms, training forward + both gradients 85 -> 48 ms, 32->64 112-134 -> 71-86 ms).
 pub const MIN_CHANNELS: usize = 32;
 
-/// Tiles per band of tile rows (the gemms' width; 128 measured the same, 512 5% slower).
-const BAND_TILES: usize = 256;
+/// Tiles per band of tile rows (the gemms' width). A band's `V` is `36 C_in` values a tile,
+/// 4.7 MB at 256 tiles of 128 channels, past the core's L2; 64 tiles keep it near there.
+/// Measured here (`kernels --example f4_layers`, interleaved, medians of 21-31, kernels
+/// kept): 128 -> 32 at 128x128 5.9 -> 4.1-4.5 ms, 128 -> 64 at 128x128 7.1-11.9 -> 6.2-7.5 ms,
+/// 64 -> 2 at 256x256 3.5-4.4 -> 3.1-3.3 ms; 32 and 16 the same as 64; 512 -> 128 at 32x32
+/// and 256 -> 256 at 64x64 unchanged (before 2026-12-24: 256, "128 measured the same, 512 5%
+/// slower").
+const BAND_TILES: usize = 64;
 
 /// Whether [`conv2d`] takes this convolution: one it [`fits`] with at least [`MIN_TILES`]
 /// output tiles over the batch.
@@ -337,20 +343,6 @@ fn parts_mut<const N: usize>(
 macro_rules! exact {
     ($len:expr; $($s:ident),+ $(,)?) => { $(let $s = &$s[..$len];)+ };
     (mut $len:expr; $($s:ident),+ $(,)?) => { $(let $s = &mut $s[..$len];)+ };
-}
-
-/// Splits `quads` (four values per column group) into its four phases:
-/// `phase[r][j] = quads[4 j + r]` for the `quads.len() / 4` groups (each phase at least that
-/// long).
-#[inline(always)]
-fn split_phases(quads: &[f32], [f0, f1, f2, f3]: [&mut [f32]; 4]) {
-    let (quads, _) = quads.as_chunks::<4>();
-    let n = quads.len();
-    exact!(mut n; f0, f1, f2, f3);
-    for j in 0..n {
-        let [a, b, c, d] = quads[j];
-        (f0[j], f1[j], f2[j], f3[j]) = (a, b, c, d);
-    }
 }
 
 widest! {

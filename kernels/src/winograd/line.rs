@@ -18,7 +18,7 @@
 use std::mem::MaybeUninit;
 use std::ops::Range;
 
-use super::{Tiling, point_rows};
+use super::{Tiling, point_rows, split_phases};
 use crate::padding::PaddedImage;
 use crate::shape::ConvShape;
 
@@ -229,10 +229,7 @@ widest! {
         for c in channels {
             for ty in r0..r1 {
                 image.copy_row(c, ty, row);
-                let (quads, _) = row.as_chunks::<4>();
-                for (j, &[e0, e1, e2, e3]) in quads[..n].iter().enumerate() {
-                    (p0[j], p1[j], p2[j], p3[j]) = (e0, e1, e2, e3);
-                }
+                split_phases(&row[..4 * n], [&mut *p0, &mut *p1, &mut *p2, &mut *p3]);
                 // Columns 4 tx .. 4 tx + 7 are the four phases at tx, then at tx + 1.
                 let patch = [&*p0, &*p1, &*p2, &*p3, &p0[1..], &p1[1..], &p2[1..], &p3[1..]];
                 transform_into(patch, v, (c - c0) * tiles + (ty - r0) * tw, tw);

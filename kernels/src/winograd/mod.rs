@@ -85,6 +85,72 @@ pub(super) fn point_rows<'a, const N: usize>(
     rows
 }
 
+/// Splits `quads` (four values per column group) into its four phases,
+/// `phases[r][j] = quads[4 j + r]`, for the `quads.len() / 4` groups (each phase at least that
+/// long): the column phases F(4x4, 3x3) and F(4, 5) read their rows in.
+///
+/// On AVX2 by blocks of eight groups, each a 4 x 8 transpose in registers, then the last few
+/// one by one. A plain loop vectorised only from 48 groups on (its aliasing checks), so every
+/// image narrower than about 190 columns went scalar; the block loop as plain code did not
+/// vectorise at all. Measured (`kernels --example f4_layers`, interleaved in one process, medians
+/// of 31): F(4x4, 3x3) 128 -> 32 at 128x128 5.2 -> 4.5 ms, 128 -> 64 at 128x128 8.5 -> 7.5 ms,
+/// 64 -> 2 at 256x256 3.8 -> 3.3 ms, 128 -> 128 at 128x128 14.8 -> 12.8 ms; the layers with
+/// more output channels per input value unchanged.
+#[inline(always)]
+pub(super) fn split_phases(quads: &[f32], [f0, f1, f2, f3]: [&mut [f32]; 4]) {
+    let (quads, _) = quads.as_chunks::<4>();
+    let n = quads.len();
+    let (f0, f1, f2, f3) = (&mut f0[..n], &mut f1[..n], &mut f2[..n], &mut f3[..n]);
+    #[allow(unused_mut)]
+    let mut whole = 0;
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2.
+        whole = unsafe { split_blocks_avx2(quads, [&mut *f0, &mut *f1, &mut *f2, &mut *f3]) };
+    }
+    for j in whole..n {
+        let [a, b, c, d] = quads[j];
+        (f0[j], f1[j], f2[j], f3[j]) = (a, b, c, d);
+    }
+}
+
+/// [`split_phases`] of the first `8 floor(n / 8)` of the `n` groups (each phase at least `n`
+/// long), eight at a time; returns how many it split.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn split_blocks_avx2(quads: &[[f32; 4]], [f0, f1, f2, f3]: [&mut [f32]; 4]) -> usize {
+    use std::arch::x86_64::*;
+    let (blocks, _) = quads.as_chunks::<8>();
+    let (o0, _) = f0.as_chunks_mut::<8>();
+    let (o1, _) = f1.as_chunks_mut::<8>();
+    let (o2, _) = f2.as_chunks_mut::<8>();
+    let (o3, _) = f3.as_chunks_mut::<8>();
+    // After the two unpacks a phase's register holds groups 0 2 4 6 | 1 3 5 7.
+    let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+    let mut done = 0;
+    for ((((q, o0), o1), o2), o3) in blocks.iter().zip(o0).zip(o1).zip(o2).zip(o3) {
+        let p = q.as_ptr().cast::<f32>();
+        // SAFETY: `q` is 32 consecutive values and each `o` 8.
+        unsafe {
+            let r0 = _mm256_loadu_ps(p);
+            let r1 = _mm256_loadu_ps(p.add(8));
+            let r2 = _mm256_loadu_ps(p.add(16));
+            let r3 = _mm256_loadu_ps(p.add(24));
+            let t0 = _mm256_castps_pd(_mm256_unpacklo_ps(r0, r1));
+            let t1 = _mm256_castps_pd(_mm256_unpackhi_ps(r0, r1));
+            let t2 = _mm256_castps_pd(_mm256_unpacklo_ps(r2, r3));
+            let t3 = _mm256_castps_pd(_mm256_unpackhi_ps(r2, r3));
+            let phase = |v: __m256d| _mm256_permutevar8x32_ps(_mm256_castpd_ps(v), order);
+            _mm256_storeu_ps(o0.as_mut_ptr(), phase(_mm256_unpacklo_pd(t0, t2)));
+            _mm256_storeu_ps(o1.as_mut_ptr(), phase(_mm256_unpackhi_pd(t0, t2)));
+            _mm256_storeu_ps(o2.as_mut_ptr(), phase(_mm256_unpacklo_pd(t1, t3)));
+            _mm256_storeu_ps(o3.as_mut_ptr(), phase(_mm256_unpackhi_pd(t1, t3)));
+        }
+        done += 8;
+    }
+    done
+}
+
 /// `input` of all `C_in` channels of `image` into `v [points, C_in, tiles]` by groups of
 /// channels side by side on the pool: a small image's one band, whose input transform would
 /// otherwise run on one core while the others wait for its gemms.
