@@ -1,19 +1,11 @@
 //! Times two kernels of Depth Anything V2 Small at 518 px: the head's bilinear resize and the
 //! blocked attention with its parts (6 heads, 1370 tokens, 64 per head).
 
-use std::time::Instant;
+mod common;
 
-fn time<F: FnMut()>(name: &str, mut f: F) {
-    f();
-    let mut v: Vec<f64> = (0..5)
-        .map(|_| {
-            let t = Instant::now();
-            f();
-            t.elapsed().as_secs_f64()
-        })
-        .collect();
-    v.sort_by(|a, b| a.total_cmp(b));
-    println!("{name}: {:.2} ms", v[2] * 1e3);
+/// Prints the median of 5 runs of `f` after a warm-up.
+fn time<F: FnMut()>(name: &str, f: F) {
+    println!("{name}: {:.2} ms", common::median_ms(5, f));
 }
 
 fn main() {

@@ -2,16 +2,14 @@
 //! VGG19 and LPIPS at their sizes, kernels kept as inference keeps them, against im2col's
 //! result: `cargo run -p kernels --release --example f4_layers -- [REPEATS]`. Compare two
 //! builds by running them in turn (A B B A): this machine's noise is larger than most changes.
-use std::time::Instant;
+mod common;
 
+use common::{median_ms, relative_diff};
 use kernels::ConvShape;
 use kernels::dispatch::{Algorithm, conv2d_with, kept_algorithm, transformed_kernel};
 
 fn main() {
-    let repeats: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(21);
+    let repeats = common::repeats(21);
     for (name, c_in, c_out, s) in [
         ("translator dconv5", 512, 128, 32),
         ("translator dconv6", 256, 64, 64),
@@ -41,27 +39,15 @@ fn main() {
         let algorithm = kept_algorithm(&shape);
         let kept = transformed_kernel(&w, &shape, algorithm);
         let run = || conv2d_with(algorithm, &x, &w, kept.as_deref(), None, &shape);
-        std::hint::black_box(run());
-        let mut ms: Vec<f64> = (0..repeats)
-            .map(|_| {
-                let t = Instant::now();
-                std::hint::black_box(run());
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
-        ms.sort_by(f64::total_cmp);
-        let a = run();
-        let b = conv2d_with(Algorithm::Im2col, &x, &w, None, None, &shape);
-        let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        let diff = a
-            .iter()
-            .zip(&b)
-            .fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
+        let ms = median_ms(repeats, || {
+            std::hint::black_box(run());
+        });
+        let im2col = conv2d_with(Algorithm::Im2col, &x, &w, None, None, &shape);
         println!(
             "{name:<24} {c_in:>3} -> {c_out:<3} at {s:>3}^2 {algorithm:?}: {:6.2} ms (median of \
              {repeats}); max |diff| / max |out| against im2col {:.1e}",
-            ms[repeats / 2],
-            diff / scale
+            ms,
+            relative_diff(&run(), &im2col)
         );
     }
 }

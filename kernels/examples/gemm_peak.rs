@@ -2,20 +2,15 @@
 //! rayon pool), the ceiling every convolution algorithm here ends in: `cargo run -p kernels
 //! --release --example gemm_peak -- [REPEATS]`. Prints GFLOP/s (2 per multiply-add) of square
 //! and convolution-like products on all of the pool's threads and on one.
+mod common;
+
 use std::time::Instant;
 
+use common::median;
 use kernels::gemm::matmul;
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 fn main() {
-    let repeats: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(11);
+    let repeats = common::repeats(11);
     for [m, n, k] in [
         [1024, 1024, 1024],
         [2048, 2048, 2048],
@@ -27,6 +22,10 @@ fn main() {
         [128, 256, 128],
         [32, 256, 64],
         [256, 256, 256],
+        // The same of a band of 64 tiles (since 2026-12-24): 128 -> 64, 128 -> 32, 256 -> 128.
+        [64, 64, 128],
+        [32, 64, 128],
+        [128, 64, 256],
     ] {
         let lhs: Vec<f32> = (0..m * k).map(|i| (i % 97) as f32 * 0.01).collect();
         let rhs: Vec<f32> = (0..k * n).map(|i| (i % 89) as f32 * 0.01).collect();

@@ -2,16 +2,16 @@
 //! 256x448 pair: a 32x56 map) by F(4, 5) along one axis, kernels transformed before as
 //! inference keeps them, against im2col + gemm: `cargo run -p kernels --release --example
 //! gru_convs -- [REPEATS] [BAND TILES]`.
+mod common;
+
 use std::time::Instant;
 
+use common::{median, relative_diff};
 use kernels::ConvShape;
 use kernels::dispatch::{Algorithm, conv2d_with, transformed_kernel};
 
 fn main() {
-    let repeats: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(21);
+    let repeats = common::repeats(21);
     for (c_out, kernel, padding) in [
         (256, [1, 5], [0, 2]),
         (128, [1, 5], [0, 2]),
@@ -57,21 +57,12 @@ fn main() {
             &shape,
         );
         let b = conv2d_with(Algorithm::Im2col, &x, &w, None, None, &shape);
-        let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        let diff = a
-            .iter()
-            .zip(&b)
-            .fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
-        let median = |mut v: Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
         println!(
             "384->{c_out} {kernel:?}: F(4, 5) {:.2} ms, im2col {:.2} ms (medians of {repeats}, \
              interleaved); max |diff| / max |out| {:.1e}",
             median(line),
             median(im2col),
-            diff / scale
+            relative_diff(&a, &b)
         );
     }
 }

@@ -3,7 +3,7 @@
 //! Winograd form that computes them: `cargo run -p kernels --example lpips_layers` (with
 //! `GLIBC_TUNABLES=glibc.malloc.mmap_max=0`, as the `slr` binary sets its allocator).
 
-use std::time::Instant;
+mod common;
 
 use kernels::winograd::{f2, f2k5, f4};
 use kernels::{ConvShape, dispatch, im2col};
@@ -15,17 +15,8 @@ fn values(n: usize, seed: usize) -> Vec<f32> {
 }
 
 /// Median milliseconds of 11 runs after a warm-up.
-fn median(mut run: impl FnMut()) -> f64 {
-    run();
-    let mut ms: Vec<f64> = (0..11)
-        .map(|_| {
-            let t = Instant::now();
-            run();
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    ms.sort_by(f64::total_cmp);
-    ms[ms.len() / 2]
+fn median(run: impl FnMut()) -> f64 {
+    common::median_ms(11, run)
 }
 
 fn main() {

@@ -157,14 +157,12 @@ pub fn conv2d_stacked(
     bias: Option<Tensor<1>>,
     options: ConvOptions<2>,
 ) -> Tensor<4> {
-    let c_in = x.dims()[1];
     let [_, c_w, kh, kw] = weights.first().map_or([0; 4], |w| w.dims());
     let alike = weights.iter().all(|w| w.dims()[1..] == [c_w, kh, kw]);
     let c_out = weights.iter().map(|w| w.dims()[0]).sum();
     if enabled()
         && !weights.is_empty()
         && alike
-        && c_w == c_in
         && let Some(shape) = native_shape(x.dims(), c_out, [c_w, kh, kw], &options)
         && native(&x)
         && weights.iter().all(native)
