@@ -304,9 +304,12 @@ widest! {
     }
 }
 
-/// Tiles per band of the weight gradient (the gemms' inner dimension; 128 and 512 measured the
-/// same).
-const GRAD_BAND_TILES: usize = 256;
+/// Tiles per band of the weight gradient (the gemms' inner dimension). Measured here (the
+/// weight gradient alone, 64 against 256 in alternation in one process, three runs of medians
+/// of 11-15): 128 -> 128 at 128x128 14.7-24.7 -> 13.0-15.0 ms, 128 -> 64 at 128x128 8.8-11.0
+/// -> 7.3-9.0 ms; 64 -> 64 at 256x256, 256 -> 256 at 64x64 and 32 -> 32 at 256x256 the same
+/// within noise (before 2026-12-24: 256; "128 and 512 measured the same").
+const GRAD_BAND_TILES: usize = 64;
 
 /// `A y` for one column `y` of four values (`A = (A^T)^T`, `[6, 4]`).
 #[inline(always)]
