@@ -21,7 +21,7 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
-use super::{Tiling, point_parts, point_rows, weight_gemms};
+use super::{Tiling, by_lanes, point_parts, point_rows, weight_gemms};
 use crate::bands::sum_over_bands;
 use crate::padding::PaddedImage;
 use crate::scratch;
@@ -270,12 +270,9 @@ widest! {
                     let [v0, v1, v2, v3] = point_rows(&mut v[i * 4..], off, tw);
                     let (ea, eb) = (&e[..tw], &e[1..=tw]);
                     let (oa, ob) = (&o[..tw], &o[1..=tw]);
-                    for tx in 0..tw {
-                        v0[tx] = ea[tx] - eb[tx];
-                        v1[tx] = oa[tx] + eb[tx];
-                        v2[tx] = eb[tx] - oa[tx];
-                        v3[tx] = oa[tx] - ob[tx];
-                    }
+                    by_lanes([ea, eb, oa, ob], [v0, v1, v2, v3], tw, |[ea, eb, oa, ob]| {
+                        [ea - eb, oa + eb, eb - oa, oa - ob]
+                    });
                 }
             }
         }
@@ -313,10 +310,9 @@ widest! {
                 let (m0, m1, m2, m3) = (g(j), g(4 + j), g(8 + j), g(12 + j));
                 let (s, d) = sd.split_at_mut(4);
                 let (s, d) = (&mut *s[j], &mut *d[j]);
-                for tx in 0..tw {
-                    s[tx] = m0[tx] + m1[tx] + m2[tx];
-                    d[tx] = m1[tx] - m2[tx] - m3[tx];
-                }
+                by_lanes([m0, m1, m2, m3], [s, d], tw, |[m0, m1, m2, m3]| {
+                    [m0 + m1 + m2, m1 - m2 - m3]
+                });
             }
             // A over the columns, written out interleaved (column 2tx, then 2tx + 1).
             for (dy, t) in [&sd[..4], &sd[4..]].into_iter().enumerate() {

@@ -16,7 +16,7 @@ use std::mem::MaybeUninit;
 use std::ops::Range;
 
 use super::f4::bt;
-use super::{Tiling, point_rows};
+use super::{Tiling, by_lanes, point_rows};
 use crate::padding::PaddedImage;
 use crate::shape::ConvShape;
 
@@ -203,10 +203,7 @@ widest! {
                     let mut outs = combos.chunks_exact_mut(n).skip(r).step_by(2);
                     let mut next = || outs.next().expect("six combinations");
                     let (o0, o1, o2, o3, o4, o5) = (next(), next(), next(), next(), next(), next());
-                    for j in 0..n {
-                        let t = bt([p0[j], p1[j], p2[j], p3[j], p4[j], p5[j]]);
-                        (o0[j], o1[j], o2[j], o3[j], o4[j], o5[j]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
-                    }
+                    by_lanes([p0, p1, p2, p3, p4, p5], [o0, o1, o2, o3, o4, o5], n, bt);
                 }
                 // B over the columns: columns 2 tx .. 2 tx + 5 are the even and odd columns at
                 // tx, tx + 1 and tx + 2.
@@ -216,10 +213,7 @@ widest! {
                     let (q0, q1, q2, q3, q4, q5) =
                         (&e[..tw], &o[..tw], &e[1..=tw], &o[1..=tw], &e[2..], &o[2..]);
                     let [d0, d1, d2, d3, d4, d5] = point_rows(&mut v[i * 6..], off, tw);
-                    for tx in 0..tw {
-                        let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx]]);
-                        (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
-                    }
+                    by_lanes([q0, q1, q2, q3, q4, q5], [d0, d1, d2, d3, d4, d5], tw, bt);
                 }
             }
         }
@@ -255,10 +249,7 @@ widest! {
             for j in 0..6 {
                 let (m0, m1, m2, m3, m4, m5) = (g(j), g(6 + j), g(12 + j), g(18 + j), g(24 + j), g(30 + j));
                 let (a, b) = (&mut s0[j * tw..(j + 1) * tw], &mut s1[j * tw..(j + 1) * tw]);
-                for tx in 0..tw {
-                    let t = at([m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx]]);
-                    (a[tx], b[tx]) = (t[0], t[1]);
-                }
+                by_lanes([m0, m1, m2, m3, m4, m5], [a, b], tw, at);
             }
             // A over the columns, written out interleaved (columns 2 tx, 2 tx + 1).
             for (l, t) in [&*s0, &*s1].into_iter().enumerate() {

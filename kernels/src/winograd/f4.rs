@@ -24,7 +24,7 @@ use rayon::prelude::*;
 
 use std::ops::Range;
 
-use super::{Tiling, point_parts, point_rows, split_phases, weight_gemms};
+use super::{Tiling, by_lanes, point_parts, point_rows, split_phases, weight_gemms};
 use crate::bands::sum_over_bands;
 use crate::padding::PaddedImage;
 use crate::scratch;
@@ -398,12 +398,7 @@ widest! {
                     let p = |k: usize| &phases[(k * 4 + r) * n..(k * 4 + r + 1) * n];
                     let (p0, p1, p2, p3, p4, p5) = (p(0), p(1), p(2), p(3), p(4), p(5));
                     let [o0, o1, o2, o3, o4, o5] = parts_mut(combos, 4 * n, r * n, n);
-                    exact!(n; p0, p1, p2, p3, p4, p5);
-                    exact!(mut n; o0, o1, o2, o3, o4, o5);
-                    for j in 0..n {
-                        let t = bt([p0[j], p1[j], p2[j], p3[j], p4[j], p5[j]]);
-                        (o0[j], o1[j], o2[j], o3[j], o4[j], o5[j]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
-                    }
+                    by_lanes([p0, p1, p2, p3, p4, p5], [o0, o1, o2, o3, o4, o5], n, bt);
                 }
                 // B over the columns: columns 4 tx .. 4 tx + 5 are phases 0..3 at tx and
                 // phases 0, 1 at tx + 1.
@@ -413,12 +408,7 @@ widest! {
                     let (q0, q1, q2, q3) = (&q[..n], &q[n..2 * n], &q[2 * n..3 * n], &q[3 * n..]);
                     let [d0, d1, d2, d3, d4, d5] = point_rows(&mut v[i * 6..], off, tw);
                     let (q4, q5) = (&q0[1..], &q1[1..]);
-                    exact!(tw; q0, q1, q2, q3, q4, q5);
-                    exact!(mut tw; d0, d1, d2, d3, d4, d5);
-                    for tx in 0..tw {
-                        let t = bt([q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx]]);
-                        (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
-                    }
+                    by_lanes([q0, q1, q2, q3, q4, q5], [d0, d1, d2, d3, d4, d5], tw, bt);
                 }
             }
         }
@@ -454,12 +444,7 @@ widest! {
             for j in 0..6 {
                 let (m0, m1, m2, m3, m4, m5) = (g(j), g(6 + j), g(12 + j), g(18 + j), g(24 + j), g(30 + j));
                 let [s0, s1, s2, s3] = parts_mut(s, 6 * tw, j * tw, tw);
-                exact!(tw; m0, m1, m2, m3, m4, m5);
-                exact!(mut tw; s0, s1, s2, s3);
-                for tx in 0..tw {
-                    let t = at([m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx]]);
-                    (s0[tx], s1[tx], s2[tx], s3[tx]) = (t[0], t[1], t[2], t[3]);
-                }
+                by_lanes([m0, m1, m2, m3, m4, m5], [s0, s1, s2, s3], tw, at);
             }
             // A over the columns, written out interleaved (columns 4 tx .. 4 tx + 3).
             for l in 0..4 {
@@ -539,12 +524,7 @@ widest! {
                     let q = |k: usize| &phases[(k * 4 + r) * tw..(k * 4 + r + 1) * tw];
                     let (q0, q1, q2, q3) = (q(0), q(1), q(2), q(3));
                     let [o0, o1, o2, o3, o4, o5] = parts_mut(combos, 4 * tw, r * tw, tw);
-                    exact!(tw; q0, q1, q2, q3);
-                    exact!(mut tw; o0, o1, o2, o3, o4, o5);
-                    for tx in 0..tw {
-                        let t = a([q0[tx], q1[tx], q2[tx], q3[tx]]);
-                        (o0[tx], o1[tx], o2[tx], o3[tx], o4[tx], o5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
-                    }
+                    by_lanes([q0, q1, q2, q3], [o0, o1, o2, o3, o4, o5], tw, a);
                 }
                 // A over the columns.
                 let off = co * tiles + (ty - r0) * tw;
@@ -553,12 +533,7 @@ widest! {
                     let (c0, c1, c2, c3) = (&c[..tw], &c[tw..2 * tw], &c[2 * tw..3 * tw], &c[3 * tw..]);
                     let group = &mut p[i * 6 * chunk..(i + 1) * 6 * chunk];
                     let [d0, d1, d2, d3, d4, d5] = parts_mut(group, chunk, off, tw);
-                    exact!(tw; c0, c1, c2, c3);
-                    exact!(mut tw; d0, d1, d2, d3, d4, d5);
-                    for tx in 0..tw {
-                        let t = a([c0[tx], c1[tx], c2[tx], c3[tx]]);
-                        (d0[tx], d1[tx], d2[tx], d3[tx], d4[tx], d5[tx]) = (t[0], t[1], t[2], t[3], t[4], t[5]);
-                    }
+                    by_lanes([c0, c1, c2, c3], [d0, d1, d2, d3, d4, d5], tw, a);
                 }
             }
         }

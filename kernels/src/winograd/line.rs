@@ -191,15 +191,7 @@ pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) ->
 /// both axes' input transforms share (inlined into their vectorised bodies).
 #[inline(always)]
 fn transform_into(patch: [&[f32]; 8], v: &mut [&mut [f32]], off: usize, tw: usize) {
-    let [q0, q1, q2, q3, q4, q5, q6, q7] = patch.map(|q| &q[..tw]);
-    let [d0, d1, d2, d3, d4, d5, d6, d7] = point_rows(v, off, tw);
-    for tx in 0..tw {
-        let t = bt([
-            q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx], q6[tx], q7[tx],
-        ]);
-        (d0[tx], d1[tx], d2[tx], d3[tx]) = (t[0], t[1], t[2], t[3]);
-        (d4[tx], d5[tx], d6[tx], d7[tx]) = (t[4], t[5], t[6], t[7]);
-    }
+    super::by_lanes(patch, point_rows(v, off, tw), tw, bt);
 }
 
 widest! {

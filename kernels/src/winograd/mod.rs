@@ -85,6 +85,54 @@ pub(super) fn point_rows<'a, const N: usize>(
     rows
 }
 
+/// `outs[o][j] = f([ins[0][j], .., ins[I - 1][j]])[o]` for `j < len`: by blocks of eight
+/// values copied into arrays first, then the last few one by one. A block compiles to
+/// whole-register arithmetic with no check that the outputs alias the inputs; the plain loop
+/// over `len` vectorised only past such a check, from about 16 values on, so the rows of
+/// images narrower than about 64 columns ran scalar. Panics when a slice is shorter than
+/// `len`.
+#[inline(always)]
+pub(super) fn by_lanes<const I: usize, const O: usize>(
+    ins: [&[f32]; I],
+    outs: [&mut [f32]; O],
+    len: usize,
+    f: impl Fn([f32; I]) -> [f32; O],
+) {
+    let whole = len - len % 8;
+    let mut b = 0;
+    while b < whole {
+        let mut x = [[0.0f32; 8]; I];
+        for i in 0..I {
+            x[i].copy_from_slice(&ins[i][b..b + 8]);
+        }
+        let mut y = [[0.0f32; 8]; O];
+        for k in 0..8 {
+            let mut a = [0.0f32; I];
+            for i in 0..I {
+                a[i] = x[i][k];
+            }
+            let r = f(a);
+            for o in 0..O {
+                y[o][k] = r[o];
+            }
+        }
+        for o in 0..O {
+            outs[o][b..b + 8].copy_from_slice(&y[o]);
+        }
+        b += 8;
+    }
+    for j in whole..len {
+        let mut a = [0.0f32; I];
+        for i in 0..I {
+            a[i] = ins[i][j];
+        }
+        let r = f(a);
+        for o in 0..O {
+            outs[o][j] = r[o];
+        }
+    }
+}
+
 /// Splits `quads` (four values per column group) into its four phases,
 /// `phases[r][j] = quads[4 j + r]`, for the `quads.len() / 4` groups (each phase at least that
 /// long): the column phases F(4x4, 3x3) and F(4, 5) read their rows in.
