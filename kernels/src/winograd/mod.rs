@@ -87,10 +87,11 @@ pub(super) fn point_rows<'a, const N: usize>(
 
 /// `outs[o][j] = f([ins[0][j], .., ins[I - 1][j]])[o]` for `j < len`: by blocks of eight
 /// values copied into arrays first, then the last few one by one. A block compiles to
-/// whole-register arithmetic with no check that the outputs alias the inputs; the plain loop
-/// over `len` vectorised only past such a check, from about 16 values on, so the rows of
-/// images narrower than about 64 columns ran scalar. Panics when a slice is shorter than
-/// `len`.
+/// whole-register arithmetic with no check that the outputs alias the inputs. The plain loop
+/// over `len` vectorised only past such a check: in a microbenchmark of the B^T pass it took
+/// 2x the blocks' time a tile at 8 and 16 values and 1.2x at 33, and 0.9x at 64; in the
+/// transforms every layer measured got faster (`f4_layers`, 64 -> 2 at 256x256 included).
+/// Panics when a slice is shorter than `len`.
 #[inline(always)]
 pub(super) fn by_lanes<const I: usize, const O: usize>(
     ins: [&[f32]; I],
