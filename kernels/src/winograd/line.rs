@@ -18,7 +18,7 @@
 use std::mem::MaybeUninit;
 use std::ops::Range;
 
-use super::{Tiling, point_rows, split_phases};
+use super::{Tiling, by_lanes, point_rows, split_phases};
 use crate::padding::PaddedImage;
 use crate::shape::ConvShape;
 
@@ -191,7 +191,7 @@ pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) ->
 /// both axes' input transforms share (inlined into their vectorised bodies).
 #[inline(always)]
 fn transform_into(patch: [&[f32]; 8], v: &mut [&mut [f32]], off: usize, tw: usize) {
-    super::by_lanes(patch, point_rows(v, off, tw), tw, bt);
+    by_lanes(patch, point_rows(v, off, tw), tw, bt);
 }
 
 widest! {
