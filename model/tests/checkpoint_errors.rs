@@ -25,6 +25,14 @@ fn truncated_and_foreign_files_are_errors() {
         err.contains("missing.pth") && err.contains("no such file"),
         "{err}"
     );
+    // A folder (the weights' folder instead of the file in it) is named as one.
+    let folder = dir.path().join("weights");
+    std::fs::create_dir(&folder).unwrap();
+    let err = Checkpoint::open(&folder).unwrap_err().to_string();
+    assert!(
+        err.contains("weights") && err.contains("a folder, not a weights file"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -53,6 +53,12 @@ impl Checkpoint {
         if !path.exists() {
             return Err(bad("no such file".into()));
         }
+        if path.is_dir() {
+            return Err(bad(
+                "a folder, not a weights file: name the .pth, .safetensors or .bpk file in it"
+                    .into(),
+            ));
+        }
         if path
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("safetensors"))
