@@ -192,7 +192,7 @@ pub fn forward(x: &[f32], u: &[f32], bias: Option<&[f32]>, shape: &ConvShape) ->
         points: 36,
         band_tiles: BAND_TILES,
         small_tiles: SMALL_TILES,
-        work: |tw| 48 * (tw + 1),
+        work: |tw| 56 * (tw + 1),
     };
     super::forward(
         x,
@@ -237,7 +237,7 @@ pub fn weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32> {
             let g = &grad[b * c_out * oh * ow..(b + 1) * c_out * oh * ow];
             let v = v.get(36 * c_in * tiles);
             let p = p.get(36 * c_out * tiles);
-            let work = work.get(48 * (tw + 1));
+            let work = work.get(56 * (tw + 1));
             transform_input(
                 image,
                 0..c_in,
@@ -352,11 +352,13 @@ widest! {
     /// `V = B^T d B` for the tiles of tile rows `r0..r1` of `channels` of one image
     /// `[C_in, H, W]`, read padded (the patch of tile `(ty, tx)` is padded rows
     /// `4 ty .. 4 ty + 5`, columns `4 tx .. 4 tx + 5`), into the 36 points' parts
-    /// `v[xi] [channels.len(), (r1 - r0) tw]`; `work` is scratch of `48 (tw + 1)` values.
+    /// `v[xi] [channels.len(), (r1 - r0) tw]`; `work` is scratch of `56 (tw + 1)` values.
     ///
     /// The six input rows of a tile row are first split into their four column phases
     /// (columns `4 k + r`), so that `B^T` over the rows and `B` over the columns are loops along
-    /// a row with unit stride.
+    /// a row with unit stride. Tile rows overlap by two input rows, so the split rows are kept in
+    /// eight slots (padded row `y` in slot `y mod 8`) and each tile row after the first splits
+    /// only its four new rows.
     fn transform_input(
         image: PaddedImage<'_>,
         channels: Range<usize>,
@@ -368,15 +370,19 @@ widest! {
     ) {
         let tiles = (r1 - r0) * tw;
         let n = tw + 1;
-        let (phases, combos) = work[..48 * n].split_at_mut(24 * n);
+        let (phases, combos) = work[..56 * n].split_at_mut(32 * n);
+        let slot = |y: usize| y % 8;
         let c0 = channels.start;
         for c in channels {
             for ty in r0..r1 {
-                // phases[(k * 4 + r) n + j] = padded row 4 ty + k, column 4 j + r (columns
+                // phases[(slot(y) * 4 + r) n + j] = padded row y, column 4 j + r (columns
                 // 4 tw + 2 and 4 tw + 3 lie past the patches: zero, as any column past the
-                // image's right padding).
-                for k in 0..6 {
-                    let split = &mut phases[k * 4 * n..(k + 1) * 4 * n];
+                // image's right padding); rows 4 ty and 4 ty + 1 are the previous tile row's
+                // last two.
+                let first = if ty == r0 { 0 } else { 2 };
+                for k in first..6 {
+                    let s = slot(4 * ty + k);
+                    let split = &mut phases[s * 4 * n..(s + 1) * 4 * n];
                     let Some(row) = image.row(c, 4 * ty + k) else {
                         split.fill(0.0);
                         continue;
@@ -395,7 +401,10 @@ widest! {
                 }
                 // B^T over the rows: combos[(i * 4 + r) n + j].
                 for r in 0..4 {
-                    let p = |k: usize| &phases[(k * 4 + r) * n..(k * 4 + r + 1) * n];
+                    let p = |k: usize| {
+                        let s = slot(4 * ty + k);
+                        &phases[(s * 4 + r) * n..(s * 4 + r + 1) * n]
+                    };
                     let (p0, p1, p2, p3, p4, p5) = (p(0), p(1), p(2), p(3), p(4), p(5));
                     let [o0, o1, o2, o3, o4, o5] = parts_mut(combos, 4 * n, r * n, n);
                     by_lanes([p0, p1, p2, p3, p4, p5], [o0, o1, o2, o3, o4, o5], n, bt);
