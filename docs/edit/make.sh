@@ -4,7 +4,7 @@
 # 1. Training clips: three photos animated by the weight-free pixel renderer (60 frames, the
 #    surface simulation from each photo's mask and hints) at speeds 1 and 0.6, with their motion
 #    as flow.npy (the folder layout), then `slr prepare`.
-# 2. The three training stages with demo-*.toml (about 45 minutes on a 2-core CPU; a stage whose
+# 2. The three training stages with demo-*.toml (52 minutes on a 2-core CPU; a stage whose
 #    run folder exists is skipped).
 # 3. The textures: a night photo, and a looping starry sky made by stars.py.
 # 4. The example's loop with the trained checkpoint: as it is, with --replace-background, with
@@ -16,9 +16,7 @@ here=$(cd "$(dirname "$0")" && pwd); main=$here/../..; ex=$main/examples; seam=$
 ph=${SLR_SHARED:-$main/../shared}/data/photos
 mkdir -p "$work"; cd "$work"
 
-declare -A IMG=([cher]=$ex/chenonceau.jpg [sea]=$ph/sea_waves_narwhals.jpg [lake]=$ph/lake_rowboats_gravel_shore_sunset.jpg)
-declare -A MASK=([cher]=$ex/chenonceau_mask.png [sea]=$seam/sea_mask.png [lake]=$seam/lake_mask.png)
-declare -A HINTS=([cher]=$ex/chenonceau_hints.json [sea]=$seam/sea_hints.json [lake]=$seam/lake_hints.json)
+source "$seam/scenes.sh"
 if [ ! -f scenes/index.json ]; then
   mkdir -p scenes motions
   for s in cher sea lake; do

@@ -1,7 +1,7 @@
 """stars.py OUT.mp4 [N]: a looping starry-sky video (N frames, default 60, 30 fps, 512x384) for
 `--replace-fluid`: a dark blue gradient with stars that twinkle with whole periods per loop, so
 frame N would equal frame 0. Procedural (seed 0); needs numpy, Pillow and ffmpeg."""
-import subprocess, sys, tempfile, os
+import subprocess, sys, tempfile
 import numpy as np
 from PIL import Image
 

@@ -8,9 +8,7 @@ slr=$(realpath "$1"); tag=$2; work=${3:-/tmp/seam}
 here=$(cd "$(dirname "$0")" && pwd); ex=$here/../../examples
 ph=${SLR_SHARED:-$here/../../../shared}/data/photos
 mkdir -p "$work"; cd "$work"
-declare -A IMG=([cher]=$ex/chenonceau.jpg [sea]=$ph/sea_waves_narwhals.jpg [lake]=$ph/lake_rowboats_gravel_shore_sunset.jpg)
-declare -A MASK=([cher]=$ex/chenonceau_mask.png [sea]=$here/sea_mask.png [lake]=$here/lake_mask.png)
-declare -A HINTS=([cher]=$ex/chenonceau_hints.json [sea]=$here/sea_hints.json [lake]=$here/lake_hints.json)
+seam=$here; source "$here/scenes.sh"
 for s in cher sea lake; do
   [ -f ${s}_noise.npy ] || python3 -c "
 import numpy as np; from PIL import Image
