@@ -4,7 +4,8 @@ use std::path::Path;
 
 use crate::{Error, Result};
 
-/// Opens and decodes an image (PNG or JPEG), naming the file in any error.
+/// Opens and decodes an image (PNG or JPEG), naming the file in any error. With the `libjpeg`
+/// feature a JPEG decodes to exactly PIL's pixels (see [`crate::jpeg`]).
 pub fn open(path: &Path) -> Result<image::DynamicImage> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     decode(bytes, path)
@@ -31,6 +32,12 @@ pub fn decode(bytes: Vec<u8>, path: &Path) -> Result<image::DynamicImage> {
         return Err(Error::format(path, "not a PNG or JPEG image"));
     };
     check_not_a_bomb(&bytes, format, path)?;
+    #[cfg(feature = "libjpeg")]
+    if format == image::ImageFormat::Jpeg
+        && let Some(img) = crate::jpeg::decode(&bytes, path)?
+    {
+        return Ok(img);
+    }
     let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| Error::io(path, e))?;

@@ -6,6 +6,7 @@
 //!   metadata);
 //! - [`image_io`]: PNG/JPEG decoding with truncated files detected and errors naming the file,
 //!   and PNG written atomically;
+//! - [`jpeg`] (feature `libjpeg`): JPEG through libjpeg, the pixels PIL gives;
 //! - [`atomic`]: writes that never leave a half-written file ([`write_atomic`]).
 //!
 //! Every error names the file ([`Error`]).
@@ -14,6 +15,8 @@
 pub mod atomic;
 mod error;
 pub mod image_io;
+#[cfg(feature = "libjpeg")]
+pub mod jpeg;
 pub mod npy;
 pub mod pickle;
 

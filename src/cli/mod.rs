@@ -13,7 +13,7 @@ pub use datasets::*;
 pub use shared::*;
 pub use tools::*;
 
-/// slr animates the water in a still photograph (SLR-SFS, ICCV 2023), in pure Rust.
+/// slr animates the water in a still photograph (SLR-SFS, ICCV 2023), in Rust.
 #[derive(Debug, Parser)]
 #[command(name = "slr", version, about, long_about = None)]
 pub struct Opts {

@@ -1,0 +1,64 @@
+//! JPEG decoding through libjpeg, so that a photo gives the pixels the reference code sees.
+//!
+//! The official SLR-SFS code reads its photos with PIL, and transformers' image processors and
+//! torchvision's readers take PIL images too; PIL decodes JPEG with libjpeg-turbo (accurate
+//! integer IDCT, "fancy" triangular chroma upsampling). The `image` crate's decoder (zune-jpeg)
+//! rounds differently: on this project's photos it differs from PIL by up to 5 levels in 8 to 21%
+//! of the values (4:2:0 chroma), which moved Depth Anything's output by 0.4% of its range. With
+//! the `libjpeg` feature, JPEG goes through MozJPEG's libjpeg (a fork of libjpeg-turbo, built
+//! from source by `mozjpeg-sys` with the C compiler, no assembler: its SIMD paths give the same
+//! values), which gives PIL's pixels exactly (every photo in `../shared/data/photos`, and
+//! progressive, 4:4:4, 4:2:2, odd-sized and greyscale files: `tests/jpeg_pil.rs`).
+//!
+//! CMYK and YCCK files, which libjpeg does not convert to RGB, are left to the `image` crate.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+
+use image::{DynamicImage, GrayImage, RgbImage};
+use mozjpeg::{ColorSpace, Decompress};
+
+use crate::{Error, Result};
+
+/// Decodes a JPEG held in memory as libjpeg does: greyscale files as `Luma8`, the others as
+/// `Rgb8`; `None` for CMYK and YCCK files (for the `image` crate). libjpeg's fatal errors become
+/// an [`Error::Format`] naming `path`; its warnings (corrupt data it can recover from) are
+/// silent, as in PIL.
+pub fn decode(bytes: &[u8], path: &Path) -> Result<Option<DynamicImage>> {
+    // MozJPEG's error manager unwinds out of libjpeg with the message as the payload (without
+    // the panic hook, so nothing is printed).
+    let decoded = catch_unwind(AssertUnwindSafe(|| -> std::io::Result<_> {
+        let d = Decompress::new_mem(bytes)?;
+        let (w, h) = (d.width() as u32, d.height() as u32);
+        match d.color_space() {
+            ColorSpace::JCS_CMYK | ColorSpace::JCS_YCCK => Ok(None),
+            ColorSpace::JCS_GRAYSCALE => {
+                let mut s = d.grayscale()?;
+                let px = s.read_scanlines::<u8>()?;
+                s.finish()?;
+                Ok(GrayImage::from_raw(w, h, px).map(DynamicImage::ImageLuma8))
+            }
+            _ => {
+                let mut s = d.rgb()?;
+                let px = s.read_scanlines::<u8>()?;
+                s.finish()?;
+                Ok(RgbImage::from_raw(w, h, px).map(DynamicImage::ImageRgb8))
+            }
+        }
+    }));
+    match decoded {
+        Ok(Ok(img)) => Ok(img),
+        Ok(Err(e)) => Err(Error::format(path, format!("not a readable JPEG ({e})"))),
+        Err(payload) => {
+            let reason = payload
+                .downcast_ref::<String>()
+                .map(|m| m.trim_start_matches("libjpeg fatal error: ").to_string())
+                .or_else(|| payload.downcast_ref::<&str>().map(|m| m.to_string()))
+                .unwrap_or_else(|| "libjpeg could not decode it".into());
+            Err(Error::format(
+                path,
+                format!("not a readable JPEG ({reason})"),
+            ))
+        }
+    }
+}
