@@ -198,7 +198,10 @@ fn load_texture(t: &CheckedTexture, frames: usize) -> Result<infer::Texture, Str
     if !infer::is_video(Path::new(&t.name)) {
         let img = formats::image_io::decode(t.bytes.clone(), Path::new(&t.name))
             .map_err(|e| e.to_string())?;
-        return Ok(infer::Texture::image(Path::new(&t.name), &img.to_rgb8()));
+        return Ok(infer::Texture::image(
+            Path::new(&t.name),
+            &formats::image_io::rgb8(img),
+        ));
     }
     // ffmpeg reads files: the upload goes to a private temporary file for the decode.
     static COUNT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);

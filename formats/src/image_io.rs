@@ -79,9 +79,28 @@ fn check_not_a_bomb(bytes: &[u8], format: image::ImageFormat, path: &Path) -> Re
     Ok(())
 }
 
-/// Opens an RGB image and returns it with its size.
+/// Opens an image as 8-bit RGB, as PIL's `Image.open(path).convert("RGB")` gives it (see
+/// [`rgb8`]).
 pub fn open_rgb(path: &Path) -> Result<image::RgbImage> {
-    Ok(open(path)?.to_rgb8())
+    Ok(rgb8(open(path)?))
+}
+
+/// An image as 8-bit RGB as PIL converts it: alpha dropped, grey repeated, and 16-bit colour
+/// (RGB or RGBA PNG) by the high byte of each value, as PIL opens such a file (the `image`
+/// crate's `to_rgb8` rounds `v / 257` instead, one level above PIL for some values).
+pub fn rgb8(img: image::DynamicImage) -> image::RgbImage {
+    let (w, h) = (img.width(), img.height());
+    let high_bytes = |v: &[u16], channels: usize| -> Vec<u8> {
+        v.chunks_exact(channels)
+            .flat_map(|p| p[..3].iter().map(|&x| (x >> 8) as u8))
+            .collect()
+    };
+    let rgb = match &img {
+        image::DynamicImage::ImageRgb16(i) => high_bytes(i.as_raw(), 3),
+        image::DynamicImage::ImageRgba16(i) => high_bytes(i.as_raw(), 4),
+        _ => return img.to_rgb8(),
+    };
+    image::RgbImage::from_raw(w, h, rgb).expect("three values a pixel")
 }
 
 /// Writes an image as PNG atomically (see [`crate::atomic`]): a full disk or a kill leaves the
@@ -100,6 +119,27 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_16_bit_colour_png_opens_by_the_high_byte_as_pil_does() {
+        let dir = tempfile::tempdir().unwrap();
+        // Values whose high byte and rounded v / 257 differ (e.g. 0x05F0: 5 against 6).
+        let img = image::ImageBuffer::<image::Rgb<u16>, _>::from_fn(3, 2, |x, y| {
+            image::Rgb([0x05F0 + x as u16 * 0x1111, 0xFFFF - y as u16, 0x0080])
+        });
+        let p = dir.path().join("rgb16.png");
+        img.save(&p).unwrap();
+        let ours = open_rgb(&p).unwrap();
+        for (a, b) in ours.as_raw().iter().zip(img.as_raw()) {
+            assert_eq!(*a, (*b >> 8) as u8);
+        }
+        let grey = image::ImageBuffer::<image::Luma<u16>, _>::from_fn(3, 2, |x, _| {
+            image::Luma([x as u16 * 1000 + 7])
+        });
+        let g = dir.path().join("grey16.png");
+        grey.save(&g).unwrap();
+        assert_eq!(open(&g).unwrap().to_luma16().as_raw(), grey.as_raw());
+    }
 
     #[test]
     fn a_header_claiming_more_pixels_than_the_file_holds_is_refused() {
