@@ -10,7 +10,8 @@
 //! values), which gives PIL's pixels exactly (every photo in `../shared/data/photos`, and
 //! progressive, 4:4:4, 4:2:2, odd-sized and greyscale files: `tests/jpeg_pil.rs`).
 //!
-//! CMYK and YCCK files, which libjpeg does not convert to RGB, are left to the `image` crate.
+//! CMYK and YCCK files, which libjpeg gives as CMYK, are converted to RGB as PIL converts them
+//! (Adobe's inverted values, then Pillow's `cmyk2rgb`).
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
@@ -21,7 +22,8 @@ use mozjpeg::{ColorSpace, Decompress};
 use crate::{Error, Result};
 
 /// Decodes a JPEG held in memory as libjpeg does: greyscale files as `Luma8`, the others as
-/// `Rgb8`; `None` for CMYK and YCCK files (for the `image` crate). libjpeg's fatal errors become
+/// `Rgb8` (CMYK and YCCK through [`cmyk_to_rgb`]); `None` only when libjpeg's output does not
+/// fill the image (left to the `image` crate). libjpeg's fatal errors become
 /// an [`Error::Format`] naming `path`; its warnings (corrupt data it can recover from) are
 /// silent, as in PIL.
 pub fn decode(bytes: &[u8], path: &Path) -> Result<Option<DynamicImage>> {
@@ -31,7 +33,12 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Option<DynamicImage>> {
         let d = Decompress::new_mem(bytes)?;
         let (w, h) = (d.width() as u32, d.height() as u32);
         match d.color_space() {
-            ColorSpace::JCS_CMYK | ColorSpace::JCS_YCCK => Ok(None),
+            ColorSpace::JCS_CMYK | ColorSpace::JCS_YCCK => {
+                let mut s = d.to_colorspace(ColorSpace::JCS_CMYK)?;
+                let cmyk = s.read_scanlines::<u8>()?;
+                s.finish()?;
+                Ok(RgbImage::from_raw(w, h, cmyk_to_rgb(&cmyk)).map(DynamicImage::ImageRgb8))
+            }
             ColorSpace::JCS_GRAYSCALE => {
                 let mut s = d.grayscale()?;
                 let px = s.read_scanlines::<u8>()?;
@@ -61,4 +68,21 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Option<DynamicImage>> {
             ))
         }
     }
+}
+
+/// CMYK values as libjpeg gives them (Adobe's convention: inverted, 255 = no ink) to RGB as
+/// PIL converts them: it reads every CMYK JPEG as inverted (`CMYK;I`), then `convert("RGB")`
+/// runs Pillow's `cmyk2rgb`, `r = (255 - k) - (c (255 - k)) / 255` rounded as its `MULDIV255`.
+pub fn cmyk_to_rgb(cmyk: &[u8]) -> Vec<u8> {
+    let muldiv255 = |a: i32, b: i32| {
+        let t = a * b + 128;
+        ((t >> 8) + t) >> 8
+    };
+    cmyk.chunks_exact(4)
+        .flat_map(|p| {
+            // PIL's `255 - k` after its inversion is the stored k.
+            let nk = i32::from(p[3]);
+            [p[0], p[1], p[2]].map(|v| (nk - muldiv255(255 - i32::from(v), nk)).clamp(0, 255) as u8)
+        })
+        .collect()
 }

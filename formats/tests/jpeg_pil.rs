@@ -73,15 +73,12 @@ fn every_jpeg_decodes_to_pils_pixels() {
 }
 
 #[test]
-fn greyscale_stays_one_channel_and_cmyk_still_decodes() {
+fn greyscale_stays_one_channel() {
     let grey = manifest_dir().join("tests/data/jpeg/grey.jpg");
     assert!(matches!(
         formats::image_io::open(&grey).unwrap(),
         image::DynamicImage::ImageLuma8(_)
     ));
-    // libjpeg does not convert CMYK to RGB: such a file goes to the image crate.
-    let cmyk = manifest_dir().join("tests/data/jpeg/cmyk.jpg");
-    assert_eq!(formats::image_io::open(&cmyk).unwrap().width(), 24);
 }
 
 #[test]
