@@ -69,6 +69,54 @@ fn depth_writes_npy_png_and_a_picture_at_the_photos_size() {
     assert_eq!((lo, hi), (0, 65535), "normalised");
 }
 
+/// `slr depth` on a JPEG photo against transformers on `Image.open(photo)`
+/// (`tests/data/depth_chenonceau_182.json`: the post-processed depth at a 12 x 9 grid of pixels,
+/// its range, how it was made). The JPEG's decoding is part of it: the `image` crate's decoder
+/// left this 3.7e-3 of the largest value away, libjpeg 1.6e-6.
+#[cfg(feature = "libjpeg")]
+#[test]
+fn depth_on_a_jpeg_photo_matches_transformers() {
+    let Some(model) = testkit::shared_for_test("fixtures/depth") else {
+        return;
+    };
+    let reference: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(data::repo_root().join("tests/data/depth_chenonceau_182.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let photo = example("chenonceau.jpg");
+    let args = ["depth", "--image", s(&photo), "--depth-model", s(&model)];
+    ok(
+        &[&args[..], &["--size", "182", "--out", "d.npy"]].concat(),
+        d,
+    );
+    let depth = npy(&d.join("d.npy"));
+    assert_eq!(depth.shape, vec![768, 1024]);
+    let f = |v: &serde_json::Value| v.as_f64().unwrap() as f32;
+    let top = f(&reference["max"]);
+    let tolerance = 1e-4 * top;
+    let (lo, hi) = depth
+        .data
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    assert!((lo - f(&reference["min"])).abs() <= tolerance, "min {lo}");
+    assert!((hi - top).abs() <= tolerance, "max {hi}");
+    let index = |v: &serde_json::Value| v.as_u64().unwrap() as usize;
+    let rows = reference["rows"].as_array().unwrap();
+    let cols = reference["cols"].as_array().unwrap();
+    for (y, row) in rows.iter().zip(reference["values"].as_array().unwrap()) {
+        for (x, want) in cols.iter().zip(row.as_array().unwrap()) {
+            let got = depth.data[index(y) * 1024 + index(x)];
+            assert!(
+                (got - f(want)).abs() <= tolerance,
+                "({y}, {x}): {got} against {want}"
+            );
+        }
+    }
+}
+
 #[test]
 fn depth_refuses_bad_models_and_photos_and_writes_nothing() {
     let Some(model) = testkit::shared_for_test("fixtures/depth") else {
