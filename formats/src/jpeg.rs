@@ -3,7 +3,7 @@
 //! The official SLR-SFS code reads its photos with PIL, and transformers' image processors and
 //! torchvision's readers take PIL images too; PIL decodes JPEG with libjpeg-turbo (accurate
 //! integer IDCT, "fancy" triangular chroma upsampling). The `image` crate's decoder (zune-jpeg)
-//! rounds differently: on this project's photos it differs from PIL by up to 5 levels in 8 to 21%
+//! rounds differently: on this project's photos it differs from PIL by up to 5 levels in 1 to 21%
 //! of the values (4:2:0 chroma), which moved Depth Anything's output by 0.4% of its range. With
 //! the `libjpeg` feature, JPEG goes through MozJPEG's libjpeg (a fork of libjpeg-turbo, built
 //! from source by `mozjpeg-sys` with the C compiler, no assembler: its SIMD paths give the same
@@ -32,26 +32,22 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Option<DynamicImage>> {
     let decoded = catch_unwind(AssertUnwindSafe(|| -> std::io::Result<_> {
         let d = Decompress::new_mem(bytes)?;
         let (w, h) = (d.width() as u32, d.height() as u32);
-        match d.color_space() {
+        // Every colour space is read as 8-bit scanlines; CMYK is converted afterwards.
+        let pixels = |mut s: mozjpeg::decompress::DecompressStarted<&[u8]>| {
+            let px = s.read_scanlines::<u8>()?;
+            s.finish()?;
+            Ok::<_, std::io::Error>(px)
+        };
+        Ok(match d.color_space() {
             ColorSpace::JCS_CMYK | ColorSpace::JCS_YCCK => {
-                let mut s = d.to_colorspace(ColorSpace::JCS_CMYK)?;
-                let cmyk = s.read_scanlines::<u8>()?;
-                s.finish()?;
-                Ok(RgbImage::from_raw(w, h, cmyk_to_rgb(&cmyk)).map(DynamicImage::ImageRgb8))
+                let cmyk = pixels(d.to_colorspace(ColorSpace::JCS_CMYK)?)?;
+                RgbImage::from_raw(w, h, cmyk_to_rgb(&cmyk)).map(DynamicImage::ImageRgb8)
             }
             ColorSpace::JCS_GRAYSCALE => {
-                let mut s = d.grayscale()?;
-                let px = s.read_scanlines::<u8>()?;
-                s.finish()?;
-                Ok(GrayImage::from_raw(w, h, px).map(DynamicImage::ImageLuma8))
+                GrayImage::from_raw(w, h, pixels(d.grayscale()?)?).map(DynamicImage::ImageLuma8)
             }
-            _ => {
-                let mut s = d.rgb()?;
-                let px = s.read_scanlines::<u8>()?;
-                s.finish()?;
-                Ok(RgbImage::from_raw(w, h, px).map(DynamicImage::ImageRgb8))
-            }
-        }
+            _ => RgbImage::from_raw(w, h, pixels(d.rgb()?)?).map(DynamicImage::ImageRgb8),
+        })
     }));
     match decoded {
         Ok(Ok(img)) => Ok(img),

@@ -6,35 +6,20 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+/// This checkout's `formats` folder (read at run time, as `data::repo_root` does, so that a
+/// build reused from another checkout reads this one's files).
 fn manifest_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// The shared folder (`$SLR_SHARED`, else `../shared` beside the repository), as the other
-/// crates' tests find it (`testkit` is above this crate).
-fn shared() -> Option<PathBuf> {
-    let dir = std::env::var_os("SLR_SHARED")
+    std::env::var_os("CARGO_MANIFEST_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|| manifest_dir().join("../../shared"));
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    let skip = std::env::var_os("SLR_ALLOW_SKIP").is_some_and(|v| !v.is_empty() && v != "0");
-    assert!(
-        skip,
-        "{}: the tests need the shared folder (../shared or $SLR_SHARED); set SLR_ALLOW_SKIP=1 \
-         to skip the tests that need it",
-        dir.display()
-    );
-    None
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }
 
 /// The files of the manifest: (path, width x height, SHA-256 of PIL's RGB bytes); `None` for
-/// the shared ones when the shared folder may be skipped and is missing.
+/// a shared one when the shared folder is missing and skips are allowed
+/// ([`testkit::shared_for_test`]).
 fn cases() -> Vec<(Option<PathBuf>, String, String)> {
     let list = std::fs::read_to_string(manifest_dir().join("tests/data/jpeg/pil_rgb.sha256"))
         .expect("the manifest");
-    let shared = list.contains("shared:").then(shared).flatten();
     list.lines()
         .map(|line| {
             let mut parts = line.split_whitespace();
@@ -44,7 +29,7 @@ fn cases() -> Vec<(Option<PathBuf>, String, String)> {
                 parts.next().unwrap(),
             );
             let path = if let Some(rel) = file.strip_prefix("shared:") {
-                shared.as_ref().map(|s| s.join(rel))
+                testkit::shared_for_test(rel)
             } else if let Some(rel) = file.strip_prefix("repo:") {
                 Some(manifest_dir().join("..").join(rel))
             } else {
