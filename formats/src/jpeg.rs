@@ -8,7 +8,9 @@
 //! the `libjpeg` feature, JPEG goes through MozJPEG's libjpeg (a fork of libjpeg-turbo, built
 //! from source by `mozjpeg-sys` with the C compiler, no assembler: its SIMD paths give the same
 //! values), which gives PIL's pixels exactly (every photo in `../shared/data/photos`, and
-//! progressive, 4:4:4, 4:2:2, odd-sized and greyscale files: `tests/jpeg_pil.rs`).
+//! progressive, 4:4:4, 4:2:2, odd-sized, greyscale and arithmetic-coded files:
+//! `tests/jpeg_pil.rs`). Arithmetic decoding, which libjpeg-turbo (and so PIL) has and MozJPEG's
+//! build leaves out by default, is turned on through `mozjpeg-sys`'s `arith_dec`.
 //!
 //! CMYK and YCCK files, which libjpeg gives as CMYK, are converted to RGB as PIL converts them
 //! (Adobe's inverted values, then Pillow's `cmyk2rgb`).
