@@ -12,6 +12,12 @@ fn figures(json: &str) -> Vec<serde_json::Value> {
     // How the binary was built (a `cargo test` build of the workspace poisons the kernels).
     assert!(matches!(report["build"].as_str(), Some("dev" | "release")));
     assert!(report["kernels_poisoned"].is_boolean());
+    // Which processor, and the kernels' instruction set on it.
+    assert!(!report["cpu"]["name"].as_str().expect("cpu name").is_empty());
+    assert!(matches!(
+        report["cpu"]["simd"].as_str(),
+        Some("avx512" | "avx2" | "baseline")
+    ));
     report["figures"].as_array().expect("figures").clone()
 }
 

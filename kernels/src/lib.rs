@@ -57,3 +57,4 @@ mod testing;
 pub use dispatch::{Algorithm, conv2d, conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 pub use pool::{PoolKind, PoolShape};
 pub use shape::ConvShape;
+pub use widest::simd;

@@ -40,3 +40,19 @@ macro_rules! widest {
         }
     };
 }
+
+/// The instruction set that the kernels built by `widest!` run with on this CPU: `"avx512"`
+/// (AVX-512F with AVX2 and FMA), `"avx2"` (with FMA) or `"baseline"`.
+pub fn simd() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return "avx2";
+        }
+    }
+    "baseline"
+}

@@ -63,7 +63,42 @@ struct Report {
     /// Whether the kernels NaN-fill each output first (built with their `poison` feature, as
     /// for the tests): such figures are slower than a user's build.
     kernels_poisoned: bool,
+    /// The processor (figures of one machine compare only with figures of the same one).
+    cpu: Cpu,
     figures: Vec<Figure>,
+}
+
+/// What the CPU figures depend on besides the code.
+#[derive(Debug, Serialize)]
+struct Cpu {
+    /// `/proc/cpuinfo`'s model name with its family and model numbers (e.g. `AMD EPYC, family
+    /// 26, model 2`), else the architecture.
+    name: String,
+    /// The instruction set the native kernels run with: `avx512`, `avx2` or `baseline`.
+    simd: &'static str,
+}
+
+impl Cpu {
+    fn this_one() -> Self {
+        let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+        let field = |key: &str| {
+            info.lines()
+                .find_map(|l| {
+                    let (k, v) = l.split_once(':')?;
+                    (k.trim() == key).then(|| v.trim().to_string())
+                })
+                .filter(|v| !v.is_empty())
+        };
+        let name = match (field("model name"), field("cpu family"), field("model")) {
+            (Some(n), Some(f), Some(m)) => format!("{n}, family {f}, model {m}"),
+            (Some(n), _, _) => n,
+            _ => std::env::consts::ARCH.to_string(),
+        };
+        Self {
+            name,
+            simd: model::cpu::simd(),
+        }
+    }
 }
 
 /// Runs `slr bench`.
@@ -199,6 +234,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             "release"
         },
         kernels_poisoned: model::cpu::POISONED,
+        cpu: Cpu::this_one(),
         figures: bench.figures,
     };
     if args.json {

@@ -27,6 +27,7 @@ use tracked::values;
 pub(crate) use batch_norm::noise_bn;
 pub use derived::{Source, derived, source};
 pub use kernels::scratch::POISONED;
+pub use kernels::simd;
 pub use kernels::{ConvShape, PoolKind, PoolShape};
 use kernels::{
     activation, attention, correlation, instance_norm, lpips, motion, pool, resample, resize, splat,
