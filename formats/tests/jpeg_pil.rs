@@ -6,12 +6,10 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
-/// This checkout's `formats` folder (read at run time, as `data::repo_root` does, so that a
-/// build reused from another checkout reads this one's files).
+/// This checkout's `formats` folder ([`data::repo_root`]: found at run time, so that a build
+/// reused from another checkout reads this one's files).
 fn manifest_dir() -> PathBuf {
-    std::env::var_os("CARGO_MANIFEST_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+    data::repo_root().join("formats")
 }
 
 /// The files of the manifest: (path, width x height, SHA-256 of PIL's RGB bytes); `None` for
@@ -41,7 +39,7 @@ fn cases() -> Vec<(Option<PathBuf>, String, String)> {
 }
 
 fn rgb_sha(path: &Path) -> (String, String) {
-    let img = formats::image_io::open(path).unwrap().to_rgb8();
+    let img = formats::image_io::open_rgb(path).unwrap();
     let size = format!("{}x{}", img.width(), img.height());
     (format!("{:x}", Sha256::digest(img.as_raw())), size)
 }
