@@ -26,6 +26,12 @@ fn main() {
         [64, 64, 128],
         [32, 64, 128],
         [128, 64, 256],
+        // Depth Anything V2 Small at 518 (1370 tokens, 384 wide): the MLP's two products and
+        // one block of 64 query rows of the attention (scores, then the weighted values).
+        [1370, 1536, 384],
+        [1370, 384, 1536],
+        [64, 1370, 64],
+        [64, 64, 1370],
     ] {
         let lhs: Vec<f32> = (0..m * k).map(|i| (i % 97) as f32 * 0.01).collect();
         let rhs: Vec<f32> = (0..k * n).map(|i| (i % 89) as f32 * 0.01).collect();

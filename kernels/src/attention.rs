@@ -70,30 +70,42 @@ const LANES: usize = 32;
 
 widest! {
     /// `row <- exp(row scale - max(row scale))` (unnormalised) for `scale > 0`; returns the sum.
+    /// The last `len % LANES` values go through the same vector loops in a padded copy (a
+    /// scalar tail was a quarter of the time at 1370 tokens).
     fn softmax_row(row: &mut [f32], scale: f32) -> f32 {
+        let body_len = row.len() - row.len() % LANES;
+        let (body, tail) = row.split_at_mut(body_len);
+        let mut padded = [f32::NEG_INFINITY; LANES];
+        padded[..tail.len()].copy_from_slice(tail);
+        // `max` by comparison, not `f32::max`: no NaN handling in the loop (a NaN score gives
+        // a NaN row either way, through `exp`).
         let mut lanes = [f32::NEG_INFINITY; LANES];
-        let mut chunks = row.chunks_exact(LANES);
-        for chunk in &mut chunks {
+        for chunk in body.chunks_exact(LANES).chain(std::iter::once(&padded[..])) {
             for (m, &x) in lanes.iter_mut().zip(chunk) {
-                *m = m.max(x);
+                *m = if x > *m { x } else { *m };
             }
         }
-        let rest = chunks.remainder().iter().fold(f32::NEG_INFINITY, |m, &x| m.max(x));
-        let max = lanes.iter().fold(rest, |m, &x| m.max(x)) * scale;
+        let max = lanes.iter().fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m }) * scale;
         let mut sums = [0f32; LANES];
-        let mut chunks = row.chunks_exact_mut(LANES);
-        for chunk in &mut chunks {
+        let exp_chunk = |chunk: &mut [f32], sums: &mut [f32; LANES]| {
             for (s, x) in sums.iter_mut().zip(chunk.iter_mut()) {
-                *x = exp_neg(*x * scale - max);
+                *x = exp_neg(x.mul_add(scale, -max));
                 *s += *x;
             }
+        };
+        for chunk in body.chunks_exact_mut(LANES) {
+            exp_chunk(chunk, &mut sums);
         }
-        let mut sum = 0f32;
-        for x in chunks.into_remainder() {
-            *x = exp_neg(*x * scale - max);
-            sum += *x;
+        // The padding's `-inf` gives `exp(-87)`, not 0: zero it before it is summed.
+        let mut rest = padded;
+        for (i, x) in rest.iter_mut().enumerate() {
+            *x = if i < tail.len() { exp_neg(x.mul_add(scale, -max)) } else { 0.0 };
         }
-        sums.iter().sum::<f32>() + sum
+        for (s, &x) in sums.iter_mut().zip(&rest) {
+            *s += x;
+        }
+        tail.copy_from_slice(&rest[..tail.len()]);
+        sums.iter().sum()
     }
 }
 

@@ -4,22 +4,24 @@
 /// `e^x` for `x <= 0` (softmax arguments), to about 2 ulp (Cephes' `expf`): `x = n ln 2 + r`
 /// with `ln 2` split in two so that `r` is exact, `e^r` by a degree-7 polynomial, `2^n` in the
 /// exponent bits. Branch-free, so loops over it vectorise; below -87 it is 0 or subnormal-free.
+/// The reduction and the polynomial are fused multiply-adds: single instructions in the
+/// kernels' AVX2 + FMA and AVX-512 builds (and on aarch64), a library call in the SSE2 one.
 #[inline(always)]
 pub(crate) fn exp_neg(x: f32) -> f32 {
     // Adding 1.5 * 2^23 rounds to an integer (ties to even) held in the low mantissa bits:
     // `n` as a float by subtracting it again, as an integer by subtracting the bits.
     const SHIFTER: f32 = 12_582_912.0;
     let x = x.max(-87.0);
-    let t = x * std::f32::consts::LOG2_E + SHIFTER;
+    let t = x.mul_add(std::f32::consts::LOG2_E, SHIFTER);
     let n = t - SHIFTER;
-    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
-    let r2 = r * r;
-    let p = (((((1.987_569_1e-4 * r + 1.398_2e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
-        + 0.166_666_65)
-        * r
-        + 0.5)
-        * r2
-        + r
+    let r = n.mul_add(2.121_944_4e-4, n.mul_add(-0.693_359_4, x));
+    let p = 1.987_569_1e-4f32
+        .mul_add(r, 1.398_2e-3)
+        .mul_add(r, 8.333_452e-3)
+        .mul_add(r, 4.166_579_6e-2)
+        .mul_add(r, 0.166_666_65)
+        .mul_add(r, 0.5)
+        .mul_add(r * r, r)
         + 1.0;
     let n_int = t.to_bits().wrapping_sub(SHIFTER.to_bits());
     p * f32::from_bits(n_int.wrapping_add(127) << 23)
