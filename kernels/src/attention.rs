@@ -8,20 +8,26 @@ use rayon::prelude::*;
 use crate::gemm::{SharedMut, matmul};
 use crate::math::exp_neg;
 
-/// Query rows per block.
-const BLOCK: usize = 64;
+/// Query rows per block for `n` keys: as many as keep the block's scores within 1 MiB (a
+/// core's L2 on the machines measured), a multiple of 16 from 16 to 256. Fewer, larger blocks
+/// pack `k` and `v` fewer times: at 1370 tokens 176 rows took the attention 7-9% below blocks
+/// of 64 (`attention_profile`, five sizes interleaved).
+fn block_rows(n: usize) -> usize {
+    ((256 * 1024 / n.max(1)).clamp(16, 256) / 16) * 16
+}
 
 /// `out [bh, n, d] = softmax(q k^T scale) v` for `bh` independent heads; `q, k, v` are
 /// `[bh, n, d]` row-major.
 pub fn attention(q: &[f32], k: &[f32], v: &[f32], [bh, n, d]: [usize; 3], scale: f32) -> Vec<f32> {
     let mut out = vec![0f32; bh * n * d];
     let dst = SharedMut(out.as_mut_ptr());
-    let blocks = n.div_ceil(BLOCK);
+    let block = block_rows(n);
+    let blocks = n.div_ceil(block);
     (0..bh * blocks).into_par_iter().for_each_init(
-        || vec![0f32; BLOCK * n],
-        |scores, task| {
+        || (vec![0f32; block * n], vec![0f32; block]),
+        |(scores, inv), task| {
             let (h, b) = (task / blocks, task % blocks);
-            let (r0, r1) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
+            let (r0, r1) = (b * block, ((b + 1) * block).min(n));
             let rows = r1 - r0;
             let (qh, kh, vh) = (&q[h * n * d..], &k[h * n * d..], &v[h * n * d..]);
             // SAFETY: the operands address `rows x d`, `d x n` (k transposed by its strides),
@@ -38,7 +44,6 @@ pub fn attention(q: &[f32], k: &[f32], v: &[f32], [bh, n, d]: [usize; 3], scale:
                     false,
                 );
             }
-            let mut inv = [0f32; BLOCK];
             for (r, row) in scores.chunks_exact_mut(n).take(rows).enumerate() {
                 inv[r] = 1.0 / softmax_row(row, scale);
             }
@@ -115,7 +120,13 @@ mod tests {
 
     #[test]
     fn blocked_attention_is_the_plain_formula() {
-        let (bh, n, d) = (3, 150, 8);
+        // One block a head, then five (224 rows, the last 204) with a padded softmax tail.
+        for (bh, n, d) in [(3, 150, 8), (2, 1100, 8)] {
+            check(bh, n, d);
+        }
+    }
+
+    fn check(bh: usize, n: usize, d: usize) {
         let val = |i: usize, s: usize| (((i * 7919 + s * 104729) % 2003) as f32 / 1001.5) - 1.0;
         let q: Vec<f32> = (0..bh * n * d).map(|i| val(i, 1) * 2.0).collect();
         let k: Vec<f32> = (0..bh * n * d).map(|i| val(i, 2) * 2.0).collect();

@@ -43,7 +43,12 @@ pub const MIN_CHANNELS: usize = 32;
 /// 64 -> 2 at 256x256 3.5-4.4 -> 3.1-3.3 ms; 32 and 16 the same as 64; 512 -> 128 at 32x32
 /// and 256 -> 256 at 64x64 unchanged (before 2026-12-24: 256, "128 measured the same, 512 5%
 /// slower").
-const BAND_TILES: usize = 64;
+/// Since 2026-12-24 (on a Zen 5 with 1 MiB of L2 a core and AVX-512 gemm): 128. A band is
+/// whole tile rows, so 64 tiles took one row of 37 tiles at 148x148, gemms too narrow: 64 -> 64
+/// at 148x148 (Depth Anything's neck) 2.79-2.84 -> 2.24-2.25 ms, 48 -> 64 2.23-2.25 -> 1.82-1.83
+/// ms (`model --example conv_sizes`, two rounds of 64, 128, 256); the layers of `f4_layers`
+/// the same within their noise (vgg19 64 -> 64 at 256x256 6.8-7.0 -> 6.5-6.7 ms).
+const BAND_TILES: usize = 128;
 
 /// Whether [`conv2d`] takes this convolution: one it [`fits`] with at least [`MIN_TILES`]
 /// output tiles over the batch.
