@@ -1,4 +1,5 @@
 //! The one place that chooses a convolution's algorithm, for the forward and both gradients:
+//! a direct sum for stride-1 layers of at most four output channels ([`crate::direct`]),
 //! Winograd's F(4x4, 3x3) for 3x3 stride-1 layers from 32 channels on images of enough tiles,
 //! F(2x2, 3x3) for those from 64 channels on smaller images, F(2x2, 5x5) for the 5x5 stride-1
 //! forwards from 32 channels, F(4, 5) along one axis for the 1x5 and 5x1 stride-1 forwards from
@@ -18,6 +19,7 @@
 use std::sync::OnceLock;
 
 use crate::conv_grad;
+use crate::direct;
 use crate::gemm::TILE_FLOATS;
 use crate::im2col;
 use crate::shape::ConvShape;
@@ -29,6 +31,10 @@ use crate::winograd::{f2, f2k5, f4, line};
 pub enum Algorithm {
     /// Tiled im2col + gemm ([`crate::im2col`]), any geometry.
     Im2col,
+    /// The direct sum over taps ([`crate::direct`]) for stride-1 layers of at most
+    /// [`direct::MAX_OUT`] output channels: the forward only; the weight gradient takes the
+    /// shifted-band gemms.
+    Direct,
     /// Winograd's F(2x2, 3x3) ([`crate::winograd::f2`]).
     WinogradF2,
     /// Winograd's F(4x4, 3x3) ([`crate::winograd::f4`]).
@@ -67,7 +73,9 @@ pub fn kept_algorithm(shape: &ConvShape) -> Algorithm {
 /// The choice of [`algorithm`], with `four` whether F(4x4, 3x3) would take the shape.
 fn choose(shape: &ConvShape, four: bool) -> Algorithm {
     let winograd = setting() != Some("im2col");
-    if winograd && setting() != Some("winograd2") && four {
+    if winograd && direct::applies(shape) {
+        Algorithm::Direct
+    } else if winograd && setting() != Some("winograd2") && four {
         Algorithm::WinogradF4
     } else if winograd && f2::applies(shape) {
         Algorithm::WinogradF2
@@ -116,7 +124,7 @@ pub fn transformed_kernel(
             let rearranged = space_to_depth::weight(weight, shape, &reduced);
             transformed_kernel(&rearranged, &reduced, self::algorithm(&reduced))
         }
-        Algorithm::Im2col => None,
+        Algorithm::Im2col | Algorithm::Direct => None,
     }
 }
 
@@ -146,8 +154,10 @@ pub fn conv2d_with(
     bias: Option<&[f32]>,
     shape: &ConvShape,
 ) -> Vec<f32> {
-    if algorithm == Algorithm::Im2col {
-        return im2col::conv2d(x, weight, bias, shape);
+    match algorithm {
+        Algorithm::Im2col => return im2col::conv2d(x, weight, bias, shape),
+        Algorithm::Direct => return direct::conv2d(x, weight, bias, shape),
+        _ => {}
     }
     let Some(u) = kernel else {
         let u = transformed_kernel(weight, shape, algorithm).expect("a Winograd form");
@@ -178,7 +188,7 @@ pub fn conv2d_with(
                 &reduced,
             )
         }
-        Algorithm::Im2col => unreachable!("returned above"),
+        Algorithm::Im2col | Algorithm::Direct => unreachable!("returned above"),
     }
 }
 
@@ -189,7 +199,7 @@ fn points(algorithm: Algorithm) -> Option<usize> {
         Algorithm::WinogradF2 => Some(16),
         Algorithm::WinogradF4 | Algorithm::WinogradF2K5 => Some(36),
         Algorithm::WinogradLine => Some(8),
-        Algorithm::Im2col | Algorithm::SpaceToDepth => None,
+        Algorithm::Im2col | Algorithm::Direct | Algorithm::SpaceToDepth => None,
     }
 }
 
@@ -217,13 +227,17 @@ pub fn conv2d_weight_grad(x: &[f32], grad: &[f32], shape: &ConvShape) -> Vec<f32
     match algorithm(shape) {
         Algorithm::WinogradF4 => f4::weight_grad(x, grad, shape),
         Algorithm::WinogradF2 => f2::weight_grad(x, grad, shape),
-        Algorithm::Im2col | Algorithm::WinogradF2K5 | Algorithm::WinogradLine
+        Algorithm::Im2col
+        | Algorithm::Direct
+        | Algorithm::WinogradF2K5
+        | Algorithm::WinogradLine
             if shape.stride == [1, 1] && !shape.pointwise() =>
         {
             // Both copies of a band together about 2 MiB.
             conv_grad::shifted_weight_grad(x, grad, shape, 4 * TILE_FLOATS)
         }
         Algorithm::Im2col
+        | Algorithm::Direct
         | Algorithm::WinogradF2K5
         | Algorithm::WinogradLine
         | Algorithm::SpaceToDepth => conv_grad::im2col_weight_grad(x, grad, shape),

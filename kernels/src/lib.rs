@@ -6,7 +6,7 @@
 //! - the ground: [`shape`] (a convolution's geometry), [`scratch`] (per-thread buffers and
 //!   outputs written once), [`gemm`] (the matrix product), [`bands`] (how work is cut and
 //!   summed in a fixed order), [`padding`] (the zero-padded input read in place);
-//! - the convolution algorithms: [`im2col`], [`winograd`] (F(2x2, 3x3), F(4x4, 3x3),
+//! - the convolution algorithms: [`im2col`], [`direct`] (few output channels), [`winograd`] (F(2x2, 3x3), F(4x4, 3x3),
 //!   F(2x2, 5x5) and F(4, 5) along one axis over one driver), [`space_to_depth`] (a strided convolution as a stride-1 one),
 //!   and the gradients' own paths, [`conv_grad`];
 //! - [`dispatch`], which chooses among them for the forward and both gradients;
@@ -31,6 +31,7 @@ pub mod scratch;
 pub mod shape;
 
 pub mod conv_grad;
+pub mod direct;
 pub mod im2col;
 pub mod space_to_depth;
 pub mod winograd;

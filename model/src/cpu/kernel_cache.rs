@@ -44,13 +44,13 @@ static CACHE: Mutex<Vec<Entry>> = Mutex::new(Vec::new());
 
 /// The transformed kernel of `weights` stacked along the output channels (one weight: its
 /// own) for `algorithm` on `shape` (whose `C_out` is theirs together), from the cache or made
-/// and kept; `None` where the algorithm has none (im2col).
+/// and kept; `None` where the algorithm has none (im2col, direct).
 pub(super) fn transformed(
     weights: &[&FlexTensor],
     shape: &ConvShape,
     algorithm: Algorithm,
 ) -> Option<Arc<Vec<f32>>> {
-    if algorithm == Algorithm::Im2col {
+    if matches!(algorithm, Algorithm::Im2col | Algorithm::Direct) {
         return None;
     }
     let storages: Vec<Arc<dyn Any + Send + Sync>> = weights
