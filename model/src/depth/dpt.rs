@@ -196,12 +196,9 @@ impl Neck {
             .zip(&self.reassemble)
             .zip(&self.convs)
             .map(|((s, r), conv)| {
-                let [b, n, c] = s.dims();
-                let grid = s
-                    .narrow(1, 1, n - 1)
-                    .reshape([b, h, w, c])
-                    .permute([0, 3, 1, 2]);
-                let x = r.projection.forward(grid);
+                let n = s.dims()[1];
+                // The patch tokens as a [B, C, h, w] grid, projected as tokens (no copy).
+                let x = r.projection.forward_tokens(s.narrow(1, 1, n - 1), [h, w]);
                 let x = match (&r.up, &r.down) {
                     (Some(up), _) => up.forward(x),
                     (None, Some(down)) => down.forward(x),

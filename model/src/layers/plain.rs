@@ -206,6 +206,37 @@ impl Conv {
         )
     }
 
+    /// A 1x1 convolution (stride 1, no padding) of a grid of tokens, as [`Conv::forward`] of
+    /// the grid `[B, in, h, w]` computes it, as one matrix product on the tokens: the grid is
+    /// never made contiguous (a ViT's hidden states are `[B, h w, in]`; as a grid they are a
+    /// permuted view that the convolution would copy).
+    ///
+    /// # Shapes
+    /// `tokens [B, h w, in]` (row-major over the grid) `-> [B, out, h, w]` (a permuted view).
+    ///
+    /// # Panics
+    /// If the layer is not 1x1 with stride 1 and no padding, or `h w` is not the token count.
+    pub fn forward_tokens(&self, tokens: Tensor<3>, [h, w]: [usize; 2]) -> Tensor<4> {
+        let [c_out, c_in, kh, kw] = self.weight.dims();
+        assert!(
+            [kh, kw, self.stride[0], self.stride[1]] == [1; 4] && self.padding == [0, 0],
+            "forward_tokens of a 1x1 convolution"
+        );
+        let [b, n, c] = tokens.dims();
+        assert!(
+            n == h * w && c == c_in,
+            "[{b}, {h} x {w}, {c_in}] tokens, not {:?}",
+            [b, n, c]
+        );
+        let weight = self.weight.val().reshape([c_out, c_in]).transpose();
+        let y = crate::cpu::linear(
+            tokens.reshape([b * n, c]),
+            weight,
+            self.bias.as_ref().map(|b| b.val()),
+        );
+        y.reshape([b, h, w, c_out]).permute([0, 3, 1, 2])
+    }
+
     /// `relu(self.forward(x))`, fused on the CPU.
     pub fn forward_relu(&self, x: Tensor<4>) -> Tensor<4> {
         crate::cpu::conv2d_relu(
