@@ -29,37 +29,14 @@ pub fn lookup(
     for (l, (volume, [hl, wl])) in levels.iter().enumerate() {
         assert_eq!(volume.len(), n * hl * wl, "lookup: level {l}");
     }
-    // Pixel-major first (each task writes its own row), then to channel-major.
+    // Pixel-major first (each task writes its own row), then to channel-major. (Blocks of 16
+    // pixels written out channel-major from each task instead came out 7% slower.)
+    let patch_side = side + 1;
     let mut rows = vec![0f32; n * k];
-    rows.par_chunks_mut(k.max(1))
-        .enumerate()
-        .for_each(|(p, row)| {
-            for (l, (volume, [hl, wl])) in levels.iter().enumerate() {
-                let plane = &volume[p * hl * wl..(p + 1) * hl * wl];
-                let scale = 1.0 / (1u64 << l) as f32;
-                let (cx, cy) = (x[p] * scale, y[p] * scale);
-                let (x0, y0) = (cx.floor(), cy.floor());
-                let (fx, fy) = (cx - x0, cy - y0);
-                let (gx, gy) = (1.0 - fx, 1.0 - fy);
-                let at = |a: i64, c: i64| -> f32 {
-                    let (px, py) = (x0 as i64 - radius as i64 + a, y0 as i64 - radius as i64 + c);
-                    if px >= 0 && py >= 0 && (px as usize) < *wl && (py as usize) < *hl {
-                        plane[py as usize * wl + px as usize]
-                    } else {
-                        0.0
-                    }
-                };
-                let out = &mut row[l * per_level..(l + 1) * per_level];
-                for i in 0..side as i64 {
-                    for j in 0..side as i64 {
-                        out[i as usize * side + j as usize] = at(i, j) * (gx * gy)
-                            + at(i + 1, j) * (fx * gy)
-                            + at(i, j + 1) * (gx * fy)
-                            + at(i + 1, j + 1) * (fx * fy);
-                    }
-                }
-            }
-        });
+    rows.par_chunks_mut(k.max(1)).enumerate().for_each_init(
+        || vec![0f32; patch_side * patch_side],
+        |patch, (p, row)| sample_pixel(levels, [x[p], y[p]], p, radius, patch, row),
+    );
     let hw = h * w;
     let mut out = vec![0f32; n * k];
     out.par_chunks_mut(hw.max(1))
@@ -71,6 +48,66 @@ pub fn lookup(
             }
         });
     out
+}
+
+/// Pixel `p`'s `levels (2r + 1)^2` samples around its match `(x, y)` into `row`; `patch` is
+/// scratch of `(2r + 2)^2` values.
+fn sample_pixel(
+    levels: &[Level],
+    [x, y]: [f32; 2],
+    p: usize,
+    radius: usize,
+    patch: &mut [f32],
+    row: &mut [f32],
+) {
+    let side = 2 * radius + 1;
+    let (patch_side, per_level) = (side + 1, side * side);
+    for (l, (volume, [hl, wl])) in levels.iter().enumerate() {
+        let plane = &volume[p * hl * wl..(p + 1) * hl * wl];
+        let scale = 1.0 / (1u64 << l) as f32;
+        let (cx, cy) = (x * scale, y * scale);
+        let (x0, y0) = (cx.floor(), cy.floor());
+        let (fx, fy) = (cx - x0, cy - y0);
+        // The (2r + 2)^2 values the window's samples mix, x-major (`patch[a (2r + 2) + c]` at
+        // column x0 - r + a, row y0 - r + c), zeros outside: each read once, not four times
+        // behind a bounds check.
+        let (px0, py0) = (x0 as i64 - radius as i64, y0 as i64 - radius as i64);
+        for c in 0..patch_side {
+            let py = py0 + c as i64;
+            let inside_row = py >= 0 && (py as usize) < *hl;
+            for a in 0..patch_side {
+                let px = px0 + a as i64;
+                patch[a * patch_side + c] = if inside_row && px >= 0 && (px as usize) < *wl {
+                    plane[py as usize * wl + px as usize]
+                } else {
+                    0.0
+                };
+            }
+        }
+        mix_window(
+            patch,
+            side,
+            [fx, fy],
+            &mut row[l * per_level..(l + 1) * per_level],
+        );
+    }
+}
+
+widest! {
+    /// `out [side, side]` (x offset major) = the bilinear samples at fractions `(fx, fy)` of
+    /// the window in `patch [side + 1, side + 1]` (x-major), each a mix of its four neighbours.
+    fn mix_window(patch: &[f32], side: usize, frac: [f32; 2], out: &mut [f32]) {
+        let ([fx, fy], n) = (frac, side + 1);
+        let (gx, gy) = (1.0 - fx, 1.0 - fy);
+        let weights = [gx * gy, fx * gy, gx * fy, fx * fy];
+        for (i, dst) in out.chunks_exact_mut(side).enumerate() {
+            let (a, b) = (&patch[i * n..(i + 1) * n], &patch[(i + 1) * n..(i + 2) * n]);
+            for (j, d) in dst.iter_mut().enumerate() {
+                *d = a[j] * weights[0] + b[j] * weights[1] + a[j + 1] * weights[2]
+                    + b[j + 1] * weights[3];
+            }
+        }
+    }
 }
 
 #[cfg(test)]
