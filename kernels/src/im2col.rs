@@ -50,11 +50,7 @@ pub fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col: &mut 
                     };
                     // The borders of `row` stay zero: only the middle is ever written.
                     row[pw..pw + w].copy_from_slice(src);
-                    for (r, phase) in phases.chunks_mut(phase_len).enumerate() {
-                        for (p, &v) in phase.iter_mut().zip(row.iter().skip(r).step_by(sw)) {
-                            *p = v;
-                        }
-                    }
+                    split_phases(&row, sw, &mut phases, phase_len);
                     for kx in 0..kw {
                         let r = (c * kh + ky) * kw + kx;
                         let start = (kx % sw) * phase_len + kx / sw;
@@ -97,6 +93,31 @@ pub fn im2col(image: &[f32], shape: &ConvShape, y0: usize, y1: usize, col: &mut 
                         }
                     }
                 }
+            }
+        }
+    }
+}
+
+widest! {
+    /// `phases [sw, phase_len]`: phase `r` is `row[r], row[r + sw], ..` (as far as `row`
+    /// goes), by pairs for stride 2 so that the loop vectorises (a strided copy stayed scalar:
+    /// a fifth of a 3x3 stride-2 convolution of 64 channels).
+    fn split_phases(row: &[f32], sw: usize, phases: &mut [f32], phase_len: usize) {
+        if sw == 2 {
+            let (even, odd) = phases.split_at_mut(phase_len);
+            let pairs = row.chunks_exact(2);
+            if let [last] = pairs.remainder() {
+                even[row.len() / 2] = *last;
+            }
+            for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(pairs) {
+                *e = pair[0];
+                *o = pair[1];
+            }
+            return;
+        }
+        for (r, phase) in phases.chunks_mut(phase_len).enumerate() {
+            for (p, &v) in phase.iter_mut().zip(row.iter().skip(r).step_by(sw)) {
+                *p = v;
             }
         }
     }

@@ -101,6 +101,8 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
         ([1, 3, 190, 170], 5, [11, 11], [4, 4], [2, 2], [1, 1]),
         ([1, 4, 21, 18], 3, [5, 6], [2, 2], [1, 0], [1, 1]),
         ([1, 2, 17, 23], 4, [6, 9], [2, 3], [0, 2], [1, 1]),
+        // Stride 2 on an odd padded width (the even phase one longer than the odd one).
+        ([1, 5, 9, 11], 7, [3, 3], [2, 2], [1, 1], [1, 1]),
         // 32-63 channels (im2col): ragged edges, no padding, many bands.
         ([1, 32, 10, 13], 5, [3, 3], [1, 1], [0, 0], [1, 1]),
         ([1, 40, 70, 9], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
