@@ -1,7 +1,7 @@
 //! Direct convolution for layers of very few output channels (RAFT's flow head, 256 -> 2; the
-//! motion translator's last layer, 64 -> 2): each block of 16 outputs of a row is the sum over
+//! motion translator's last layer, 64 -> 2): each block of 32 outputs of a row is the sum over
 //! input channels and kernel taps of shifted input rows, its accumulators held in registers
-//! for up to [`MAX_OUT`] channels at once. Winograd's forms pay a transform of every input
+//! for two or [`MAX_OUT`] channels at once. Winograd's forms pay a transform of every input
 //! channel for a gemm only a few rows tall there, and im2col a copy `kh kw` times the input.
 
 use std::mem::MaybeUninit;
@@ -71,11 +71,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
                 }
                 let mut rows = [0.0f32; MAX_OUT * LANES];
                 for x0 in (0..ow).step_by(LANES) {
-                    if group == 2 {
-                        block2(band, &geometry, x0, &packed, &init, &mut rows);
-                    } else {
-                        block4(band, &geometry, x0, &packed, &init, &mut rows);
-                    }
+                    block(band, &geometry, x0, group, &packed, &init, &mut rows);
                     let n = LANES.min(ow - x0);
                     for (co, values) in rows.chunks_exact(LANES).take(c_out).enumerate() {
                         // SAFETY: row `oy` of channel `co` of image `b` is this task's alone, and
@@ -137,30 +133,21 @@ fn block_of<const N: usize>(
 }
 
 widest! {
-    /// [`block_of`] for two channels.
-    fn block2(
+    /// [`block_of`] for `group` (2 or [`MAX_OUT`]) channels.
+    fn block(
         band: &[f32],
         g: &Geometry,
         x0: usize,
+        group: usize,
         packed: &[f32],
         init: &[f32; MAX_OUT],
         rows: &mut [f32; MAX_OUT * LANES],
     ) {
-        block_of::<2>(band, g, x0, packed, init, rows)
-    }
-}
-
-widest! {
-    /// [`block_of`] for four channels.
-    fn block4(
-        band: &[f32],
-        g: &Geometry,
-        x0: usize,
-        packed: &[f32],
-        init: &[f32; MAX_OUT],
-        rows: &mut [f32; MAX_OUT * LANES],
-    ) {
-        block_of::<4>(band, g, x0, packed, init, rows)
+        if group == 2 {
+            block_of::<2>(band, g, x0, packed, init, rows)
+        } else {
+            block_of::<MAX_OUT>(band, g, x0, packed, init, rows)
+        }
     }
 }
 
