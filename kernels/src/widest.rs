@@ -25,15 +25,12 @@ macro_rules! widest {
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
                     body($($arg),*)
                 }
-                if std::arch::is_x86_feature_detected!("avx512f") {
+                match $crate::widest::level() {
                     // SAFETY: the CPU has the features `avx512` is compiled for.
-                    return unsafe { avx512($($arg),*) };
-                }
-                if std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-                {
+                    $crate::widest::Level::Avx512 => return unsafe { avx512($($arg),*) },
                     // SAFETY: the CPU has the features `avx2` is compiled for.
-                    return unsafe { avx2($($arg),*) };
+                    $crate::widest::Level::Avx2 => return unsafe { avx2($($arg),*) },
+                    $crate::widest::Level::Baseline => {}
                 }
             }
             body($($arg),*)
@@ -41,18 +38,40 @@ macro_rules! widest {
     };
 }
 
-/// The instruction set that the kernels built by `widest!` run with on this CPU: `"avx512"`
-/// (AVX-512F with AVX2 and FMA), `"avx2"` (with FMA) or `"baseline"`.
-pub fn simd() -> &'static str {
+/// The widest instruction set `widest!`'s kernels have a build for that this CPU runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+pub(crate) enum Level {
+    /// AVX-512F with AVX2 and FMA.
+    Avx512,
+    /// AVX2 with FMA.
+    Avx2,
+    /// The build's baseline (SSE2 on x86_64).
+    Baseline,
+}
+
+/// This CPU's [`Level`] (the standard library caches the detection).
+#[inline]
+pub(crate) fn level() -> Level {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
-            return "avx512";
+            return Level::Avx512;
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
-            return "avx2";
+            return Level::Avx2;
         }
     }
-    "baseline"
+    Level::Baseline
+}
+
+/// The instruction set that the kernels built by `widest!` run with on this CPU: `"avx512"`
+/// (AVX-512F with AVX2 and FMA), `"avx2"` (with FMA) or `"baseline"`.
+pub fn simd() -> &'static str {
+    match level() {
+        Level::Avx512 => "avx512",
+        Level::Avx2 => "avx2",
+        Level::Baseline => "baseline",
+    }
 }
