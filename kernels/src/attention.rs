@@ -19,54 +19,150 @@ fn block_rows(n: usize) -> usize {
 /// `out [bh, n, d] = softmax(q k^T scale) v` for `bh` independent heads; `q, k, v` are
 /// `[bh, n, d]` row-major.
 pub fn attention(q: &[f32], k: &[f32], v: &[f32], [bh, n, d]: [usize; 3], scale: f32) -> Vec<f32> {
+    let layout = Layout {
+        batch: 0,
+        head: n * d,
+        row: d,
+    };
     let mut out = vec![0f32; bh * n * d];
-    let dst = SharedMut(out.as_mut_ptr());
+    blocked(
+        [q, k, v],
+        [layout; 3],
+        &mut out,
+        layout,
+        [1, bh, n, d],
+        scale,
+    );
+    out
+}
+
+/// [`attention`] of a ViT's tokens as its fused projection gives them: `qkv [B, N, 3, heads,
+/// d]` (the queries, keys and values of a token side by side, each `heads x d`), read in place
+/// through their strides; returns `[B, N, heads, d]`, the tokens' layout, so that neither the
+/// heads nor the output are copied to or from a head-major layout.
+pub fn attention_tokens(qkv: &[f32], [b, n, heads, d]: [usize; 4], scale: f32) -> Vec<f32> {
+    let c = heads * d;
+    let input = Layout {
+        batch: n * 3 * c,
+        head: d,
+        row: 3 * c,
+    };
+    let parts = [0, c, 2 * c].map(|start| qkv.get(start..).unwrap_or_default());
+    let mut out = vec![0f32; b * n * c];
+    let output = Layout {
+        batch: n * c,
+        head: d,
+        row: c,
+    };
+    blocked(parts, [input; 3], &mut out, output, [b, heads, n, d], scale);
+    out
+}
+
+/// Where one operand's `[n, d]` matrix of image `i` and head `h` is in its slice: row `r`
+/// starts at `i batch + h head + r row` (its `d` values contiguous).
+#[derive(Clone, Copy)]
+struct Layout {
+    batch: usize,
+    head: usize,
+    row: usize,
+}
+
+impl Layout {
+    /// The index one past the last value of `[b, heads, n, d]` addressed.
+    fn end(&self, [b, heads, n, d]: [usize; 4]) -> usize {
+        if b * heads * n * d == 0 {
+            return 0;
+        }
+        (b - 1) * self.batch + (heads - 1) * self.head + (n - 1) * self.row + d
+    }
+}
+
+/// The blocked attention: for every (image, head, block of query rows), in parallel, the
+/// block's scores by one gemm, the softmax in place, the block's output by a second gemm, its
+/// rows scaled by the softmax's normalisers. Panics when a layout addresses a value past its
+/// slice, or when two heads' rows of `out` would overlap.
+fn blocked(
+    qkv: [&[f32]; 3],
+    layouts: [Layout; 3],
+    out: &mut [f32],
+    out_layout: Layout,
+    dims: [usize; 4],
+    scale: f32,
+) {
+    let [b, heads, n, d] = dims;
+    for (x, layout) in qkv.iter().zip(&layouts) {
+        assert!(
+            layout.end(dims) <= x.len(),
+            "an operand too short for its layout"
+        );
+    }
+    assert!(
+        out_layout.end(dims) <= out.len(),
+        "the output too short for its layout"
+    );
+    assert!(
+        (out_layout.row >= d || n <= 1) && (out_layout.head >= d || heads <= 1),
+        "overlapping output rows"
+    );
     let block = block_rows(n);
     let blocks = n.div_ceil(block);
-    (0..bh * blocks).into_par_iter().for_each_init(
+    let dst = SharedMut(out.as_mut_ptr());
+    (0..b * heads * blocks).into_par_iter().for_each_init(
         || (vec![0f32; block * n], vec![0f32; block]),
         |(scores, inv), task| {
-            let (h, b) = (task / blocks, task % blocks);
-            let (r0, r1) = (b * block, ((b + 1) * block).min(n));
+            let (image, h, blk) = (
+                task / (heads * blocks),
+                task / blocks % heads,
+                task % blocks,
+            );
+            let (r0, r1) = (blk * block, ((blk + 1) * block).min(n));
             let rows = r1 - r0;
-            let (qh, kh, vh) = (&q[h * n * d..], &k[h * n * d..], &v[h * n * d..]);
-            // SAFETY: the operands address `rows x d`, `d x n` (k transposed by its strides),
-            // `rows x n` and `n x d` values inside their slices; each task writes its own rows
-            // of `out`.
+            let [q, k, v] = [0, 1, 2].map(|i| {
+                let l = layouts[i];
+                (qkv[i][image * l.batch + h * l.head..].as_ptr(), l.row)
+            });
+            let o_rs = out_layout.row;
+            // SAFETY: the operands address `rows x d` (rows `r0..r1` of q), `d x n` (k
+            // transposed by its strides), `rows x n` and `n x d` values inside their slices
+            // (asserted above); each task writes its own rows of `out` (asserted not to
+            // overlap), which no input aliases (`out` is borrowed mutably).
+            let o = unsafe {
+                dst.get()
+                    .add(image * out_layout.batch + h * out_layout.head + r0 * o_rs)
+            };
             unsafe {
                 matmul(
                     [rows, n, d],
                     scores.as_mut_ptr(),
                     n,
                     false,
-                    (qh[r0 * d..].as_ptr(), d, 1),
-                    (kh.as_ptr(), 1, d),
+                    (q.0.add(r0 * q.1), q.1, 1),
+                    (k.0, 1, k.1),
                     false,
                 );
             }
             for (r, row) in scores.chunks_exact_mut(n).take(rows).enumerate() {
                 inv[r] = 1.0 / softmax_row(row, scale);
             }
-            let o = unsafe { dst.get().add((h * n + r0) * d) };
+            // SAFETY: as above.
             unsafe {
                 matmul(
                     [rows, d, n],
                     o,
-                    d,
+                    o_rs,
                     false,
                     (scores.as_ptr(), n, 1),
-                    (vh.as_ptr(), d, 1),
+                    (v.0, v.1, 1),
                     false,
                 );
             }
-            // SAFETY: this task's rows of `out`.
-            let o = unsafe { std::slice::from_raw_parts_mut(o, rows * d) };
-            for (r, orow) in o.chunks_exact_mut(d).enumerate() {
-                orow.iter_mut().for_each(|x| *x *= inv[r]);
+            for (r, &inv) in inv.iter().take(rows).enumerate() {
+                // SAFETY: row `r` of this task's block of `out`.
+                let orow = unsafe { std::slice::from_raw_parts_mut(o.add(r * o_rs), d) };
+                orow.iter_mut().for_each(|x| *x *= inv);
             }
         },
     );
-    out
 }
 
 /// Lanes of the partial maxima and sums in [`softmax_row`]: two AVX-512 or four AVX2 registers,
@@ -123,6 +219,42 @@ mod tests {
         // One block a head, then five (224 rows, the last 204) with a padded softmax tail.
         for (bh, n, d) in [(3, 150, 8), (2, 1100, 8)] {
             check(bh, n, d);
+        }
+    }
+
+    #[test]
+    fn token_layout_is_the_head_major_attention() {
+        // Two images of three heads: one block a head, then a padded softmax tail.
+        let (b, heads, n, d) = (2, 3, 290, 8);
+        let c = heads * d;
+        let qkv: Vec<f32> = (0..b * n * 3 * c)
+            .map(|i| (((i * 7919) % 2003) as f32 / 1001.5 - 1.0) * 2.0)
+            .collect();
+        // `[B, N, 3, heads, d]` -> three `[B heads, N, d]`.
+        let part = |p: usize| -> Vec<f32> {
+            let mut v = Vec::with_capacity(b * heads * n * d);
+            for i in 0..b {
+                for h in 0..heads {
+                    for t in 0..n {
+                        let at = ((i * n + t) * 3 + p) * c + h * d;
+                        v.extend_from_slice(&qkv[at..at + d]);
+                    }
+                }
+            }
+            v
+        };
+        let want = attention(&part(0), &part(1), &part(2), [b * heads, n, d], 0.3);
+        let got = attention_tokens(&qkv, [b, n, heads, d], 0.3);
+        for i in 0..b {
+            for h in 0..heads {
+                for t in 0..n {
+                    for e in 0..d {
+                        let w = want[((i * heads + h) * n + t) * d + e];
+                        let g = got[(i * n + t) * c + h * d + e];
+                        assert_eq!(g, w, "{i} {h} {t} {e}");
+                    }
+                }
+            }
         }
     }
 

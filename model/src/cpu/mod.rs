@@ -409,6 +409,40 @@ pub fn attention(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, scale: f64) -> Tensor
     burn::tensor::activation::softmax(scores, 3).matmul(v)
 }
 
+/// Multi-head attention of a ViT's fused projection `qkv [B, N, 3 C]` (queries, keys, values
+/// side by side, each `heads x d` with `C = heads d`): `softmax(q k^T scale) v` per head, the
+/// heads side by side again. Natively on the plain flex device, reading the heads in place
+/// and writing the tokens' layout ([`kernels::attention::attention_tokens`]); elsewhere Burn's
+/// operators.
+///
+/// # Shapes
+/// `[B, N, 3 C] -> [B, N, C]`
+pub fn attention_tokens(qkv: Tensor<3>, heads: usize, scale: f64) -> Tensor<3> {
+    let [b, n, c3] = qkv.dims();
+    let c = c3 / 3;
+    let d = c / heads.max(1);
+    assert!(
+        heads > 0 && 3 * heads * d == c3,
+        "[B, N, 3 x {heads} x d], not {:?}",
+        [b, n, c3]
+    );
+    if native(&qkv) {
+        let device = qkv.device();
+        let qkv = flex_values(qkv);
+        let out = attention::attention_tokens(values(&qkv), [b, n, heads, d], scale as f32);
+        return Tensor::from_data(TensorData::new(out, [b, n, c]), &device);
+    }
+    let part = |i: usize| {
+        qkv.clone()
+            .narrow(2, i * c, c)
+            .reshape([b, n, heads, d])
+            .swap_dims(1, 2)
+    };
+    attention(part(0), part(1), part(2), scale)
+        .swap_dims(1, 2)
+        .reshape([b, n, c])
+}
+
 /// Resizes dims 2 and 3 of `x` by two dense one-axis matrices, `rows [height, H]` and
 /// `cols [width, W]` (row-major), natively by their nonzero taps; `None` off the plain flex
 /// device, where the caller's matrix products run.

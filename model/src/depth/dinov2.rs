@@ -117,9 +117,8 @@ impl FeedForward {
 #[derive(Module, Debug)]
 pub struct Layer {
     norm1: LayerNorm,
-    q: Linear,
-    k: Linear,
-    v: Linear,
+    /// The query, key and value projections side by side, `C -> 3 C` ([`Linear::stacked`]).
+    qkv: Linear,
     o: Linear,
     scale1: Param<Tensor<1>>,
     norm2: LayerNorm,
@@ -198,9 +197,11 @@ impl Layer {
         let eps = c.layer_norm_eps;
         Ok(Self {
             norm1: LayerNorm::load(ckpt, &format!("{p}.norm1"), ch, eps, device)?,
-            q: lin(q, [ch, ch], c.qkv_bias)?,
-            k: lin(k, [ch, ch], c.qkv_bias)?,
-            v: lin(v, [ch, ch], c.qkv_bias)?,
+            qkv: Linear::stacked(vec![
+                lin(q, [ch, ch], c.qkv_bias)?,
+                lin(k, [ch, ch], c.qkv_bias)?,
+                lin(v, [ch, ch], c.qkv_bias)?,
+            ]),
             o: lin(o, [ch, ch], true)?,
             scale1: ckpt.param(&format!("{p}.layer_scale1.lambda1"), [ch], device)?,
             norm2: LayerNorm::load(ckpt, &format!("{p}.norm2"), ch, eps, device)?,
@@ -213,16 +214,12 @@ impl Layer {
     /// # Shapes
     /// `[B, N, C] -> [B, N, C]`
     fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let [b, n, c] = x.dims();
+        let c = x.dims()[2];
         let d = c / self.heads;
         let h = self.norm1.forward(x.clone());
-        let split = |t: Tensor<3>| t.reshape([b, n, self.heads, d]).swap_dims(1, 2);
-        let q = split(self.q.forward(h.clone()));
-        let k = split(self.k.forward(h.clone()));
-        let v = split(self.v.forward(h));
-        let ctx = crate::cpu::attention(q, k, v, 1.0 / (d as f64).sqrt())
-            .swap_dims(1, 2)
-            .reshape([b, n, c]);
+        // One product for the three projections, the heads read from it in place.
+        let qkv = self.qkv.forward(h);
+        let ctx = crate::cpu::attention_tokens(qkv, self.heads, 1.0 / (d as f64).sqrt());
         let x = x + self.o.forward(ctx) * self.scale1.val().reshape([1, 1, c]);
         let f = self.ffn.forward(self.norm2.forward(x.clone()));
         x + f * self.scale2.val().reshape([1, 1, c])

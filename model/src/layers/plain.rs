@@ -48,6 +48,34 @@ impl Linear {
         }
     }
 
+    /// The layers of one input side by side, as one: `parts`' outputs concatenated in order
+    /// (a ViT's query, key and value projections as one product). Each part has a bias, or
+    /// none has.
+    ///
+    /// # Panics
+    /// If `parts` is empty, their inputs differ, or some but not all have a bias.
+    pub fn stacked(parts: Vec<Linear>) -> Self {
+        assert!(!parts.is_empty(), "no layers to stack");
+        let with_bias = parts.iter().filter(|p| p.bias.is_some()).count();
+        assert!(
+            with_bias == 0 || with_bias == parts.len(),
+            "a bias on some stacked layers only"
+        );
+        let device = parts[0].weight_t.device();
+        let (weights, biases): (Vec<_>, Vec<_>) = parts
+            .into_iter()
+            .map(|p| (p.weight_t.val(), p.bias.map(|b| b.val())))
+            .unzip();
+        // Row-major values of its own, as `new` makes them.
+        let weight_t = Tensor::from_data(Tensor::cat(weights, 1).into_data(), &device);
+        let bias = (with_bias > 0)
+            .then(|| Param::from_tensor(Tensor::cat(biases.into_iter().flatten().collect(), 0)));
+        Self {
+            weight_t: Param::from_tensor(weight_t),
+            bias,
+        }
+    }
+
     /// # Shapes
     /// `[B, N, in] -> [B, N, out]`
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
