@@ -59,7 +59,8 @@ struct Fusion {
 
 impl Fusion {
     /// `fused` (coarser, or the first map), plus `feature` at the next resolution, resized to
-    /// `size` (or x2) with `align_corners = True`, then projected.
+    /// `size` (or x2) with `align_corners = True` and projected (in the other order: see the
+    /// body).
     fn forward(
         &self,
         fused: Tensor<4>,
@@ -84,14 +85,18 @@ impl Fusion {
         }
         let x = self.residual_layer2.forward(x);
         let size = size.unwrap_or([2 * h, 2 * w]);
-        let x = interpolate(
+        // The 1x1 projection runs before the resize, where transformers runs it after: each
+        // resized value mixes one channel's pixels with weights that sum to 1, so the two
+        // commute (to rounding, ~1e-7 relative), and projected first, the product runs on a
+        // quarter of the pixels.
+        let x = self.projection.forward(x);
+        interpolate(
             x,
             size,
             Interpolation::Bilinear {
                 align_corners: true,
             },
-        );
-        self.projection.forward(x)
+        )
     }
 }
 
