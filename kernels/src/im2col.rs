@@ -123,6 +123,32 @@ widest! {
     }
 }
 
+/// Columns of a tile's product at least, for a weight larger than a tile's im2col buffer.
+const MIN_COLUMNS: usize = 128;
+
+/// Output rows per tile: as many as keep the tile's im2col buffer near [`TILE_FLOATS`], but
+/// for a weight larger than that, at least [`MIN_COLUMNS`] columns, in tiles of even height,
+/// and then a multiple of the pool's threads where there are fewer than four per thread.
+/// Narrow tiles had a large weight's product run at 120-170 GFLOP/s where the big products
+/// here run at 400: Depth Anything's 384-channel 3x3 stride-2 layer at 37x37 (19 output
+/// columns, one row a tile) took 5.6-5.8 ms and takes 3.7, the discriminator's 4x4 layers at
+/// 17x17 and 33x33 1.15-1.7x less (`depth_profile`'s im2col sizes, interleaved); of the
+/// sizes measured only the 128 -> 256 4x4 stride-2 layer at 96x96 got slower, by 7%.
+fn band_rows(shape: &ConvShape, weight_len: usize, batch: usize) -> usize {
+    let [_, _, oh, ow] = shape.output().expect("checked by the caller");
+    let rows = shape.band_rows(TILE_FLOATS);
+    if weight_len <= TILE_FLOATS || rows * ow >= MIN_COLUMNS || oh == 0 {
+        return rows;
+    }
+    let rows = MIN_COLUMNS.div_ceil(ow.max(1)).clamp(rows, oh);
+    let threads = rayon::current_num_threads().max(1);
+    let mut tiles = oh.div_ceil(rows) * batch;
+    if tiles < 4 * threads {
+        tiles = tiles.div_ceil(threads) * threads;
+    }
+    oh.div_ceil(tiles.div_ceil(batch))
+}
+
 /// `out = conv(x, weight) + bias` by im2col + gemm, for any geometry.
 ///
 /// # Shapes
@@ -135,7 +161,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, shape: &ConvShape
     let spatial = oh * ow;
     let pointwise = shape.pointwise();
     let [_, _, h, w] = shape.input;
-    let rows_per_tile = shape.band_rows(TILE_FLOATS);
+    let rows_per_tile = band_rows(shape, c_out * k, batch);
     let tiles = oh.div_ceil(rows_per_tile);
     // Without a bias gemm overwrites the output (it never reads it): the output is left
     // unwritten until then instead of being zero-filled first.

@@ -65,6 +65,12 @@ fn matches_the_definition_for_every_geometry_the_networks_use() {
         // Rows of 35 column groups (the phase split's blocks of eight and its tail), one
         // tile row per band.
         ([1, 64, 21, 134], 3, [3, 3], [1, 1], [1, 1], [1, 1]),
+        // im2col with a weight larger than a tile's buffer: tiles of at least 128 columns
+        // (two of 17 rows of 9 at stride 2; four for 19 rows of 19, rounded up from three),
+        // and a batch of two 4x4 layers of 7 rows of 7.
+        ([1, 128, 33, 17], 256, [3, 3], [2, 2], [1, 1], [1, 1]),
+        ([1, 256, 37, 37], 64, [3, 3], [2, 2], [1, 1], [1, 1]),
+        ([2, 64, 6, 6], 256, [4, 4], [1, 1], [2, 2], [1, 1]),
         // Kernels wider or taller than the input (LPIPS's 5x5 conv on a 1x1 map, 3x3 on
         // 1xN): kernel columns that only ever read padding.
         ([1, 3, 1, 1], 4, [5, 5], [1, 1], [2, 2], [1, 1]),
