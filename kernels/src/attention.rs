@@ -8,13 +8,19 @@ use rayon::prelude::*;
 use crate::gemm::{SharedMut, matmul};
 use crate::math::exp_neg;
 
-/// Query rows per block for `n` keys: as many as keep the block's scores within 1 MiB (a
-/// core's L2 on the machines measured), a multiple of 16 from 16 to 256. Fewer, larger blocks
-/// pack `k` and `v` fewer times: at 1370 tokens 176 rows took the attention 7-9% below blocks
-/// of 64 (`attention_profile`, five sizes interleaved).
+/// Query rows per block for `n` keys: as few blocks of at most [`MAX_BLOCK`] rows as there can
+/// be, of even size (a multiple of 16). Each block packs all of `k` and `v` for its two products,
+/// so larger blocks pack them fewer times, while their scores (`rows x n`) outgrow a core's L2
+/// (1 MiB) into L3: at 1370 tokens 352 rows (4 blocks) took the attention 2% below the 176 that
+/// kept the scores within 1 MiB, at 2738 tokens 352 rows 9-11% below 80 (6 heads of 64, sizes
+/// interleaved in one process); 512 rows were no better, and 768 or more slower at 2738.
 fn block_rows(n: usize) -> usize {
-    ((256 * 1024 / n.max(1)).clamp(16, 256) / 16) * 16
+    let blocks = n.div_ceil(MAX_BLOCK).max(1);
+    n.div_ceil(blocks).div_ceil(16).max(1) * 16
 }
+
+/// The most query rows a block of [`blocked`] takes.
+const MAX_BLOCK: usize = 384;
 
 /// `out [bh, n, d] = softmax(q k^T scale) v` for `bh` independent heads; `q, k, v` are
 /// `[bh, n, d]` row-major.
@@ -216,7 +222,7 @@ mod tests {
 
     #[test]
     fn blocked_attention_is_the_plain_formula() {
-        // One block a head, then five (224 rows, the last 204) with a padded softmax tail.
+        // One block a head, then three (368 rows, the last 364) with a padded softmax tail.
         for (bh, n, d) in [(3, 150, 8), (2, 1100, 8)] {
             check(bh, n, d);
         }
