@@ -13,8 +13,8 @@
 //! - the other operators: [`pool`], [`resample`] (x2), [`resize`] (any size, by separable
 //!   taps), [`motion`] (the motion translator's fused passes), [`splat`] (softmax splatting),
 //!   [`batch_norm`], [`instance_norm`], [`correlation`] (RAFT's lookup), [`lpips`], [`linear`], [`layer_norm`],
-//!   [`attention`], [`activation`] (GELU, sigmoid, tanh), over `math`'s vectorisable `exp`
-//!   and `erf`.
+//!   [`attention`], [`activation`] (GELU, sigmoid, tanh), [`residual`] (residual sums), over
+//!   `math`'s vectorisable `exp` and `erf`.
 //!
 //! Every kernel gives the definition's numbers up to float summation order (each is tested
 //! against it); sums are taken in a fixed order, so that a run repeats exactly.
@@ -49,6 +49,7 @@ pub mod lpips;
 pub mod motion;
 pub mod pool;
 pub mod resample;
+pub mod residual;
 pub mod resize;
 pub mod splat;
 

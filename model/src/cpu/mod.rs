@@ -30,7 +30,8 @@ pub use kernels::scratch::POISONED;
 pub use kernels::simd;
 pub use kernels::{ConvShape, PoolKind, PoolShape};
 use kernels::{
-    activation, attention, correlation, instance_norm, lpips, motion, pool, resample, resize, splat,
+    activation, attention, correlation, instance_norm, lpips, motion, pool, resample, residual,
+    resize, splat,
 };
 pub use kernels::{conv2d_bias_grad, conv2d_input_grad, conv2d_weight_grad};
 
@@ -588,6 +589,35 @@ pub fn layer_norm(x: Tensor<3>, weight: Tensor<1>, bias: Tensor<1>, eps: f64) ->
     let out =
         kernels::layer_norm::layer_norm(values(&x), values(&weight), values(&bias), eps as f32);
     Tensor::from_data(TensorData::new(out, dims), &device)
+}
+
+/// `x + y` of two tensors of one shape (a residual sum): natively on the plain flex device in
+/// one parallel pass (in place when `y` owns its values; flex's own sum runs on one thread),
+/// elsewhere Burn's operator.
+pub fn add<const D: usize>(x: Tensor<D>, y: Tensor<D>) -> Tensor<D> {
+    if !native(&x) || !native(&y) || x.dims() != y.dims() {
+        return x + y;
+    }
+    let x = flex_values(x);
+    update_in_place(y, |v| residual::add_in_place(v, values(&x)))
+}
+
+/// `x + y scale`, `scale [C]` along the last dimension (a ViT's layer-scaled residual): natively
+/// on the plain flex device in one parallel pass, the same bits as the two operations (in place
+/// when `y` owns its values), elsewhere Burn's operators.
+///
+/// # Shapes
+/// `x, y [B, N, C]`, `scale [C]` `-> [B, N, C]`
+pub fn add_scaled(x: Tensor<3>, y: Tensor<3>, scale: Tensor<1>) -> Tensor<3> {
+    let c = x.dims()[2];
+    if !native(&x) || !native(&y) || !native(&scale) || x.dims() != y.dims() || scale.dims() != [c]
+    {
+        return x + y * scale.reshape([1, 1, c]);
+    }
+    let (x, scale) = (flex_values(x), flex_values(scale));
+    update_in_place(y, |v| {
+        residual::add_scaled_in_place(v, values(&x), values(&scale))
+    })
 }
 
 /// `sigmoid(x + y)` of two tensors of one shape: natively on the plain flex device in one pass

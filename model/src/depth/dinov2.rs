@@ -214,15 +214,14 @@ impl Layer {
     /// # Shapes
     /// `[B, N, C] -> [B, N, C]`
     fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let c = x.dims()[2];
-        let d = c / self.heads;
+        let d = x.dims()[2] / self.heads;
         let h = self.norm1.forward(x.clone());
         // One product for the three projections, the heads read from it in place.
         let qkv = self.qkv.forward(h);
         let ctx = crate::cpu::attention_tokens(qkv, self.heads, 1.0 / (d as f64).sqrt());
-        let x = x + self.o.forward(ctx) * self.scale1.val().reshape([1, 1, c]);
+        let x = crate::cpu::add_scaled(x, self.o.forward(ctx), self.scale1.val());
         let f = self.ffn.forward(self.norm2.forward(x.clone()));
-        x + f * self.scale2.val().reshape([1, 1, c])
+        crate::cpu::add_scaled(x, f, self.scale2.val())
     }
 }
 

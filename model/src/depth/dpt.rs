@@ -45,7 +45,7 @@ impl Residual {
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let y = self.convolution1.forward_relu(relu(x.clone()));
-        x + self.convolution2.forward(y)
+        crate::cpu::add(x, self.convolution2.forward(y))
     }
 }
 
@@ -81,7 +81,7 @@ impl Fusion {
             } else {
                 feature
             };
-            x = x + self.residual_layer1.forward(feature);
+            x = crate::cpu::add(x, self.residual_layer1.forward(feature));
         }
         let x = self.residual_layer2.forward(x);
         let size = size.unwrap_or([2 * h, 2 * w]);
